@@ -1,0 +1,35 @@
+# swarmlink developer targets. Every target creates .venv when it is missing.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test test-slow bench lint dialect clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/swarmlink run swarm_small
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_lockstep.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+# Regenerate the project MAVLink dialect module from comms/dialect/swarmlink.xml.
+dialect: $(STAMP)
+	$(BIN)/python -m comms.dialect.generate
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache

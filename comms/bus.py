@@ -1,0 +1,228 @@
+"""The message bus: a Zenoh session factory and an in-memory fake with the same shape.
+
+Every process opens exactly one `ZenohBus` with ``with``. Defaults follow the
+facts measured on these machines (../shared/DESIGN.md): peer mode, listen only
+on explicit 127.0.0.1 endpoints, multicast scouting off, gossip off (peers
+reach each other through the launcher's router session), reliable delivery
+with congestion control BLOCK on every publisher.
+
+`MemoryBus` delivers synchronously inside one process, for unit tests of node
+logic; it matches key expressions with the same ``*``/``**`` rules.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import zenoh
+
+from comms import CommsError
+
+log = logging.getLogger(__name__)
+
+Callback = Callable[[str, bytes, bytes | None], None]
+LivelinessCallback = Callable[[str, bool], None]
+
+
+class BusError(CommsError):
+    pass
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How one process joins the bus.
+
+    ``listen``/``connect`` are Zenoh endpoints such as ``tcp/127.0.0.1:7447``.
+    ``mode`` is ``peer`` for nodes and ``router`` for the launcher, which the
+    nodes connect to. Set ``connect`` to a remote router to scale out.
+    """
+
+    prefix: str
+    mode: str = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    lease_s: float = 10.0
+    gossip: bool = False
+
+    def to_args(self) -> list[str]:
+        return ["--bus", json.dumps({
+            "prefix": self.prefix, "mode": self.mode, "listen": list(self.listen),
+            "connect": list(self.connect), "lease_s": self.lease_s, "gossip": self.gossip,
+        })]
+
+    @staticmethod
+    def from_json(text: str) -> BusConfig:
+        raw = json.loads(text)
+        return BusConfig(
+            prefix=raw["prefix"], mode=raw.get("mode", "peer"),
+            listen=tuple(raw.get("listen", ())), connect=tuple(raw.get("connect", ())),
+            lease_s=float(raw.get("lease_s", 10.0)), gossip=bool(raw.get("gossip", False)),
+        )
+
+
+def zenoh_config(cfg: BusConfig) -> zenoh.Config:
+    """The Zenoh configuration for ``cfg``: nothing listens beyond the endpoints named."""
+    if cfg.mode not in ("peer", "router", "client"):
+        raise BusError(f"bus mode: expected 'peer', 'router' or 'client', found {cfg.mode!r}")
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(cfg.mode))
+    conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
+    conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", json.dumps(cfg.gossip))
+    conf.insert_json5("transport/link/tx/lease", str(int(cfg.lease_s * 1000)))
+    return conf
+
+
+class Publisher:
+    def __init__(self, put: Callable[[bytes, bytes | None], None]) -> None:
+        self._put = put
+
+    def put(self, payload: bytes, attachment: bytes | None = None) -> None:
+        self._put(payload, attachment)
+
+
+class ZenohBus:
+    """One Zenoh session; publishers are reliable with congestion control BLOCK."""
+
+    def __init__(self, cfg: BusConfig) -> None:
+        self.cfg = cfg
+        self._session: zenoh.Session | None = None
+        self._keep: list[object] = []
+
+    def __enter__(self) -> ZenohBus:
+        self._session = zenoh.open(zenoh_config(self.cfg))
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def session(self) -> zenoh.Session:
+        if self._session is None:
+            raise BusError("the bus is not open: use it inside `with`")
+        return self._session
+
+    def publisher(self, key: str) -> Publisher:
+        pub = self.session.declare_publisher(
+            key,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            reliability=zenoh.Reliability.RELIABLE,
+        )
+        self._keep.append(pub)
+
+        def put(payload: bytes, attachment: bytes | None) -> None:
+            if attachment is None:
+                pub.put(payload)
+            else:
+                pub.put(payload, attachment=attachment)
+
+        return Publisher(put)
+
+    def subscribe(self, key_expr: str, callback: Callback) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
+            att = sample.attachment
+            try:
+                callback(str(sample.key_expr), sample.payload.to_bytes(),
+                         None if att is None else att.to_bytes())
+            except Exception:  # a callback must never take the Zenoh thread down
+                log.exception("subscriber callback for %s failed", key_expr)
+
+        self._keep.append(self.session.declare_subscriber(key_expr, on_sample))
+
+    def declare_token(self, key: str) -> None:
+        self._keep.append(self.session.liveliness().declare_token(key))
+
+    def subscribe_liveliness(self, key_expr: str, callback: LivelinessCallback) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+            except Exception:
+                log.exception("liveliness callback for %s failed", key_expr)
+
+        self._keep.append(
+            self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True)
+        )
+
+    def close(self) -> None:
+        if self._session is not None:
+            self._keep.clear()
+            self._session.close()
+            self._session = None
+
+
+def key_matches(expr: str, key: str) -> bool:
+    """Zenoh key-expression matching for ``*`` (one chunk) and ``**`` (any chunks)."""
+    return _match(expr.split("/"), key.split("/"))
+
+
+def _match(expr: list[str], key: list[str]) -> bool:
+    if not expr:
+        return not key
+    head, rest = expr[0], expr[1:]
+    if head == "**":
+        return any(_match(rest, key[i:]) for i in range(len(key) + 1))
+    if not key:
+        return False
+    return (head == "*" or head == key[0]) and _match(rest, key[1:])
+
+
+@dataclass
+class MemoryBus:
+    """Synchronous in-process bus for unit tests: ``put`` calls matching callbacks at once."""
+
+    subscribers: list[tuple[str, Callback]] = field(default_factory=list)
+    liveliness: list[tuple[str, LivelinessCallback]] = field(default_factory=list)
+    tokens: set[str] = field(default_factory=set)
+    log: list[tuple[str, bytes, bytes | None]] = field(default_factory=list)
+    _lock: threading.RLock = field(default_factory=threading.RLock)
+
+    def __enter__(self) -> MemoryBus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def publisher(self, key: str) -> Publisher:
+        return Publisher(lambda payload, attachment: self.put(key, payload, attachment))
+
+    def put(self, key: str, payload: bytes, attachment: bytes | None = None) -> None:
+        with self._lock:
+            self.log.append((key, payload, attachment))
+            targets = [cb for expr, cb in self.subscribers if key_matches(expr, key)]
+        for cb in targets:
+            cb(key, payload, attachment)
+
+    def subscribe(self, key_expr: str, callback: Callback) -> None:
+        with self._lock:
+            self.subscribers.append((key_expr, callback))
+
+    def declare_token(self, key: str) -> None:
+        with self._lock:
+            self.tokens.add(key)
+            targets = [cb for expr, cb in self.liveliness if key_matches(expr, key)]
+        for cb in targets:
+            cb(key, True)
+
+    def drop_token(self, key: str) -> None:
+        with self._lock:
+            self.tokens.discard(key)
+            targets = [cb for expr, cb in self.liveliness if key_matches(expr, key)]
+        for cb in targets:
+            cb(key, False)
+
+    def subscribe_liveliness(self, key_expr: str, callback: LivelinessCallback) -> None:
+        with self._lock:
+            self.liveliness.append((key_expr, callback))
+            present = [t for t in self.tokens if key_matches(key_expr, t)]
+        for token in sorted(present):
+            callback(token, True)
+
+    def close(self) -> None:
+        with self._lock:
+            self.subscribers.clear()
+            self.liveliness.clear()

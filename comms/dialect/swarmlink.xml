@@ -1,0 +1,42 @@
+<?xml version="1.0"?>
+<!-- swarmlink project dialect: common.xml plus the simulation's own messages.
+     Regenerate the Python module with `make dialect` (comms/dialect/generate.py). -->
+<mavlink>
+  <include>common.xml</include>
+  <version>1</version>
+  <dialect>0</dialect>
+  <messages>
+    <message id="52500" name="SWARM_TRUTH">
+      <description>Simulation ground truth of one vehicle (ENU local tangent plane, SI units, double precision). Read only by the channel model, the recorder and metrics; never by onboard software.</description>
+      <field type="uint64_t" name="time_usec" units="us">Simulation time.</field>
+      <field type="double" name="x_m" units="m">East position.</field>
+      <field type="double" name="y_m" units="m">North position.</field>
+      <field type="double" name="z_m" units="m">Height above home.</field>
+      <field type="double" name="heading_rad" units="rad">Heading, from East counter-clockwise.</field>
+      <field type="double" name="speed_mps" units="m/s">Ground speed.</field>
+      <field type="double" name="turn_rate_rps" units="rad/s">Turn rate, counter-clockwise positive.</field>
+      <field type="uint8_t" name="sysid">System id of the vehicle.</field>
+      <field type="uint8_t" name="control_mode">0: mobility model, 1: hold, 2: velocity override.</field>
+      <field type="uint8_t" name="plate_count">Number of antenna plates (one SWARM_PLATE_TRUTH each).</field>
+      <field type="uint8_t" name="gps_fix">1 if the GPS had a fix this tick, 0 if denied.</field>
+    </message>
+    <message id="52501" name="SWARM_PLATE_TRUTH">
+      <description>True world-frame boresight heading of one antenna plate.</description>
+      <field type="uint64_t" name="time_usec" units="us">Simulation time.</field>
+      <field type="double" name="heading_rad" units="rad">World-frame boresight heading, from East counter-clockwise.</field>
+      <field type="double" name="plate_rate_rps" units="rad/s">Plate rate relative to the body, counter-clockwise positive.</field>
+      <field type="uint8_t" name="sysid">System id of the vehicle.</field>
+      <field type="uint8_t" name="plate_id">Plate (gimbal device) id, 1-based.</field>
+      <field type="uint8_t" name="peer_sysid">The neighbour this antenna serves.</field>
+    </message>
+    <message id="52502" name="LINK_RSSI">
+      <description>Received signal strength of one directional link at the receiver, reported by the channel model.</description>
+      <field type="uint64_t" name="time_usec" units="us">Simulation time.</field>
+      <field type="float" name="rssi_dbm" units="dBm">Received signal strength.</field>
+      <field type="uint8_t" name="peer_sysid">Transmitting neighbour.</field>
+      <field type="uint8_t" name="antenna_id">Receiving antenna (plate id, 1-based).</field>
+      <field type="uint8_t" name="delivered">Frames from this neighbour delivered this tick.</field>
+      <field type="uint8_t" name="dropped">Frames from this neighbour dropped this tick.</field>
+    </message>
+  </messages>
+</mavlink>

@@ -1,0 +1,89 @@
+"""The Zenoh key table. Every key is rooted at a run prefix so two runs never mix.
+
+| key | producer | phase | payload |
+| --- | --- | --- | --- |
+| <prefix>/clock | ground (master) | - | clock message (lockstep.py) |
+| <prefix>/ack/<node> | every participant | - | tick, phase |
+| <prefix>/alive/<node> | every node | - | liveliness token |
+| <prefix>/uav/<sysid>/fc/tx | vehicle <sysid> | SENSE | MAVLink telemetry frames |
+| <prefix>/uav/<sysid>/truth | vehicle <sysid> | SENSE | SWARM_TRUTH, SWARM_PLATE_TRUTH |
+| <prefix>/uav/<sysid>/fc/rx | companion <sysid> | DECIDE | MAVLink commands to the FC |
+| <prefix>/uav/<sysid>/radio/tx | companion <sysid> | DECIDE | frames sent over the air |
+| <prefix>/uav/<sysid>/radio/rx | comms | CHANNEL | frames delivered, LINK_RSSI |
+
+Stamped payloads carry ``(tick, phase)`` in the Zenoh attachment; the payload
+itself is plain MAVLink v2, so any MAVLink tool can read a capture.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from comms.lockstep import Phase
+
+
+@dataclass(frozen=True)
+class Keys:
+    prefix: str
+
+    @property
+    def clock(self) -> str:
+        return f"{self.prefix}/clock"
+
+    def ack(self, node: str) -> str:
+        return f"{self.prefix}/ack/{node}"
+
+    @property
+    def ack_all(self) -> str:
+        return f"{self.prefix}/ack/*"
+
+    def alive(self, node: str) -> str:
+        return f"{self.prefix}/alive/{node}"
+
+    @property
+    def alive_all(self) -> str:
+        return f"{self.prefix}/alive/*"
+
+    def fc_tx(self, sysid: int) -> str:
+        return f"{self.prefix}/uav/{sysid}/fc/tx"
+
+    def fc_rx(self, sysid: int) -> str:
+        return f"{self.prefix}/uav/{sysid}/fc/rx"
+
+    def radio_tx(self, sysid: int) -> str:
+        return f"{self.prefix}/uav/{sysid}/radio/tx"
+
+    def radio_rx(self, sysid: int) -> str:
+        return f"{self.prefix}/uav/{sysid}/radio/rx"
+
+    def truth(self, sysid: int) -> str:
+        return f"{self.prefix}/uav/{sysid}/truth"
+
+    def uav_all(self, leaf: str) -> str:
+        return f"{self.prefix}/uav/*/{leaf}"
+
+    def producer_phase(self, key: str) -> Phase:
+        """The lockstep phase in which ``key`` is published (see the table above)."""
+        for leaf, phase in _LEAF_PHASE.items():
+            if key.endswith(leaf):
+                return phase
+        raise KeyError(f"{key!r} is not a stamped key of the key table")
+
+
+def vehicle_node(sysid: int) -> str:
+    return f"vehicle-{sysid}"
+
+
+def companion_node(sysid: int) -> str:
+    return f"companion-{sysid}"
+
+
+COMMS_NODE = "comms"
+
+_LEAF_PHASE = {
+    "/fc/tx": Phase.SENSE,
+    "/truth": Phase.SENSE,
+    "/radio/rx": Phase.CHANNEL,
+    "/fc/rx": Phase.DECIDE,
+    "/radio/tx": Phase.DECIDE,
+}

@@ -1,0 +1,254 @@
+"""The lockstep protocol: phases, clock messages, stamps and the node shell.
+
+Each tick k has up to three phases, run in order; only phases with
+participants are run:
+
+1. ``SENSE``: vehicles apply the commands of tick k-1, integrate from t_{k-1}
+   to t_k (nothing to integrate at k = 0) and publish telemetry and truth for
+   t_k;
+2. ``CHANNEL``: the comms model delivers frames and RSSI for t_k;
+3. ``DECIDE``: companions publish commands computed from data of t_k.
+
+(The "act" and "sense" phases of DESIGN.md are one phase here: acting on tick
+k-1's commands and sensing at t_k have no participant in between.)
+
+The master publishes a `ClockMessage` for each phase and waits for one ack per
+participant of that phase. Every stamped payload carries ``(tick, phase)`` in
+its attachment. A participant acting at ``(k, p)`` expects, for each input key,
+the payload produced at ``expected_stamp``: tick k when the producer's phase
+comes before p, else tick k-1. It waits for all of them (lockstep) and
+processes them sorted by key, so runs are deterministic under any load.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import signal
+import struct
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Protocol
+
+log = logging.getLogger(__name__)
+
+
+MASTER_NODE = "ground"  # the launcher's node name on the bus
+
+
+class Phase(enum.IntEnum):
+    SENSE = 0
+    CHANNEL = 1
+    DECIDE = 2
+
+
+class Mode(enum.IntEnum):
+    LOCKSTEP = 0
+    REALTIME = 1
+
+
+_CLOCK = struct.Struct("<IBBBd")  # tick, phase, mode, stop, t_s
+_STAMP = struct.Struct("<IB")
+
+
+@dataclass(frozen=True)
+class ClockMessage:
+    """One phase start, or the stop signal. ``lost`` names the nodes dropped so far."""
+
+    tick: int
+    phase: Phase
+    t_s: float
+    mode: Mode = Mode.LOCKSTEP
+    stop: bool = False
+    lost: tuple[str, ...] = ()
+
+    def encode(self) -> bytes:
+        head = _CLOCK.pack(self.tick, int(self.phase), int(self.mode), int(self.stop), self.t_s)
+        return head + ",".join(self.lost).encode()
+
+    @staticmethod
+    def decode(payload: bytes) -> ClockMessage:
+        tick, phase, mode, stop, t_s = _CLOCK.unpack_from(payload)
+        rest = payload[_CLOCK.size:].decode()
+        return ClockMessage(tick, Phase(phase), t_s, Mode(mode), bool(stop),
+                            tuple(rest.split(",")) if rest else ())
+
+
+def encode_stamp(tick: int, phase: Phase) -> bytes:
+    return _STAMP.pack(tick, int(phase))
+
+
+def decode_stamp(attachment: bytes | None) -> tuple[int, Phase] | None:
+    if attachment is None or len(attachment) != _STAMP.size:
+        return None
+    tick, phase = _STAMP.unpack(attachment)
+    return tick, Phase(phase)
+
+
+def expected_stamp(tick: int, phase: Phase, producer_phase: Phase) -> tuple[int, Phase] | None:
+    """The stamp of the input a participant acting at (tick, phase) waits for, or None."""
+    source_tick = tick if producer_phase < phase else tick - 1
+    if source_tick < 0:
+        return None
+    return source_tick, producer_phase
+
+
+class Participant(Protocol):
+    """The logic of one node, free of any bus: what a `NodeShell` or the in-process runner drive.
+
+    ``inputs`` maps each subscribed key to the node that produces it;
+    ``outputs`` lists the keys published in each phase the node acts in.
+    ``step`` gets, for each input key, the concatenated frames due at this
+    phase (b"" when the producer sent nothing) and returns a payload for each
+    of its output keys of that phase.
+    """
+
+    name: str
+    phases: frozenset[Phase]
+    inputs: Mapping[str, tuple[str, Phase]]
+    outputs: Mapping[Phase, tuple[str, ...]]
+
+    def step(self, tick: int, phase: Phase, t_s: float,
+             inputs: Mapping[str, bytes]) -> Mapping[str, bytes]: ...
+
+
+class Inbox:
+    """Thread-safe store of stamped inputs, fed by subscriber callbacks."""
+
+    def __init__(self) -> None:
+        self._cv = threading.Condition()
+        self._stamped: dict[tuple[str, int, int], bytes] = {}
+        self._loose: dict[str, list[bytes]] = {}
+
+    def add(self, key: str, payload: bytes, attachment: bytes | None) -> None:
+        stamp = decode_stamp(attachment)
+        with self._cv:
+            if stamp is None:
+                self._loose.setdefault(key, []).append(payload)
+            else:
+                self._stamped[(key, stamp[0], int(stamp[1]))] = payload
+            self._cv.notify_all()
+
+    def take(self, wanted: Mapping[str, tuple[int, Phase] | None], timeout_s: float | None,
+             wait: bool, stop: threading.Event) -> tuple[dict[str, bytes], list[str]]:
+        """Collect one payload per wanted key; loose (unstamped) payloads are appended.
+
+        In lockstep (``wait``) it waits up to ``timeout_s`` for every stamped
+        input; it returns the inputs and the keys that never came.
+        """
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+
+        def missing() -> list[str]:
+            return [k for k, s in wanted.items()
+                    if s is not None and (k, s[0], int(s[1])) not in self._stamped]
+
+        with self._cv:
+            while wait and missing() and not stop.is_set():
+                remaining = None if deadline is None else deadline - time.monotonic()
+                if remaining is not None and remaining <= 0:
+                    break
+                self._cv.wait(0.2 if remaining is None else min(0.2, remaining))
+            absent = missing() if wait else []
+            out: dict[str, bytes] = {}
+            for key in sorted(wanted):
+                stamp = wanted[key]
+                parts = []
+                if stamp is not None:
+                    if wait:
+                        parts.append(self._stamped.pop((key, stamp[0], int(stamp[1])), b""))
+                    else:  # realtime: everything that arrived, in stamp order
+                        mine = sorted(s for s in self._stamped if s[0] == key)
+                        parts.extend(self._stamped.pop(s) for s in mine)
+                parts.extend(self._loose.pop(key, []))
+                out[key] = b"".join(parts)
+            # forget stale stamped inputs (from ticks already handled)
+            if wanted and wait:
+                oldest = min((s[0] for s in wanted.values() if s is not None), default=None)
+                if oldest is not None:
+                    for k in [k for k in self._stamped if k[1] < oldest]:
+                        del self._stamped[k]
+        return out, absent
+
+
+class NodeShell:
+    """Runs one `Participant` over a bus: clock in, inputs in, outputs and ack out."""
+
+    def __init__(self, bus, keys, participant: Participant, *, input_timeout_s: float = 10.0):
+        self.bus = bus
+        self.keys = keys
+        self.p = participant
+        self.input_timeout_s = input_timeout_s
+        self.inbox = Inbox()
+        self.stop = threading.Event()
+        self._clock_cv = threading.Condition()
+        self._clock: list[ClockMessage] = []
+        self.missing_inputs = 0
+
+    def _on_clock(self, _key: str, payload: bytes, _att: bytes | None) -> None:
+        msg = ClockMessage.decode(payload)
+        with self._clock_cv:
+            self._clock.append(msg)
+            self._clock_cv.notify_all()
+
+    def _on_master(self, _key: str, alive: bool) -> None:
+        if not alive:
+            log.warning("the launcher is gone: stopping")
+            self.stop.set()
+            with self._clock_cv:
+                self._clock_cv.notify_all()
+
+    def _next_clock(self) -> ClockMessage | None:
+        with self._clock_cv:
+            while not self._clock and not self.stop.is_set():
+                self._clock_cv.wait(0.2)
+            return self._clock.pop(0) if self._clock else None
+
+    def install_signal_handlers(self) -> None:
+        def handler(signum, _frame):
+            log.info("signal %d: stopping", signum)
+            self.stop.set()
+
+        signal.signal(signal.SIGTERM, handler)
+        signal.signal(signal.SIGINT, handler)
+
+    def run(self) -> int:
+        """Serve clock messages until the stop message or a signal; returns an exit code."""
+        publishers = {key: self.bus.publisher(key)
+                      for keys in self.p.outputs.values() for key in keys}
+        ack = self.bus.publisher(self.keys.ack(self.p.name))
+        for key in self.p.inputs:
+            self.bus.subscribe(key, self.inbox.add)
+        self.bus.subscribe(self.keys.clock, self._on_clock)
+        # no orphans: when the launcher's token goes, so do we
+        self.bus.subscribe_liveliness(self.keys.alive(MASTER_NODE), self._on_master)
+        # the token goes last: once the master sees it, our subscriptions are known
+        self.bus.declare_token(self.keys.alive(self.p.name))
+        log.info("%s joined", self.p.name)
+        while not self.stop.is_set():
+            msg = self._next_clock()
+            if msg is None:
+                break
+            if msg.stop:
+                log.info("stop at tick %d", msg.tick)
+                break
+            if msg.phase not in self.p.phases:
+                continue
+            lockstep = msg.mode == Mode.LOCKSTEP
+            wanted = {
+                key: (expected_stamp(msg.tick, msg.phase, phase)
+                      if producer not in msg.lost else None)
+                for key, (producer, phase) in self.p.inputs.items()
+            }
+            inputs, absent = self.inbox.take(wanted, self.input_timeout_s, lockstep, self.stop)
+            if absent:
+                self.missing_inputs += len(absent)
+                log.error("tick %d %s: inputs never arrived: %s", msg.tick, msg.phase.name,
+                          ", ".join(absent))
+            outputs = self.p.step(msg.tick, msg.phase, msg.t_s, inputs)
+            stamp = encode_stamp(msg.tick, msg.phase)
+            for key in self.p.outputs.get(msg.phase, ()):
+                publishers[key].put(outputs.get(key, b""), stamp)
+            ack.put(stamp)
+        return 0

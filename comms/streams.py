@@ -1,0 +1,20 @@
+"""Named random streams: every random draw in swarmlink comes from one of these.
+
+A stream is keyed by (seed, sysid, purpose), built with
+``SeedSequence(seed, spawn_key=...)`` exactly as ``SeedSequence(seed).spawn``
+builds its children, so streams are independent, reproducible, and adding a
+vehicle does not reshuffle the others.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MOBILITY = 1
+GPS = 2
+CHANNEL = 3
+ONBOARD = 4
+
+
+def stream(seed: int, sysid: int, purpose: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sysid, purpose)))

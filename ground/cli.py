@@ -1,0 +1,178 @@
+"""The ``swarmlink`` command line (../shared/INTERFACES.md).
+
+Exit codes: 0 success, 1 the run failed or was interrupted, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from comms.scenario import (
+    ScenarioError,
+    builtin_names,
+    load_scenario,
+    read_raw,
+    resolve_path,
+)
+from ground import GroundError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+log = logging.getLogger("swarmlink")
+
+
+def _load(args) -> object:
+    overrides = list(getattr(args, "set", None) or [])
+    if getattr(args, "mode", None):
+        overrides.append(f"run.mode={args.mode}")
+    if getattr(args, "duration_s", None) is not None:
+        overrides.append(f"run.duration_s={args.duration_s}")
+    return load_scenario(args.scenario, tuple(overrides), seed=getattr(args, "seed", None))
+
+
+def _out_dir(args, name: str) -> Path:
+    if args.out:
+        return Path(args.out)
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    return Path("runs") / f"{name}-{stamp}"
+
+
+def _point_latest(out_dir: Path) -> None:
+    latest = out_dir.parent / "latest"
+    try:
+        if latest.is_symlink() or latest.exists():
+            latest.unlink()
+        latest.symlink_to(out_dir.name)
+    except OSError as exc:
+        log.warning("could not point %s at %s: %s", latest, out_dir, exc)
+
+
+def _summary(metrics: dict) -> str:
+    rows = [("vehicle", "lost", "distance_m", "mean_speed_mps", "gps_fix_ratio", "telemetry")]
+    for sysid, v in metrics["vehicles"].items():
+        frames = metrics.get("telemetry", {}).get(sysid, {}).get("frames", 0)
+        rows.append((sysid, "yes" if v["lost"] else "no", f"{v['distance_m']:.1f}",
+                     f"{v['mean_speed_mps']:.2f}", f"{v['gps_fix_ratio']:.3f}", str(frames)))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    head = (f"{metrics['scenario']} seed {metrics['seed']} {metrics['mode']}: "
+            f"{metrics['ticks']} ticks, {metrics['sim_s']:.1f} s sim in "
+            f"{metrics['wall_s']:.2f} s wall (RTF {metrics['real_time_factor']:.1f}x)")
+    return "\n".join([head, *lines])
+
+
+def cmd_run(args) -> int:
+    from ground.launcher import LaunchError, launch
+
+    scn = _load(args)
+    out_dir = _out_dir(args, scn.run.name)
+    stop = threading.Event()
+
+    def on_signal(signum, _frame):
+        log.warning("signal %d: stopping the run", signum)
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        result = launch(scn, out_dir, show_progress=not args.quiet, stop=stop)
+    except LaunchError as exc:
+        print(f"swarmlink run: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    if not args.out:
+        _point_latest(out_dir)
+    print(_summary(result.metrics))
+    for name in result.lost:
+        print(f"lost: {name} (see {out_dir / 'logs' / (name + '.log')})")
+    print(f"output: {out_dir}")
+    return result.exit_code
+
+
+def cmd_check(args) -> int:
+    scn = _load(args)
+    print(f"{scn.source}: ok ({len(scn.vehicles)} vehicles, {scn.run.ticks} ticks)")
+    return EXIT_OK
+
+
+def cmd_scenarios(_args) -> int:
+    for name in builtin_names():
+        path = resolve_path(name)
+        first = path.read_text().splitlines()[0].lstrip("# ").strip()
+        raw = read_raw(path)
+        print(f"{name:<16} {len(raw.get('vehicle', []))} UAVs  {first}")
+    return EXIT_OK
+
+
+def cmd_batch(args) -> int:
+    from ground.batch import run_batch
+
+    scn = _load(args)
+    out_dir = Path(args.out) if args.out else _out_dir(args, f"{scn.run.name}-batch")
+    summary = run_batch(scn, args.runs, jobs=args.jobs, out_dir=out_dir)
+    print(summary.table())
+    print(f"output: {out_dir / 'batch.json'}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="swarmlink", description=__doc__.splitlines()[0])
+    p.add_argument("-v", "--verbose", action="store_true")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def scenario_args(sp, run_options: bool = True):
+        sp.add_argument("scenario", help="a TOML file or a built-in scenario name")
+        sp.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
+                        help="override a scenario value (repeatable)")
+        if run_options:
+            sp.add_argument("--seed", type=int)
+            sp.add_argument("--out", help="output folder (default runs/<name>-<UTC time>)")
+
+    run = sub.add_parser("run", help="launch the multi-process co-simulation")
+    scenario_args(run)
+    run.add_argument("--mode", choices=("lockstep", "realtime"))
+    run.add_argument("--duration-s", type=float, dest="duration_s")
+    run.add_argument("--quiet", action="store_true", help="no progress line")
+    run.set_defaults(func=cmd_run)
+
+    check = sub.add_parser("check", help="validate a scenario only")
+    scenario_args(check, run_options=False)
+    check.set_defaults(func=cmd_check)
+
+    scen = sub.add_parser("scenarios", help="list the built-in scenarios")
+    scen.set_defaults(func=cmd_scenarios)
+
+    batch = sub.add_parser("batch", help="repeat a scenario in-process over N seeds")
+    scenario_args(batch)
+    batch.add_argument("--runs", type=int, required=True)
+    batch.add_argument("--jobs", type=int, default=1)
+    batch.set_defaults(func=cmd_batch)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse exits 2 on bad options, 0 on --help
+        return int(exc.code or 0)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except ScenarioError as exc:
+        for line in exc.errors:
+            print(line, file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except GroundError as exc:
+        print(f"swarmlink: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

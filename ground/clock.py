@@ -1,0 +1,183 @@
+"""The clock master: runs the phased barrier of `comms.lockstep` over the bus.
+
+Lockstep: for every tick and every phase that has participants, publish the
+clock message and wait until each live participant of that phase has acked.
+A participant whose process died (liveliness token gone, or the supervisor's
+``is_dead``) is dropped at once; one that stays silent for ``ack_timeout_s``
+is dropped too. Either way ``on_lost`` is called and the run goes on.
+
+Realtime: the same phases, paced by the wall clock (each phase gets an equal
+share of ``dt``); acks that miss their phase are counted as late, not awaited.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import defaultdict
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+from comms.keys import Keys
+from comms.lockstep import MASTER_NODE, ClockMessage, Mode, Phase, decode_stamp
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class MasterStats:
+    ticks: int = 0
+    phases: int = 0
+    barrier_wait_s: float = 0.0
+    late: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    stopped_early: bool = False
+
+
+class Master:
+    def __init__(
+        self,
+        bus,
+        keys: Keys,
+        participants: Mapping[str, frozenset[Phase]],
+        *,
+        dt_s: float,
+        ticks: int,
+        mode: Mode,
+        ack_timeout_s: float,
+        on_tick: Callable[[int], None] = lambda tick: None,
+        on_lost: Callable[[str, int, str], None] = lambda name, tick, reason: None,
+        is_dead: Callable[[str], bool] = lambda name: False,
+        stop: threading.Event | None = None,
+    ) -> None:
+        self.bus = bus
+        self.keys = keys
+        self.participants = dict(participants)
+        self.dt_s = dt_s
+        self.ticks = ticks
+        self.mode = mode
+        self.ack_timeout_s = ack_timeout_s
+        self.on_tick = on_tick
+        self.on_lost = on_lost
+        self.is_dead = is_dead
+        self.stop = stop or threading.Event()
+        self.lost: list[str] = []
+        self._cv = threading.Condition()
+        self._acks: dict[tuple[int, int], set[str]] = defaultdict(set)
+        self._alive: set[str] = set()
+        self._gone: set[str] = set()
+        self._last_ack: dict[str, float] = {}
+        self.stats = MasterStats()
+        self._clock = bus.publisher(keys.clock)
+        bus.subscribe(keys.ack_all, self._on_ack)
+        bus.subscribe_liveliness(keys.alive_all, self._on_alive)
+        bus.declare_token(keys.alive(MASTER_NODE))
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_ack(self, key: str, payload: bytes, _att: bytes | None) -> None:
+        stamp = decode_stamp(payload)
+        if stamp is None:
+            return
+        name = key.rsplit("/", 1)[-1]
+        with self._cv:
+            self._acks[(stamp[0], int(stamp[1]))].add(name)
+            self._last_ack[name] = time.monotonic()
+            self._cv.notify_all()
+
+    def _on_alive(self, key: str, alive: bool) -> None:
+        name = key.rsplit("/", 1)[-1]
+        with self._cv:
+            if alive:
+                self._alive.add(name)
+            elif name in self._alive:
+                self._gone.add(name)
+            self._cv.notify_all()
+
+    # ------------------------------------------------------------------ joining
+    def wait_joined(self, timeout_s: float, failed: Callable[[], str | None]) -> list[str]:
+        """Wait until every participant's token is seen; returns the names still missing."""
+        deadline = time.monotonic() + timeout_s
+        with self._cv:
+            while not self.stop.is_set():
+                missing = sorted(set(self.participants) - self._alive)
+                if not missing or time.monotonic() > deadline or failed() is not None:
+                    return missing
+                self._cv.wait(0.05)
+        return sorted(set(self.participants) - self._alive)
+
+    # ------------------------------------------------------------------ running
+    def _drop(self, name: str, tick: int, reason: str) -> None:
+        if name in self.lost:
+            return
+        self.lost.append(name)
+        log.warning("tick %d: %s lost (%s)", tick, name, reason)
+        self.on_lost(name, tick, reason)
+
+    def _live(self, phase: Phase) -> list[str]:
+        return sorted(n for n, phases in self.participants.items()
+                      if phase in phases and n not in self.lost)
+
+    def _publish(self, msg: ClockMessage) -> None:
+        self._clock.put(msg.encode())
+
+    def _wait_phase(self, tick: int, phase: Phase, deadline: float, lockstep: bool) -> None:
+        key = (tick, int(phase))
+        started = time.monotonic()
+        with self._cv:
+            while True:
+                waiting = [n for n in self._live(phase) if n not in self._acks[key]]
+                if not waiting:
+                    break
+                for name in waiting:
+                    if name in self._gone or self.is_dead(name):
+                        self._drop(name, tick, "process ended")
+                if self.stop.is_set():
+                    break
+                now = time.monotonic()
+                if now >= deadline:
+                    for name in [n for n in self._live(phase) if n not in self._acks[key]]:
+                        if lockstep:
+                            self._drop(name, tick, f"no ack within {self.ack_timeout_s:g} s")
+                        else:
+                            self.stats.late[name] += 1
+                    break
+                self._cv.wait(min(0.05, deadline - now))
+            self._acks.pop(key, None)
+        self.stats.barrier_wait_s += time.monotonic() - started
+        self.stats.phases += 1
+
+    def run(self) -> MasterStats:
+        """Run every tick; returns early (``stopped_early``) when ``stop`` is set."""
+        lockstep = self.mode == Mode.LOCKSTEP
+        phases = [p for p in Phase if any(p in ph for ph in self.participants.values())]
+        t0 = time.monotonic()
+        for tick in range(self.ticks):
+            for i, phase in enumerate(phases):
+                if self.stop.is_set():
+                    self.stats.stopped_early = True
+                    return self.stats
+                self._publish(ClockMessage(tick, phase, tick * self.dt_s, self.mode,
+                                           lost=tuple(self.lost)))
+                if lockstep:
+                    deadline = time.monotonic() + self.ack_timeout_s
+                else:
+                    deadline = t0 + (tick + (i + 1) / len(phases)) * self.dt_s
+                self._wait_phase(tick, phase, deadline, lockstep)
+                if not lockstep:
+                    self._drop_silent(tick, phase, t0)
+            self.on_tick(tick)
+            self.stats.ticks = tick + 1
+            if not lockstep:
+                self.stop.wait(max(0.0, t0 + (tick + 1) * self.dt_s - time.monotonic()))
+        return self.stats
+
+    def _drop_silent(self, tick: int, phase: Phase, t0: float) -> None:
+        """In realtime a late node is counted; one silent for ``ack_timeout_s`` is lost."""
+        now = time.monotonic()
+        for name in self._live(phase):
+            if now - self._last_ack.get(name, t0) > self.ack_timeout_s:
+                self._drop(name, tick, f"silent for {self.ack_timeout_s:g} s")
+
+    def send_stop(self, tick: int) -> None:
+        self._publish(ClockMessage(tick, Phase.SENSE, tick * self.dt_s, self.mode, stop=True,
+                                   lost=tuple(self.lost)))

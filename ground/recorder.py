@@ -1,0 +1,200 @@
+"""The run recorder: stamped truth and telemetry in, metrics, events and truth files out.
+
+Both runners feed it the same stamped payloads (``add``) and close each tick
+(``close_tick``); it processes a tick's payloads sorted by key, so what it
+writes depends only on the payloads, never on their arrival order.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import threading
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from comms.codec import DecodeStats, decode
+from comms.scenario import Scenario
+
+_UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth)$")
+
+TRUTH_COLUMNS = ("tick", "t_s", "sysid", "x_m", "y_m", "z_m", "heading_rad", "speed_mps",
+                 "turn_rate_rps", "control_mode", "gps_fix")
+PLATE_COLUMNS = ("tick", "t_s", "sysid", "plate_id", "peer_sysid", "heading_rad",
+                 "plate_rate_rps")
+
+
+@dataclass
+class VehicleTrack:
+    samples: int = 0
+    distance_m: float = 0.0
+    speed_sum_mps: float = 0.0
+    gps_fix_ticks: int = 0
+    last_xy: tuple[float, float] | None = None
+    gps_fix: bool | None = None
+    lost_at_s: float | None = None
+    telemetry: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    decode: DecodeStats = field(default_factory=DecodeStats)
+
+
+class Recorder:
+    """Accumulates one run. Thread-safe ``add``; everything else from one thread."""
+
+    def __init__(self, scn: Scenario, out_dir: Path | None = None) -> None:
+        self.scn = scn
+        self.out_dir = out_dir
+        self._lock = threading.Lock()
+        self._pending: dict[int, list[tuple[str, bytes]]] = defaultdict(list)
+        self.tracks = {s: VehicleTrack() for s in scn.sysids}
+        self.events: list[dict[str, Any]] = []
+        self.ticks_closed = 0
+        self.truth_rows: list[tuple] = []
+        self.plate_rows: list[tuple] = []
+        self.late: dict[str, int] = {}
+
+    # ---------------------------------------------------------------- feeding
+    def add(self, key: str, tick: int, payload: bytes) -> None:
+        if _UAV_KEY.match(key) is None:
+            return
+        with self._lock:
+            self._pending[tick].append((key, payload))
+
+    def event(self, t_s: float, kind: str, **fields: Any) -> None:
+        self.events.append({"t_s": round(t_s, 9), "kind": kind, **fields})
+
+    def close_tick(self, tick: int) -> None:
+        """Process every payload stamped up to ``tick``."""
+        with self._lock:
+            ready = sorted(t for t in self._pending if t <= tick)
+            batches = [(t, self._pending.pop(t)) for t in ready]
+        for t, batch in batches:
+            for key, payload in sorted(batch, key=lambda kp: kp[0]):
+                m = _UAV_KEY.match(key)
+                sysid, leaf = int(m.group(1)), m.group(2)
+                if sysid not in self.tracks:
+                    continue
+                if leaf == "truth":
+                    self._truth(t, sysid, payload)
+                else:
+                    self._telemetry(sysid, payload)
+        self.ticks_closed = max(self.ticks_closed, tick + 1)
+
+    def _telemetry(self, sysid: int, payload: bytes) -> None:
+        track = self.tracks[sysid]
+        for msg in decode(payload, track.decode):
+            track.telemetry[msg.get_type()] += 1
+
+    def _truth(self, tick: int, sysid: int, payload: bytes) -> None:
+        track = self.tracks[sysid]
+        t_s = tick * self.scn.run.dt_s
+        for msg in decode(payload, track.decode):
+            kind = msg.get_type()
+            if kind == "SWARM_TRUTH":
+                row = (tick, t_s, sysid, msg.x_m, msg.y_m, msg.z_m, msg.heading_rad,
+                       msg.speed_mps, msg.turn_rate_rps, msg.control_mode, msg.gps_fix)
+                self.truth_rows.append(row)
+                self._track(track, tick, t_s, sysid, msg)
+            elif kind == "SWARM_PLATE_TRUTH":
+                self.plate_rows.append((tick, t_s, sysid, msg.plate_id, msg.peer_sysid,
+                                        msg.heading_rad, msg.plate_rate_rps))
+
+    def _track(self, track: VehicleTrack, tick: int, t_s: float, sysid: int, msg) -> None:
+        xy = (msg.x_m, msg.y_m)
+        if track.last_xy is not None:
+            dx, dy = xy[0] - track.last_xy[0], xy[1] - track.last_xy[1]
+            if self.scn.world.airspace.kind == "torus":
+                b = self.scn.world.airspace.size_m
+                dx, dy = (dx + b / 2) % b - b / 2, (dy + b / 2) % b - b / 2
+            track.distance_m += math.hypot(dx, dy)
+        track.last_xy = xy
+        track.samples += 1
+        track.speed_sum_mps += msg.speed_mps
+        fix = bool(msg.gps_fix)
+        track.gps_fix_ticks += fix
+        if track.gps_fix is not None and fix != track.gps_fix:
+            self.event(t_s, "gps_denied" if not fix else "gps_restored", sysid=sysid)
+        elif track.gps_fix is None and not fix:
+            self.event(t_s, "gps_denied", sysid=sysid)
+        track.gps_fix = fix
+
+    def vehicle_lost(self, sysid: int, t_s: float, reason: str) -> None:
+        track = self.tracks.get(sysid)
+        if track is not None and track.lost_at_s is None:
+            track.lost_at_s = t_s
+        self.event(t_s, "vehicle_lost", sysid=sysid, reason=reason)
+
+    def node_lost(self, node: str, t_s: float, reason: str) -> None:
+        self.event(t_s, "node_lost", node=node, reason=reason)
+
+    # ---------------------------------------------------------------- results
+    def metrics(self, *, mode: str, wall_s: float, interrupted: bool = False) -> dict[str, Any]:
+        run = self.scn.run
+        ticks = self.ticks_closed
+        sim_s = ticks * run.dt_s
+        vehicles: dict[str, Any] = {}
+        telemetry: dict[str, Any] = {}
+        for sysid, tr in sorted(self.tracks.items()):
+            vehicles[str(sysid)] = {
+                "lost": tr.lost_at_s is not None,
+                **({"lost_at_s": tr.lost_at_s} if tr.lost_at_s is not None else {}),
+                "samples": tr.samples,
+                "distance_m": tr.distance_m,
+                "mean_speed_mps": tr.speed_sum_mps / tr.samples if tr.samples else 0.0,
+                "gps_fix_ratio": tr.gps_fix_ticks / tr.samples if tr.samples else 0.0,
+            }
+            active_s = tr.samples * run.dt_s
+            telemetry[str(sysid)] = {
+                "messages": {name: {"count": n, "rate_hz": n / active_s if active_s else 0.0}
+                             for name, n in sorted(tr.telemetry.items())},
+                "frames": tr.decode.frames,
+                "bad_frames": tr.decode.bad_frames,
+            }
+        out: dict[str, Any] = {
+            "scenario": run.name, "seed": run.seed, "mode": mode, "dt_s": run.dt_s,
+            "duration_s": run.duration_s, "ticks": ticks, "sim_s": sim_s,
+            "wall_s": wall_s, "real_time_factor": sim_s / wall_s if wall_s > 0 else 0.0,
+            "interrupted": interrupted,
+            "vehicles": vehicles, "telemetry": telemetry,
+        }
+        if self.late:
+            out["late_acks"] = dict(sorted(self.late.items()))
+        return out
+
+    def write(self, metrics: dict[str, Any]) -> None:
+        if self.out_dir is None:
+            return
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(self.out_dir / "metrics.json", metrics)
+        events = sorted(self.events, key=lambda e: e["t_s"])  # stable: same-time order kept
+        write_text_atomic(self.out_dir / "events.jsonl",
+                          "".join(json.dumps(e, sort_keys=True) + "\n" for e in events))
+        write_text_atomic(self.out_dir / "truth.csv", _csv(TRUTH_COLUMNS, self.truth_rows))
+        write_text_atomic(self.out_dir / "plates.csv", _csv(PLATE_COLUMNS, self.plate_rows))
+
+
+def _csv(columns: tuple[str, ...], rows: list[tuple]) -> str:
+    lines = [",".join(columns)]
+    lines += [",".join(repr(v) for v in row) for row in sorted(rows, key=lambda r: r[:4])]
+    return "\n".join(lines) + "\n"
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def wall_clock_fields() -> tuple[str, ...]:
+    """Fields of metrics.json that depend on the wall clock (excluded when comparing runs)."""
+    return ("wall_s", "real_time_factor", "late_acks")

@@ -1,0 +1,43 @@
+"""GPS sensor of MODELS.md section 3.1: ``z = [x, y] + w``, ``w ~ N(0, sigma^2 I)``.
+
+A denied GPS produces no fix (``None``; fix_type 0 on the wire), never a zero.
+The vertical channel gets the same sigma. Noise is drawn only when a fix is
+produced, from the vehicle's own GPS stream.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from comms.scenario import GpsConfig
+from vehicles.kinematics import Pose
+
+
+@dataclass(frozen=True)
+class GpsFix:
+    t_s: float
+    x_m: float
+    y_m: float
+    z_m: float
+
+
+def is_denied(cfg: GpsConfig, t_s: float, sysid: int) -> bool:
+    return any(w.covers(t_s, sysid) for w in cfg.denied)
+
+
+def interval_ticks(rate_hz: float, dt_s: float) -> int:
+    """Ticks between samples of a stream at ``rate_hz`` (at least one); 0 when disabled."""
+    if rate_hz <= 0.0:
+        return 0
+    return max(1, int(round(1.0 / (rate_hz * dt_s))))
+
+
+def sample(cfg: GpsConfig, pose: Pose, t_s: float, sysid: int,
+           rng: np.random.Generator) -> GpsFix | None:
+    if is_denied(cfg, t_s, sysid):
+        return None
+    noise = rng.normal(0.0, cfg.sigma_m, size=3) if cfg.sigma_m > 0 else np.zeros(3)
+    return GpsFix(t_s, pose.x_m + float(noise[0]), pose.y_m + float(noise[1]),
+                  pose.z_m + float(noise[2]))

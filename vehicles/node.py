@@ -1,0 +1,97 @@
+"""Process shell of one simulated flight controller (``python -m vehicles.node``).
+
+`VehicleNode` is the participant logic, free of any bus: at each SENSE phase
+it decodes the commands that reached ``fc/rx``, applies them, integrates one
+step, and returns its telemetry (``fc/tx``) and truth (``truth``). The same
+object runs inside the process (through `comms.lockstep.NodeShell`) and in the
+in-process runner, which is why both give the same truth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Mapping
+
+from comms import streams
+from comms.bus import BusConfig, ZenohBus
+from comms.codec import MAV_COMP_ID_AUTOPILOT1, DecodeStats, Encoder, decode
+from comms.keys import Keys, companion_node, vehicle_node
+from comms.lockstep import NodeShell, Phase
+from comms.scenario import Scenario, load_scenario
+from vehicles import sim, wire
+from vehicles.gps import interval_ticks
+
+log = logging.getLogger(__name__)
+
+
+class VehicleNode:
+    phases = frozenset({Phase.SENSE})
+
+    def __init__(self, scn: Scenario, sysid: int, keys: Keys, has_companion: bool = False):
+        self.scn = scn
+        self.sysid = sysid
+        self.name = vehicle_node(sysid)
+        self.keys = keys
+        self.inputs = {keys.fc_rx(sysid): (companion_node(sysid), Phase.DECIDE)} \
+            if has_companion else {}
+        self.outputs = {Phase.SENSE: (keys.fc_tx(sysid), keys.truth(sysid))}
+        self.encoder = Encoder(sysid, MAV_COMP_ID_AUTOPILOT1)
+        self.truth_encoder = Encoder(sysid, MAV_COMP_ID_AUTOPILOT1)
+        self.rx_stats = DecodeStats()
+        self.streams = sim.Streams(streams.stream(scn.run.seed, sysid, streams.MOBILITY),
+                                   streams.stream(scn.run.seed, sysid, streams.GPS))
+        self.intervals = {name: interval_ticks(rate, scn.run.dt_s)
+                          for name, rate in scn.telemetry.rates_hz}
+        self.state: sim.VehicleState | None = None
+
+    def external_input_key(self) -> str:
+        """Where ground stations and scripts send commands (unstamped frames are accepted)."""
+        return self.keys.fc_rx(self.sysid)
+
+    def step(self, tick: int, phase: Phase, t_s: float,
+             inputs: Mapping[str, bytes]) -> dict[str, bytes]:
+        msgs = decode(inputs.get(self.keys.fc_rx(self.sysid), b""), self.rx_stats)
+        if self.state is None:
+            self.state = sim.initial_state(self.scn, self.sysid, self.streams)
+            res = wire.handle(self.scn, self.state, msgs)
+            self.state = sim.refresh(res.state)
+        else:
+            res = wire.handle(self.scn, self.state, msgs)
+            self.state = sim.advance(self.scn, sim.refresh(res.state), self.streams)
+        for name, rate in res.intervals.items():
+            self.intervals[name] = interval_ticks(rate, self.scn.run.dt_s)
+        out = list(res.replies)
+        for name in res.requested:
+            out += wire.telemetry(self.scn, self.state, name)
+        for name, every in self.intervals.items():
+            if every and tick % every == 0:
+                out += wire.telemetry(self.scn, self.state, name)
+        return {
+            self.keys.fc_tx(self.sysid): self.encoder.pack_all(out),
+            self.keys.truth(self.sysid): self.truth_encoder.pack_all(wire.truth(self.state)),
+        }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="swarmlink simulated flight controller")
+    parser.add_argument("--scenario", required=True, help="resolved scenario TOML")
+    parser.add_argument("--sysid", type=int, required=True)
+    parser.add_argument("--bus", required=True, help="bus configuration (JSON)")
+    parser.add_argument("--companion", action="store_true", help="a companion commands it")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    scn = load_scenario(args.scenario)
+    cfg = BusConfig.from_json(args.bus)
+    keys = Keys(cfg.prefix)
+    node = VehicleNode(scn, args.sysid, keys, args.companion)
+    with ZenohBus(cfg) as bus:
+        shell = NodeShell(bus, keys, node, input_timeout_s=scn.run.ack_timeout_s)
+        shell.install_signal_handlers()
+        return shell.run()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,272 @@
+"""The MAVLink boundary of the flight controller: state -> telemetry, commands -> state.
+
+Conversion only; units change here and nowhere else (SI ENU inside, MAVLink
+NED, degrees * 1e7, millimetres and centidegrees outside).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from comms.angles import enu_rad_to_compass_deg, enu_to_ned_yaw_rad, wrap_angle
+from comms.dialect import swarmlink as mav
+from comms.geo import Home
+from comms.scenario import Scenario
+from vehicles import plates
+from vehicles.sim import VehicleState, command_hold, command_plate, command_velocity
+
+GRAVITY_MPS2 = 9.80665
+UINT16_MAX = 65535
+#: how long a velocity setpoint holds before the mobility intent resumes (offboard-style)
+VELOCITY_SETPOINT_TIMEOUT_S = 1.0
+SWARMLINK_VERSION = (0 << 24) | (1 << 16)  # 0.1.0, MAVLink flight_sw_version layout
+
+MSG_IDS = {
+    "HEARTBEAT": mav.MAVLINK_MSG_ID_HEARTBEAT,
+    "SYS_STATUS": mav.MAVLINK_MSG_ID_SYS_STATUS,
+    "GPS_RAW_INT": mav.MAVLINK_MSG_ID_GPS_RAW_INT,
+    "GLOBAL_POSITION_INT": mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    "LOCAL_POSITION_NED": mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    "ATTITUDE": mav.MAVLINK_MSG_ID_ATTITUDE,
+    "GIMBAL_DEVICE_ATTITUDE_STATUS": mav.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS,
+    "AUTOPILOT_VERSION": mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+    "HOME_POSITION": mav.MAVLINK_MSG_ID_HOME_POSITION,
+}
+MSG_NAMES = {v: k for k, v in MSG_IDS.items()}
+
+_SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | mav.MAV_SYS_STATUS_SENSOR_GPS)
+
+
+def home_of(scn: Scenario) -> Home:
+    return Home(scn.world.home_lat_deg, scn.world.home_lon_deg, scn.world.home_alt_m)
+
+
+def _yaw_quaternion(yaw_ned_rad: float) -> list[float]:
+    return [math.cos(yaw_ned_rad / 2.0), 0.0, 0.0, math.sin(yaw_ned_rad / 2.0)]
+
+
+def _ms(t_s: float) -> int:
+    return int(round(t_s * 1000.0)) & 0xFFFFFFFF
+
+
+def _us(t_s: float) -> int:
+    return int(round(t_s * 1e6))
+
+
+def vehicle_type(scn: Scenario, sysid: int) -> int:
+    model = scn.vehicle(sysid).mobility.model
+    return mav.MAV_TYPE_FIXED_WING if model == "smooth_turn" else mav.MAV_TYPE_QUADROTOR
+
+
+def telemetry(scn: Scenario, s: VehicleState, name: str) -> list[mav.MAVLink_message]:
+    """The messages of one telemetry stream for the state at this tick (may be empty)."""
+    home = home_of(scn)
+    if name == "HEARTBEAT":
+        base = (mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_SAFETY_ARMED
+                | mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_AUTO_ENABLED)
+        return [mav.MAVLink_heartbeat_message(vehicle_type(scn, s.sysid),
+                                              mav.MAV_AUTOPILOT_GENERIC, base, s.control_mode,
+                                              mav.MAV_STATE_ACTIVE, 3)]
+    if name == "SYS_STATUS":
+        health = _SENSORS if s.nav.gps_ok else _SENSORS & ~mav.MAV_SYS_STATUS_SENSOR_GPS
+        # battery and load are not simulated: MAVLink's "unknown" values
+        return [mav.MAVLink_sys_status_message(_SENSORS, _SENSORS, health, 0, UINT16_MAX, -1,
+                                               -1, 0, 0, 0, 0, 0, 0)]
+    if name == "GPS_RAW_INT":
+        if s.fix is None:
+            if s.nav.gps_ok:
+                return []  # between samples of a slower GPS: nothing new to report
+            return [mav.MAVLink_gps_raw_int_message(_us(s.t_s), mav.GPS_FIX_TYPE_NO_FIX, 0, 0,
+                                                    0, UINT16_MAX, UINT16_MAX, UINT16_MAX,
+                                                    UINT16_MAX, 0)]
+        lat, lon, alt = home.to_geodetic(s.fix.x_m, s.fix.y_m, s.fix.z_m)
+        sigma_mm = int(round(scn.gps.sigma_m * 1000.0))
+        return [mav.MAVLink_gps_raw_int_message(
+            _us(s.t_s), mav.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)), int(round(lon * 1e7)),
+            int(round(alt * 1000.0)), 100, 100, UINT16_MAX, UINT16_MAX, 12,
+            h_acc=sigma_mm, v_acc=sigma_mm)]
+    if name == "GLOBAL_POSITION_INT":
+        n = s.nav
+        lat, lon, alt = home.to_geodetic(n.x_m, n.y_m, n.z_m)
+        hdg = int(round(enu_rad_to_compass_deg(s.pose.heading_rad) * 100.0)) % 36000
+        return [mav.MAVLink_global_position_int_message(
+            _ms(s.t_s), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
+            int(round(n.z_m * 1000.0)), int(round(n.vy_mps * 100.0)),
+            int(round(n.vx_mps * 100.0)), 0, hdg)]
+    if name == "LOCAL_POSITION_NED":
+        n = s.nav
+        return [mav.MAVLink_local_position_ned_message(_ms(s.t_s), n.y_m, n.x_m, -n.z_m,
+                                                       n.vy_mps, n.vx_mps, 0.0)]
+    if name == "ATTITUDE":
+        m = s.maneuver
+        roll = -math.atan2(m.speed_mps * m.turn_rate_rps, GRAVITY_MPS2)  # coordinated turn
+        return [mav.MAVLink_attitude_message(_ms(s.t_s), roll, 0.0,
+                                             enu_to_ned_yaw_rad(s.pose.heading_rad), 0.0, 0.0,
+                                             -m.turn_rate_rps)]
+    if name == "GIMBAL_DEVICE_ATTITUDE_STATUS":
+        flags = (mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+                 | mav.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK)
+        return [mav.MAVLink_gimbal_device_attitude_status_message(
+            0, 0, _ms(s.t_s), flags, _yaw_quaternion(-p.yaw_body_rad), math.nan, math.nan,
+            -p.last_rate_rps, 0, 0.0, 0.0, p.plate_id) for p in s.plates]
+    if name == "AUTOPILOT_VERSION":
+        caps = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+        return [mav.MAVLink_autopilot_version_message(caps, SWARMLINK_VERSION, 0, 0, 0,
+                                                      [0] * 8, [0] * 8, [0] * 8, 0, 0,
+                                                      s.sysid)]
+    if name == "HOME_POSITION":
+        return [mav.MAVLink_home_position_message(
+            int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)),
+            int(round(home.alt_m * 1000.0)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+            _us(s.t_s))]
+    raise KeyError(f"unknown telemetry stream {name!r}")
+
+
+def truth(s: VehicleState) -> list[mav.MAVLink_message]:
+    """SWARM_TRUTH and one SWARM_PLATE_TRUTH per plate: for the truth key only."""
+    us = _us(s.t_s)
+    out: list[mav.MAVLink_message] = [mav.MAVLink_swarm_truth_message(
+        us, s.pose.x_m, s.pose.y_m, s.pose.z_m, s.pose.heading_rad, s.maneuver.speed_mps,
+        s.maneuver.turn_rate_rps, s.sysid, s.control_mode, len(s.plates),
+        int(s.fix is not None or s.nav.gps_ok))]
+    for p in s.plates:
+        out.append(mav.MAVLink_swarm_plate_truth_message(
+            us, p.heading_world(s.pose.heading_rad), p.last_rate_rps, s.sysid, p.plate_id, p.peer))
+    return out
+
+
+# --------------------------------------------------------------------------- commands
+
+
+@dataclass
+class CommandResult:
+    """What a batch of incoming frames did: the new state and what to send back."""
+
+    state: VehicleState
+    replies: list[mav.MAVLink_message] = field(default_factory=list)
+    requested: list[str] = field(default_factory=list)  # one-shot messages to send now
+    intervals: dict[str, float] = field(default_factory=dict)  # stream -> rate_hz (0: off)
+
+
+def _addressed_to(msg, sysid: int, components: set[int]) -> bool:
+    ts = getattr(msg, "target_system", 0)
+    tc = getattr(msg, "target_component", 0)
+    return ts in (0, sysid) and tc in components
+
+
+def _ack(msg, result: int, reason: str = "") -> list[mav.MAVLink_message]:
+    src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
+    out = [mav.MAVLink_command_ack_message(msg.command, result, 0, 0, src_sys, src_comp)]
+    if reason:
+        severity = mav.MAV_SEVERITY_WARNING
+        out.append(mav.MAVLink_statustext_message(severity, reason[:50].encode()))
+    return out
+
+
+def _plate_ids(state: VehicleState, device_id: float) -> list[int] | None:
+    dev = int(device_id) if math.isfinite(device_id) else 0
+    ids = [p.plate_id for p in state.plates]
+    if dev == 0:
+        return ids
+    if dev in ids:
+        return [dev]
+    gimbal_comps = (mav.MAV_COMP_ID_GIMBAL,
+                    *range(mav.MAV_COMP_ID_GIMBAL2, mav.MAV_COMP_ID_GIMBAL6 + 1))
+    if dev in gimbal_comps:
+        index = 1 if dev == mav.MAV_COMP_ID_GIMBAL else dev - mav.MAV_COMP_ID_GIMBAL2 + 2
+        return [index] if index in ids else None
+    return None
+
+
+def _command_long(res: CommandResult, msg, scn: Scenario) -> None:
+    s = res.state
+    cmd = msg.command
+    if cmd == mav.MAV_CMD_REQUEST_MESSAGE:
+        name = MSG_NAMES.get(int(msg.param1))
+        if name is None:
+            res.replies += _ack(msg, mav.MAV_RESULT_UNSUPPORTED, f"message {int(msg.param1)} "
+                                "not provided")
+            return
+        res.requested.append(name)
+        res.replies += _ack(msg, mav.MAV_RESULT_ACCEPTED)
+    elif cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+        name = MSG_NAMES.get(int(msg.param1))
+        if name is None or name not in dict(scn.telemetry.rates_hz):
+            res.replies += _ack(msg, mav.MAV_RESULT_UNSUPPORTED,
+                                f"no stream for message {int(msg.param1)}")
+            return
+        interval_us = msg.param2
+        if interval_us == -1:
+            rate = 0.0
+        elif interval_us == 0:
+            rate = scn.telemetry.rate_hz(name)
+        elif interval_us > 0:
+            rate = 1e6 / interval_us
+        else:
+            res.replies += _ack(msg, mav.MAV_RESULT_DENIED, "interval must be -1, 0 or > 0")
+            return
+        if rate > 1.0 / scn.run.dt_s + 1e-9:
+            res.replies += _ack(msg, mav.MAV_RESULT_DENIED,
+                                f"max rate is the tick rate {1.0 / scn.run.dt_s:g} Hz")
+            return
+        res.intervals[name] = rate
+        res.replies += _ack(msg, mav.MAV_RESULT_ACCEPTED)
+    elif cmd == mav.MAV_CMD_DO_PAUSE_CONTINUE:
+        res.state = command_hold(s, hold=int(msg.param1) == 0)
+        res.replies += _ack(msg, mav.MAV_RESULT_ACCEPTED)
+    elif cmd == mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW:
+        ids = _plate_ids(s, msg.param7)
+        if not ids:
+            res.replies += _ack(msg, mav.MAV_RESULT_DENIED,
+                                f"no antenna plate {int(msg.param7)}")
+            return
+        yaw_deg, yaw_rate_dps, flags = msg.param2, msg.param4, int(msg.param5)
+        world = bool(flags & mav.GIMBAL_MANAGER_FLAGS_YAW_LOCK
+                     or flags & mav.GIMBAL_MANAGER_FLAGS_YAW_IN_EARTH_FRAME)
+        for pid in ids:
+            plate = next(p for p in s.plates if p.plate_id == pid)
+            if math.isfinite(yaw_deg):
+                # gimbal yaw is clockwise from North (earth) or from the nose (body)
+                yaw_ccw = (math.pi / 2.0 - math.radians(yaw_deg)) if world \
+                    else -math.radians(yaw_deg)
+                plate = plates.command_yaw(plate, wrap_angle(yaw_ccw), world)
+            elif math.isfinite(yaw_rate_dps):
+                plate = plates.command_rate(plate, -math.radians(yaw_rate_dps))
+            else:
+                res.replies += _ack(msg, mav.MAV_RESULT_DENIED, "no yaw and no yaw rate given")
+                return
+            s = command_plate(s, pid, plate)
+        res.state = s
+        res.replies += _ack(msg, mav.MAV_RESULT_ACCEPTED)
+    else:
+        res.replies += _ack(msg, mav.MAV_RESULT_UNSUPPORTED)
+
+
+_VELOCITY_ONLY = (mav.POSITION_TARGET_TYPEMASK_X_IGNORE | mav.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                  | mav.POSITION_TARGET_TYPEMASK_Z_IGNORE)
+
+
+def handle(scn: Scenario, state: VehicleState, msgs: list) -> CommandResult:
+    """Apply every command addressed to this vehicle, in arrival order."""
+    res = CommandResult(state)
+    for msg in msgs:
+        kind = msg.get_type()
+        if kind == "COMMAND_LONG":
+            if _addressed_to(msg, state.sysid, {0, mav.MAV_COMP_ID_AUTOPILOT1,
+                                                 mav.MAV_COMP_ID_GIMBAL}):
+                _command_long(res, msg, scn)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            if not _addressed_to(msg, state.sysid, {0, mav.MAV_COMP_ID_AUTOPILOT1}):
+                continue
+            if msg.coordinate_frame != mav.MAV_FRAME_LOCAL_NED or \
+                    (msg.type_mask & _VELOCITY_ONLY) != _VELOCITY_ONLY:
+                res.replies.append(mav.MAVLink_statustext_message(
+                    mav.MAV_SEVERITY_WARNING, b"only LOCAL_NED velocity setpoints"))
+                continue
+            if math.isfinite(msg.vx) and math.isfinite(msg.vy):
+                res.state = command_velocity(res.state, msg.vy, msg.vx,
+                                             VELOCITY_SETPOINT_TIMEOUT_S)
+    return res
