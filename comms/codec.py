@@ -28,10 +28,12 @@ class Encoder:
         return self.mav.srcSystem
 
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
-        return bytes(msg.pack(self.mav))
+        frame = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return frame
 
     def pack_all(self, msgs: Iterable[mavlink.MAVLink_message]) -> bytes:
-        return b"".join(msg.pack(self.mav) for msg in msgs)
+        return b"".join(self.pack(msg) for msg in msgs)
 
 
 @dataclass
@@ -42,29 +44,54 @@ class DecodeStats:
     errors: list[str] = field(default_factory=list)
 
 
+STX_V2 = 0xFD
+_HEADER_LEN = 10
+_CRC_LEN = 2
+_SIGNATURE_LEN = 13
+_SIGNED = 0x01
+
+
 def decode(payload: bytes, stats: DecodeStats | None = None) -> list[mavlink.MAVLink_message]:
-    """Decode every whole MAVLink frame in ``payload``; never raises on bad input."""
+    """Decode every valid MAVLink v2 frame in ``payload``; never raises on bad input.
+
+    Resynchronises byte by byte: a bogus start byte inside garbage costs one
+    byte, not the real frames behind it (pymavlink's parser skips a whole
+    claimed frame length when a CRC fails).
+    """
+    stats = stats if stats is not None else DecodeStats()
+    out: list[mavlink.MAVLink_message] = []
     if not payload:
-        return []
+        return out
     parser = mavlink.MAVLink(None)
     parser.robust_parsing = True
-    out: list[mavlink.MAVLink_message] = []
-    try:
-        msgs = parser.parse_buffer(payload) or []
-    except Exception as exc:  # pymavlink raises on some malformed frames even when robust
-        msgs = []
-        if stats is not None:
+    n = len(payload)
+    i = 0
+    while i < n:
+        j = payload.find(STX_V2, i)
+        if j < 0:
+            stats.bad_bytes += n - i
+            break
+        stats.bad_bytes += j - i
+        if j + _HEADER_LEN > n:
+            stats.bad_bytes += n - j
+            break
+        length = _HEADER_LEN + payload[j + 1] + _CRC_LEN
+        if payload[j + 2] & _SIGNED:
+            length += _SIGNATURE_LEN
+        try:
+            if j + length > n:
+                raise ValueError("truncated frame")
+            msg = parser.decode(bytearray(payload[j:j + length]))
+            if isinstance(msg, mavlink.MAVLink_unknown):
+                raise ValueError(f"unknown message id {msg.get_msgId()}: CRC not checkable")
+        except Exception as exc:  # bad CRC, unknown id, truncated: resync on the next byte
             stats.bad_frames += 1
-            stats.bad_bytes += len(payload)
+            stats.bad_bytes += 1
             if len(stats.errors) < 20:
                 stats.errors.append(f"{type(exc).__name__}: {exc}")
-    for msg in msgs:
-        if isinstance(msg, mavlink.MAVLink_bad_data):
-            if stats is not None:
-                stats.bad_frames += 1
-                stats.bad_bytes += len(msg.data)
+            i = j + 1
             continue
         out.append(msg)
-    if stats is not None:
-        stats.frames += len(out)
+        stats.frames += 1
+        i = j + length
     return out

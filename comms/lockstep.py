@@ -131,6 +131,11 @@ class Inbox:
                 self._stamped[(key, stamp[0], int(stamp[1]))] = payload
             self._cv.notify_all()
 
+    def has(self, wanted: Mapping[str, tuple[int, Phase] | None]) -> bool:
+        with self._cv:
+            return all(s is None or (k, s[0], int(s[1])) in self._stamped
+                       for k, s in wanted.items())
+
     def take(self, wanted: Mapping[str, tuple[int, Phase] | None], timeout_s: float | None,
              wait: bool, stop: threading.Event) -> tuple[dict[str, bytes], list[str]]:
         """Collect one payload per wanted key; loose (unstamped) payloads are appended.
@@ -173,7 +178,14 @@ class Inbox:
 
 
 class NodeShell:
-    """Runs one `Participant` over a bus: clock in, inputs in, outputs and ack out."""
+    """Runs one `Participant` over a bus: clock in, inputs in, outputs and ack out.
+
+    Fast path: when a clock message arrives and every input it needs is
+    already in the inbox (the usual case, since inputs travel the same router
+    link ahead of the clock), the step runs right in the subscriber callback,
+    saving a thread hand-off per phase. Otherwise the message goes to the main
+    thread, which waits for the inputs. One step runs at a time, in clock order.
+    """
 
     def __init__(self, bus, keys, participant: Participant, *, input_timeout_s: float = 10.0):
         self.bus = bus
@@ -182,28 +194,71 @@ class NodeShell:
         self.input_timeout_s = input_timeout_s
         self.inbox = Inbox()
         self.stop = threading.Event()
-        self._clock_cv = threading.Condition()
-        self._clock: list[ClockMessage] = []
+        self._cv = threading.Condition()
+        self._queue: list[ClockMessage] = []
+        self._busy = False
+        self._publishers: dict = {}
+        self._ack = None
         self.missing_inputs = 0
+        self.steps = 0
+
+    def _wanted(self, msg: ClockMessage) -> dict[str, tuple[int, Phase] | None]:
+        return {
+            key: (expected_stamp(msg.tick, msg.phase, phase) if producer not in msg.lost
+                  else None)
+            for key, (producer, phase) in self.p.inputs.items()
+        }
 
     def _on_clock(self, _key: str, payload: bytes, _att: bytes | None) -> None:
         msg = ClockMessage.decode(payload)
-        with self._clock_cv:
-            self._clock.append(msg)
-            self._clock_cv.notify_all()
+        if not msg.stop and msg.phase not in self.p.phases:
+            return
+        with self._cv:
+            fast = (not self._queue and not self._busy and not msg.stop
+                    and (msg.mode == Mode.REALTIME or self.inbox.has(self._wanted(msg))))
+            if not fast:
+                self._queue.append(msg)
+                self._cv.notify_all()
+                return
+            self._busy = True
+        try:
+            self._handle(msg)
+        finally:
+            with self._cv:
+                self._busy = False
+                if self._queue:  # wake the main thread only when it has work
+                    self._cv.notify_all()
 
     def _on_master(self, _key: str, alive: bool) -> None:
         if not alive:
             log.warning("the launcher is gone: stopping")
             self.stop.set()
-            with self._clock_cv:
-                self._clock_cv.notify_all()
+            with self._cv:
+                self._cv.notify_all()
 
-    def _next_clock(self) -> ClockMessage | None:
-        with self._clock_cv:
-            while not self._clock and not self.stop.is_set():
-                self._clock_cv.wait(0.2)
-            return self._clock.pop(0) if self._clock else None
+    def _next_queued(self) -> ClockMessage | None:
+        with self._cv:
+            while (not self._queue or self._busy) and not self.stop.is_set():
+                self._cv.wait(0.2)
+            if self.stop.is_set() or not self._queue:
+                return None
+            self._busy = True
+            return self._queue.pop(0)
+
+    def _handle(self, msg: ClockMessage) -> None:
+        lockstep = msg.mode == Mode.LOCKSTEP
+        inputs, absent = self.inbox.take(self._wanted(msg), self.input_timeout_s, lockstep,
+                                         self.stop)
+        if absent:
+            self.missing_inputs += len(absent)
+            log.error("tick %d %s: inputs never arrived: %s", msg.tick, msg.phase.name,
+                      ", ".join(absent))
+        outputs = self.p.step(msg.tick, msg.phase, msg.t_s, inputs)
+        stamp = encode_stamp(msg.tick, msg.phase)
+        for key in self.p.outputs.get(msg.phase, ()):
+            self._publishers[key].put(outputs.get(key, b""), stamp)
+        self._ack.put(stamp)
+        self.steps += 1
 
     def install_signal_handlers(self) -> None:
         def handler(signum, _frame):
@@ -215,9 +270,9 @@ class NodeShell:
 
     def run(self) -> int:
         """Serve clock messages until the stop message or a signal; returns an exit code."""
-        publishers = {key: self.bus.publisher(key)
-                      for keys in self.p.outputs.values() for key in keys}
-        ack = self.bus.publisher(self.keys.ack(self.p.name))
+        self._publishers = {key: self.bus.publisher(key)
+                            for keys in self.p.outputs.values() for key in keys}
+        self._ack = self.bus.publisher(self.keys.ack(self.p.name))
         for key in self.p.inputs:
             self.bus.subscribe(key, self.inbox.add)
         self.bus.subscribe(self.keys.clock, self._on_clock)
@@ -227,28 +282,17 @@ class NodeShell:
         self.bus.declare_token(self.keys.alive(self.p.name))
         log.info("%s joined", self.p.name)
         while not self.stop.is_set():
-            msg = self._next_clock()
+            msg = self._next_queued()
             if msg is None:
-                break
-            if msg.stop:
-                log.info("stop at tick %d", msg.tick)
-                break
-            if msg.phase not in self.p.phases:
                 continue
-            lockstep = msg.mode == Mode.LOCKSTEP
-            wanted = {
-                key: (expected_stamp(msg.tick, msg.phase, phase)
-                      if producer not in msg.lost else None)
-                for key, (producer, phase) in self.p.inputs.items()
-            }
-            inputs, absent = self.inbox.take(wanted, self.input_timeout_s, lockstep, self.stop)
-            if absent:
-                self.missing_inputs += len(absent)
-                log.error("tick %d %s: inputs never arrived: %s", msg.tick, msg.phase.name,
-                          ", ".join(absent))
-            outputs = self.p.step(msg.tick, msg.phase, msg.t_s, inputs)
-            stamp = encode_stamp(msg.tick, msg.phase)
-            for key in self.p.outputs.get(msg.phase, ()):
-                publishers[key].put(outputs.get(key, b""), stamp)
-            ack.put(stamp)
+            try:
+                if msg.stop:
+                    log.info("stop at tick %d after %d steps", msg.tick, self.steps)
+                    self.stop.set()
+                    break
+                self._handle(msg)
+            finally:
+                with self._cv:
+                    self._busy = False
+                    self._cv.notify_all()
         return 0

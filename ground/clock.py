@@ -67,6 +67,8 @@ class Master:
         self._alive: set[str] = set()
         self._gone: set[str] = set()
         self._last_ack: dict[str, float] = {}
+        self._waiting_for: tuple[int, int] | None = None
+        self._expected: set[str] = set()
         self.stats = MasterStats()
         self._clock = bus.publisher(keys.clock)
         bus.subscribe(keys.ack_all, self._on_ack)
@@ -79,10 +81,14 @@ class Master:
         if stamp is None:
             return
         name = key.rsplit("/", 1)[-1]
+        key = (stamp[0], int(stamp[1]))
         with self._cv:
-            self._acks[(stamp[0], int(stamp[1]))].add(name)
+            acked = self._acks[key]
+            acked.add(name)
             self._last_ack[name] = time.monotonic()
-            self._cv.notify_all()
+            # wake the master only when the phase it waits for is complete
+            if key == self._waiting_for and self._expected <= acked:
+                self._cv.notify_all()
 
     def _on_alive(self, key: str, alive: bool) -> None:
         name = key.rsplit("/", 1)[-1]
@@ -125,7 +131,8 @@ class Master:
         started = time.monotonic()
         with self._cv:
             while True:
-                waiting = [n for n in self._live(phase) if n not in self._acks[key]]
+                self._waiting_for, self._expected = key, set(self._live(phase))
+                waiting = [n for n in self._expected if n not in self._acks[key]]
                 if not waiting:
                     break
                 for name in waiting:
@@ -143,6 +150,7 @@ class Master:
                     break
                 self._cv.wait(min(0.05, deadline - now))
             self._acks.pop(key, None)
+            self._waiting_for = None
         self.stats.barrier_wait_s += time.monotonic() - started
         self.stats.phases += 1
 

@@ -19,6 +19,7 @@ import sys
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -126,8 +127,13 @@ def _wait(proc: subprocess.Popen, deadline: float) -> None:
 
 
 def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,
-           stop: threading.Event | None = None) -> RunResult:
-    """Run ``scn`` as a multi-process co-simulation and write ``out_dir``."""
+           stop: threading.Event | None = None,
+           on_tick: Callable[[int, Children], None] | None = None) -> RunResult:
+    """Run ``scn`` as a multi-process co-simulation and write ``out_dir``.
+
+    ``on_tick(tick, children)`` runs on the master thread after each tick (tests
+    and scripted actions use it to act at an exact sim time).
+    """
     stop = stop or threading.Event()
     out_dir.mkdir(parents=True, exist_ok=True)
     log_dir = out_dir / "logs"
@@ -163,10 +169,17 @@ def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,
                 recorder.node_lost(name, t_s, reason)
 
         progress = Progress(scn.run.ticks, scn.run.dt_s, enabled=show_progress)
+
+        def ticked(tick: int) -> None:
+            recorder.close_tick(tick)
+            progress.update(tick + 1)
+            if on_tick is not None:
+                on_tick(tick, children)
+
         master = Master(bus, keys, {s.name: s.build(keys).phases for s in specs},
                         dt_s=scn.run.dt_s, ticks=scn.run.ticks, mode=mode,
                         ack_timeout_s=scn.run.ack_timeout_s,
-                        on_tick=lambda k: (recorder.close_tick(k), progress.update(k + 1)),
+                        on_tick=ticked,
                         on_lost=on_lost, is_dead=children.is_dead, stop=stop)
         for spec in specs:
             node_bus = BusConfig(prefix, mode="peer", listen=(endpoint(free_port()),),

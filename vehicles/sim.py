@@ -76,29 +76,35 @@ class Streams:
     gps: np.random.Generator
 
 
-def _flown(state: VehicleState) -> Maneuver:
+def _flown(hold: bool, velocity: VelocityOverride | None, intent: Maneuver) -> Maneuver:
     """The maneuver actually flown: the mobility intent unless a command overrides it."""
-    if state.hold:
+    if hold:
         return Maneuver(0.0)
-    if state.velocity is not None and state.t_s < state.velocity.until_s:
-        return Maneuver(state.velocity.speed_mps, 0.0, state.velocity.heading_rad)
-    return state.intent
+    if velocity is not None:
+        return Maneuver(velocity.speed_mps, 0.0, velocity.heading_rad)
+    return intent
+
+
+def _unexpired(state: VehicleState) -> VelocityOverride | None:
+    v = state.velocity
+    return v if v is not None and state.t_s < v.until_s else None  # expired: intent resumes
 
 
 def refresh(state: VehicleState) -> VehicleState:
     """Re-evaluate the flown maneuver after commands applied at this tick."""
-    if state.velocity is not None and state.t_s >= state.velocity.until_s:
-        state = replace(state, velocity=None)  # the override expired: the intent resumes
-    maneuver = _flown(state)
-    return replace(state, maneuver=maneuver, pose=apply_heading(state.pose, maneuver))
+    velocity = _unexpired(state)
+    maneuver = _flown(state.hold, velocity, state.intent)
+    return replace(state, velocity=velocity, maneuver=maneuver,
+                   pose=apply_heading(state.pose, maneuver))
 
 
 def _sense(scn: Scenario, state: VehicleState, streams: Streams) -> VehicleState:
     """Draw the intent for the next step, take the GPS sample, update the nav solution."""
     mob_state, intent = mobility.step(vehicle_cfg(scn, state.sysid).mobility, state.mobility,
                                       streams.mobility, scn.run.dt_s)
-    state = refresh(replace(state, mobility=mob_state, intent=intent))
-    maneuver, pose = state.maneuver, state.pose
+    velocity = _unexpired(state)
+    maneuver = _flown(state.hold, velocity, intent)
+    pose = apply_heading(state.pose, maneuver)
     every = interval_ticks(scn.gps.rate_hz, scn.run.dt_s)
     fix = sample(scn.gps, pose, state.t_s, state.sysid, streams.gps) \
         if every and state.tick % every == 0 else None
@@ -112,7 +118,8 @@ def _sense(scn: Scenario, state: VehicleState, streams: Streams) -> VehicleState
         dt = scn.run.dt_s if state.tick > 0 else 0.0
         nav = NavSolution(nav.x_m + nav.vx_mps * dt, nav.y_m + nav.vy_mps * dt, nav.z_m,
                           vx, vy, nav.gps_ok and not denied)
-    return replace(state, fix=fix, nav=nav)
+    return replace(state, mobility=mob_state, intent=intent, velocity=velocity,
+                   maneuver=maneuver, pose=pose, fix=fix, nav=nav)
 
 
 def vehicle_cfg(scn: Scenario, sysid: int) -> VehicleConfig:

@@ -78,7 +78,7 @@ def telemetry(scn: Scenario, s: VehicleState, name: str) -> list[mav.MAVLink_mes
         if s.fix is None:
             if s.nav.gps_ok:
                 return []  # between samples of a slower GPS: nothing new to report
-            return [mav.MAVLink_gps_raw_int_message(_us(s.t_s), mav.GPS_FIX_TYPE_NO_FIX, 0, 0,
+            return [mav.MAVLink_gps_raw_int_message(_us(s.t_s), mav.GPS_FIX_TYPE_NO_GPS, 0, 0,
                                                     0, UINT16_MAX, UINT16_MAX, UINT16_MAX,
                                                     UINT16_MAX, 0)]
         lat, lon, alt = home.to_geodetic(s.fix.x_m, s.fix.y_m, s.fix.z_m)

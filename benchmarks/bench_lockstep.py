@@ -1,0 +1,181 @@
+"""Lockstep benchmark: real-time factor of multi-process swarms, and the bare barrier cost.
+
+For N = 1, 4, 16, 32 smooth-turn vehicles at dt 0.1 s it runs ``launch`` (real
+processes over Zenoh on loopback) and reports wall time, real-time factor and
+vehicle-ticks per second. Then, in the same run, it measures
+
+* a Zenoh round trip (ping-pong between this process and one child), and
+* the bare barrier: the same `Master` and `NodeShell` with participants that
+  do nothing, so the time per phase is the protocol's own overhead,
+
+and prints the barrier cost per phase in round trips. Results also go to
+``benchmarks/results/bench_lockstep.json``.
+
+    python benchmarks/bench_lockstep.py [--sizes 1,4,16,32] [--duration-s 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from comms.bus import BusConfig, ZenohBus  # noqa: E402
+from comms.keys import Keys  # noqa: E402
+from comms.lockstep import Mode, NodeShell, Phase  # noqa: E402
+from comms.scenario import parse_scenario  # noqa: E402
+from ground.clock import Master  # noqa: E402
+from ground.launcher import endpoint, free_port, launch  # noqa: E402
+
+
+def swarm(n: int, duration_s: float) -> dict:
+    vehicles = [{
+        "sysid": i + 1,
+        "start": {"x_m": 50.0 * (i % 8), "y_m": 50.0 * (i // 8), "alt_m": 100.0},
+        "mobility": {"model": "smooth_turn"},
+    } for i in range(n)]
+    return {"run": {"name": f"bench{n}", "seed": 1, "dt_s": 0.1, "duration_s": duration_s},
+            "vehicle": vehicles}
+
+
+class Idle:
+    """A participant that only acks: what remains is the barrier itself."""
+
+    phases = frozenset({Phase.SENSE})
+    inputs: dict = {}
+    outputs: dict = {}
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def step(self, tick, phase, t_s, inputs):
+        return {}
+
+
+def worker(argv: list[str]) -> int:
+    kind, name, bus_json = argv
+    cfg = BusConfig.from_json(bus_json)
+    keys = Keys(cfg.prefix)
+    with ZenohBus(cfg) as bus:
+        if kind == "echo":
+            pub = bus.publisher(f"{cfg.prefix}/pong")
+            done = threading.Event()
+            bus.subscribe(f"{cfg.prefix}/ping",
+                          lambda k, p, a: done.set() if p == b"end" else pub.put(p))
+            bus.declare_token(keys.alive(name))
+            done.wait(120)
+            return 0
+        shell = NodeShell(bus, keys, Idle(name))
+        shell.install_signal_handlers()
+        return shell.run()
+
+
+def spawn(kind: str, name: str, prefix: str, router_port: int) -> subprocess.Popen:
+    cfg = BusConfig(prefix, listen=(endpoint(free_port()),), connect=(endpoint(router_port),))
+    script = os.environ.get("BENCH_WORKER", __file__) if kind == "idle" else __file__
+    return subprocess.Popen([sys.executable, script, "--worker", kind, name,
+                             cfg.to_args()[1]], stdin=subprocess.DEVNULL)
+
+
+def bare_barrier(n: int, ticks: int) -> dict:
+    prefix = f"bench/barrier{n}"
+    port = free_port()
+    keys = Keys(prefix)
+    with ZenohBus(BusConfig(prefix, mode="router", listen=(endpoint(port),))) as bus:
+        # round trip first, with one echo child
+        got = threading.Condition()
+        pongs: list[bytes] = []
+
+        def on_pong(_k, payload, _a):
+            with got:
+                pongs.append(payload)
+                got.notify_all()
+
+        bus.subscribe(f"{prefix}/pong", on_pong)
+        ping = bus.publisher(f"{prefix}/ping")
+        names = [f"idle{i}" for i in range(n)]
+        master = Master(bus, keys, {nm: frozenset({Phase.SENSE}) for nm in names},
+                        dt_s=0.1, ticks=ticks, mode=Mode.LOCKSTEP, ack_timeout_s=10.0)
+        echo = spawn("echo", "echo", prefix, port)
+        procs = [spawn("idle", nm, prefix, port) for nm in names]
+        master.participants["echo"] = frozenset()
+        missing = master.wait_joined(60.0, lambda: None)
+        del master.participants["echo"]
+        if missing:
+            raise RuntimeError(f"did not join: {missing}")
+        rtts = []
+        for i in range(2000):
+            payload = i.to_bytes(4, "little") + bytes(196)
+            t0 = time.perf_counter()
+            with got:
+                ping.put(payload)
+                got.wait_for(lambda p=payload: p in pongs, timeout=5)
+                pongs.clear()
+            rtts.append(time.perf_counter() - t0)
+        ping.put(b"end")
+        t0 = time.perf_counter()
+        stats = master.run()
+        elapsed = time.perf_counter() - t0
+        master.send_stop(stats.ticks)
+        for p in [echo, *procs]:
+            p.wait(10)
+    rtt_ms = 1e3 * statistics.median(rtts[100:])
+    phase_ms = 1e3 * elapsed / stats.phases
+    return {"participants": n, "ticks": stats.ticks, "ticks_per_s": stats.ticks / elapsed,
+            "phase_ms": phase_ms, "zenoh_rtt_ms_median": rtt_ms,
+            "round_trips_per_phase": phase_ms / rtt_ms}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default="1,4,16,32")
+    parser.add_argument("--duration-s", type=float, default=30.0)
+    parser.add_argument("--barrier-ticks", type=int, default=1000)
+    parser.add_argument("--barrier-n", type=int, help="idle participants (default: largest N)")
+    parser.add_argument("--worker", nargs=3, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.worker:
+        return worker(args.worker)
+    sizes = [int(s) for s in args.sizes.split(",") if s]
+    rows = []
+    print(f"{'N':>3} {'sim_s':>6} {'wall_s':>7} {'RTF':>6} {'veh-ticks/s':>12} "
+          f"{'startup_s':>9} {'phase_ms':>8}")
+    for n in sizes:
+        scn = parse_scenario(swarm(n, args.duration_s), f"<bench {n}>")
+        with tempfile.TemporaryDirectory() as tmp:
+            res = launch(scn, Path(tmp) / "run", show_progress=False)
+        m = res.metrics
+        row = {"vehicles": n, "sim_s": m["sim_s"], "wall_s": m["wall_s"],
+               "real_time_factor": m["real_time_factor"],
+               "vehicle_ticks_per_s": n * m["ticks"] / m["wall_s"],
+               "startup_s": m["startup_s"], "phase_ms": m["barrier"]["mean_phase_ms"],
+               "lost": res.lost}
+        rows.append(row)
+        print(f"{n:>3} {row['sim_s']:>6.1f} {row['wall_s']:>7.2f} {row['real_time_factor']:>6.1f} "
+              f"{row['vehicle_ticks_per_s']:>12.0f} {row['startup_s']:>9.2f} "
+              f"{row['phase_ms']:>8.2f}")
+    barrier = bare_barrier(args.barrier_n or max(sizes), args.barrier_ticks)
+    print(f"bare barrier, {barrier['participants']} idle participants: "
+          f"{barrier['ticks_per_s']:.0f} ticks/s, {barrier['phase_ms']:.3f} ms per phase; "
+          f"Zenoh round trip (median) {barrier['zenoh_rtt_ms_median']:.3f} ms; "
+          f"barrier = {barrier['round_trips_per_phase']:.2f} round trips per phase")
+    out = ROOT / "benchmarks" / "results"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_lockstep.json").write_text(json.dumps(
+        {"swarm": rows, "barrier": barrier}, indent=2) + "\n")
+    print(f"wrote {out / 'bench_lockstep.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,80 @@
+"""Key matching, clock messages, stamps and the expected-input rule of the lockstep protocol."""
+
+from __future__ import annotations
+
+import pytest
+
+from comms.bus import BusConfig, MemoryBus, key_matches, zenoh_config
+from comms.keys import Keys
+from comms.lockstep import ClockMessage, Mode, Phase, decode_stamp, encode_stamp, expected_stamp
+
+
+@pytest.mark.parametrize("expr,key,ok", [
+    ("p/uav/*/truth", "p/uav/3/truth", True),
+    ("p/uav/*/truth", "p/uav/3/fc/tx", False),
+    ("p/**", "p/uav/3/fc/tx", True),
+    ("p/uav/*/fc/tx", "p/uav/12/fc/tx", True),
+    ("p/ack/*", "p/ack", False),
+    ("p/clock", "p/clock", True),
+])
+def test_key_matching(expr, key, ok):
+    assert key_matches(expr, key) is ok
+
+
+def test_memory_bus_delivers_to_matching_subscribers_only():
+    bus = MemoryBus()
+    got = []
+    bus.subscribe("p/uav/*/truth", lambda k, p, a: got.append((k, p, a)))
+    bus.publisher("p/uav/1/truth").put(b"x", b"st")
+    bus.publisher("p/uav/1/fc/tx").put(b"y")
+    assert got == [("p/uav/1/truth", b"x", b"st")]
+
+
+def test_memory_bus_liveliness_history_and_drop():
+    bus = MemoryBus()
+    bus.declare_token("p/alive/a")
+    seen = []
+    bus.subscribe_liveliness("p/alive/*", lambda k, alive: seen.append((k, alive)))
+    bus.drop_token("p/alive/a")
+    assert seen == [("p/alive/a", True), ("p/alive/a", False)]
+
+
+def test_clock_message_round_trip():
+    msg = ClockMessage(42, Phase.DECIDE, 4.2, Mode.REALTIME, False, ("vehicle-3", "comms"))
+    assert ClockMessage.decode(msg.encode()) == msg
+    stop = ClockMessage(7, Phase.SENSE, 0.7, stop=True)
+    assert ClockMessage.decode(stop.encode()) == stop
+
+
+def test_stamps():
+    assert decode_stamp(encode_stamp(99, Phase.CHANNEL)) == (99, Phase.CHANNEL)
+    assert decode_stamp(None) is None
+    assert decode_stamp(b"bad") is None
+
+
+def test_expected_stamp_rule():
+    # a vehicle at SENSE of tick 5 waits for its companion's DECIDE output of tick 4
+    assert expected_stamp(5, Phase.SENSE, Phase.DECIDE) == (4, Phase.DECIDE)
+    # a companion at DECIDE of tick 5 waits for the channel's output of tick 5
+    assert expected_stamp(5, Phase.DECIDE, Phase.CHANNEL) == (5, Phase.CHANNEL)
+    # nothing came before tick 0
+    assert expected_stamp(0, Phase.SENSE, Phase.DECIDE) is None
+
+
+def test_key_table_and_producer_phases():
+    k = Keys("swarmlink/run1")
+    assert k.fc_tx(2) == "swarmlink/run1/uav/2/fc/tx"
+    assert k.producer_phase(k.fc_rx(2)) == Phase.DECIDE
+    assert k.producer_phase(k.radio_rx(2)) == Phase.CHANNEL
+    assert k.producer_phase(k.truth(2)) == Phase.SENSE
+    with pytest.raises(KeyError):
+        k.producer_phase(k.clock)
+
+
+def test_zenoh_config_listens_on_loopback_only_and_scouts_no_multicast():
+    cfg = zenoh_config(BusConfig("p", listen=("tcp/127.0.0.1:7001",)))
+    text = str(cfg)
+    assert "127.0.0.1:7001" in text
+    assert "0.0.0.0" not in text and "[::]" not in text
+    assert BusConfig.from_json(BusConfig("p", connect=("tcp/127.0.0.1:9",)).to_args()[1]) == \
+        BusConfig("p", connect=("tcp/127.0.0.1:9",))
