@@ -239,8 +239,10 @@ def _run(r: Reader, default_name: str) -> RunConfig:
 def _world(r: Reader) -> WorldConfig:
     a = r.table_of("airspace")
     kind = a.string("kind", "open", choices=("open", "torus"))
-    size = a.number("size_m", 0.0 if kind == "open" else math.nan, minimum=0.0,
-                    exclusive_minimum=kind == "torus")
+    if kind == "torus":
+        size = a.number("size_m", minimum=0.0, exclusive_minimum=True)
+    else:
+        size = a.number("size_m", 0.0, minimum=0.0)
     a.finish()
     return WorldConfig(
         home_lat_deg=r.number("home_lat_deg", 32.7357, minimum=-90.0, maximum=90.0),

@@ -1,0 +1,165 @@
+"""Scenario validation: every error reported at once, with file, key path, expected and found."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+
+import pytest
+import tomli_w
+
+from comms.scenario import (
+    ScenarioError,
+    apply_override,
+    builtin_names,
+    dump_scenario,
+    load_scenario,
+    parse_scenario,
+)
+from ground.cli import main
+from tests.conftest import BASE
+
+
+def broken(mutate):
+    raw = copy.deepcopy(BASE)
+    mutate(raw)
+    return raw
+
+
+def setv(path, value):
+    def mutate(raw):
+        node = raw
+        for part in path[:-1]:
+            node = node[part]
+        node[path[-1]] = value
+    return mutate
+
+
+def delv(path):
+    def mutate(raw):
+        node = raw
+        for part in path[:-1]:
+            node = node[part]
+        del node[path[-1]]
+    return mutate
+
+
+# (mutation, key path named in the error, a word of what was expected)
+MALFORMED = [
+    (delv(["run"]), "run", "required"),
+    (setv(["run", "dt_s"], 0.0), "run.dt_s", "> 0"),
+    (setv(["run", "dt_s"], "fast"), "run.dt_s", "number"),
+    (setv(["run", "duration_s"], -5.0), "run.duration_s", "> 0"),
+    (setv(["run", "mode"], "turbo"), "run.mode", "lockstep"),
+    (setv(["run", "seed"], 1.5), "run.seed", "integer"),
+    (setv(["run", "sede"], 3), "run.sede", "known key"),
+    (setv(["run", "name"], "a b/c"), "run.name", "letters"),
+    (setv(["wrold"], {}), "wrold", "known key"),
+    (setv(["world"], {"home_lat_deg": 95.0}), "world.home_lat_deg", "<= 90"),
+    (setv(["world"], {"airspace": {"kind": "torus"}}), "world.airspace.size_m", "required"),
+    (setv(["world"], {"airspace": {"kind": "sphere"}}), "world.airspace.kind", "torus"),
+    (setv(["gps"], {"sigma_m": -1.0}), "gps.sigma_m", ">= 0"),
+    (setv(["gps"], {"denied": [{"start_s": 5.0, "end_s": 2.0}]}), "gps.denied[0].end_s",
+     "after start_s"),
+    (setv(["gps"], {"denied": [{"start_s": 1.0, "end_s": 2.0, "sysids": [9]}]}),
+     "gps.denied[0].sysids", "vehicles in the scenario"),
+    (setv(["gps"], {"denied": [{"start_s": 50.0, "end_s": 60.0}]}), "gps.denied[0].start_s",
+     "within the run"),
+    (setv(["radio"], {"topology": [[1, 3]]}), "radio.topology[0]", "vehicles in the scenario"),
+    (setv(["radio"], {"topology": [[1, 1]]}), "radio.topology[0]", "two different sysids"),
+    (setv(["radio"], {"topology": "ring"}), "radio.topology", "'all'"),
+    (setv(["antenna"], {"gain_min_dbi": 20.0}), "antenna.gain_min_dbi", "below gain_max_dbi"),
+    (setv(["antenna"], {"elements": 0}), "antenna.elements", "integer in"),
+    (setv(["onboard"], {"estimator": "magic"}), "onboard.estimator", "'gps'"),
+    (setv(["onboard"], {"collide_m": 20.0}), "onboard.collide_m", "below sense_m"),
+    (setv(["telemetry"], {"rates_hz": {"ATTITUDE": 50.0}}), "telemetry.rates_hz.ATTITUDE",
+     "tick rate"),
+    (setv(["telemetry"], {"rates_hz": {"BOGUS": 1.0}}), "telemetry.rates_hz.BOGUS", "known key"),
+    (setv(["vehicle"], []), "vehicle", "at least one"),
+    (delv(["vehicle"]), "vehicle", "required"),
+    (setv(["vehicle", 1, "sysid"], 1), "vehicle[1].sysid", "not used by another"),
+    (setv(["vehicle", 0, "sysid"], 300), "vehicle[0].sysid", "integer in [1, 255]"),
+    (setv(["vehicle", 0, "mobility"], {"model": "teleport"}), "vehicle[0].mobility.model",
+     "smooth_turn"),
+    (setv(["vehicle", 0, "mobility"], {"model": "smooth_turn", "speed_min_mps": 20.0}),
+     "vehicle[0].mobility.speed_max_mps", ">= speed_min_mps"),
+    (setv(["vehicle", 0, "mobility"], {"model": "hold", "speed_mps": 3.0}),
+     "vehicle[0].mobility.speed_mps", "known key"),
+    (setv(["vehicle", 0, "antennas"], [{"peer": 5}]), "vehicle[0].antennas[0].peer",
+     "another vehicle"),
+    (setv(["vehicle", 0, "antennas"], [{"peer": 2}, {"peer": 2}]),
+     "vehicle[0].antennas[1].peer", "one antenna per peer"),
+    (setv(["vehicle", 0, "start"], {"x_m": "left"}), "vehicle[0].start.x_m", "number"),
+    (setv(["vehicle", 0, "environment"], {"shift_deg": 120.0}),
+     "vehicle[0].environment.shift_deg", "<= 90"),
+    (setv(["vehicle", 0, "colour"], "red"), "vehicle[0].colour", "known key"),
+]
+
+
+@pytest.mark.parametrize("mutate,path,expected", MALFORMED)
+def test_malformed_scenario_is_rejected_with_its_key_path(mutate, path, expected):
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(broken(mutate), "bad.toml")
+    lines = [e for e in err.value.errors if f"bad.toml: {path}: " in e]
+    assert lines, err.value.errors
+    assert expected in lines[0], lines[0]
+    assert "found" in lines[0]
+
+
+def test_every_error_is_reported_at_once():
+    raw = broken(lambda r: (setv(["run", "dt_s"], -1)(r), setv(["gps"], {"sigma_m": -2})(r),
+                            setv(["vehicle", 0, "mobility"], {"model": "x"})(r)))
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(raw, "bad.toml")
+    paths = " ".join(err.value.errors)
+    assert "run.dt_s" in paths and "gps.sigma_m" in paths and "vehicle[0].mobility.model" in paths
+
+
+@pytest.mark.parametrize("mutate,path,expected", MALFORMED[:22])
+def test_cli_check_and_run_exit_2_before_any_process_starts(tmp_path, capsys, mutate, path,
+                                                            expected):
+    f = tmp_path / "bad.toml"
+    f.write_text(tomli_w.dumps(broken(mutate)))
+    assert main(["check", str(f)]) == 2
+    assert path in capsys.readouterr().err
+    out = tmp_path / "out"
+    assert main(["run", str(f), "--out", str(out), "--quiet"]) == 2
+    assert not out.exists()  # nothing was written, nothing was spawned
+
+
+def test_toml_syntax_error_and_missing_file_exit_2(tmp_path, capsys):
+    f = tmp_path / "syntax.toml"
+    f.write_text("[run\nname = 1")
+    assert main(["check", str(f)]) == 2
+    assert "valid TOML" in capsys.readouterr().err
+    assert main(["check", str(tmp_path / "none.toml")]) == 2
+    assert main(["check", "no_such_builtin"]) == 2
+
+
+def test_builtins_validate_and_round_trip_through_the_resolved_file():
+    assert {"swarm_small", "acda_pair", "airspace_rd"} <= set(builtin_names())
+    for name in builtin_names():
+        scn = load_scenario(name)
+        assert parse_scenario(tomllib.loads(dump_scenario(scn)), "x") == scn
+
+
+def test_overrides_go_through_validation_and_address_vehicles_by_sysid():
+    scn = load_scenario("acda_pair", ("vehicle.2.mobility.speed_max_mps=20",
+                                      "onboard.antenna_controller=gps_align", "run.seed=9"))
+    assert scn.vehicle(2).mobility.speed_max_mps == 20.0
+    assert scn.vehicle(1).mobility.speed_max_mps == 15.0
+    assert scn.onboard.antenna_controller == "gps_align"
+    assert scn.run.seed == 9
+    with pytest.raises(ScenarioError) as err:
+        load_scenario("acda_pair", ("onboard.antenna_controller=telepathy", "vehicle.7.x=1"))
+    text = "\n".join(err.value.errors)
+    assert "onboard.antenna_controller" in text and "vehicle.7.x" in text
+
+
+def test_override_without_equals_is_an_error():
+    with pytest.raises(ScenarioError):
+        apply_override({}, "run.seed")
+
+
+def test_seed_option_replaces_the_scenario_seed():
+    assert load_scenario("swarm_small", seed=42).run.seed == 42
