@@ -10,6 +10,7 @@ $(STAMP): pyproject.toml comms/dialect/swarmlink.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m compileall -q comms vehicles estimators controllers ground
 	touch $(STAMP)
 
 demo: $(STAMP)
