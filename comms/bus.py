@@ -1,10 +1,11 @@
 """The message bus: a Zenoh session factory and an in-memory fake with the same shape.
 
 Every process opens exactly one `ZenohBus` with ``with``. Defaults follow the
-facts measured on these machines (../shared/DESIGN.md): peer mode, listen only
-on explicit 127.0.0.1 endpoints, multicast scouting off, gossip off (peers
-reach each other through the launcher's router session), reliable delivery
-with congestion control BLOCK on every publisher.
+facts measured on these machines (../shared/DESIGN.md): listen only on
+explicit 127.0.0.1 endpoints, multicast scouting off, gossip off, reliable
+delivery with congestion control BLOCK on every publisher. The launcher's
+session is a router; the nodes connect to it (see `ground.launcher.NODE_MODE`
+for why they are clients rather than peers).
 
 `MemoryBus` delivers synchronously inside one process, for unit tests of node
 logic; it matches key expressions with the same ``*``/``**`` rules.
@@ -37,8 +38,8 @@ class BusConfig:
     """How one process joins the bus.
 
     ``listen``/``connect`` are Zenoh endpoints such as ``tcp/127.0.0.1:7447``.
-    ``mode`` is ``peer`` for nodes and ``router`` for the launcher, which the
-    nodes connect to. Set ``connect`` to a remote router to scale out.
+    ``mode`` is ``router`` for the launcher and ``client`` (or ``peer``) for
+    the nodes that connect to it. Set ``connect`` to a remote router to scale out.
     """
 
     prefix: str

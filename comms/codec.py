@@ -52,14 +52,20 @@ _SIGNED = 0x01
 
 
 def decode(payload: bytes, stats: DecodeStats | None = None) -> list[mavlink.MAVLink_message]:
-    """Decode every valid MAVLink v2 frame in ``payload``; never raises on bad input.
+    """Decode every valid MAVLink v2 frame in ``payload``; never raises on bad input."""
+    return [msg for msg, _raw in frames(payload, stats)]
+
+
+def frames(payload: bytes, stats: DecodeStats | None = None
+           ) -> list[tuple[mavlink.MAVLink_message, bytes]]:
+    """Every valid MAVLink v2 frame in ``payload`` with its raw bytes; never raises.
 
     Resynchronises byte by byte: a bogus start byte inside garbage costs one
     byte, not the real frames behind it (pymavlink's parser skips a whole
     claimed frame length when a CRC fails).
     """
     stats = stats if stats is not None else DecodeStats()
-    out: list[mavlink.MAVLink_message] = []
+    out: list[tuple[mavlink.MAVLink_message, bytes]] = []
     if not payload:
         return out
     parser = mavlink.MAVLink(None)
@@ -81,7 +87,8 @@ def decode(payload: bytes, stats: DecodeStats | None = None) -> list[mavlink.MAV
         try:
             if j + length > n:
                 raise ValueError("truncated frame")
-            msg = parser.decode(bytearray(payload[j:j + length]))
+            raw = payload[j:j + length]
+            msg = parser.decode(bytearray(raw))
             if isinstance(msg, mavlink.MAVLink_unknown):
                 raise ValueError(f"unknown message id {msg.get_msgId()}: CRC not checkable")
         except Exception as exc:  # bad CRC, unknown id, truncated: resync on the next byte
@@ -91,7 +98,7 @@ def decode(payload: bytes, stats: DecodeStats | None = None) -> list[mavlink.MAV
                 stats.errors.append(f"{type(exc).__name__}: {exc}")
             i = j + 1
             continue
-        out.append(msg)
+        out.append((msg, bytes(raw)))
         stats.frames += 1
         i = j + length
     return out

@@ -9,7 +9,8 @@
 | <prefix>/uav/<sysid>/truth | vehicle <sysid> | SENSE | SWARM_TRUTH, SWARM_PLATE_TRUTH |
 | <prefix>/uav/<sysid>/fc/rx | companion <sysid> | DECIDE | MAVLink commands to the FC |
 | <prefix>/uav/<sysid>/radio/tx | companion <sysid> | DECIDE | frames sent over the air |
-| <prefix>/uav/<sysid>/radio/rx | comms | CHANNEL | frames delivered, LINK_RSSI |
+| <prefix>/uav/<sysid>/radio/rx | comms | CHANNEL | LINK_RSSI, frames delivered, ADSB_VEHICLE |
+| <prefix>/links | comms | CHANNEL | true link table (numpy records, `comms.channel.LINK_DTYPE`) |
 
 Stamped payloads carry ``(tick, phase)`` in the Zenoh attachment; the payload
 itself is plain MAVLink v2, so any MAVLink tool can read a capture.
@@ -59,6 +60,10 @@ class Keys:
     def truth(self, sysid: int) -> str:
         return f"{self.prefix}/uav/{sysid}/truth"
 
+    @property
+    def links(self) -> str:
+        return f"{self.prefix}/links"
+
     def uav_all(self, leaf: str) -> str:
         return f"{self.prefix}/uav/*/{leaf}"
 
@@ -86,4 +91,5 @@ _LEAF_PHASE = {
     "/radio/rx": Phase.CHANNEL,
     "/fc/rx": Phase.DECIDE,
     "/radio/tx": Phase.DECIDE,
+    "/links": Phase.CHANNEL,
 }

@@ -92,12 +92,25 @@ class GpsConfig:
 
 
 @dataclass(frozen=True)
+class Blockage:
+    polygon: tuple[tuple[float, float], ...]  # (x_m, y_m) vertices
+    loss_db: float = 20.0
+
+
+@dataclass(frozen=True)
 class RadioConfig:
     frequency_hz: float = 5.8e9
     tx_power_dbm: float = 20.0
     sensitivity_dbm: float = -90.0
     noise_sigma_db: float = 1.0
     topology: str | tuple[tuple[int, int], ...] = "all"
+    per_midpoint_db: float = 3.0  # margin at which half the frames get through
+    per_slope_db: float = 1.0  # logistic scale of the packet-success curve
+    shadowing_sigma_db: float = 0.0  # log-normal shadowing (0: off)
+    shadowing_corr_m: float = 50.0  # decorrelation distance of the shadowing
+    blockage: tuple[Blockage, ...] = ()
+    link_up_margin_db: float = 3.0  # hysteresis: up at sensitivity + this, down below it
+    link_hold_ticks: int = 5  # ticks a new link state must persist before an event
 
 
 @dataclass(frozen=True)
@@ -111,6 +124,7 @@ class AntennaConfig:
 
 @dataclass(frozen=True)
 class OnboardConfig:
+    companions: bool = True  # one companion computer process per UAV (and the channel)
     estimator: str = "fusion"
     antenna_controller: str = "mpcm_pi"
     avoidance: str = "none"
@@ -296,7 +310,28 @@ def _radio(r: Reader) -> RadioConfig:
         sensitivity_dbm=r.number("sensitivity_dbm", -90.0),
         noise_sigma_db=r.number("noise_sigma_db", 1.0, minimum=0.0),
         topology=topology,
+        per_midpoint_db=r.number("per_midpoint_db", 3.0, minimum=0.0),
+        per_slope_db=r.number("per_slope_db", 1.0, minimum=0.0, exclusive_minimum=True),
+        shadowing_sigma_db=r.number("shadowing_sigma_db", 0.0, minimum=0.0),
+        shadowing_corr_m=r.number("shadowing_corr_m", 50.0, minimum=0.0, exclusive_minimum=True),
+        blockage=tuple(tables(r, "blockage", _blockage)),
+        link_up_margin_db=r.number("link_up_margin_db", 3.0, minimum=0.0),
+        link_hold_ticks=r.integer("link_hold_ticks", 5, minimum=1),
     )
+
+
+def _blockage(r: Reader) -> Blockage:
+    raw = r.array("polygon")
+    points = []
+    for i, p in enumerate(raw):
+        ok = (isinstance(p, list) and len(p) == 2
+              and all(isinstance(c, int | float) and not isinstance(c, bool) for c in p))
+        if ok:
+            points.append((float(p[0]), float(p[1])))
+        else:
+            r.issues.add(join(join(r.path, "polygon"), i), "a point [x_m, y_m]", describe(p))
+    r.check(len(raw) >= 3, "polygon", "at least 3 points", f"{len(raw)}")
+    return Blockage(tuple(points), r.number("loss_db", 20.0, minimum=0.0))
 
 
 def _antenna(r: Reader) -> AntennaConfig:
@@ -316,6 +351,7 @@ def _antenna(r: Reader) -> AntennaConfig:
 
 def _onboard(r: Reader) -> OnboardConfig:
     cfg = OnboardConfig(
+        companions=r.boolean("companions", True),
         estimator=r.string("estimator", "fusion", choices=ESTIMATORS),
         antenna_controller=r.string("antenna_controller", "mpcm_pi", choices=ANTENNA_CONTROLLERS),
         avoidance=r.string("avoidance", "none", choices=AVOIDANCE),

@@ -36,6 +36,10 @@ from ground.recorder import Recorder, write_text_atomic
 
 log = logging.getLogger(__name__)
 
+#: Zenoh mode of the nodes. Measured here (zenoh 1.10): peers that reach each other only
+#: through the launcher's router (gossip off) never receive each other's publications,
+#: since a router does not forward between peers; clients are always routed.
+NODE_MODE = "client"
 SHUTDOWN_GRACE_S = 1.5  # after the stop message, before SIGTERM
 TERM_GRACE_S = 2.5  # after SIGTERM, before SIGKILL (total stays under 5 s)
 
@@ -159,6 +163,7 @@ def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,
 
         bus.subscribe(keys.uav_all("truth"), feed)
         bus.subscribe(keys.uav_all("fc/tx"), feed)
+        bus.subscribe(keys.links, feed)
 
         def on_lost(name: str, tick: int, reason: str) -> None:
             spec = by_name.get(name)
@@ -182,8 +187,8 @@ def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,
                         on_tick=ticked,
                         on_lost=on_lost, is_dead=children.is_dead, stop=stop)
         for spec in specs:
-            node_bus = BusConfig(prefix, mode="peer", listen=(endpoint(free_port()),),
-                                 connect=(endpoint(router_port),), lease_s=scn.bus.lease_s)
+            node_bus = BusConfig(prefix, mode=NODE_MODE, connect=(endpoint(router_port),),
+                                 lease_s=scn.bus.lease_s)
             children.spawn(spec, scenario_path, node_bus)
         missing = master.wait_joined(scn.run.join_timeout_s, children.first_failure)
         failed = children.first_failure()

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from comms.keys import Keys, vehicle_node
+from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
 from comms.lockstep import Participant
 from comms.scenario import Scenario
 
@@ -25,11 +25,25 @@ class NodeSpec:
 
 
 def node_specs(scn: Scenario) -> list[NodeSpec]:
+    """Vehicles always; with ``onboard.companions``, one companion per UAV and the channel."""
+    from comms.node import CommsNode
+    from controllers.node import CompanionNode
     from vehicles.node import VehicleNode
 
+    onboard = scn.onboard.companions
     specs = []
     for sysid in scn.sysids:
         specs.append(NodeSpec(
-            name=vehicle_node(sysid), module="vehicles.node", args=("--sysid", str(sysid)),
-            build=lambda keys, s=sysid: VehicleNode(scn, s, keys), sysid=sysid))
+            name=vehicle_node(sysid), module="vehicles.node",
+            args=("--sysid", str(sysid), *(("--companion",) if onboard else ())),
+            build=lambda keys, s=sysid: VehicleNode(scn, s, keys, has_companion=onboard),
+            sysid=sysid))
+    if onboard:
+        specs.append(NodeSpec(name=COMMS_NODE, module="comms.node", args=(),
+                              build=lambda keys: CommsNode(scn, keys)))
+        for sysid in scn.sysids:
+            specs.append(NodeSpec(
+                name=companion_node(sysid), module="controllers.node",
+                args=("--sysid", str(sysid)),
+                build=lambda keys, s=sysid: CompanionNode(scn, s, keys), sysid=sysid))
     return specs

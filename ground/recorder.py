@@ -17,10 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from comms.channel import table_from_bytes
 from comms.codec import DecodeStats, decode
 from comms.scenario import Scenario
+from ground.linkstats import LinkStats
 
 _UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth)$")
+_LINKS_KEY = re.compile(r".*/links$")
 
 TRUTH_COLUMNS = ("tick", "t_s", "sysid", "x_m", "y_m", "z_m", "heading_rad", "speed_mps",
                  "turn_rate_rps", "control_mode", "gps_fix")
@@ -55,10 +58,11 @@ class Recorder:
         self.truth_rows: list[tuple] = []
         self.plate_rows: list[tuple] = []
         self.late: dict[str, int] = {}
+        self.link_stats = LinkStats(scn)
 
     # ---------------------------------------------------------------- feeding
     def add(self, key: str, tick: int, payload: bytes) -> None:
-        if _UAV_KEY.match(key) is None:
+        if _UAV_KEY.match(key) is None and _LINKS_KEY.match(key) is None:
             return
         with self._lock:
             self._pending[tick].append((key, payload))
@@ -73,6 +77,10 @@ class Recorder:
             batches = [(t, self._pending.pop(t)) for t in ready]
         for t, batch in batches:
             for key, payload in sorted(batch, key=lambda kp: kp[0]):
+                if _LINKS_KEY.match(key):
+                    for e in self.link_stats.add(t, table_from_bytes(payload)):
+                        self.events.append(e)
+                    continue
                 m = _UAV_KEY.match(key)
                 sysid, leaf = int(m.group(1)), m.group(2)
                 if sysid not in self.tracks:
@@ -160,6 +168,9 @@ class Recorder:
             "interrupted": interrupted,
             "vehicles": vehicles, "telemetry": telemetry,
         }
+        links = self.link_stats.metrics()
+        if links:
+            out["links"] = links
         if self.late:
             out["late_acks"] = dict(sorted(self.late.items()))
         return out

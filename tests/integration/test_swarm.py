@@ -112,7 +112,7 @@ def test_nothing_listens_beyond_loopback(tmp_path):
                               if c.status == psutil.CONN_LISTEN]
 
     launch(scn, tmp_path, show_progress=False, on_tick=on_tick)
-    assert len(seen["listen"]) >= 5  # the router and one endpoint per vehicle
+    assert len(seen["listen"]) >= 1  # the launcher's router (nodes are clients)
     assert all(addr.ip == "127.0.0.1" for _pid, addr in seen["listen"]), seen["listen"]
 
 

@@ -1,0 +1,135 @@
+"""Process shell of the air-to-air channel (``python -m comms.node``).
+
+In the CHANNEL phase of tick k it reads every vehicle's truth of tick k and
+every companion's ``radio/tx`` of tick k-1 (what it transmitted after
+deciding), and publishes to each receiver's ``radio/rx``, per linked
+neighbour in sysid order: a LINK_RSSI report, then the neighbour's frames that
+got through; then ADSB_VEHICLE for the traffic within ``onboard.sense_m``. It
+also publishes the true link table on ``<prefix>/links`` for the recorder.
+Only links of the scenario topology exist.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+from collections.abc import Mapping
+
+from comms import streams
+from comms.angles import enu_rad_to_compass_deg
+from comms.bus import BusConfig, ZenohBus
+from comms.channel import Channel, VehicleTruth
+from comms.codec import DecodeStats, Encoder, decode, frames
+from comms.dialect import swarmlink as mav
+from comms.geo import Home
+from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
+from comms.lockstep import NodeShell, Phase
+from comms.scenario import Scenario, load_scenario
+
+log = logging.getLogger(__name__)
+
+#: the channel's own MAVLink identity (a radio modem component of system 0 is not allowed)
+CHANNEL_SYSID = 250
+
+
+def truths_from(payloads: Mapping[int, bytes], stats: DecodeStats) -> dict[int, VehicleTruth]:
+    out: dict[int, VehicleTruth] = {}
+    for sysid, payload in sorted(payloads.items()):
+        body, plates = None, {}
+        for msg in decode(payload, stats):
+            if msg.get_type() == "SWARM_TRUTH":
+                body = msg
+            elif msg.get_type() == "SWARM_PLATE_TRUTH":
+                plates[msg.peer_sysid] = msg.heading_rad
+        if body is not None:
+            out[sysid] = VehicleTruth(sysid, (body.x_m, body.y_m, body.z_m), body.heading_rad,
+                                      plates, body.speed_mps)
+    return out
+
+
+class CommsNode:
+    phases = frozenset({Phase.CHANNEL})
+
+    def __init__(self, scn: Scenario, keys: Keys) -> None:
+        self.scn = scn
+        self.keys = keys
+        self.name = COMMS_NODE
+        self.channel = Channel(scn)
+        self.rng = streams.stream(scn.run.seed, 0, streams.CHANNEL)
+        self.inputs = {}
+        for s in scn.sysids:
+            self.inputs[keys.truth(s)] = (vehicle_node(s), Phase.SENSE)
+            self.inputs[keys.radio_tx(s)] = (companion_node(s), Phase.DECIDE)
+        self.outputs = {Phase.CHANNEL: tuple(keys.radio_rx(s) for s in scn.sysids)
+                        + (keys.links,)}
+        self.encoder = Encoder(CHANNEL_SYSID, mav.MAV_COMP_ID_TELEMETRY_RADIO)
+        self.stats = DecodeStats()
+        self.home = Home(scn.world.home_lat_deg, scn.world.home_lon_deg, scn.world.home_alt_m)
+        self.antenna_id = {(v.sysid, m.peer): i + 1 for v in scn.vehicles
+                           for i, m in enumerate(v.antennas)}
+
+    def step(self, tick: int, phase: Phase, t_s: float,
+             inputs: Mapping[str, bytes]) -> dict[str, bytes]:
+        keys = self.keys
+        truths = truths_from({s: inputs.get(keys.truth(s), b"") for s in self.scn.sysids},
+                             self.stats)
+        sent = {s: [raw for _msg, raw in frames(inputs.get(keys.radio_tx(s), b""), self.stats)]
+                for s in self.scn.sysids}
+        table, masks = self.channel.step(truths, {s: len(f) for s, f in sent.items()}, self.rng)
+        us = int(round(t_s * 1e6))
+        per_rx: dict[int, list[bytes]] = {s: [] for s in self.scn.sysids}
+        for k in range(self.channel.n):
+            if not table.active[k]:
+                continue
+            t, r = int(table.tx[k]), int(table.rx[k])
+            report = mav.MAVLink_link_rssi_message(
+                us, float(table.rssi_dbm[k]), t, self.antenna_id.get((r, t), 0),
+                min(255, int(table.delivered[k])), min(255, int(table.dropped[k])))
+            per_rx[r].append(self.encoder.pack(report))
+            per_rx[r].extend(f for f, ok in zip(sent[t], masks[k], strict=True) if ok)
+        self._traffic(truths, per_rx, us)
+        out = {keys.radio_rx(s): b"".join(per_rx[s]) for s in self.scn.sysids}
+        out[keys.links] = table.to_bytes()
+        return out
+
+    def _traffic(self, truths: dict[int, VehicleTruth], per_rx: dict[int, list[bytes]],
+                 us: int) -> None:
+        """ADSB_VEHICLE reports of every vehicle within the sensing range of each receiver."""
+        sense = self.scn.onboard.sense_m
+        flags = (mav.ADSB_FLAGS_VALID_COORDS | mav.ADSB_FLAGS_VALID_ALTITUDE
+                 | mav.ADSB_FLAGS_VALID_HEADING | mav.ADSB_FLAGS_SIMULATED)
+        for r, tr in truths.items():
+            for s, ts in truths.items():
+                if s == r:
+                    continue
+                if math.dist(tr.xyz_m[:2], ts.xyz_m[:2]) > sense:
+                    continue
+                lat, lon, alt = self.home.to_geodetic(*ts.xyz_m)
+                hdg = int(round(enu_rad_to_compass_deg(ts.heading_rad) * 100.0)) % 36000
+                per_rx[r].append(self.encoder.pack(mav.MAVLink_adsb_vehicle_message(
+                    s, int(round(lat * 1e7)), int(round(lon * 1e7)),
+                    mav.ADSB_ALTITUDE_TYPE_GEOMETRIC, int(round(alt * 1000.0)), hdg,
+                    min(65535, int(round(ts.speed_mps * 100.0))), 0,
+                    f"UAV{s}".encode(), mav.ADSB_EMITTER_TYPE_UAV, 1, flags, 0)))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="swarmlink air-to-air channel")
+    parser.add_argument("--scenario", required=True)
+    parser.add_argument("--bus", required=True)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    scn = load_scenario(args.scenario)
+    cfg = BusConfig.from_json(args.bus)
+    keys = Keys(cfg.prefix)
+    with ZenohBus(cfg) as bus:
+        shell = NodeShell(bus, keys, CommsNode(scn, keys), input_timeout_s=scn.run.ack_timeout_s)
+        shell.install_signal_handlers()
+        return shell.run()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

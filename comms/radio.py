@@ -1,0 +1,175 @@
+"""The air-to-air channel of MODELS.md section 3.2, vectorised over all directed links.
+
+For transmitter t and receiver r (Friis free space plus both antenna gains):
+
+    z = P_t + 20 log10(lambda) - 20 log10(4 pi) - 20 log10(d)
+        + G_t(gamma_t - theta_t) + G_r(gamma_r - theta_r) - L_block + S + w
+
+* ``gamma_r = atan2(y_t - y_r, x_t - x_r) + theta_env_r`` (and symmetrically for t):
+  the best heading is the line of sight shifted by the environment angle;
+* the end-fire pattern (n elements, spacing d_a, Hansen-Woodyard phasing)
+
+      psi(D) = k d_a (cos D - 1) - pi / n
+      AF(D)  = sin(n psi / 2) / (n sin(psi / 2))
+      G(D)   = G_min + (G_max - G_min) |AF(D)| / |AF(0)|          [dB]
+
+  so ``G(0) = G_max`` exactly;
+* ``L_block``: the loss of every blockage polygon the line of sight crosses;
+* ``S``: log-normal shadowing, a first-order Gauss-Markov process per
+  unordered pair (reciprocal), correlated over the distance its ends move
+  (Gudmundson: ``rho = exp(-moved / d_corr)``);
+* ``w ~ N(0, sigma^2)`` per directed link and tick.
+
+A frame is delivered with probability ``1 / (1 + exp(-(m - m50) / s))`` of the
+margin ``m = z - sensitivity``, and never when ``m < 0``.
+
+Everything here is pure: arrays in, arrays out; randomness from the generator
+passed in. Arrays are shaped ``(n_links,)`` for links and ``(n_vehicles, ...)``
+for vehicles.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from comms.angles import wrap_angle
+
+SPEED_OF_LIGHT_MPS = 299_792_458.0
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """An end-fire array: elements, spacing (wavelengths), and the gain span in dBi."""
+
+    elements: int
+    spacing_wavelengths: float
+
+    def array_factor(self, delta_rad: np.ndarray) -> np.ndarray:
+        n = self.elements
+        psi = 2.0 * math.pi * self.spacing_wavelengths * (np.cos(delta_rad) - 1.0) - math.pi / n
+        den = n * np.sin(psi / 2.0)
+        small = np.abs(den) < 1e-12
+        return np.where(small, 1.0, np.sin(n * psi / 2.0) / np.where(small, 1.0, den))
+
+    def gain_dbi(self, delta_rad, gain_max_dbi, gain_min_dbi):
+        """G(delta): gain_max at boresight, falling towards gain_min off it."""
+        delta = np.asarray(delta_rad, dtype=float)
+        ratio = np.abs(self.array_factor(delta)) / abs(float(self.array_factor(np.zeros(1))[0]))
+        return gain_min_dbi + (np.asarray(gain_max_dbi) - gain_min_dbi) * ratio
+
+
+def wavelength_m(frequency_hz: float) -> float:
+    return SPEED_OF_LIGHT_MPS / frequency_hz
+
+
+def free_space_dbm(tx_power_dbm: float, frequency_hz: float, distance_m) -> np.ndarray:
+    """P_t + 20 log10(lambda) - 20 log10(4 pi) - 20 log10(d), with d at least 1 cm."""
+    d = np.maximum(np.asarray(distance_m, dtype=float), 0.01)
+    return (tx_power_dbm + 20.0 * math.log10(wavelength_m(frequency_hz))
+            - 20.0 * math.log10(4.0 * math.pi) - 20.0 * np.log10(d))
+
+
+@dataclass(frozen=True)
+class LinkSide:
+    """Per-vehicle arrays the channel needs for one side of every link."""
+
+    gain_max_dbi: np.ndarray  # (n_links,)
+    gain_min_dbi: np.ndarray
+    shift_rad: np.ndarray  # environment angle theta_env, counter-clockwise
+    heading_rad: np.ndarray  # antenna boresight, world frame
+    directional: np.ndarray  # False: no antenna for this peer, isotropic 0 dBi
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Positions of the two ends of every directed link."""
+
+    tx_xyz: np.ndarray  # (n_links, 3)
+    rx_xyz: np.ndarray
+
+
+def optimum_heading(from_xyz: np.ndarray, to_xyz: np.ndarray, shift_rad: np.ndarray):
+    """The heading that maximises gain at ``from`` towards ``to``: line of sight + shift."""
+    d = to_xyz - from_xyz
+    return wrap_angle(np.arctan2(d[:, 1], d[:, 0]) + shift_rad)
+
+
+def side_gain(pattern: Pattern, side: LinkSide, from_xyz, to_xyz) -> tuple[np.ndarray, np.ndarray]:
+    """Gain of one side and its pointing error against the true optimum."""
+    error = wrap_angle(side.heading_rad - optimum_heading(from_xyz, to_xyz, side.shift_rad))
+    gain = pattern.gain_dbi(error, side.gain_max_dbi, side.gain_min_dbi)
+    return np.where(side.directional, gain, 0.0), error
+
+
+def mean_rssi_dbm(pattern: Pattern, tx_power_dbm: float, frequency_hz: float, geo: Geometry,
+                  tx: LinkSide, rx: LinkSide, extra_loss_db=0.0):
+    """Noise-free RSSI of every directed link, and the receivers' pointing errors."""
+    distance = np.linalg.norm(geo.rx_xyz - geo.tx_xyz, axis=1)
+    g_t, _ = side_gain(pattern, tx, geo.tx_xyz, geo.rx_xyz)
+    g_r, err_r = side_gain(pattern, rx, geo.rx_xyz, geo.tx_xyz)
+    rssi = free_space_dbm(tx_power_dbm, frequency_hz, distance) + g_t + g_r - extra_loss_db
+    return rssi, err_r
+
+
+def delivery_probability(margin_db, midpoint_db: float, slope_db: float) -> np.ndarray:
+    """Logistic packet-success curve in the margin over sensitivity; zero below it."""
+    m = np.asarray(margin_db, dtype=float)
+    p = 1.0 / (1.0 + np.exp(-(m - midpoint_db) / slope_db))
+    return np.where(m < 0.0, 0.0, p)
+
+
+def segment_crosses_polygon(a: np.ndarray, b: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """For segments a[i]-b[i] (2D, shape (n, 2)): does any part lie inside ``polygon``?"""
+    hit = _inside(a, polygon) | _inside(b, polygon)
+    p, q = polygon, np.roll(polygon, -1, axis=0)
+    for k in range(len(polygon)):
+        hit |= _segments_intersect(a, b, p[k], q[k])
+    return hit
+
+
+def _cross(o, a, b):
+    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - \
+        (a[..., 1] - o[..., 1]) * (b[..., 0] - o[..., 0])
+
+
+def _segments_intersect(a, b, c, d) -> np.ndarray:
+    c = np.broadcast_to(c, a.shape)
+    d = np.broadcast_to(d, a.shape)
+    d1, d2 = _cross(c, d, a), _cross(c, d, b)
+    d3, d4 = _cross(a, b, c), _cross(a, b, d)
+    return ((d1 * d2) < 0) & ((d3 * d4) < 0)
+
+
+def _inside(pts: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Even-odd rule, vectorised over points."""
+    x, y = pts[:, 0], pts[:, 1]
+    inside = np.zeros(len(pts), dtype=bool)
+    px, py = polygon[:, 0], polygon[:, 1]
+    qx, qy = np.roll(px, -1), np.roll(py, -1)
+    for k in range(len(polygon)):
+        crosses = (py[k] > y) != (qy[k] > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xint = px[k] + (y - py[k]) * (qx[k] - px[k]) / (qy[k] - py[k])
+        inside ^= crosses & (x < xint)
+    return inside
+
+
+def blockage_loss_db(a_xy: np.ndarray, b_xy: np.ndarray,
+                     zones: tuple[tuple[np.ndarray, float], ...]) -> np.ndarray:
+    loss = np.zeros(len(a_xy))
+    for polygon, loss_db in zones:
+        loss += np.where(segment_crosses_polygon(a_xy, b_xy, polygon), loss_db, 0.0)
+    return loss
+
+
+def shadowing_step(previous_db: np.ndarray | None, moved_m: np.ndarray, sigma_db: float,
+                   corr_m: float, rng: np.random.Generator) -> np.ndarray:
+    """One step of the Gauss-Markov shadowing of each unordered pair."""
+    w = rng.standard_normal(len(moved_m))
+    if previous_db is None:
+        return sigma_db * w
+    rho = np.exp(-np.asarray(moved_m) / corr_m)
+    return rho * previous_db + np.sqrt(1.0 - rho**2) * sigma_db * w

@@ -1,0 +1,129 @@
+"""Process shell of one companion computer (``python -m controllers.node``).
+
+First version: it sees only what a real UAV would (its own flight
+controller's telemetry on ``fc/tx`` and what the channel delivered on
+``radio/rx``), relays its own GPS report and heartbeat over the air every
+tick, and keeps, per neighbour, the last GPS report and RSSI that reached it.
+The `fixed` antenna controller leaves the plates where the scenario put them,
+so it sends no commands yet; the estimators and controllers plug in here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from comms.bus import BusConfig, ZenohBus
+from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, DecodeStats, Encoder, frames
+from comms.dialect import swarmlink as mav
+from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
+from comms.lockstep import NodeShell, Phase
+from comms.scenario import Scenario, load_scenario
+
+log = logging.getLogger(__name__)
+
+#: own telemetry relayed to the neighbours over the directional link
+RELAYED = ("GPS_RAW_INT", "GLOBAL_POSITION_INT")
+
+
+@dataclass
+class Neighbour:
+    """What this UAV knows of one neighbour, from the air only."""
+
+    gps_reports: int = 0
+    last_gps: object | None = None  # GPS_RAW_INT as received
+    last_gps_tick: int | None = None
+    rssi_dbm: float | None = None
+    rssi_reports: int = 0
+    frames: int = 0
+
+
+@dataclass
+class CompanionState:
+    ticks: int = 0
+    own_gps: object | None = None
+    neighbours: dict[int, Neighbour] = field(default_factory=dict)
+
+
+class CompanionNode:
+    phases = frozenset({Phase.DECIDE})
+
+    def __init__(self, scn: Scenario, sysid: int, keys: Keys) -> None:
+        self.scn = scn
+        self.sysid = sysid
+        self.keys = keys
+        self.name = companion_node(sysid)
+        self.inputs = {keys.fc_tx(sysid): (vehicle_node(sysid), Phase.SENSE),
+                       keys.radio_rx(sysid): (COMMS_NODE, Phase.CHANNEL)}
+        self.outputs = {Phase.DECIDE: (keys.fc_rx(sysid), keys.radio_tx(sysid))}
+        self.encoder = Encoder(sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
+        self.stats = DecodeStats()
+        self.state = CompanionState()
+        self.heartbeat_every = max(1, int(round(1.0 / scn.run.dt_s)))
+
+    def step(self, tick: int, phase: Phase, t_s: float,
+             inputs: Mapping[str, bytes]) -> dict[str, bytes]:
+        st = self.state
+        relay: list[bytes] = []
+        for msg, raw in frames(inputs.get(self.keys.fc_tx(self.sysid), b""), self.stats):
+            if msg.get_srcSystem() != self.sysid:
+                continue
+            if msg.get_type() in RELAYED:
+                relay.append(raw)
+                if msg.get_type() == "GPS_RAW_INT":
+                    st.own_gps = msg
+        for msg, _raw in frames(inputs.get(self.keys.radio_rx(self.sysid), b""), self.stats):
+            kind = msg.get_type()
+            if kind == "LINK_RSSI":
+                nb = st.neighbours.setdefault(msg.peer_sysid, Neighbour())
+                nb.rssi_dbm = msg.rssi_dbm
+                nb.rssi_reports += 1
+                continue
+            src = msg.get_srcSystem()
+            if src == self.sysid or kind == "ADSB_VEHICLE":
+                continue
+            nb = st.neighbours.setdefault(src, Neighbour())
+            nb.frames += 1
+            if kind == "GPS_RAW_INT" and msg.fix_type >= mav.GPS_FIX_TYPE_2D_FIX:
+                nb.gps_reports += 1
+                nb.last_gps = msg
+                nb.last_gps_tick = tick
+        if tick % self.heartbeat_every == 0:
+            relay.insert(0, self.encoder.pack(mav.MAVLink_heartbeat_message(
+                mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+                mav.MAV_STATE_ACTIVE, 3)))
+        st.ticks += 1
+        return {self.keys.fc_rx(self.sysid): b"", self.keys.radio_tx(self.sysid): b"".join(relay)}
+
+    def summary(self) -> str:
+        parts = [f"{peer}: {nb.gps_reports} GPS reports, {nb.frames} frames, last RSSI "
+                 f"{nb.rssi_dbm if nb.rssi_dbm is None else round(nb.rssi_dbm, 1)} dBm"
+                 for peer, nb in sorted(self.state.neighbours.items())]
+        return f"{self.name} after {self.state.ticks} ticks: " + ("; ".join(parts) or "none")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="swarmlink companion computer")
+    parser.add_argument("--scenario", required=True)
+    parser.add_argument("--sysid", type=int, required=True)
+    parser.add_argument("--bus", required=True)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    scn = load_scenario(args.scenario)
+    cfg = BusConfig.from_json(args.bus)
+    keys = Keys(cfg.prefix)
+    node = CompanionNode(scn, args.sysid, keys)
+    with ZenohBus(cfg) as bus:
+        shell = NodeShell(bus, keys, node, input_timeout_s=scn.run.ack_timeout_s)
+        shell.install_signal_handlers()
+        code = shell.run()
+    log.info("%s", node.summary())
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
