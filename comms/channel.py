@@ -97,6 +97,8 @@ class Channel:
 
         self._tx_env = side(self.tx, self.rx)
         self._rx_env = side(self.rx, self.tx)
+        self._tx_trig = (np.cos(self._tx_env[2]), np.sin(self._tx_env[2]))
+        self._rx_trig = (np.cos(self._rx_env[2]), np.sin(self._rx_env[2]))
         pairs = sorted({(min(a, b), max(a, b)) for a, b in links})
         pair_index = {p: i for i, p in enumerate(pairs)}
         self.link_pair = np.array([pair_index[(min(a, b), max(a, b))] for a, b in links],
@@ -130,8 +132,8 @@ class Channel:
         radio = self.scn.radio
         tg, tm, ts, td = self._tx_env
         rg, rm, rs, rd = self._rx_env
-        tx = LinkSide(tg, tm, ts, tx_heading, td)
-        rx = LinkSide(rg, rm, rs, rx_heading, rd)
+        tx = LinkSide(tg, tm, ts, tx_heading, td, self._tx_trig)
+        rx = LinkSide(rg, rm, rs, rx_heading, rd, self._rx_trig)
         loss = blockage_loss_db(geo.tx_xyz[:, :2], geo.rx_xyz[:, :2], self.zones) \
             if self.zones else 0.0
         mean, err = mean_rssi_dbm(self.pattern, radio.tx_power_dbm, radio.frequency_hz, geo,

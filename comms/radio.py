@@ -42,23 +42,38 @@ SPEED_OF_LIGHT_MPS = 299_792_458.0
 
 @dataclass(frozen=True)
 class Pattern:
-    """An end-fire array: elements, spacing (wavelengths), and the gain span in dBi."""
+    """An end-fire array: number of elements and their spacing in wavelengths.
+
+    The array factor is evaluated from ``cos(delta)`` alone, through the
+    Dirichlet identity ``sin(n x) / sin(x) = U_{n-1}(cos x)`` (Chebyshev
+    polynomial of the second kind, by its three-term recurrence): one cosine
+    per link instead of three transcendental calls, and no 0/0 at ``sin x = 0``.
+    """
 
     elements: int
     spacing_wavelengths: float
 
-    def array_factor(self, delta_rad: np.ndarray) -> np.ndarray:
+    def array_factor_from_cos(self, cos_delta: np.ndarray) -> np.ndarray:
         n = self.elements
-        psi = 2.0 * math.pi * self.spacing_wavelengths * (np.cos(delta_rad) - 1.0) - math.pi / n
-        den = n * np.sin(psi / 2.0)
-        small = np.abs(den) < 1e-12
-        return np.where(small, 1.0, np.sin(n * psi / 2.0) / np.where(small, 1.0, den))
+        half_psi = (math.pi * self.spacing_wavelengths * (np.asarray(cos_delta) - 1.0)
+                    - math.pi / (2 * n))
+        c = np.cos(half_psi)
+        u_prev, u = np.ones_like(c), 2.0 * c
+        if n == 1:
+            return u_prev
+        for _ in range(n - 2):
+            u_prev, u = u, 2.0 * c * u - u_prev
+        return u / n
+
+    def gain_from_cos(self, cos_delta, gain_max_dbi, gain_min_dbi):
+        af0 = abs(float(self.array_factor_from_cos(np.ones(1))[0]))
+        ratio = np.abs(self.array_factor_from_cos(cos_delta)) / af0
+        return gain_min_dbi + (np.asarray(gain_max_dbi) - gain_min_dbi) * ratio
 
     def gain_dbi(self, delta_rad, gain_max_dbi, gain_min_dbi):
         """G(delta): gain_max at boresight, falling towards gain_min off it."""
-        delta = np.asarray(delta_rad, dtype=float)
-        ratio = np.abs(self.array_factor(delta)) / abs(float(self.array_factor(np.zeros(1))[0]))
-        return gain_min_dbi + (np.asarray(gain_max_dbi) - gain_min_dbi) * ratio
+        return self.gain_from_cos(np.cos(np.asarray(delta_rad, dtype=float)), gain_max_dbi,
+                                  gain_min_dbi)
 
 
 def wavelength_m(frequency_hz: float) -> float:
@@ -81,6 +96,12 @@ class LinkSide:
     shift_rad: np.ndarray  # environment angle theta_env, counter-clockwise
     heading_rad: np.ndarray  # antenna boresight, world frame
     directional: np.ndarray  # False: no antenna for this peer, isotropic 0 dBi
+    shift_cos_sin: tuple[np.ndarray, np.ndarray] | None = None  # cached cos, sin of shift
+
+    def shift_trig(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.shift_cos_sin is not None:
+            return self.shift_cos_sin
+        return np.cos(self.shift_rad), np.sin(self.shift_rad)
 
 
 @dataclass(frozen=True)
@@ -97,21 +118,35 @@ def optimum_heading(from_xyz: np.ndarray, to_xyz: np.ndarray, shift_rad: np.ndar
     return wrap_angle(np.arctan2(d[:, 1], d[:, 0]) + shift_rad)
 
 
-def side_gain(pattern: Pattern, side: LinkSide, from_xyz, to_xyz) -> tuple[np.ndarray, np.ndarray]:
-    """Gain of one side and its pointing error against the true optimum."""
-    error = wrap_angle(side.heading_rad - optimum_heading(from_xyz, to_xyz, side.shift_rad))
-    gain = pattern.gain_dbi(error, side.gain_max_dbi, side.gain_min_dbi)
-    return np.where(side.directional, gain, 0.0), error
+def _cos_error(los_x, los_y, side: LinkSide):
+    """cos and sin of (boresight - optimum), the optimum being the LOS turned by the shift."""
+    cs, sn = side.shift_trig()
+    heading_rad = side.heading_rad
+    ox, oy = los_x * cs - los_y * sn, los_x * sn + los_y * cs
+    bx, by = np.cos(heading_rad), np.sin(heading_rad)
+    return ox * bx + oy * by, ox * by - oy * bx
 
 
 def mean_rssi_dbm(pattern: Pattern, tx_power_dbm: float, frequency_hz: float, geo: Geometry,
                   tx: LinkSide, rx: LinkSide, extra_loss_db=0.0):
-    """Noise-free RSSI of every directed link, and the receivers' pointing errors."""
-    distance = np.linalg.norm(geo.rx_xyz - geo.tx_xyz, axis=1)
-    g_t, _ = side_gain(pattern, tx, geo.tx_xyz, geo.rx_xyz)
-    g_r, err_r = side_gain(pattern, rx, geo.rx_xyz, geo.tx_xyz)
-    rssi = free_space_dbm(tx_power_dbm, frequency_hz, distance) + g_t + g_r - extra_loss_db
-    return rssi, err_r
+    """Noise-free RSSI of every directed link, and the receivers' pointing errors.
+
+    Angles are handled as unit vectors: cos(delta) is a dot product of the
+    boresight with the line of sight turned by the environment shift.
+    """
+    d = geo.rx_xyz - geo.tx_xyz
+    horizontal = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+    ux, uy = d[:, 0] / horizontal, d[:, 1] / horizontal  # line of sight, tx -> rx
+    cos_t, _ = _cos_error(ux, uy, tx)
+    cos_r, sin_r = _cos_error(-ux, -uy, rx)
+    g_t = np.where(tx.directional, pattern.gain_from_cos(cos_t, tx.gain_max_dbi,
+                                                         tx.gain_min_dbi), 0.0)
+    g_r = np.where(rx.directional, pattern.gain_from_cos(cos_r, rx.gain_max_dbi,
+                                                         rx.gain_min_dbi), 0.0)
+    d2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-4)  # at least 1 cm
+    free = (tx_power_dbm + 20.0 * math.log10(wavelength_m(frequency_hz) / (4.0 * math.pi))
+            - 10.0 * np.log10(d2))
+    return free + g_t + g_r - extra_loss_db, np.arctan2(sin_r, cos_r)
 
 
 def delivery_probability(margin_db, midpoint_db: float, slope_db: float) -> np.ndarray:

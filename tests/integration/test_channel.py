@@ -1,4 +1,4 @@
-"""The directional channel in the loop: real processes, acda_pair with hold mobility, fixed plates."""
+"""The directional channel in the loop: real processes, acda_pair hovering, fixed plates."""
 
 from __future__ import annotations
 

@@ -16,10 +16,12 @@ def test_same_seed_same_truth_and_metrics_other_seed_differs(tmp_path):
     scn = load_scenario("swarm_small", ("run.duration_s=5",))
     a = run_inprocess(scn, tmp_path / "a")
     b = run_inprocess(scn, tmp_path / "b")
-    c = run_inprocess(load_scenario("swarm_small", ("run.duration_s=5",), seed=2), tmp_path / "c")
+    other = load_scenario("swarm_small", ("run.duration_s=5",), seed=2)
+    run_inprocess(other, tmp_path / "c")
     for name in ("truth.csv", "events.jsonl"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
-    assert (tmp_path / "a" / "truth.csv").read_bytes() != (tmp_path / "c" / "truth.csv").read_bytes()
+    truth = "truth.csv"
+    assert (tmp_path / "a" / truth).read_bytes() != (tmp_path / "c" / truth).read_bytes()
     assert numeric_leaves(a) == numeric_leaves(b)
     assert a["ticks"] == 50
 
