@@ -1,8 +1,9 @@
 """Lockstep benchmark: real-time factor of multi-process swarms, and the bare barrier cost.
 
 For N = 1, 4, 16, 32 smooth-turn vehicles at dt 0.1 s it runs ``launch`` (real
-processes over Zenoh on loopback) and reports wall time, real-time factor and
-vehicle-ticks per second. Then, in the same run, it measures
+processes over Zenoh on loopback; vehicles only, or with ``--companions`` one
+companion per vehicle and the channel as well) and reports wall time,
+real-time factor and vehicle-ticks per second. Then, in the same run, it measures
 
 * a Zenoh round trip (ping-pong between this process and one child), and
 * the bare barrier: the same `Master` and `NodeShell` with participants that
@@ -35,17 +36,17 @@ from comms.keys import Keys  # noqa: E402
 from comms.lockstep import Mode, NodeShell, Phase  # noqa: E402
 from comms.scenario import parse_scenario  # noqa: E402
 from ground.clock import Master  # noqa: E402
-from ground.launcher import endpoint, free_port, launch  # noqa: E402
+from ground.launcher import NODE_MODE, endpoint, free_port, launch  # noqa: E402
 
 
-def swarm(n: int, duration_s: float) -> dict:
+def swarm(n: int, duration_s: float, companions: bool = False) -> dict:
     vehicles = [{
         "sysid": i + 1,
         "start": {"x_m": 50.0 * (i % 8), "y_m": 50.0 * (i // 8), "alt_m": 100.0},
         "mobility": {"model": "smooth_turn"},
     } for i in range(n)]
     return {"run": {"name": f"bench{n}", "seed": 1, "dt_s": 0.1, "duration_s": duration_s},
-            "vehicle": vehicles}
+            "onboard": {"companions": companions}, "vehicle": vehicles}
 
 
 class Idle:
@@ -81,7 +82,7 @@ def worker(argv: list[str]) -> int:
 
 
 def spawn(kind: str, name: str, prefix: str, router_port: int) -> subprocess.Popen:
-    cfg = BusConfig(prefix, listen=(endpoint(free_port()),), connect=(endpoint(router_port),))
+    cfg = BusConfig(prefix, mode=NODE_MODE, connect=(endpoint(router_port),))
     script = os.environ.get("BENCH_WORKER", __file__) if kind == "idle" else __file__
     return subprocess.Popen([sys.executable, script, "--worker", kind, name,
                              cfg.to_args()[1]], stdin=subprocess.DEVNULL)
@@ -142,6 +143,8 @@ def main() -> int:
     parser.add_argument("--duration-s", type=float, default=30.0)
     parser.add_argument("--barrier-ticks", type=int, default=1000)
     parser.add_argument("--barrier-n", type=int, help="idle participants (default: largest N)")
+    parser.add_argument("--companions", action="store_true",
+                        help="also run one companion per vehicle and the channel")
     parser.add_argument("--worker", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
@@ -151,7 +154,7 @@ def main() -> int:
     print(f"{'N':>3} {'sim_s':>6} {'wall_s':>7} {'RTF':>6} {'veh-ticks/s':>12} "
           f"{'startup_s':>9} {'phase_ms':>8}")
     for n in sizes:
-        scn = parse_scenario(swarm(n, args.duration_s), f"<bench {n}>")
+        scn = parse_scenario(swarm(n, args.duration_s, args.companions), f"<bench {n}>")
         with tempfile.TemporaryDirectory() as tmp:
             res = launch(scn, Path(tmp) / "run", show_progress=False)
         m = res.metrics
