@@ -120,6 +120,52 @@ def cmd_batch(args) -> int:
     return EXIT_OK
 
 
+def _csv(kind, text: str) -> list:
+    try:
+        return [kind(v) for v in text.split(",") if v]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list, found {text!r}") \
+            from None
+
+
+def cmd_airspace(args) -> int:
+    from controllers.avoidance import PROTOCOLS
+    from ground.airspace import AirspaceParams
+    from ground.airspace_report import run_airspace, table, write
+
+    protocols = _csv(str, args.protocol)
+    bad = [p for p in protocols if p not in PROTOCOLS]
+    fleet = _csv(int, args.vehicles)
+    errors = []
+    if bad:
+        errors.append(f"--protocol: expected some of {', '.join(PROTOCOLS)}, found {bad}")
+    if not fleet or min(fleet) < 2:
+        errors.append(f"--vehicles: expected fleet sizes >= 2, found {args.vehicles!r}")
+    for name in ("box_m", "speed_mps", "sense_m", "collide_m"):
+        if not getattr(args, name) > 0:
+            errors.append(f"--{name.replace('_', '-')}: expected > 0, found {getattr(args, name)}")
+    if not 0 < args.threshold < 1:
+        errors.append(f"--threshold: expected a probability in (0, 1), found {args.threshold}")
+    if args.collide_m >= args.sense_m:
+        errors.append(f"--collide-m: expected below --sense-m = {args.sense_m}, "
+                      f"found {args.collide_m}")
+    if errors:
+        for e in errors:
+            print(f"swarmlink airspace: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    params = AirspaceParams(box_m=args.box_m, speed_mps=args.speed_mps, sense_m=args.sense_m,
+                            collide_m=args.collide_m, steps=args.steps,
+                            travel_steps=args.travel_steps, seed=args.seed,
+                            steps_per_replica=min(args.steps, 4000),
+                            burn_in=min(1000, args.steps))
+    report, results = run_airspace(protocols, fleet, params, args.threshold)
+    print(table(report))
+    out = Path(args.out) if args.out else Path("runs") / "airspace"
+    for path in write(report, results, params, out):
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarmlink", description=__doc__.splitlines()[0])
     p.add_argument("-v", "--verbose", action="store_true")
@@ -152,6 +198,20 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--runs", type=int, required=True)
     batch.add_argument("--jobs", type=int, default=1)
     batch.set_defaults(func=cmd_batch)
+    air = sub.add_parser("airspace", help="airspace statistics: theory beside simulation")
+    air.add_argument("--protocol", default="none,stop,turn,reverse")
+    air.add_argument("--vehicles", default="2,4,6,8")
+    air.add_argument("--box-m", type=float, default=20.0, dest="box_m")
+    air.add_argument("--speed-mps", type=float, default=1.0, dest="speed_mps",
+                     help="metres per step (steps are 1 s)")
+    air.add_argument("--sense-m", type=float, default=2.0, dest="sense_m")
+    air.add_argument("--collide-m", type=float, default=1.0, dest="collide_m")
+    air.add_argument("--steps", type=int, default=200_000, help="scored steps per fleet size")
+    air.add_argument("--travel-steps", type=int, default=1, dest="travel_steps")
+    air.add_argument("--threshold", type=float, default=0.05)
+    air.add_argument("--seed", type=int, default=1)
+    air.add_argument("--out", help="output folder (default runs/airspace)")
+    air.set_defaults(func=cmd_airspace)
     return p
 
 
