@@ -9,6 +9,7 @@
 | <prefix>/uav/<sysid>/truth | vehicle <sysid> | SENSE | SWARM_TRUTH, SWARM_PLATE_TRUTH |
 | <prefix>/uav/<sysid>/fc/rx | companion <sysid> | DECIDE | MAVLink commands to the FC |
 | <prefix>/uav/<sysid>/radio/tx | companion <sysid> | DECIDE | frames sent over the air |
+| <prefix>/uav/<sysid>/onboard | companion <sysid> | DECIDE | onboard state (NAMED_VALUE_INT) |
 | <prefix>/uav/<sysid>/radio/rx | comms | CHANNEL | LINK_RSSI, frames delivered, ADSB_VEHICLE |
 | <prefix>/links | comms | CHANNEL | true link table (numpy records, `comms.channel.LINK_DTYPE`) |
 
@@ -57,6 +58,9 @@ class Keys:
     def radio_rx(self, sysid: int) -> str:
         return f"{self.prefix}/uav/{sysid}/radio/rx"
 
+    def onboard(self, sysid: int) -> str:
+        return f"{self.prefix}/uav/{sysid}/onboard"
+
     def truth(self, sysid: int) -> str:
         return f"{self.prefix}/uav/{sysid}/truth"
 
@@ -92,4 +96,5 @@ _LEAF_PHASE = {
     "/fc/rx": Phase.DECIDE,
     "/radio/tx": Phase.DECIDE,
     "/links": Phase.CHANNEL,
+    "/onboard": Phase.DECIDE,
 }

@@ -98,13 +98,17 @@ class CommsNode:
                  us: int) -> None:
         """ADSB_VEHICLE reports of every vehicle within the sensing range of each receiver."""
         sense = self.scn.onboard.sense_m
+        box = self.scn.world.airspace.size_m if self.scn.world.airspace.kind == "torus" else None
         flags = (mav.ADSB_FLAGS_VALID_COORDS | mav.ADSB_FLAGS_VALID_ALTITUDE
                  | mav.ADSB_FLAGS_VALID_HEADING | mav.ADSB_FLAGS_SIMULATED)
         for r, tr in truths.items():
             for s, ts in truths.items():
                 if s == r:
                     continue
-                if math.dist(tr.xyz_m[:2], ts.xyz_m[:2]) > sense:
+                dx, dy = ts.xyz_m[0] - tr.xyz_m[0], ts.xyz_m[1] - tr.xyz_m[1]
+                if box is not None:  # wrap-around airspace: the cyclic distance
+                    dx, dy = (dx + box / 2) % box - box / 2, (dy + box / 2) % box - box / 2
+                if math.hypot(dx, dy) > sense:
                     continue
                 lat, lon, alt = self.home.to_geodetic(*ts.xyz_m)
                 hdg = int(round(enu_rad_to_compass_deg(ts.heading_rad) * 100.0)) % 36000

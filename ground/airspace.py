@@ -54,6 +54,7 @@ class AirspaceResult:
     distance_hist: np.ndarray  # pair distances, counts per bin
     distance_edges: np.ndarray
     node_hist: np.ndarray = field(repr=False, default=None)  # positions, counts per cell
+    replica_means: np.ndarray = field(repr=False, default=None)  # one estimate per replica
 
     def density_ratio(self, inner: tuple[float, float], outer: tuple[float, float]) -> float:
         """Relative-position density (per unit area) in an annulus ``inner`` over ``outer``."""
@@ -118,4 +119,4 @@ def simulate(protocol: str, n: int, p: AirspaceParams, *, distance_bins: int = 2
     edges = np.linspace(0.0, width * distance_bins, distance_bins + 1)
     mean, ci = batch_ci95(hits, min(p.batches, k))
     return AirspaceResult(protocol, n, mean, ci, int(hits.sum()), r * k, dist_hist[:-1], edges,
-                          node_hist)
+                          node_hist, hits.mean(axis=1))

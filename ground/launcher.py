@@ -164,6 +164,7 @@ def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,
         bus.subscribe(keys.uav_all("truth"), feed)
         bus.subscribe(keys.uav_all("fc/tx"), feed)
         bus.subscribe(keys.links, feed)
+        bus.subscribe(keys.uav_all("onboard"), feed)
 
         def on_lost(name: str, tick: int, reason: str) -> None:
             spec = by_name.get(name)

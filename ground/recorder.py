@@ -17,12 +17,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from comms.channel import table_from_bytes
 from comms.codec import DecodeStats, decode
 from comms.scenario import Scenario
 from ground.linkstats import LinkStats
 
-_UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth)$")
+_UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth|onboard)$")
 _LINKS_KEY = re.compile(r".*/links$")
 
 TRUTH_COLUMNS = ("tick", "t_s", "sysid", "x_m", "y_m", "z_m", "heading_rad", "speed_mps",
@@ -59,6 +61,11 @@ class Recorder:
         self.plate_rows: list[tuple] = []
         self.late: dict[str, int] = {}
         self.link_stats = LinkStats(scn)
+        self._tick_xy: dict[int, dict[int, tuple[float, float]]] = {}
+        self._colliding: set[tuple[int, int]] = set()
+        self._avoiding: dict[int, bool] = {}
+        self.avoidance_ticks: dict[int, int] = {}
+        self.collision_ticks = 0
 
     # ---------------------------------------------------------------- feeding
     def add(self, key: str, tick: int, payload: bytes) -> None:
@@ -87,9 +94,45 @@ class Recorder:
                     continue
                 if leaf == "truth":
                     self._truth(t, sysid, payload)
+                elif leaf == "onboard":
+                    self._onboard(t, sysid, payload)
                 else:
                     self._telemetry(sysid, payload)
+            self._collisions(t)
         self.ticks_closed = max(self.ticks_closed, tick + 1)
+
+    def _onboard(self, tick: int, sysid: int, payload: bytes) -> None:
+        for msg in decode(payload, self.tracks[sysid].decode):
+            if msg.get_type() == "NAMED_VALUE_INT" and msg.name.rstrip("\x00") == "avoid":
+                active = msg.value != 0
+                if active != self._avoiding.get(sysid, False):
+                    kind = "avoidance_start" if active else "avoidance_end"
+                    self.event(tick * self.scn.run.dt_s, kind, sysid=sysid,
+                               protocol=self.scn.onboard.avoidance)
+                self._avoiding[sysid] = active
+                self.avoidance_ticks[sysid] = self.avoidance_ticks.get(sysid, 0) + active
+
+    def _collisions(self, tick: int) -> None:
+        """Pairs at distance <= collide_m this tick (judged from truth, cyclic on a torus)."""
+        xy = self._tick_xy.pop(tick, {})
+        ids = sorted(xy)
+        colliding = set()
+        if len(ids) >= 2:
+            pos = np.array([xy[i] for i in ids])
+            iu = np.triu_indices(len(ids), 1)
+            d = pos[iu[1]] - pos[iu[0]]
+            if self.scn.world.airspace.kind == "torus":
+                b = self.scn.world.airspace.size_m
+                d -= b * np.round(d / b)
+            dist = np.hypot(d[:, 0], d[:, 1])
+            for k in np.flatnonzero(dist <= self.scn.onboard.collide_m):
+                pair = (ids[iu[0][k]], ids[iu[1][k]])
+                colliding.add(pair)
+                if pair not in self._colliding:
+                    self.event(tick * self.scn.run.dt_s, "collision", sysids=list(pair),
+                               distance_m=round(float(dist[k]), 6))
+        self.collision_ticks += bool(colliding)
+        self._colliding = colliding
 
     def _telemetry(self, sysid: int, payload: bytes) -> None:
         track = self.tracks[sysid]
@@ -105,6 +148,7 @@ class Recorder:
                 row = (tick, t_s, sysid, msg.x_m, msg.y_m, msg.z_m, msg.heading_rad,
                        msg.speed_mps, msg.turn_rate_rps, msg.control_mode, msg.gps_fix)
                 self.truth_rows.append(row)
+                self._tick_xy.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m)
                 self._track(track, tick, t_s, sysid, msg)
             elif kind == "SWARM_PLATE_TRUTH":
                 self.plate_rows.append((tick, t_s, sysid, msg.plate_id, msg.peer_sysid,
@@ -167,6 +211,12 @@ class Recorder:
             "wall_s": wall_s, "real_time_factor": sim_s / wall_s if wall_s > 0 else 0.0,
             "interrupted": interrupted,
             "vehicles": vehicles, "telemetry": telemetry,
+        }
+        out["airspace"] = {
+            "collision_probability": self.collision_ticks / ticks if ticks else 0.0,
+            "collision_steps": self.collision_ticks,
+            "avoidance_ratio": {str(s): n / ticks for s, n in sorted(self.avoidance_ticks.items())}
+            if ticks else {},
         }
         links = self.link_stats.metrics()
         if links:

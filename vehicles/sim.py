@@ -159,7 +159,8 @@ def advance(scn: Scenario, state: VehicleState, streams: Streams) -> VehicleStat
 
 
 def command_hold(state: VehicleState, hold: bool) -> VehicleState:
-    return replace(state, hold=hold, velocity=None if hold else state.velocity)
+    """Hold (hover) or resume: either way any velocity override ends."""
+    return replace(state, hold=hold, velocity=None)
 
 
 def command_velocity(state: VehicleState, vx_east_mps: float, vy_north_mps: float,
