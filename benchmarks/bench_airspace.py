@@ -6,7 +6,7 @@ many fleets at once, the loop one vehicle at a time in plain Python, in the
 same run. Prints vehicle-steps per second of each and the ratio; writes
 ``benchmarks/results/bench_airspace.json``.
 
-    python benchmarks/bench_airspace.py [--vehicles 8] [--replicas 4000] [--steps 200]
+    python benchmarks/bench_airspace.py [--vehicles 8] [--replicas 1000] [--steps 400]
 """
 
 from __future__ import annotations
@@ -72,8 +72,8 @@ def loop_fleet(n: int, steps: int, p: AirspaceParams, seed: int) -> int:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vehicles", type=int, default=8)
-    parser.add_argument("--replicas", type=int, default=4000)
-    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--replicas", type=int, default=1000)
+    parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--loop-steps", type=int, default=3000)
     args = parser.parse_args()
     n = args.vehicles

@@ -29,8 +29,7 @@ import struct
 import threading
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 log = logging.getLogger(__name__)
 
@@ -53,9 +52,11 @@ _CLOCK = struct.Struct("<IBBBd")  # tick, phase, mode, stop, t_s
 _STAMP = struct.Struct("<IB")
 
 
-@dataclass(frozen=True)
-class ClockMessage:
-    """One phase start, or the stop signal. ``lost`` names the nodes dropped so far."""
+class ClockMessage(NamedTuple):
+    """One phase start, or the stop signal. ``lost`` names the nodes dropped so far.
+
+    A NamedTuple rather than a frozen dataclass: every node decodes one per phase.
+    """
 
     tick: int
     phase: Phase
@@ -132,6 +133,8 @@ class Inbox:
             self._cv.notify_all()
 
     def has(self, wanted: Mapping[str, tuple[int, Phase] | None]) -> bool:
+        if not wanted:
+            return True
         with self._cv:
             return all(s is None or (k, s[0], int(s[1])) in self._stamped
                        for k, s in wanted.items())
@@ -143,6 +146,8 @@ class Inbox:
         In lockstep (``wait``) it waits up to ``timeout_s`` for every stamped
         input; it returns the inputs and the keys that never came.
         """
+        if not wanted:
+            return {}, []
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
 
         def missing() -> list[str]:

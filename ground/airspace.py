@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from controllers.avoidance import STEER, STOP, decide, wrapped_delta
+from controllers.avoidance import STEER, STOP, decide, pair_deltas, stop_actions
 
 
 @dataclass(frozen=True)
@@ -86,30 +86,39 @@ def simulate(protocol: str, n: int, p: AirspaceParams, *, distance_bins: int = 2
     r = p.replicas
     k = min(p.steps, p.steps_per_replica) if p.steps >= p.steps_per_replica else p.steps
     b = p.box_m
-    pos = rng.uniform(0.0, b, size=(r, n, 2))
-    heading = np.zeros((r, n))
+    # float32 state: positions resolve to ~10 um in a 100 m box, far below any distance
+    # this engine scores, and every array pass costs half as much as in float64
+    pos = rng.uniform(0.0, b, size=(r, n, 2)).astype(np.float32)
+    heading = np.zeros((r, n), dtype=np.float32)
     left = np.zeros((r, n), dtype=int)
     hits = np.zeros((r, k), dtype=bool)
     width = (b / math.sqrt(2)) / distance_bins
     dist_hist = np.zeros(distance_bins + 1)
     node_hist = np.zeros((node_bins, node_bins))
-    iu = np.triu_indices(n, 1)
+    pairs = pair_deltas(pos, b)
     for step in range(-p.burn_in, k):
         redraw = left <= 0
-        heading = np.where(redraw, rng.uniform(0.0, 2 * math.pi, size=(r, n)), heading)
+        heading = np.where(redraw, rng.uniform(0.0, 2 * math.pi, size=(r, n)).astype(np.float32),
+                           heading)
         left = np.where(redraw, p.travel_steps, left) - 1
         if protocol == "none":
             fly, speed = heading, p.speed_mps
+        elif protocol == "stop":  # the same rule on pairs only (see stop_actions)
+            fly = heading
+            speed = np.where(stop_actions(pairs, n, p.sense_m, rng), 0.0, p.speed_mps)[..., None]
         else:
             dec = decide(protocol, pos, p.sense_m, b, rng)
             fly = np.where(dec.action == STEER, dec.heading_rad, heading)
             speed = np.where(dec.action == STOP, 0.0, p.speed_mps)[..., None]
-        step_xy = np.stack([np.cos(fly), np.sin(fly)], axis=-1) * speed
-        pos = np.mod(pos + step_xy, b)
+        fly32 = fly.astype(np.float32, copy=False)  # float32 trig is ~5x faster here
+        step_xy = np.stack([np.cos(fly32), np.sin(fly32)], axis=-1) * \
+            np.asarray(speed, dtype=np.float32)
+        pos = pos + step_xy
+        pos -= np.float32(b) * np.floor(pos / np.float32(b))  # wrap into [0, B)
+        pairs = pair_deltas(pos, b)
         if step < 0:
             continue
-        pair = wrapped_delta(pos[:, iu[0]], pos[:, iu[1]], b)  # (R, pairs, 2)
-        d = np.hypot(pair[..., 0], pair[..., 1])
+        d = np.sqrt(pairs[0] * pairs[0] + pairs[1] * pairs[1])
         hits[:, step] = (d <= p.collide_m).any(axis=1)
         dist_hist += np.bincount(np.minimum((d / width).astype(int), distance_bins).ravel(),
                                  minlength=distance_bins + 1)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
 import signal
 import socket
 import subprocess
@@ -176,8 +177,18 @@ def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,
 
         progress = Progress(scn.run.ticks, scn.run.dt_s, enabled=show_progress)
 
+        # the recorder decodes each closed tick on its own thread, off the barrier's path
+        closing: queue.SimpleQueue[int | None] = queue.SimpleQueue()
+
+        def close_ticks() -> None:
+            while (tick := closing.get()) is not None:
+                recorder.close_tick(tick)
+
+        closer = threading.Thread(target=close_ticks, name="recorder", daemon=True)
+        closer.start()
+
         def ticked(tick: int) -> None:
-            recorder.close_tick(tick)
+            closing.put(tick)
             progress.update(tick + 1)
             if on_tick is not None:
                 on_tick(tick, children)
@@ -209,7 +220,9 @@ def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,
         progress.finish()
         codes = children.shutdown()
         if stats.ticks:  # stragglers (realtime) of ticks already closed
-            recorder.close_tick(stats.ticks - 1)
+            closing.put(stats.ticks - 1)
+        closing.put(None)
+        closer.join()
     recorder.late = dict(stats.late)
     for name, code in sorted(codes.items()):
         if code not in (0, -signal.SIGTERM) and name not in master.lost:
