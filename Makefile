@@ -23,6 +23,8 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
 
 bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_channel.py
+	$(BIN)/python benchmarks/bench_airspace.py
 	$(BIN)/python benchmarks/bench_lockstep.py
 
 lint: $(STAMP)
