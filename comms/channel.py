@@ -89,24 +89,44 @@ class Channel:
         def mounted(own: int, peer: int) -> bool:
             return any(m.peer == peer for m in scn.vehicle(own).antennas)
 
-        def side(own: np.ndarray, peer: np.ndarray):
-            e = np.array([env(int(s)) for s in own]) if self.n else np.zeros((0, 3))
-            d = np.array([mounted(int(a), int(b)) for a, b in zip(own, peer, strict=True)],
-                         dtype=bool)
-            return e[:, 0], e[:, 1], e[:, 2], d
-
-        self._tx_env = side(self.tx, self.rx)
-        self._rx_env = side(self.rx, self.tx)
-        self._tx_trig = (np.cos(self._tx_env[2]), np.sin(self._tx_env[2]))
-        self._rx_trig = (np.cos(self._rx_env[2]), np.sin(self._rx_env[2]))
+        self._env = {v.sysid: env(v.sysid) for v in scn.vehicles}
+        self._mounted = (np.array([mounted(int(a), int(b)) for a, b in zip(self.tx, self.rx,
+                                                                          strict=True)], bool),
+                         np.array([mounted(int(b), int(a)) for a, b in zip(self.tx, self.rx,
+                                                                          strict=True)], bool))
+        self._sides()
         pairs = sorted({(min(a, b), max(a, b)) for a, b in links})
         pair_index = {p: i for i, p in enumerate(pairs)}
         self.link_pair = np.array([pair_index[(min(a, b), max(a, b))] for a, b in links],
                                   dtype=int)
         self.n_pairs = len(pairs)
         self.zones = tuple((np.array(z.polygon, dtype=float), z.loss_db) for z in radio.blockage)
+        self.zone_on = [True] * len(self.zones)
         self.shadow_db: np.ndarray | None = None
         self.last_xyz: dict[int, np.ndarray] = {}
+
+    def _sides(self) -> None:
+        """Per-link environment arrays of both sides, from the per-UAV environment."""
+        def side(own: np.ndarray, mounted: np.ndarray):
+            e = np.array([self._env[int(s)] for s in own]) if self.n else np.zeros((0, 3))
+            return e[:, 0], e[:, 1], e[:, 2], mounted
+
+        self._tx_env = side(self.tx, self._mounted[0])
+        self._rx_env = side(self.rx, self._mounted[1])
+        self._tx_trig = (np.cos(self._tx_env[2]), np.sin(self._tx_env[2]))
+        self._rx_trig = (np.cos(self._rx_env[2]), np.sin(self._rx_env[2]))
+
+    def set_environment(self, sysid: int, *, gain_max_dbi: float | None = None,
+                        gain_min_dbi: float | None = None, shift_deg: float | None = None) -> None:
+        """Change one UAV's true environment from now on (scripted scenario changes)."""
+        gmax, gmin, shift = self._env[sysid]
+        self._env[sysid] = (gmax if gain_max_dbi is None else gain_max_dbi,
+                            gmin if gain_min_dbi is None else gain_min_dbi,
+                            shift if shift_deg is None else -math.radians(shift_deg))
+        self._sides()
+
+    def set_blockage(self, index: int, on: bool) -> None:
+        self.zone_on[index] = on
 
     def geometry(self, truths: dict[int, VehicleTruth]):
         """Arrays of both ends of every link; lost vehicles make their links inactive."""
@@ -134,8 +154,8 @@ class Channel:
         rg, rm, rs, rd = self._rx_env
         tx = LinkSide(tg, tm, ts, tx_heading, td, self._tx_trig)
         rx = LinkSide(rg, rm, rs, rx_heading, rd, self._rx_trig)
-        loss = blockage_loss_db(geo.tx_xyz[:, :2], geo.rx_xyz[:, :2], self.zones) \
-            if self.zones else 0.0
+        zones = tuple(z for z, on in zip(self.zones, self.zone_on, strict=True) if on)
+        loss = blockage_loss_db(geo.tx_xyz[:, :2], geo.rx_xyz[:, :2], zones) if zones else 0.0
         mean, err = mean_rssi_dbm(self.pattern, radio.tx_power_dbm, radio.frequency_hz, geo,
                                   tx, rx, loss)
         noise = rng.standard_normal(self.n) * radio.noise_sigma_db

@@ -11,6 +11,7 @@
 | <prefix>/uav/<sysid>/radio/tx | companion <sysid> | DECIDE | frames sent over the air |
 | <prefix>/uav/<sysid>/onboard | companion <sysid> | DECIDE | onboard state (NAMED_VALUE_INT) |
 | <prefix>/uav/<sysid>/radio/rx | comms | CHANNEL | LINK_RSSI, frames delivered, ADSB_VEHICLE |
+| <prefix>/channel/rx | ground (scripts) | - | PARAM_SET to the channel (sysid 250) |
 | <prefix>/links | comms | CHANNEL | true link table (numpy records, `comms.channel.LINK_DTYPE`) |
 
 Stamped payloads carry ``(tick, phase)`` in the Zenoh attachment; the payload
@@ -63,6 +64,11 @@ class Keys:
 
     def truth(self, sysid: int) -> str:
         return f"{self.prefix}/uav/{sysid}/truth"
+
+    @property
+    def channel_rx(self) -> str:
+        """Frames to the channel model itself (PARAM_SET of environment values)."""
+        return f"{self.prefix}/channel/rx"
 
     @property
     def links(self) -> str:

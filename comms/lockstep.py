@@ -23,6 +23,7 @@ processes them sorted by key, so runs are deterministic under any load.
 from __future__ import annotations
 
 import enum
+import json
 import logging
 import signal
 import struct
@@ -53,7 +54,9 @@ _STAMP = struct.Struct("<IB")
 
 
 class ClockMessage(NamedTuple):
-    """One phase start, or the stop signal. ``lost`` names the nodes dropped so far.
+    """One phase start, or the stop signal. ``lost`` names the nodes dropped so far;
+    ``loose`` counts the unstamped payloads (scripted commands) the launcher sent
+    to a key just before this tick, which its subscriber must have before it steps.
 
     A NamedTuple rather than a frozen dataclass: every node decodes one per phase.
     """
@@ -64,17 +67,21 @@ class ClockMessage(NamedTuple):
     mode: Mode = Mode.LOCKSTEP
     stop: bool = False
     lost: tuple[str, ...] = ()
+    loose: tuple[tuple[str, int], ...] = ()
 
     def encode(self) -> bytes:
         head = _CLOCK.pack(self.tick, int(self.phase), int(self.mode), int(self.stop), self.t_s)
-        return head + ",".join(self.lost).encode()
+        if not self.lost and not self.loose:
+            return head
+        return head + json.dumps([list(self.lost), [list(kv) for kv in self.loose]]).encode()
 
     @staticmethod
     def decode(payload: bytes) -> ClockMessage:
         tick, phase, mode, stop, t_s = _CLOCK.unpack_from(payload)
-        rest = payload[_CLOCK.size:].decode()
-        return ClockMessage(tick, Phase(phase), t_s, Mode(mode), bool(stop),
-                            tuple(rest.split(",")) if rest else ())
+        rest = payload[_CLOCK.size:]
+        lost, loose = json.loads(rest) if rest else ([], [])
+        return ClockMessage(tick, Phase(phase), t_s, Mode(mode), bool(stop), tuple(lost),
+                            tuple((k, int(n)) for k, n in loose))
 
 
 def encode_stamp(tick: int, phase: Phase) -> bytes:
@@ -99,7 +106,9 @@ def expected_stamp(tick: int, phase: Phase, producer_phase: Phase) -> tuple[int,
 class Participant(Protocol):
     """The logic of one node, free of any bus: what a `NodeShell` or the in-process runner drive.
 
-    ``inputs`` maps each subscribed key to the node that produces it;
+    ``inputs`` maps each subscribed key to the node that produces it and its
+    phase (phase None: nobody publishes it stamped; unstamped frames from a
+    ground station or a script are taken at the next step, never awaited);
     ``outputs`` lists the keys published in each phase the node acts in.
     ``step`` gets, for each input key, the concatenated frames due at this
     phase (b"" when the producer sent nothing) and returns a payload for each
@@ -108,7 +117,7 @@ class Participant(Protocol):
 
     name: str
     phases: frozenset[Phase]
-    inputs: Mapping[str, tuple[str, Phase]]
+    inputs: Mapping[str, tuple[str, Phase | None]]
     outputs: Mapping[Phase, tuple[str, ...]]
 
     def step(self, tick: int, phase: Phase, t_s: float,
@@ -132,15 +141,18 @@ class Inbox:
                 self._stamped[(key, stamp[0], int(stamp[1]))] = payload
             self._cv.notify_all()
 
-    def has(self, wanted: Mapping[str, tuple[int, Phase] | None]) -> bool:
+    def has(self, wanted: Mapping[str, tuple[int, Phase] | None],
+            loose: Mapping[str, int] | None = None) -> bool:
         if not wanted:
             return True
         with self._cv:
             return all(s is None or (k, s[0], int(s[1])) in self._stamped
-                       for k, s in wanted.items())
+                       for k, s in wanted.items()) and \
+                all(len(self._loose.get(k, ())) >= n for k, n in (loose or {}).items())
 
     def take(self, wanted: Mapping[str, tuple[int, Phase] | None], timeout_s: float | None,
-             wait: bool, stop: threading.Event) -> tuple[dict[str, bytes], list[str]]:
+             wait: bool, stop: threading.Event, loose: Mapping[str, int] | None = None
+             ) -> tuple[dict[str, bytes], list[str]]:
         """Collect one payload per wanted key; loose (unstamped) payloads are appended.
 
         In lockstep (``wait``) it waits up to ``timeout_s`` for every stamped
@@ -152,7 +164,8 @@ class Inbox:
 
         def missing() -> list[str]:
             return [k for k, s in wanted.items()
-                    if s is not None and (k, s[0], int(s[1])) not in self._stamped]
+                    if s is not None and (k, s[0], int(s[1])) not in self._stamped] + \
+                [k for k, n in (loose or {}).items() if len(self._loose.get(k, ())) < n]
 
         with self._cv:
             while wait and missing() and not stop.is_set():
@@ -208,11 +221,15 @@ class NodeShell:
         self.steps = 0
 
     def _wanted(self, msg: ClockMessage) -> dict[str, tuple[int, Phase] | None]:
+        """The stamp awaited per input key; None: take only what came unstamped."""
         return {
-            key: (expected_stamp(msg.tick, msg.phase, phase) if producer not in msg.lost
-                  else None)
+            key: (expected_stamp(msg.tick, msg.phase, phase)
+                  if phase is not None and producer not in msg.lost else None)
             for key, (producer, phase) in self.p.inputs.items()
         }
+
+    def _loose(self, msg: ClockMessage) -> dict[str, int]:
+        return {k: n for k, n in msg.loose if k in self.p.inputs}
 
     def _on_clock(self, _key: str, payload: bytes, _att: bytes | None) -> None:
         msg = ClockMessage.decode(payload)
@@ -220,7 +237,8 @@ class NodeShell:
             return
         with self._cv:
             fast = (not self._queue and not self._busy and not msg.stop
-                    and (msg.mode == Mode.REALTIME or self.inbox.has(self._wanted(msg))))
+                    and (msg.mode == Mode.REALTIME
+                         or self.inbox.has(self._wanted(msg), self._loose(msg))))
             if not fast:
                 self._queue.append(msg)
                 self._cv.notify_all()
@@ -253,7 +271,7 @@ class NodeShell:
     def _handle(self, msg: ClockMessage) -> None:
         lockstep = msg.mode == Mode.LOCKSTEP
         inputs, absent = self.inbox.take(self._wanted(msg), self.input_timeout_s, lockstep,
-                                         self.stop)
+                                         self.stop, self._loose(msg))
         if absent:
             self.missing_inputs += len(absent)
             log.error("tick %d %s: inputs never arrived: %s", msg.tick, msg.phase.name,

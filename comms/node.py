@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import re
 import sys
 from collections.abc import Mapping
 
@@ -25,7 +26,7 @@ from comms.codec import DecodeStats, Encoder, decode, frames
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
-from comms.lockstep import NodeShell, Phase
+from comms.lockstep import MASTER_NODE, NodeShell, Phase
 from comms.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
@@ -62,6 +63,7 @@ class CommsNode:
         for s in scn.sysids:
             self.inputs[keys.truth(s)] = (vehicle_node(s), Phase.SENSE)
             self.inputs[keys.radio_tx(s)] = (companion_node(s), Phase.DECIDE)
+        self.inputs[keys.channel_rx] = (MASTER_NODE, None)  # unstamped: scripted changes
         self.outputs = {Phase.CHANNEL: tuple(keys.radio_rx(s) for s in scn.sysids)
                         + (keys.links,)}
         self.encoder = Encoder(CHANNEL_SYSID, mav.MAV_COMP_ID_TELEMETRY_RADIO)
@@ -73,6 +75,8 @@ class CommsNode:
     def step(self, tick: int, phase: Phase, t_s: float,
              inputs: Mapping[str, bytes]) -> dict[str, bytes]:
         keys = self.keys
+        for msg in decode(inputs.get(keys.channel_rx, b""), self.stats):
+            self._control(msg)
         truths = truths_from({s: inputs.get(keys.truth(s), b"") for s in self.scn.sysids},
                              self.stats)
         sent = {s: [raw for _msg, raw in frames(inputs.get(keys.radio_tx(s), b""), self.stats)]
@@ -93,6 +97,30 @@ class CommsNode:
         out = {keys.radio_rx(s): b"".join(per_rx[s]) for s in self.scn.sysids}
         out[keys.links] = table.to_bytes()
         return out
+
+    def _control(self, msg) -> None:
+        """PARAM_SET addressed to the channel: ENV<sysid>_SHIFT / _GMAX / _GMIN, BLOCK<i>_ON."""
+        if msg.get_type() != "PARAM_SET" or msg.target_system not in (0, CHANNEL_SYSID):
+            return
+        name = msg.param_id.split("\x00", 1)[0] if isinstance(msg.param_id, str) else \
+            msg.param_id.decode(errors="replace").split("\x00", 1)[0]
+        value = float(msg.param_value)
+        match = re.fullmatch(r"ENV(\d+)_(SHIFT|GMAX|GMIN)|BLOCK(\d+)_ON", name)
+        if match is None:
+            log.warning("channel: unknown parameter %r", name)
+            return
+        if match.group(3) is not None:
+            index = int(match.group(3))
+            if index < len(self.channel.zones):
+                self.channel.set_blockage(index, value >= 0.5)
+            return
+        sysid, what = int(match.group(1)), match.group(2)
+        if sysid not in self.scn.sysids:
+            log.warning("channel: no vehicle %d for %s", sysid, name)
+            return
+        field = {"SHIFT": "shift_deg", "GMAX": "gain_max_dbi", "GMIN": "gain_min_dbi"}[what]
+        self.channel.set_environment(sysid, **{field: value})
+        log.info("channel: %s = %g", name, value)
 
     def _traffic(self, truths: dict[int, VehicleTruth], per_rx: dict[int, list[bytes]],
                  us: int) -> None:

@@ -10,7 +10,9 @@ converted to model radians by the packages that use them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -196,6 +198,61 @@ class VehicleConfig:
     environment: Environment = Environment()
 
 
+SET_KEY = re.compile(r"vehicle\.(\d+)\.environment\.(shift_deg|gain_max_dbi|gain_min_dbi)"
+                      r"|radio\.blockage\.(\d+)\.enabled")
+SCRIPT_ACTIONS = ("gps_deny", "gps_restore", "command", "set", "kill", "freeze", "pause")
+SCRIPT_COMMANDS = ("hold", "resume", "plate_yaw", "param")
+OPS = ("<", "<=", "==", "!=", ">=", ">")
+SERIES_STATS = ("mean", "min", "max")
+
+
+@dataclass(frozen=True)
+class ScriptAction:
+    """A timed action (``[[script]]``), carried out through the paths a user would take."""
+
+    at_s: float
+    action: str
+    sysids: tuple[int, ...] = ()
+    node: str = ""  # kill / freeze: a node name instead of the vehicles of ``sysids``
+    command: str = ""  # command: hold | resume | plate_yaw | param
+    yaw_deg: float = 0.0  # plate_yaw: body-relative, clockwise
+    plate: int = 0  # plate_yaw: plate id, 0 for all
+    param: str = ""  # command = "param": the parameter name
+    key: str = ""  # set: what to change (see the README)
+    value: float = 0.0  # param / set
+    duration_s: float = 0.0  # pause: wall-clock seconds
+
+
+@dataclass(frozen=True)
+class Expect:
+    """An expectation (``[[expect]]``) on a metric, on events, or on a time series."""
+
+    metric: str = ""
+    event: str = ""
+    series: str = ""
+    op: str = ""
+    value: float | str | bool | None = None
+    sysid: int | None = None
+    between_s: tuple[float, float] | None = None
+    count: int | None = None
+    stat: str = "mean"
+    name: str = ""
+
+    def describe(self) -> str:
+        if self.name:
+            return self.name
+        if self.metric:
+            return f"{self.metric} {self.op} {self.value!r}"
+        if self.series:
+            w = self.between_s
+            return f"{self.stat}({self.series}) over {w[0]:g}..{w[1]:g} s {self.op} {self.value!r}"
+        who = f" sysid {self.sysid}" if self.sysid is not None else ""
+        when = f" between {self.between_s[0]:g} and {self.between_s[1]:g} s" \
+            if self.between_s else ""
+        many = f" count {self.count}" if self.count is not None else ""
+        return f"event {self.event}{who}{when}{many}"
+
+
 @dataclass(frozen=True)
 class Scenario:
     run: RunConfig
@@ -207,6 +264,8 @@ class Scenario:
     onboard: OnboardConfig = OnboardConfig()
     telemetry: TelemetryConfig = TelemetryConfig()
     bus: BusSection = BusSection()
+    script: tuple[ScriptAction, ...] = ()
+    expect: tuple[Expect, ...] = ()
     source: str = field(default="<scenario>", compare=False)
 
     @property
@@ -452,6 +511,69 @@ def _vehicle(r: Reader) -> VehicleConfig:
     return v
 
 
+def _script(r: Reader) -> ScriptAction:
+    action = r.string("action", choices=SCRIPT_ACTIONS)
+    sysids = r.array("sysids", [])
+    for i, x in enumerate(sysids):
+        if isinstance(x, bool) or not isinstance(x, int):
+            r.issues.add(join(join(r.path, "sysids"), i), "an integer sysid", describe(x))
+    a = ScriptAction(
+        at_s=r.number("at_s", minimum=0.0), action=action,
+        sysids=tuple(x for x in sysids if isinstance(x, int) and not isinstance(x, bool)),
+        node=r.string("node", ""),
+        command=r.string("command", "", choices=SCRIPT_COMMANDS if "command" in r.table else ()),
+        yaw_deg=r.number("yaw_deg", 0.0, minimum=-360.0, maximum=360.0),
+        plate=r.integer("plate", 0, minimum=0, maximum=6),
+        param=r.string("param", ""), key=r.string("key", ""),
+        value=r.number("value", 0.0), duration_s=r.number("duration_s", 0.0, minimum=0.0),
+    )
+    if action in ("gps_deny", "gps_restore", "command"):
+        r.check(bool(a.sysids), "sysids", f"the vehicles the {action} applies to", "none")
+    if action == "command":
+        r.check(bool(a.command), "command", "one of " + ", ".join(SCRIPT_COMMANDS), "nothing")
+        if a.command == "param":
+            r.check(bool(a.param), "param", "a parameter name", "nothing")
+    if action in ("kill", "freeze"):
+        r.check(bool(a.sysids) != bool(a.node), "node", "either node or sysids", "both or none")
+    if action == "set":
+        r.check(SET_KEY.fullmatch(a.key) is not None, "key",
+                "vehicle.<sysid>.environment.(shift_deg|gain_max_dbi|gain_min_dbi) or "
+                "radio.blockage.<i>.enabled", describe(a.key))
+    return a
+
+
+def _expect(r: Reader) -> Expect:
+    kinds = [k for k in ("metric", "event", "series") if k in r.table]
+    r.check(len(kinds) == 1, "", "exactly one of metric, event or series",
+            f"{', '.join(kinds) or 'none'}")
+    between = r.raw("between_s", None)
+    window = None
+    if between is not None:
+        ok = (isinstance(between, list) and len(between) == 2
+              and all(isinstance(v, int | float) and not isinstance(v, bool) for v in between)
+              and between[0] <= between[1])
+        r.check(ok, "between_s", "[start_s, end_s] with start <= end", describe(between))
+        window = (float(between[0]), float(between[1])) if ok else None
+    value = r.raw("value", None)
+    e = Expect(
+        metric=r.string("metric", ""), event=r.string("event", ""), series=r.string("series", ""),
+        op=r.string("op", "", choices=OPS if "op" in r.table else ()), value=value,
+        sysid=r.integer("sysid", minimum=1, maximum=255) if "sysid" in r.table else None,
+        between_s=window, count=r.integer("count", minimum=0) if "count" in r.table else None,
+        stat=r.string("stat", "mean", choices=SERIES_STATS), name=r.string("name", ""),
+    )
+    if e.metric or e.series:
+        r.check(bool(e.op), "op", "one of " + " ".join(OPS), "nothing")
+        r.check(value is not None and not isinstance(value, dict | list), "value",
+                "a number, string or boolean to compare with", describe(value))
+    if e.series:
+        r.check(window is not None, "between_s", "the window [start_s, end_s]", "nothing")
+    if e.event:
+        r.check(window is not None or e.count is not None, "between_s",
+                "between_s, count, or both", "neither")
+    return e
+
+
 def _cross_checks(s: Scenario, issues: Issues) -> None:
     seen: dict[int, int] = {}
     for i, v in enumerate(s.vehicles):
@@ -475,6 +597,19 @@ def _cross_checks(s: Scenario, issues: Issues) -> None:
                 if not 0.0 <= val < b:
                     issues.add(f"vehicle[{i}].start.{key}",
                                f"a position in [0, {b:g}) inside the torus airspace", f"{val:g}")
+    for i, a in enumerate(s.script):
+        if a.at_s >= s.run.duration_s:
+            issues.add(f"script[{i}].at_s",
+                       f"a time within the run (< duration_s = {s.run.duration_s:g})",
+                       f"{a.at_s:g}")
+        for who in a.sysids:
+            if who not in ids:
+                issues.add(f"script[{i}].sysids", "sysids of vehicles in the scenario",
+                           f"unknown sysid {who}")
+    for i, e in enumerate(s.expect):
+        if e.sysid is not None and e.sysid not in ids:
+            issues.add(f"expect[{i}].sysid", "the sysid of a vehicle in the scenario",
+                       f"{e.sysid}")
     if s.radio.topology != "all":
         for i, (a, b) in enumerate(s.radio.topology):
             for who in (a, b):
@@ -514,6 +649,8 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
         onboard=_onboard(sections["onboard"]),
         telemetry=_telemetry(sections["telemetry"], run.dt_s),
         bus=_bus(sections["bus"]),
+        script=tuple(tables(top, "script", _script)),
+        expect=tuple(tables(top, "expect", _expect)),
         source=source,
     )
     for r in (run_r, *sections.values(), top):
@@ -648,9 +785,11 @@ def to_toml_dict(s: Scenario) -> dict[str, Any]:
 
     out: dict[str, Any] = {}
     for f in fields(s):
-        if f.name in ("source", "vehicles", "telemetry"):
+        if f.name in ("source", "vehicles", "telemetry", "script", "expect"):
             continue
         out[f.name] = clean(asdict(getattr(s, f.name)))
+    out["script"] = [_non_default(a) for a in s.script]
+    out["expect"] = [_non_default(e) for e in s.expect]
     out["telemetry"] = {"rates_hz": dict(s.telemetry.rates_hz)}
     out["vehicle"] = []
     for v in s.vehicles:
@@ -661,6 +800,16 @@ def to_toml_dict(s: Scenario) -> dict[str, Any]:
         out["vehicle"].append(d)
     if s.world.airspace.kind == "open":
         out["world"]["airspace"] = {"kind": "open"}
+    return out
+
+
+def _non_default(obj: Any) -> dict[str, Any]:
+    """The fields of a dataclass that differ from their defaults (required ones always)."""
+    out = {}
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if f.default is dataclasses.MISSING or value != f.default:
+            out[f.name] = list(value) if isinstance(value, tuple) else value
     return out
 
 

@@ -88,6 +88,8 @@ def cmd_run(args) -> int:
     if not args.out:
         _point_latest(out_dir)
     print(_summary(result.metrics))
+    for o in result.metrics.get("expectations", []):
+        print(f"{'ok  ' if o['passed'] else 'FAIL'} {o['expect']}: found {o['found']!r}")
     for name in result.lost:
         print(f"lost: {name} (see {out_dir / 'logs' / (name + '.log')})")
     print(f"output: {out_dir}")
@@ -166,6 +168,23 @@ def cmd_airspace(args) -> int:
     return EXIT_OK
 
 
+def cmd_test(args) -> int:
+    from ground.scenario_tests import collect, junit, run_all, table
+
+    scenarios = collect(args.targets)
+    if not scenarios:
+        print("swarmlink test: no scenario with [[expect]] found in "
+              + ", ".join(args.targets), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = Path(args.out) if args.out else _out_dir(args, "test")
+    results = run_all(scenarios, out, inprocess=args.inprocess, jobs=args.jobs)
+    print(table(results))
+    if args.junit:
+        junit(results, Path(args.junit))
+        print(f"wrote {args.junit}")
+    return EXIT_OK if all(r.passed for r in results) else EXIT_FAILED
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarmlink", description=__doc__.splitlines()[0])
     p.add_argument("-v", "--verbose", action="store_true")
@@ -198,6 +217,15 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--runs", type=int, required=True)
     batch.add_argument("--jobs", type=int, default=1)
     batch.set_defaults(func=cmd_batch)
+    test = sub.add_parser("test", help="run scenarios with expectations, report pass/fail")
+    test.add_argument("targets", nargs="+", metavar="PATH_OR_NAME",
+                      help="scenario files, folders of them, built-in names, or 'builtins'")
+    test.add_argument("--jobs", type=int, default=1)
+    test.add_argument("--junit", help="write JUnit XML here")
+    test.add_argument("--inprocess", action="store_true", help="run without processes")
+    test.add_argument("--out", help="output folder (default runs/test-<UTC time>)")
+    test.set_defaults(func=cmd_test)
+
     air = sub.add_parser("airspace", help="airspace statistics: theory beside simulation")
     air.add_argument("--protocol", default="none,stop,turn,reverse")
     air.add_argument("--vehicles", default="2,4,6,8")

@@ -46,6 +46,7 @@ class Master:
         mode: Mode,
         ack_timeout_s: float,
         on_tick: Callable[[int], None] = lambda tick: None,
+        before_tick: Callable[[int], dict[str, int] | None] = lambda tick: None,
         on_lost: Callable[[str, int, str], None] = lambda name, tick, reason: None,
         is_dead: Callable[[str], bool] = lambda name: False,
         stop: threading.Event | None = None,
@@ -58,6 +59,8 @@ class Master:
         self.mode = mode
         self.ack_timeout_s = ack_timeout_s
         self.on_tick = on_tick
+        self.before_tick = before_tick
+        self._t0: float | None = None
         self.on_lost = on_lost
         self.is_dead = is_dead
         self.stop = stop or threading.Event()
@@ -154,29 +157,39 @@ class Master:
         self.stats.barrier_wait_s += time.monotonic() - started
         self.stats.phases += 1
 
-    def run(self) -> MasterStats:
-        """Run every tick; returns early (``stopped_early``) when ``stop`` is set."""
+    def run_tick(self, tick: int) -> bool:
+        """Run every phase of one tick; False when ``stop`` was set (the tick is abandoned)."""
         lockstep = self.mode == Mode.LOCKSTEP
         phases = [p for p in Phase if any(p in ph for ph in self.participants.values())]
-        t0 = time.monotonic()
-        for tick in range(self.ticks):
-            for i, phase in enumerate(phases):
-                if self.stop.is_set():
-                    self.stats.stopped_early = True
-                    return self.stats
-                self._publish(ClockMessage(tick, phase, tick * self.dt_s, self.mode,
-                                           lost=tuple(self.lost)))
-                if lockstep:
-                    deadline = time.monotonic() + self.ack_timeout_s
-                else:
-                    deadline = t0 + (tick + (i + 1) / len(phases)) * self.dt_s
-                self._wait_phase(tick, phase, deadline, lockstep)
-                if not lockstep:
-                    self._drop_silent(tick, phase, t0)
-            self.on_tick(tick)
-            self.stats.ticks = tick + 1
+        if self._t0 is None:
+            self._t0 = time.monotonic() - tick * self.dt_s
+        t0 = self._t0
+        sent = self.before_tick(tick) or {}  # unstamped payloads just sent, per key
+        loose = tuple(sorted(sent.items()))
+        for i, phase in enumerate(phases):
+            if self.stop.is_set():
+                self.stats.stopped_early = True
+                return False
+            self._publish(ClockMessage(tick, phase, tick * self.dt_s, self.mode,
+                                       lost=tuple(self.lost), loose=loose))
+            if lockstep:
+                deadline = time.monotonic() + self.ack_timeout_s
+            else:
+                deadline = t0 + (tick + (i + 1) / len(phases)) * self.dt_s
+            self._wait_phase(tick, phase, deadline, lockstep)
             if not lockstep:
-                self.stop.wait(max(0.0, t0 + (tick + 1) * self.dt_s - time.monotonic()))
+                self._drop_silent(tick, phase, t0)
+        self.on_tick(tick)
+        self.stats.ticks = tick + 1
+        if not lockstep:
+            self.stop.wait(max(0.0, t0 + (tick + 1) * self.dt_s - time.monotonic()))
+        return True
+
+    def run(self) -> MasterStats:
+        """Run every tick; returns early (``stopped_early``) when ``stop`` is set."""
+        for tick in range(self.stats.ticks, self.ticks):
+            if not self.run_tick(tick):
+                break
         return self.stats
 
     def _drop_silent(self, tick: int, phase: Phase, t0: float) -> None:

@@ -34,6 +34,7 @@ from ground.clock import Master, MasterStats
 from ground.nodes import NodeSpec, node_specs
 from ground.progress import Progress
 from ground.recorder import Recorder, write_text_atomic
+from ground.script import schedule
 
 log = logging.getLogger(__name__)
 
@@ -131,107 +132,210 @@ def _wait(proc: subprocess.Popen, deadline: float) -> None:
         pass
 
 
+class LiveRun:
+    """A multi-process run the caller can step: ``with LiveRun(...) as run: run.step()``.
+
+    Entering opens the launcher's router, spawns every node and waits until all
+    have joined; `step` runs one tick (script actions first); leaving (or
+    `finish`) sends the stop message, shuts the children down and writes the
+    output folder. `launch` is ``with LiveRun(...) as run: run.run_all()``.
+    """
+
+    def __init__(self, scn: Scenario, out_dir: Path, *, show_progress: bool = True,
+                 stop: threading.Event | None = None,
+                 on_tick: Callable[[int, Children], None] | None = None) -> None:
+        self.scn = scn
+        self.out_dir = out_dir
+        self.stop = stop or threading.Event()
+        self.on_tick = on_tick
+        self.keys = Keys(f"swarmlink/{scn.run.name}-{uuid.uuid4().hex[:8]}")
+        self.specs = node_specs(scn)
+        self.recorder = Recorder(scn, out_dir)
+        self.children = Children(out_dir / "logs")
+        self.progress = Progress(scn.run.ticks, scn.run.dt_s, enabled=show_progress)
+        self.script = schedule(scn, self.keys)
+        self.tick = 0
+        self.result: RunResult | None = None
+        self._closing: queue.SimpleQueue[int | None] = queue.SimpleQueue()
+        self._closed = threading.Condition()
+        self._listeners: list[Callable[[str, int, bytes], None]] = []
+
+    # ------------------------------------------------------------------ start
+    def __enter__(self) -> LiveRun:
+        scn, keys = self.scn, self.keys
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        (self.out_dir / "logs").mkdir(exist_ok=True)
+        scenario_path = self.out_dir / "scenario.toml"
+        write_text_atomic(scenario_path, dump_scenario(scn))
+        router_port = free_port()
+        self.bus = ZenohBus(BusConfig(keys.prefix, mode="router",
+                                      listen=(endpoint(router_port),),
+                                      connect=scn.bus.zenoh_connect, lease_s=scn.bus.lease_s))
+        self.bus.__enter__()
+        self.t_wall = time.monotonic()
+        for leaf in ("truth", "fc/tx", "onboard"):
+            self.bus.subscribe(keys.uav_all(leaf), self._feed)
+        self.bus.subscribe(keys.links, self._feed)
+        self._closer = threading.Thread(target=self._close_ticks, name="recorder", daemon=True)
+        self._closer.start()
+        self.master = Master(self.bus, keys, {s.name: s.build(keys).phases for s in self.specs},
+                             dt_s=scn.run.dt_s, ticks=scn.run.ticks,
+                             mode=Mode.REALTIME if scn.run.mode == "realtime" else Mode.LOCKSTEP,
+                             ack_timeout_s=scn.run.ack_timeout_s, on_tick=self._ticked,
+                             before_tick=self._act, on_lost=self._on_lost,
+                             is_dead=self.children.is_dead, stop=self.stop)
+        self._publishers: dict[str, Any] = {}
+        for spec in self.specs:
+            node_bus = BusConfig(keys.prefix, mode=NODE_MODE, connect=(endpoint(router_port),),
+                                 lease_s=scn.bus.lease_s)
+            self.children.spawn(spec, scenario_path, node_bus)
+        missing = self.master.wait_joined(scn.run.join_timeout_s, self.children.first_failure)
+        failed = self.children.first_failure()
+        if missing or failed:
+            self.master.send_stop(0)
+            self.children.shutdown(grace_s=0.5)
+            self._closing.put(None)
+            self.bus.close()
+            who = failed or missing[0]
+            raise LaunchError(f"{who} did not join within {scn.run.join_timeout_s:g} s "
+                              f"(missing: {', '.join(missing) or 'none'}); its log ends:\n"
+                              f"{self.children.log_tail(who)}")
+        log.info("all %d nodes joined in %.2f s", len(self.specs),
+                 time.monotonic() - self.t_wall)
+        self.t_run = time.monotonic()
+        self.progress.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.result is None:
+            self.finish()
+
+    # ------------------------------------------------------------------ callbacks
+    def _feed(self, key: str, payload: bytes, att: bytes | None) -> None:
+        stamp = decode_stamp(att)
+        if stamp is not None:
+            self.recorder.add(key, stamp[0], payload)
+            for listener in self._listeners:
+                listener(key, stamp[0], payload)
+
+    def _close_ticks(self) -> None:
+        # the recorder decodes each closed tick on its own thread, off the barrier's path
+        while (tick := self._closing.get()) is not None:
+            self.recorder.close_tick(tick)
+            with self._closed:
+                self._closed.notify_all()
+
+    def sync(self, timeout_s: float = 30.0) -> None:
+        """Wait until the recorder has processed every tick run so far."""
+        with self._closed:
+            self._closed.wait_for(lambda: self.recorder.ticks_closed >= self.master.stats.ticks,
+                                  timeout_s)
+
+    def _ticked(self, tick: int) -> None:
+        self._closing.put(tick)
+        self.progress.update(tick + 1)
+        if self.on_tick is not None:
+            self.on_tick(tick, self.children)
+
+    def _on_lost(self, name: str, tick: int, reason: str) -> None:
+        t_s = tick * self.scn.run.dt_s
+        if name.startswith("vehicle-"):
+            self.recorder.vehicle_lost(int(name.split("-")[1]), t_s, reason)
+        else:
+            self.recorder.node_lost(name, t_s, reason)
+
+    def _act(self, tick: int) -> dict[str, int]:
+        """The script's actions for this tick, before its clock message goes out.
+
+        Returns how many payloads went to each key: the clock message carries the
+        counts, so each receiver waits for them (the order of two publishers is not
+        guaranteed on the wire) and the commands take effect at exactly this tick.
+        """
+        step = self.script.get(tick)
+        if step is None:
+            return {}
+        sent: dict[str, int] = {}
+        for key, frames in step.frames:
+            self.send(key, frames)
+            sent[key] = sent.get(key, 0) + 1
+        for name in step.kill:
+            if name in self.children.procs:
+                self.children.procs[name].send_signal(signal.SIGKILL)
+                self.children.procs[name].wait()
+        for name in step.freeze:
+            if name in self.children.procs:
+                self.children.procs[name].send_signal(signal.SIGSTOP)
+        if step.pause_s > 0:
+            self.stop.wait(step.pause_s)
+        return sent
+
+    # ------------------------------------------------------------------ driving
+    def send(self, key: str, frames: bytes) -> None:
+        """Unstamped MAVLink frames onto a key, as a ground station would send them."""
+        if key not in self._publishers:
+            self._publishers[key] = self.bus.publisher(key)
+        self._publishers[key].put(frames)
+
+    def listen(self, callback: Callable[[str, int, bytes], None]) -> None:
+        """Also call ``callback(key, tick, payload)`` for every stamped telemetry payload."""
+        self._listeners.append(callback)
+
+    def step(self) -> bool:
+        """Run one tick; False once the run is over (all ticks done, or stopped)."""
+        if self.tick >= self.scn.run.ticks or self.stop.is_set():
+            return False
+        if not self.master.run_tick(self.tick):
+            return False
+        self.tick += 1
+        return True
+
+    def run_all(self) -> RunResult:
+        while self.step():
+            pass
+        return self.finish()
+
+    def finish(self) -> RunResult:
+        """Stop every node, write the output folder; safe to call once."""
+        if self.result is not None:
+            return self.result
+        stats = self.master.stats
+        wall_s = time.monotonic() - self.t_run
+        self.master.send_stop(stats.ticks)
+        self.progress.finish()
+        for proc in self.children.procs.values():  # frozen nodes must run to die cleanly
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGCONT)
+        codes = self.children.shutdown()
+        if stats.ticks:  # stragglers (realtime) of ticks already closed
+            self._closing.put(stats.ticks - 1)
+        self._closing.put(None)
+        self._closer.join()
+        self.bus.close()
+        rec = self.recorder
+        rec.late = dict(stats.late)
+        for name, code in sorted(codes.items()):
+            if code not in (0, -signal.SIGTERM, -signal.SIGKILL) and name not in self.master.lost:
+                rec.node_lost(name, stats.ticks * self.scn.run.dt_s, f"exit code {code}")
+        interrupted = stats.stopped_early or self.stop.is_set() and stats.ticks < self.scn.run.ticks
+        metrics = rec.metrics(mode=self.scn.run.mode, wall_s=wall_s, interrupted=interrupted)
+        metrics["startup_s"] = self.t_run - self.t_wall
+        metrics["barrier"] = {"phases": stats.phases,
+                              "mean_phase_ms": 1e3 * stats.barrier_wait_s / max(1, stats.phases)}
+        outcomes = rec.evaluate(metrics)
+        rec.write(metrics)
+        failed = interrupted or not all(o.passed for o in outcomes)
+        self.result = RunResult(self.out_dir, metrics, 1 if failed else 0, list(self.master.lost),
+                                stats)
+        return self.result
+
+
 def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,
            stop: threading.Event | None = None,
            on_tick: Callable[[int, Children], None] | None = None) -> RunResult:
     """Run ``scn`` as a multi-process co-simulation and write ``out_dir``.
 
     ``on_tick(tick, children)`` runs on the master thread after each tick (tests
-    and scripted actions use it to act at an exact sim time).
+    use it to act at an exact sim time).
     """
-    stop = stop or threading.Event()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    log_dir = out_dir / "logs"
-    log_dir.mkdir(exist_ok=True)
-    scenario_path = out_dir / "scenario.toml"
-    write_text_atomic(scenario_path, dump_scenario(scn))
-    mode = Mode.REALTIME if scn.run.mode == "realtime" else Mode.LOCKSTEP
-    prefix = f"swarmlink/{scn.run.name}-{uuid.uuid4().hex[:8]}"
-    keys = Keys(prefix)
-    router_port = free_port()
-    router = BusConfig(prefix, mode="router", listen=(endpoint(router_port),),
-                       connect=scn.bus.zenoh_connect, lease_s=scn.bus.lease_s)
-    specs = node_specs(scn)
-    recorder = Recorder(scn, out_dir)
-    children = Children(log_dir)
-    by_name = {s.name: s for s in specs}
-    t_wall = time.monotonic()
-    with ZenohBus(router) as bus:
-        def feed(key: str, payload: bytes, att: bytes | None) -> None:
-            stamp = decode_stamp(att)
-            if stamp is not None:
-                recorder.add(key, stamp[0], payload)
-
-        bus.subscribe(keys.uav_all("truth"), feed)
-        bus.subscribe(keys.uav_all("fc/tx"), feed)
-        bus.subscribe(keys.links, feed)
-        bus.subscribe(keys.uav_all("onboard"), feed)
-
-        def on_lost(name: str, tick: int, reason: str) -> None:
-            spec = by_name.get(name)
-            t_s = tick * scn.run.dt_s
-            if spec is not None and spec.sysid is not None and name.startswith("vehicle-"):
-                recorder.vehicle_lost(spec.sysid, t_s, reason)
-            else:
-                recorder.node_lost(name, t_s, reason)
-
-        progress = Progress(scn.run.ticks, scn.run.dt_s, enabled=show_progress)
-
-        # the recorder decodes each closed tick on its own thread, off the barrier's path
-        closing: queue.SimpleQueue[int | None] = queue.SimpleQueue()
-
-        def close_ticks() -> None:
-            while (tick := closing.get()) is not None:
-                recorder.close_tick(tick)
-
-        closer = threading.Thread(target=close_ticks, name="recorder", daemon=True)
-        closer.start()
-
-        def ticked(tick: int) -> None:
-            closing.put(tick)
-            progress.update(tick + 1)
-            if on_tick is not None:
-                on_tick(tick, children)
-
-        master = Master(bus, keys, {s.name: s.build(keys).phases for s in specs},
-                        dt_s=scn.run.dt_s, ticks=scn.run.ticks, mode=mode,
-                        ack_timeout_s=scn.run.ack_timeout_s,
-                        on_tick=ticked,
-                        on_lost=on_lost, is_dead=children.is_dead, stop=stop)
-        for spec in specs:
-            node_bus = BusConfig(prefix, mode=NODE_MODE, connect=(endpoint(router_port),),
-                                 lease_s=scn.bus.lease_s)
-            children.spawn(spec, scenario_path, node_bus)
-        missing = master.wait_joined(scn.run.join_timeout_s, children.first_failure)
-        failed = children.first_failure()
-        if missing or failed:
-            master.send_stop(0)
-            children.shutdown(grace_s=0.5)
-            who = failed or missing[0]
-            raise LaunchError(f"{who} did not join within {scn.run.join_timeout_s:g} s "
-                              f"(missing: {', '.join(missing) or 'none'}); its log ends:\n"
-                              f"{children.log_tail(who)}")
-        log.info("all %d nodes joined in %.2f s", len(specs), time.monotonic() - t_wall)
-        t_run = time.monotonic()
-        progress.start()
-        stats = master.run()
-        wall_s = time.monotonic() - t_run
-        master.send_stop(stats.ticks)
-        progress.finish()
-        codes = children.shutdown()
-        if stats.ticks:  # stragglers (realtime) of ticks already closed
-            closing.put(stats.ticks - 1)
-        closing.put(None)
-        closer.join()
-    recorder.late = dict(stats.late)
-    for name, code in sorted(codes.items()):
-        if code not in (0, -signal.SIGTERM) and name not in master.lost:
-            recorder.node_lost(name, stats.ticks * scn.run.dt_s, f"exit code {code}")
-    metrics = recorder.metrics(mode=scn.run.mode, wall_s=wall_s,
-                               interrupted=stats.stopped_early)
-    metrics["startup_s"] = t_run - t_wall
-    metrics["barrier"] = {"phases": stats.phases,
-                          "mean_phase_ms": 1e3 * stats.barrier_wait_s / max(1, stats.phases)}
-    recorder.write(metrics)
-    return RunResult(out_dir, metrics, 1 if stats.stopped_early else 0, list(master.lost),
-                     stats)
+    with LiveRun(scn, out_dir, show_progress=show_progress, stop=stop, on_tick=on_tick) as run:
+        return run.run_all()

@@ -30,7 +30,6 @@ class LinkStats:
         self.state = np.full(n, UNKNOWN)
         self.up_run = np.zeros(n, dtype=int)
         self.down_run = np.zeros(n, dtype=int)
-        self.series: list[tuple[int, np.ndarray]] = []  # (tick, table) for time-series users
 
     def add(self, tick: int, table: np.ndarray) -> list[dict[str, Any]]:
         """Accumulate one tick's table; returns the link events it causes."""

@@ -19,9 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from comms.channel import table_from_bytes
+from comms.channel import LINK_DTYPE, table_from_bytes
 from comms.codec import DecodeStats, decode
 from comms.scenario import Scenario
+from ground.expect import Outcome, check_all
 from ground.linkstats import LinkStats
 
 _UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth|onboard)$")
@@ -66,6 +67,19 @@ class Recorder:
         self._avoiding: dict[int, bool] = {}
         self.avoidance_ticks: dict[int, int] = {}
         self.collision_ticks = 0
+        # time series that expectations ask for: path -> [(t_s, value)]
+        self.series: dict[str, list[tuple[float, float]]] = {
+            x.series: [] for x in scn.expect if x.series}
+        self._link_series = []  # (path, link index, field)
+        self._vehicle_series = []  # (path, sysid, column index)
+        link_index = {f"{a}->{b}": k for k, (a, b) in enumerate(self.link_stats.links)}
+        for path in self.series:
+            kind, _, rest = path.partition(".")
+            who, _, name = rest.rpartition(".")
+            if kind == "links" and who in link_index and name in LINK_DTYPE.names:
+                self._link_series.append((path, link_index[who], name))
+            elif kind == "vehicles" and who.isdigit() and name in TRUTH_COLUMNS[3:]:
+                self._vehicle_series.append((path, int(who), TRUTH_COLUMNS.index(name)))
 
     # ---------------------------------------------------------------- feeding
     def add(self, key: str, tick: int, payload: bytes) -> None:
@@ -85,8 +99,13 @@ class Recorder:
         for t, batch in batches:
             for key, payload in sorted(batch, key=lambda kp: kp[0]):
                 if _LINKS_KEY.match(key):
-                    for e in self.link_stats.add(t, table_from_bytes(payload)):
+                    table = table_from_bytes(payload)
+                    for e in self.link_stats.add(t, table):
                         self.events.append(e)
+                    for path, k, name in self._link_series:
+                        if table["active"][k]:
+                            self.series[path].append((t * self.scn.run.dt_s,
+                                                      float(table[name][k])))
                     continue
                 m = _UAV_KEY.match(key)
                 sysid, leaf = int(m.group(1)), m.group(2)
@@ -148,6 +167,9 @@ class Recorder:
                 row = (tick, t_s, sysid, msg.x_m, msg.y_m, msg.z_m, msg.heading_rad,
                        msg.speed_mps, msg.turn_rate_rps, msg.control_mode, msg.gps_fix)
                 self.truth_rows.append(row)
+                for path, who, col in self._vehicle_series:
+                    if who == sysid:
+                        self.series[path].append((t_s, float(row[col])))
                 self._tick_xy.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m)
                 self._track(track, tick, t_s, sysid, msg)
             elif kind == "SWARM_PLATE_TRUTH":
@@ -224,6 +246,15 @@ class Recorder:
         if self.late:
             out["late_acks"] = dict(sorted(self.late.items()))
         return out
+
+    def evaluate(self, metrics: dict[str, Any]) -> list[Outcome]:
+        """Check the scenario's expectations; their outcomes go into ``metrics``."""
+        outcomes = check_all(self.scn.expect, metrics, sorted(self.events,
+                                                              key=lambda e: e["t_s"]),
+                             self.series)
+        if outcomes:
+            metrics["expectations"] = [o.to_json() for o in outcomes]
+        return outcomes
 
     def write(self, metrics: dict[str, Any]) -> None:
         if self.out_dir is None:

@@ -20,7 +20,7 @@ from comms.codec import MAV_COMP_ID_AUTOPILOT1, DecodeStats, Encoder, decode
 from comms.keys import Keys, companion_node, vehicle_node
 from comms.lockstep import NodeShell, Phase
 from comms.scenario import Scenario, load_scenario
-from vehicles import sim, wire
+from vehicles import params, sim, wire
 from vehicles.gps import interval_ticks
 
 log = logging.getLogger(__name__)
@@ -34,8 +34,9 @@ class VehicleNode:
         self.sysid = sysid
         self.name = vehicle_node(sysid)
         self.keys = keys
-        self.inputs = {keys.fc_rx(sysid): (companion_node(sysid), Phase.DECIDE)} \
-            if has_companion else {}
+        # commands: stamped from the companion, or unstamped only (ground stations, scripts)
+        self.inputs = {keys.fc_rx(sysid): (companion_node(sysid),
+                                           Phase.DECIDE if has_companion else None)}
         self.outputs = {Phase.SENSE: (keys.fc_tx(sysid), keys.truth(sysid))}
         self.encoder = Encoder(sysid, MAV_COMP_ID_AUTOPILOT1)
         self.truth_encoder = Encoder(sysid, MAV_COMP_ID_AUTOPILOT1)
@@ -44,6 +45,8 @@ class VehicleNode:
                                    streams.stream(scn.run.seed, sysid, streams.GPS))
         self.intervals = {name: interval_ticks(rate, scn.run.dt_s)
                           for name, rate in scn.telemetry.rates_hz}
+        self.params = params.defaults(scn)
+        self.sim_scn = params.effective(scn, sysid, self.params)  # the scenario as params make it
         self.state: sim.VehicleState | None = None
 
     def external_input_key(self) -> str:
@@ -53,21 +56,26 @@ class VehicleNode:
     def step(self, tick: int, phase: Phase, t_s: float,
              inputs: Mapping[str, bytes]) -> dict[str, bytes]:
         msgs = decode(inputs.get(self.keys.fc_rx(self.sysid), b""), self.rx_stats)
-        if self.state is None:
-            self.state = sim.initial_state(self.scn, self.sysid, self.streams)
-            res = wire.handle(self.scn, self.state, msgs)
-            self.state = sim.refresh(res.state)
-        else:
-            res = wire.handle(self.scn, self.state, msgs)
-            self.state = sim.advance(self.scn, sim.refresh(res.state), self.streams)
+        first = self.state is None
+        if first:
+            self.state = sim.initial_state(self.sim_scn, self.sysid, self.streams)
+        res = wire.handle(self.scn, self.state, msgs, self.params)
+        if res.params:
+            self.params.update(res.params)
+            self.sim_scn = params.effective(self.scn, self.sysid, self.params)
+        self.state = sim.refresh(res.state) if first else \
+            sim.advance(self.sim_scn, sim.refresh(res.state), self.streams)
         for name, rate in res.intervals.items():
             self.intervals[name] = interval_ticks(rate, self.scn.run.dt_s)
         out = list(res.replies)
+        names = [p.name for p in params.SPECS]
+        out += [wire.param_value(n, self.params[n], names.index(n), len(names))
+                for n in res.param_reads]
         for name in res.requested:
-            out += wire.telemetry(self.scn, self.state, name)
+            out += wire.telemetry(self.sim_scn, self.state, name)
         for name, every in self.intervals.items():
             if every and tick % every == 0:
-                out += wire.telemetry(self.scn, self.state, name)
+                out += wire.telemetry(self.sim_scn, self.state, name)
         return {
             self.keys.fc_tx(self.sysid): self.encoder.pack_all(out),
             self.keys.truth(self.sysid): self.truth_encoder.pack_all(wire.truth(self.state)),

@@ -13,7 +13,7 @@ from comms.angles import enu_rad_to_compass_deg, enu_to_ned_yaw_rad, wrap_angle
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from comms.scenario import Scenario
-from vehicles import plates
+from vehicles import params, plates
 from vehicles.sim import VehicleState, command_hold, command_plate, command_velocity
 
 GRAVITY_MPS2 = 9.80665
@@ -149,6 +149,8 @@ class CommandResult:
     replies: list[mav.MAVLink_message] = field(default_factory=list)
     requested: list[str] = field(default_factory=list)  # one-shot messages to send now
     intervals: dict[str, float] = field(default_factory=dict)  # stream -> rate_hz (0: off)
+    params: dict[str, float] = field(default_factory=dict)  # parameters set
+    param_reads: list[str] = field(default_factory=list)  # PARAM_VALUE to send (in order)
 
 
 def _addressed_to(msg, sysid: int, components: set[int]) -> bool:
@@ -249,11 +251,54 @@ _VELOCITY_ONLY = (mav.POSITION_TARGET_TYPEMASK_X_IGNORE | mav.POSITION_TARGET_TY
                   | mav.POSITION_TARGET_TYPEMASK_Z_IGNORE)
 
 
-def handle(scn: Scenario, state: VehicleState, msgs: list) -> CommandResult:
+def param_value(name: str, value: float, index: int, count: int) -> mav.MAVLink_message:
+    return mav.MAVLink_param_value_message(name.encode(), value, mav.MAV_PARAM_TYPE_REAL32,
+                                           count, index)
+
+
+def _param_id(raw) -> str:
+    text = raw.decode(errors="replace") if isinstance(raw, bytes) else str(raw)
+    return text.split("\x00", 1)[0]
+
+
+def _param(res: CommandResult, msg, values: dict[str, float]) -> None:
+    kind = msg.get_type()
+    if kind == "PARAM_REQUEST_LIST":
+        res.param_reads.extend(p.name for p in params.SPECS)
+        return
+    if kind == "PARAM_REQUEST_READ":
+        name = _param_id(msg.param_id) if msg.param_index < 0 else (
+            params.SPECS[msg.param_index].name if msg.param_index < len(params.SPECS) else "")
+        if name in params.BY_NAME:
+            res.param_reads.append(name)
+        else:
+            res.replies.append(mav.MAVLink_statustext_message(
+                mav.MAV_SEVERITY_WARNING, f"no parameter {name or msg.param_index}"[:50].encode()))
+        return
+    name = _param_id(msg.param_id)
+    problem = params.check(name, float(msg.param_value))
+    if problem is not None:
+        res.replies.append(mav.MAVLink_statustext_message(mav.MAV_SEVERITY_WARNING,
+                                                          problem[:50].encode()))
+        if name in params.BY_NAME:  # the protocol answers a refused set with the old value
+            res.param_reads.append(name)
+        return
+    res.params[name] = float(msg.param_value)
+    values[name] = float(msg.param_value)
+    res.param_reads.append(name)
+
+
+def handle(scn: Scenario, state: VehicleState, msgs: list,
+           param_values: dict[str, float] | None = None) -> CommandResult:
     """Apply every command addressed to this vehicle, in arrival order."""
     res = CommandResult(state)
+    values = dict(param_values or {})
     for msg in msgs:
         kind = msg.get_type()
+        if kind in ("PARAM_SET", "PARAM_REQUEST_READ", "PARAM_REQUEST_LIST"):
+            if _addressed_to(msg, state.sysid, {0, mav.MAV_COMP_ID_AUTOPILOT1}):
+                _param(res, msg, values)
+            continue
         if kind == "COMMAND_LONG":
             if _addressed_to(msg, state.sysid, {0, mav.MAV_COMP_ID_AUTOPILOT1,
                                                  mav.MAV_COMP_ID_GIMBAL}):

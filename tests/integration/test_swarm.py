@@ -78,7 +78,8 @@ def test_output_folder_is_complete(runs):
 
 
 def test_kill_9_of_one_vehicle_is_reported_and_the_run_finishes(tmp_path):
-    scn = load_scenario("swarm_small", ("run.duration_s=30", "run.ack_timeout_s=10"))
+    scn = load_scenario("swarm_small", ("run.duration_s=30", "run.ack_timeout_s=10",
+                                        "expect=[]"))
     killed = {}
 
     def on_tick(tick, children):

@@ -44,6 +44,8 @@ def test_clock_message_round_trip():
     assert ClockMessage.decode(msg.encode()) == msg
     stop = ClockMessage(7, Phase.SENSE, 0.7, stop=True)
     assert ClockMessage.decode(stop.encode()) == stop
+    loose = ClockMessage(8, Phase.SENSE, 0.8, loose=(("p/uav/1/fc/rx", 2),))
+    assert ClockMessage.decode(loose.encode()) == loose
 
 
 def test_stamps():

@@ -93,6 +93,23 @@ MALFORMED = [
     (setv(["vehicle", 0, "environment"], {"shift_deg": 120.0}),
      "vehicle[0].environment.shift_deg", "<= 90"),
     (setv(["vehicle", 0, "colour"], "red"), "vehicle[0].colour", "known key"),
+    (setv(["script"], [{"at_s": 10.0, "action": "gps_deny", "sysids": [2]}]), "script[0].at_s",
+     "within the run"),
+    (setv(["script"], [{"at_s": 1.0, "action": "explode"}]), "script[0].action", "gps_deny"),
+    (setv(["script"], [{"at_s": 1.0, "action": "gps_deny"}]), "script[0].sysids",
+     "the vehicles"),
+    (setv(["script"], [{"at_s": 1.0, "action": "set", "key": "radio.power", "value": 1.0}]),
+     "script[0].key", "environment"),
+    (setv(["script"], [{"at_s": 1.0, "action": "command", "command": "dance",
+                        "sysids": [1]}]), "script[0].command", "hold"),
+    (setv(["script"], [{"at_s": 1.0, "action": "kill", "sysids": [7]}]), "script[0].sysids",
+     "vehicles in the scenario"),
+    (setv(["expect"], [{"metric": "a.b", "event": "collision", "count": 0}]), "expect[0]",
+     "exactly one of"),
+    (setv(["expect"], [{"metric": "a.b", "op": "~", "value": 1}]), "expect[0].op", "<="),
+    (setv(["expect"], [{"series": "links.1->2.rssi_dbm", "op": ">", "value": 1}]),
+     "expect[0].between_s", "window"),
+    (setv(["expect"], [{"event": "collision"}]), "expect[0].between_s", "count"),
 ]
 
 

@@ -1,0 +1,101 @@
+"""Scripted scenario tests: actions, expectations, `swarmlink test`, and the pytest fixture."""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from comms.dialect import swarmlink as mav
+from comms.scenario import load_scenario
+from ground.cli import main
+from ground.inprocess import InProcessRun
+
+pytestmark = pytest.mark.integration
+
+DENY = ("run.duration_s=8", "script=[{at_s=3.0, action='gps_deny', sysids=[2]}]")
+
+
+def test_an_expectation_that_must_fail_fails_with_what_it_found(tmp_path, capsys):
+    f = tmp_path / "failing.toml"
+    f.write_text(
+        '[run]\nname = "failing"\nduration_s = 5.0\n'
+        '[[vehicle]]\nsysid = 1\nmobility = { model = "hold" }\n'
+        '[[expect]]\nmetric = "vehicles.1.distance_m"\nop = ">"\nvalue = 10.0\n'
+        '[[expect]]\nevent = "vehicle_lost"\ncount = 0\n')
+    assert main(["run", str(f), "--out", str(tmp_path / "run"), "--quiet"]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL vehicles.1.distance_m > 10.0: found 0.0" in out
+    assert "ok   event vehicle_lost count 0: found 0" in out
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert [e["passed"] for e in metrics["expectations"]] == [False, True]
+    assert main(["test", str(f), "--inprocess", "--out", str(tmp_path / "t")]) == 1
+
+
+def test_gps_denial_action_shows_as_event_and_fix_type_zero(swarm):
+    s = swarm("swarm_small", overrides=DENY)
+    s.run_until(2.9)
+    s.telemetry(2)
+    assert s.latest(2, "GPS_RAW_INT").fix_type == 3
+    s.step()  # tick 30: the denial takes effect at exactly 3.0 s
+    assert s.t_s == pytest.approx(3.0)
+    raw = [m for m in s.telemetry(2) if m.get_type() == "GPS_RAW_INT"]
+    assert raw and all(m.fix_type == 0 for m in raw)
+    assert any(e["kind"] == "gps_denied" and e["sysid"] == 2 and e["t_s"] == 3.0
+               for e in s.events())
+    assert s.latest(1, "GPS_RAW_INT").fix_type == 3  # the others keep their GPS
+
+
+@pytest.mark.parametrize("mode", ["inprocess", "multiprocess"])
+def test_fixture_steps_commands_and_reads_telemetry(swarm, mode):
+    s = swarm("swarm_small", mode=mode, overrides=("run.duration_s=10",))
+    s.run_until(1.0)
+    ack = s.command(1, mav.MAV_CMD_DO_PAUSE_CONTINUE, 0)
+    assert ack.result == mav.MAV_RESULT_ACCEPTED
+    s.step(5)
+    pos = s.latest(1, "GLOBAL_POSITION_INT")
+    assert pos.vx == 0 and pos.vy == 0  # holding
+    ack = s.command(1, mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    assert ack.result == mav.MAV_RESULT_ACCEPTED
+    assert s.latest(1, "AUTOPILOT_VERSION") is not None
+    metrics = s.metrics()
+    assert metrics["vehicles"]["1"]["samples"] == s.tick
+
+
+def test_two_fixtures_with_the_same_seed_read_the_same_telemetry(swarm):
+    seen = []
+    for mode in ("inprocess", "multiprocess"):
+        s = swarm("acda_pair", mode=mode, overrides=("run.duration_s=5",), seed=4)
+        s.run_until(3.0)
+        seen.append([(m.get_type(), m.to_dict()) for m in s.telemetry(2)
+                     if m.get_type() in ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "ATTITUDE")])
+    assert seen[0] == seen[1] and len(seen[0]) == 3 * 31
+
+
+def test_scripted_kill_and_environment_change_in_process():
+    scn = load_scenario("acda_pair", (
+        "run.duration_s=20", "onboard.antenna_controller=fixed",
+        "vehicle.1.mobility={model='hold'}", "vehicle.2.mobility={model='hold'}",
+        "vehicle.1.start={x_m=0.0, y_m=0.0}", "vehicle.2.start={x_m=300.0, y_m=0.0}",
+        "vehicle.1.antennas=[{peer=2, yaw_deg=90.0}]",
+        "vehicle.2.antennas=[{peer=1, yaw_deg=270.0}]",
+        "vehicle.1.environment={shift_deg=0.0}", "vehicle.2.environment={shift_deg=0.0}",
+        "script=[{at_s=10.0, action='set', key='vehicle.2.environment.shift_deg', value=60.0}]",
+        "expect=[{series='links.1->2.rssi_dbm', between_s=[0.0, 9.9], stat='mean', op='>', "
+        "value=-53.0}, {series='links.1->2.rssi_dbm', between_s=[10.0, 20.0], stat='mean', "
+        "op='<', value=-60.0}]"))
+    run = InProcessRun(scn)
+    run.run()
+    assert run.passed, run.outcomes
+
+
+def test_swarmlink_test_over_the_builtins_passes_and_writes_junit(tmp_path, capsys):
+    xml = tmp_path / "junit.xml"
+    assert main(["test", "builtins", "--junit", str(xml), "--out", str(tmp_path / "o")]) == 0
+    assert "4 passed, 0 failed" in capsys.readouterr().out
+    suite = ET.parse(xml).getroot()
+    assert suite.tag == "testsuite" and suite.get("tests") == "4"
+    assert suite.get("failures") == "0" and suite.get("errors") == "0"
+    names = {c.get("name") for c in suite.iter("testcase")}
+    assert names == {"acda_pair", "airspace_rd", "scripted_swarm", "swarm_small"}
