@@ -140,3 +140,13 @@ def test_sigint_to_the_launcher_ends_every_child_within_5_s(tmp_path):
     assert code == 1
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["interrupted"] is True and metrics["ticks"] > 0
+
+
+def test_realtime_mode_is_paced_by_the_wall_clock(tmp_path):
+    scn = load_scenario("swarm_small", ("run.duration_s=3", "run.mode=realtime", "expect=[]"))
+    res = launch(scn, tmp_path, show_progress=False)
+    m = res.metrics
+    assert res.exit_code == 0 and m["mode"] == "realtime" and m["ticks"] == 30
+    # paced: 3 s of sim time take about 3 s of wall time (not the ~0.2 s of lockstep)
+    assert 0.8 <= m["real_time_factor"] <= 1.1
+    assert m["vehicles"]["1"]["samples"] >= 28  # late payloads are still recorded
