@@ -319,3 +319,30 @@ class NodeShell:
                     self._busy = False
                     self._cv.notify_all()
         return 0
+
+
+def serve(scenario_path: str, bus_json: str, build, after=None) -> int:
+    """The body of every node process: log to stderr, read the resolved scenario, open
+    the bus, run ``build(scenario, keys)`` under a `NodeShell` until stopped.
+
+    ``after(participant)``, if given, runs once the bus is closed (a last log line).
+    """
+    import sys
+
+    from comms.bus import BusConfig, ZenohBus
+    from comms.keys import Keys
+    from comms.scenario import load_scenario
+
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    scn = load_scenario(scenario_path)
+    cfg = BusConfig.from_json(bus_json)
+    keys = Keys(cfg.prefix)
+    participant = build(scn, keys)
+    with ZenohBus(cfg) as bus:
+        shell = NodeShell(bus, keys, participant, input_timeout_s=scn.run.ack_timeout_s)
+        shell.install_signal_handlers()
+        code = shell.run()
+    if after is not None:
+        after(participant)
+    return code

@@ -15,19 +15,17 @@ import argparse
 import logging
 import math
 import re
-import sys
 from collections.abc import Mapping
 
 from comms import streams
 from comms.angles import enu_rad_to_compass_deg
-from comms.bus import BusConfig, ZenohBus
 from comms.channel import Channel, VehicleTruth
 from comms.codec import DecodeStats, Encoder, decode, frames
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
-from comms.lockstep import MASTER_NODE, NodeShell, Phase
-from comms.scenario import Scenario, load_scenario
+from comms.lockstep import MASTER_NODE, Phase, serve
+from comms.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -152,15 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", required=True)
     parser.add_argument("--bus", required=True)
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    scn = load_scenario(args.scenario)
-    cfg = BusConfig.from_json(args.bus)
-    keys = Keys(cfg.prefix)
-    with ZenohBus(cfg) as bus:
-        shell = NodeShell(bus, keys, CommsNode(scn, keys), input_timeout_s=scn.run.ack_timeout_s)
-        shell.install_signal_handlers()
-        return shell.run()
+    return serve(args.scenario, args.bus, CommsNode)
 
 
 if __name__ == "__main__":

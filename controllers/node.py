@@ -12,18 +12,16 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from comms import streams
-from comms.bus import BusConfig, ZenohBus
 from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, DecodeStats, Encoder, frames
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
-from comms.lockstep import NodeShell, Phase
-from comms.scenario import Scenario, load_scenario
+from comms.lockstep import Phase, serve
+from comms.scenario import Scenario
 from controllers.sense_avoid import Command, SenseAndAvoid
 
 log = logging.getLogger(__name__)
@@ -169,18 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sysid", type=int, required=True)
     parser.add_argument("--bus", required=True)
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    scn = load_scenario(args.scenario)
-    cfg = BusConfig.from_json(args.bus)
-    keys = Keys(cfg.prefix)
-    node = CompanionNode(scn, args.sysid, keys)
-    with ZenohBus(cfg) as bus:
-        shell = NodeShell(bus, keys, node, input_timeout_s=scn.run.ack_timeout_s)
-        shell.install_signal_handlers()
-        code = shell.run()
-    log.info("%s", node.summary())
-    return code
+    return serve(args.scenario, args.bus,
+                 lambda scn, keys: CompanionNode(scn, args.sysid, keys),
+                 after=lambda node: log.info("%s", node.summary()))
 
 
 if __name__ == "__main__":

@@ -85,13 +85,8 @@ def plots(report: dict[str, Any], results: list[AirspaceResult], p: AirspacePara
     grid = np.linspace(0, p.box_m / math.sqrt(2), 400)
     ax.plot(grid, th.distance_pdf(grid, p.box_m), "k--", label="theory, independent RD")
     ax.axvline(p.sense_m, color="grey", lw=0.8, ls=":")
-    ax.set_xlabel("inter-vehicle distance (m)")
-    ax.set_ylabel("density (1/m)")
-    ax.legend()
-    fig.tight_layout()
-    paths.append(out_dir / "distance_pdf.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(_save(plt, fig, ax, "inter-vehicle distance (m)", "density (1/m)",
+                       out_dir / "distance_pdf.png"))
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for proto in dict.fromkeys(r["protocol"] for r in report["results"]):
@@ -106,14 +101,19 @@ def plots(report: dict[str, Any], results: list[AirspaceResult], p: AirspacePara
             ax.plot(n, theory, ls="--", color=line[0].get_color(),
                     label=f"{proto} ({rows[0]['theory_kind']})")
     ax.axhline(report["params"]["threshold"], color="grey", lw=0.8, ls=":", label="threshold")
-    ax.set_xlabel("fleet size N")
-    ax.set_ylabel("collision probability per step")
+    paths.append(_save(plt, fig, ax, "fleet size N", "collision probability per step",
+                       out_dir / "collision_probability.png"))
+    return paths
+
+
+def _save(plt, fig, ax, xlabel: str, ylabel: str, path: Path) -> Path:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.legend()
     fig.tight_layout()
-    paths.append(out_dir / "collision_probability.png")
-    fig.savefig(paths[-1], dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
-    return paths
+    return path
 
 
 def write(report: dict[str, Any], results: list[AirspaceResult], p: AirspaceParams,

@@ -11,15 +11,13 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 from collections.abc import Mapping
 
 from comms import streams
-from comms.bus import BusConfig, ZenohBus
 from comms.codec import MAV_COMP_ID_AUTOPILOT1, DecodeStats, Encoder, decode
 from comms.keys import Keys, companion_node, vehicle_node
-from comms.lockstep import NodeShell, Phase
-from comms.scenario import Scenario, load_scenario
+from comms.lockstep import Phase, serve
+from comms.scenario import Scenario
 from vehicles import params, sim, wire
 from vehicles.gps import interval_ticks
 
@@ -89,16 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bus", required=True, help="bus configuration (JSON)")
     parser.add_argument("--companion", action="store_true", help="a companion commands it")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    scn = load_scenario(args.scenario)
-    cfg = BusConfig.from_json(args.bus)
-    keys = Keys(cfg.prefix)
-    node = VehicleNode(scn, args.sysid, keys, args.companion)
-    with ZenohBus(cfg) as bus:
-        shell = NodeShell(bus, keys, node, input_timeout_s=scn.run.ack_timeout_s)
-        shell.install_signal_handlers()
-        return shell.run()
+    return serve(args.scenario, args.bus,
+                 lambda scn, keys: VehicleNode(scn, args.sysid, keys, args.companion))
 
 
 if __name__ == "__main__":
