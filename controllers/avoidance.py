@@ -19,6 +19,7 @@ it sensed and takes its own row. Only positions go in: no truth.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -53,28 +54,36 @@ def pairwise(pos_m: np.ndarray, box_m: float | None) -> tuple[np.ndarray, np.nda
             wrapped_delta(y[:, :, None], y[:, None, :], box_m))
 
 
+@functools.cache
+def pairs_of(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs i < j of n UAVs (``np.triu_indices(n, 1)``), computed once per n."""
+    return np.triu_indices(n, 1)
+
+
 def pair_deltas(pos_m: np.ndarray, box_m: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """dx, dy shaped (R, n (n - 1) / 2) for the pairs i < j of ``np.triu_indices``: j - i."""
-    i, j = np.triu_indices(pos_m.shape[1], 1)
+    """dx, dy shaped (R, n (n - 1) / 2) for the pairs i < j of `pairs_of`: j - i."""
+    i, j = pairs_of(pos_m.shape[1])
     return (wrapped_delta(pos_m[:, i, 0], pos_m[:, j, 0], box_m),
             wrapped_delta(pos_m[:, i, 1], pos_m[:, j, 1], box_m))
 
 
 def stop_actions(pairs: tuple[np.ndarray, np.ndarray], n: int, sense_m: float,
-                 rng: np.random.Generator, active: np.ndarray | None = None) -> np.ndarray:
+                 rng: np.random.Generator, active: np.ndarray | None = None,
+                 d2: np.ndarray | None = None) -> np.ndarray:
     """Which UAVs stop, from pair deltas only: O(pairs) where `decide` is O(N^2).
 
     The same rule, the same tie jitter (drawn from ``rng`` exactly when `decide`
     draws it), so both give the same actions; without the intruder's index.
+    ``d2``: the squared pair distances, when the caller has them.
     """
     px, py = pairs
     r = px.shape[0]
-    i, j = np.triu_indices(n, 1)
+    i, j = pairs_of(n)
     if np.any(px == 0.0):
         ties = px == 0.0
         jitter = rng.uniform(-TIE_JITTER_M, TIE_JITTER_M, size=(r, n))
         px = px + (jitter[:, j] - jitter[:, i]) * ties
-    near = px * px + py * py <= sense_m * sense_m
+    near = (px * px + py * py if d2 is None else d2) <= sense_m * sense_m
     if active is not None:
         near &= active[:, i] & active[:, j]
     left_yields = (near & (px > 0.0)).astype(np.float32)  # i is left of j: i stops

@@ -96,16 +96,18 @@ def simulate(protocol: str, n: int, p: AirspaceParams, *, distance_bins: int = 2
     dist_hist = np.zeros(distance_bins + 1)
     node_hist = np.zeros((node_bins, node_bins))
     pairs = pair_deltas(pos, b)
+    d2 = pairs[0] * pairs[0] + pairs[1] * pairs[1]
     for step in range(-p.burn_in, k):
         redraw = left <= 0
-        heading = np.where(redraw, rng.uniform(0.0, 2 * math.pi, size=(r, n)).astype(np.float32),
-                           heading)
+        draw = rng.random((r, n), dtype=np.float32) * np.float32(2 * math.pi)
+        heading = np.where(redraw, draw, heading)
         left = np.where(redraw, p.travel_steps, left) - 1
         if protocol == "none":
             fly, speed = heading, p.speed_mps
         elif protocol == "stop":  # the same rule on pairs only (see stop_actions)
             fly = heading
-            speed = np.where(stop_actions(pairs, n, p.sense_m, rng), 0.0, p.speed_mps)[..., None]
+            stops = stop_actions(pairs, n, p.sense_m, rng, d2=d2)
+            speed = np.where(stops, 0.0, p.speed_mps)[..., None]
         else:
             dec = decide(protocol, pos, p.sense_m, b, rng)
             fly = np.where(dec.action == STEER, dec.heading_rad, heading)
@@ -116,9 +118,10 @@ def simulate(protocol: str, n: int, p: AirspaceParams, *, distance_bins: int = 2
         pos = pos + step_xy
         pos -= np.float32(b) * np.floor(pos / np.float32(b))  # wrap into [0, B)
         pairs = pair_deltas(pos, b)
+        d2 = pairs[0] * pairs[0] + pairs[1] * pairs[1]  # also the next step's decision input
         if step < 0:
             continue
-        d = np.sqrt(pairs[0] * pairs[0] + pairs[1] * pairs[1])
+        d = np.sqrt(d2)
         hits[:, step] = (d <= p.collide_m).any(axis=1)
         dist_hist += np.bincount(np.minimum((d / width).astype(int), distance_bins).ravel(),
                                  minlength=distance_bins + 1)

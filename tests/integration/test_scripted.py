@@ -99,3 +99,25 @@ def test_swarmlink_test_over_the_builtins_passes_and_writes_junit(tmp_path, caps
     assert suite.get("failures") == "0" and suite.get("errors") == "0"
     names = {c.get("name") for c in suite.iter("testcase")}
     assert names == {"acda_pair", "airspace_rd", "scripted_swarm", "swarm_small"}
+
+
+def test_freeze_and_pause_actions_in_both_runners(tmp_path):
+    from ground.launcher import launch
+
+    scn = load_scenario("swarm_small", (
+        "run.duration_s=6", "run.ack_timeout_s=1.0",
+        "script=[{at_s=2.0, action='freeze', sysids=[2]}, "
+        "{at_s=3.0, action='pause', duration_s=1.0}]",
+        "expect=[{event='vehicle_lost', sysid=2, between_s=[2.0, 2.0]}, "
+        "{event='vehicle_lost', count=1}]"))
+    res = launch(scn, tmp_path / "mp", show_progress=False)
+    assert res.exit_code == 0, res.metrics["expectations"]
+    assert res.lost == ["vehicle-2"]
+    assert res.metrics["wall_s"] >= 2.0  # 1 s waiting for the frozen node, 1 s of pause
+    ip = InProcessRun(scn)
+    ip.run()
+    assert ip.passed
+    lost = [e for e in ip.recorder.events if e["kind"] == "vehicle_lost"]
+    mp = [json.loads(line) for line in (tmp_path / "mp" / "events.jsonl").read_text().splitlines()
+          if '"vehicle_lost"' in line]
+    assert lost == mp  # the same time and reason in both runners
