@@ -135,7 +135,7 @@ def mean_rssi_dbm(pattern: Pattern, tx_power_dbm: float, frequency_hz: float, ge
     boresight with the line of sight turned by the environment shift.
     """
     d = geo.rx_xyz - geo.tx_xyz
-    horizontal = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+    horizontal = np.maximum(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]), 1e-9)
     ux, uy = d[:, 0] / horizontal, d[:, 1] / horizontal  # line of sight, tx -> rx
     cos_t, _ = _cos_error(ux, uy, tx)
     cos_r, sin_r = _cos_error(-ux, -uy, rx)
