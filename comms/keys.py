@@ -22,8 +22,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from comms.lockstep import Phase
-
 
 @dataclass(frozen=True)
 class Keys:
@@ -77,13 +75,6 @@ class Keys:
     def uav_all(self, leaf: str) -> str:
         return f"{self.prefix}/uav/*/{leaf}"
 
-    def producer_phase(self, key: str) -> Phase:
-        """The lockstep phase in which ``key`` is published (see the table above)."""
-        for leaf, phase in _LEAF_PHASE.items():
-            if key.endswith(leaf):
-                return phase
-        raise KeyError(f"{key!r} is not a stamped key of the key table")
-
 
 def vehicle_node(sysid: int) -> str:
     return f"vehicle-{sysid}"
@@ -94,13 +85,3 @@ def companion_node(sysid: int) -> str:
 
 
 COMMS_NODE = "comms"
-
-_LEAF_PHASE = {
-    "/fc/tx": Phase.SENSE,
-    "/truth": Phase.SENSE,
-    "/radio/rx": Phase.CHANNEL,
-    "/fc/rx": Phase.DECIDE,
-    "/radio/tx": Phase.DECIDE,
-    "/links": Phase.CHANNEL,
-    "/onboard": Phase.DECIDE,
-}

@@ -69,6 +69,10 @@ class CompanionNode:
         self.rng = streams.stream(scn.run.seed, sysid, streams.ONBOARD)
         self.own_xy: tuple[float, float] | None = None
         self.acks = {"accepted": 0, "refused": 0}
+        if scn.onboard.antenna_controller != "fixed" and any(v.antennas for v in scn.vehicles):
+            # not built yet (issue: antenna control); said once per companion, never hidden
+            log.warning("antenna_controller %r is not implemented yet: the plates stay where "
+                        "the scenario puts them (as 'fixed')", scn.onboard.antenna_controller)
         self.avoid = None
         if scn.onboard.avoidance != "none":
             mob = scn.vehicle(sysid).mobility

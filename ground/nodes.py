@@ -21,7 +21,6 @@ class NodeSpec:
     module: str
     args: tuple[str, ...]
     build: Callable[[Keys], Participant]
-    sysid: int | None = None  # the vehicle this node belongs to, if any
 
 
 def node_specs(scn: Scenario) -> list[NodeSpec]:
@@ -36,8 +35,7 @@ def node_specs(scn: Scenario) -> list[NodeSpec]:
         specs.append(NodeSpec(
             name=vehicle_node(sysid), module="vehicles.node",
             args=("--sysid", str(sysid), *(("--companion",) if onboard else ())),
-            build=lambda keys, s=sysid: VehicleNode(scn, s, keys, has_companion=onboard),
-            sysid=sysid))
+            build=lambda keys, s=sysid: VehicleNode(scn, s, keys, has_companion=onboard)))
     if onboard:
         specs.append(NodeSpec(name=COMMS_NODE, module="comms.node", args=(),
                               build=lambda keys: CommsNode(scn, keys)))
@@ -45,5 +43,5 @@ def node_specs(scn: Scenario) -> list[NodeSpec]:
             specs.append(NodeSpec(
                 name=companion_node(sysid), module="controllers.node",
                 args=("--sysid", str(sysid)),
-                build=lambda keys, s=sysid: CompanionNode(scn, s, keys), sysid=sysid))
+                build=lambda keys, s=sysid: CompanionNode(scn, s, keys)))
     return specs

@@ -63,14 +63,12 @@ def test_expected_stamp_rule():
     assert expected_stamp(0, Phase.SENSE, Phase.DECIDE) is None
 
 
-def test_key_table_and_producer_phases():
+def test_key_table_is_rooted_at_the_run_prefix():
     k = Keys("swarmlink/run1")
     assert k.fc_tx(2) == "swarmlink/run1/uav/2/fc/tx"
-    assert k.producer_phase(k.fc_rx(2)) == Phase.DECIDE
-    assert k.producer_phase(k.radio_rx(2)) == Phase.CHANNEL
-    assert k.producer_phase(k.truth(2)) == Phase.SENSE
-    with pytest.raises(KeyError):
-        k.producer_phase(k.clock)
+    assert k.uav_all("truth") == "swarmlink/run1/uav/*/truth"
+    assert key_matches(k.uav_all("truth"), k.truth(7))
+    assert key_matches(k.ack_all, k.ack("vehicle-3"))
 
 
 def test_zenoh_config_listens_on_loopback_only_and_scouts_no_multicast():
