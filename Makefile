@@ -26,6 +26,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_channel.py
 	$(BIN)/python benchmarks/bench_airspace.py
 	$(BIN)/python benchmarks/bench_lockstep.py
+	$(BIN)/python benchmarks/bench_recorder.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -45,7 +45,8 @@ def swarm(n: int, duration_s: float, companions: bool = False) -> dict:
         "start": {"x_m": 50.0 * (i % 8), "y_m": 50.0 * (i // 8), "alt_m": 100.0},
         "mobility": {"model": "smooth_turn"},
     } for i in range(n)]
-    return {"run": {"name": f"bench{n}", "seed": 1, "dt_s": 0.1, "duration_s": duration_s},
+    return {"run": {"name": f"bench{n}", "seed": 1, "dt_s": 0.1, "duration_s": duration_s,
+                    "record": False},  # the barrier alone; bench_recorder.py times recording
             "onboard": {"companions": companions}, "vehicle": vehicles}
 
 

@@ -12,6 +12,7 @@
 | <prefix>/uav/<sysid>/onboard | companion <sysid> | DECIDE | onboard state (NAMED_VALUE_INT) |
 | <prefix>/uav/<sysid>/radio/rx | comms | CHANNEL | LINK_RSSI, frames delivered, ADSB_VEHICLE |
 | <prefix>/channel/rx | ground (scripts) | - | PARAM_SET to the channel (sysid 250) |
+| <prefix>/events | ground | - | events.jsonl entries, one JSON object a payload |
 | <prefix>/links | comms | CHANNEL | true link table (numpy records, `comms.channel.LINK_DTYPE`) |
 
 Stamped payloads carry ``(tick, phase)`` in the Zenoh attachment; the payload
@@ -67,6 +68,11 @@ class Keys:
     def channel_rx(self) -> str:
         """Frames to the channel model itself (PARAM_SET of environment values)."""
         return f"{self.prefix}/channel/rx"
+
+    @property
+    def events(self) -> str:
+        """The run's events as the launcher records them (one JSON object a payload)."""
+        return f"{self.prefix}/events"
 
     @property
     def links(self) -> str:

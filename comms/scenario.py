@@ -56,6 +56,7 @@ class RunConfig:
     mode: str = "lockstep"
     ack_timeout_s: float = 5.0
     join_timeout_s: float = 60.0
+    record: bool = True  # write run.rrd (the Rerun recorder process)
 
     @property
     def ticks(self) -> int:
@@ -300,6 +301,7 @@ def _run(r: Reader, default_name: str) -> RunConfig:
         mode=r.string("mode", "lockstep", choices=MODES),
         ack_timeout_s=r.number("ack_timeout_s", 5.0, minimum=0.0, exclusive_minimum=True),
         join_timeout_s=r.number("join_timeout_s", 60.0, minimum=0.0, exclusive_minimum=True),
+        record=r.boolean("record", True),
     )
     if cfg.name and not all(c.isalnum() or c in "-_." for c in cfg.name):
         r.check(False, "name", "letters, digits, '-', '_' or '.'", describe(cfg.name))

@@ -81,7 +81,8 @@ def cmd_run(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
-        result = launch(scn, out_dir, show_progress=not args.quiet, stop=stop)
+        result = launch(scn, out_dir, show_progress=not args.quiet, stop=stop,
+                        viewer=args.viewer)
     except LaunchError as exc:
         print(f"swarmlink run: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -203,6 +204,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mode", choices=("lockstep", "realtime"))
     run.add_argument("--duration-s", type=float, dest="duration_s")
     run.add_argument("--quiet", action="store_true", help="no progress line")
+    run.add_argument("--viewer", action="store_true",
+                     help="also stream the recording to a Rerun viewer it spawns")
     run.set_defaults(func=cmd_run)
 
     check = sub.add_parser("check", help="validate a scenario only")

@@ -103,16 +103,19 @@ class Master:
             self._cv.notify_all()
 
     # ------------------------------------------------------------------ joining
-    def wait_joined(self, timeout_s: float, failed: Callable[[], str | None]) -> list[str]:
-        """Wait until every participant's token is seen; returns the names still missing."""
+    def wait_joined(self, timeout_s: float, failed: Callable[[], str | None],
+                    also: tuple[str, ...] = ()) -> list[str]:
+        """Wait until every participant's token (and those named in ``also``) is seen;
+        returns the names still missing."""
         deadline = time.monotonic() + timeout_s
+        wanted = set(self.participants) | set(also)
         with self._cv:
             while not self.stop.is_set():
-                missing = sorted(set(self.participants) - self._alive)
+                missing = sorted(wanted - self._alive)
                 if not missing or time.monotonic() > deadline or failed() is not None:
                     return missing
                 self._cv.wait(0.05)
-        return sorted(set(self.participants) - self._alive)
+        return sorted(wanted - self._alive)
 
     # ------------------------------------------------------------------ running
     def _drop(self, name: str, tick: int, reason: str) -> None:

@@ -10,6 +10,7 @@ token disappears is dropped from the barrier and reported.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import queue
@@ -34,6 +35,7 @@ from ground.clock import Master, MasterStats
 from ground.nodes import NodeSpec, node_specs
 from ground.progress import Progress
 from ground.recorder import Recorder, write_text_atomic
+from ground.rerun_node import RECORDER_NODE
 from ground.script import schedule
 
 log = logging.getLogger(__name__)
@@ -143,8 +145,11 @@ class LiveRun:
 
     def __init__(self, scn: Scenario, out_dir: Path, *, show_progress: bool = True,
                  stop: threading.Event | None = None,
-                 on_tick: Callable[[int, Children], None] | None = None) -> None:
+                 on_tick: Callable[[int, Children], None] | None = None,
+                 viewer: bool = False) -> None:
         self.scn = scn
+        self.viewer = viewer
+        self._events_sent = 0
         self.out_dir = out_dir
         self.stop = stop or threading.Event()
         self.on_tick = on_tick
@@ -178,18 +183,26 @@ class LiveRun:
         self.bus.subscribe(keys.links, self._feed)
         self._closer = threading.Thread(target=self._close_ticks, name="recorder", daemon=True)
         self._closer.start()
-        self.master = Master(self.bus, keys, {s.name: s.build(keys).phases for s in self.specs},
+        self.master = Master(self.bus, keys, {s.name: s.phases for s in self.specs},
                              dt_s=scn.run.dt_s, ticks=scn.run.ticks,
                              mode=Mode.REALTIME if scn.run.mode == "realtime" else Mode.LOCKSTEP,
                              ack_timeout_s=scn.run.ack_timeout_s, on_tick=self._ticked,
                              before_tick=self._act, on_lost=self._on_lost,
                              is_dead=self.children.is_dead, stop=self.stop)
         self._publishers: dict[str, Any] = {}
+        self._events = self.bus.publisher(keys.events)
+        node_bus = BusConfig(keys.prefix, mode=NODE_MODE, connect=(endpoint(router_port),),
+                             lease_s=scn.bus.lease_s)
+        also: tuple[str, ...] = ()
+        if scn.run.record:  # the Rerun recorder: listens only, never in the barrier
+            args = ("--rrd", str(self.out_dir / "run.rrd"), *(("--viewer",) if self.viewer else ()))
+            self.children.spawn(NodeSpec(RECORDER_NODE, "ground.rerun_node", args, None),
+                                scenario_path, node_bus)
+            also = (RECORDER_NODE,)
         for spec in self.specs:
-            node_bus = BusConfig(keys.prefix, mode=NODE_MODE, connect=(endpoint(router_port),),
-                                 lease_s=scn.bus.lease_s)
             self.children.spawn(spec, scenario_path, node_bus)
-        missing = self.master.wait_joined(scn.run.join_timeout_s, self.children.first_failure)
+        missing = self.master.wait_joined(scn.run.join_timeout_s, self.children.first_failure,
+                                          also)
         failed = self.children.first_failure()
         if missing or failed:
             self.master.send_stop(0)
@@ -222,8 +235,16 @@ class LiveRun:
         # the recorder decodes each closed tick on its own thread, off the barrier's path
         while (tick := self._closing.get()) is not None:
             self.recorder.close_tick(tick)
+            self._publish_events()
             with self._closed:
                 self._closed.notify_all()
+
+    def _publish_events(self) -> None:
+        """New events to the bus, for the Rerun recorder (and any listener)."""
+        events = self.recorder.events
+        while self._events_sent < len(events):
+            self._events.put(json.dumps(events[self._events_sent], sort_keys=True).encode())
+            self._events_sent += 1
 
     def sync(self, timeout_s: float = 30.0) -> None:
         """Wait until the recorder has processed every tick run so far."""
@@ -300,16 +321,17 @@ class LiveRun:
             return self.result
         stats = self.master.stats
         wall_s = time.monotonic() - self.t_run
+        if stats.ticks:  # stragglers (realtime) of ticks already closed
+            self._closing.put(stats.ticks - 1)
+        self._closing.put(None)
+        self._closer.join()
+        self._publish_events()  # before the stop message, so the recording has them all
         self.master.send_stop(stats.ticks)
         self.progress.finish()
         for proc in self.children.procs.values():  # frozen nodes must run to die cleanly
             if proc.poll() is None:
                 proc.send_signal(signal.SIGCONT)
         codes = self.children.shutdown()
-        if stats.ticks:  # stragglers (realtime) of ticks already closed
-            self._closing.put(stats.ticks - 1)
-        self._closing.put(None)
-        self._closer.join()
         self.bus.close()
         rec = self.recorder
         rec.late = dict(stats.late)
@@ -331,11 +353,13 @@ class LiveRun:
 
 def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,
            stop: threading.Event | None = None,
-           on_tick: Callable[[int, Children], None] | None = None) -> RunResult:
+           on_tick: Callable[[int, Children], None] | None = None,
+           viewer: bool = False) -> RunResult:
     """Run ``scn`` as a multi-process co-simulation and write ``out_dir``.
 
     ``on_tick(tick, children)`` runs on the master thread after each tick (tests
     use it to act at an exact sim time).
     """
-    with LiveRun(scn, out_dir, show_progress=show_progress, stop=stop, on_tick=on_tick) as run:
+    with LiveRun(scn, out_dir, show_progress=show_progress, stop=stop, on_tick=on_tick,
+                 viewer=viewer) as run:
         return run.run_all()

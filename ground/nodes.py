@@ -11,7 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
-from comms.lockstep import Participant
+from comms.lockstep import Participant, Phase
 from comms.scenario import Scenario
 
 
@@ -20,7 +20,8 @@ class NodeSpec:
     name: str
     module: str
     args: tuple[str, ...]
-    build: Callable[[Keys], Participant]
+    build: Callable[[Keys], Participant] | None  # None: not a lockstep participant
+    phases: frozenset[Phase] = frozenset()  # the phases it acts in (read without building)
 
 
 def node_specs(scn: Scenario) -> list[NodeSpec]:
@@ -35,13 +36,15 @@ def node_specs(scn: Scenario) -> list[NodeSpec]:
         specs.append(NodeSpec(
             name=vehicle_node(sysid), module="vehicles.node",
             args=("--sysid", str(sysid), *(("--companion",) if onboard else ())),
-            build=lambda keys, s=sysid: VehicleNode(scn, s, keys, has_companion=onboard)))
+            build=lambda keys, s=sysid: VehicleNode(scn, s, keys, has_companion=onboard),
+            phases=VehicleNode.phases))
     if onboard:
         specs.append(NodeSpec(name=COMMS_NODE, module="comms.node", args=(),
-                              build=lambda keys: CommsNode(scn, keys)))
+                              build=lambda keys: CommsNode(scn, keys), phases=CommsNode.phases))
         for sysid in scn.sysids:
             specs.append(NodeSpec(
                 name=companion_node(sysid), module="controllers.node",
                 args=("--sysid", str(sysid)),
-                build=lambda keys, s=sysid: CompanionNode(scn, s, keys)))
+                build=lambda keys, s=sysid: CompanionNode(scn, s, keys),
+                phases=CompanionNode.phases))
     return specs

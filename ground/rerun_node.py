@@ -1,0 +1,253 @@
+"""The Rerun recorder (``python -m ground.rerun_node``): the only process that imports rerun.
+
+It is no lockstep participant (it never slows the barrier): it subscribes to
+the truth, the true link table, the onboard reports and the launcher's events,
+and logs each on the ``sim_time`` (duration) and ``tick`` (sequence) timelines
+of the payload's stamp, into ``run.rrd``. The stop message, SIGTERM or SIGINT
+make it flush and close the file with its footer.
+
+Entity paths (see the README): ``world/uav/<sysid>`` (position, label; red
+while GPS is denied), ``world/uav/<sysid>/trail``, ``world/uav/<sysid>/antenna``
+(boresight arrows), ``world/uav/<sysid>/beam`` (main-lobe fans),
+``world/uav/<sysid>/sensing`` (sensing circle, with sense-and-avoid),
+``world/collisions``,
+``world/links`` (one strip per active link, coloured by RSSI),
+``world/blockage``, ``plots/links/rssi_dbm``, ``plots/links/delivered``,
+``plots/links/pointing_error_rad`` (one entity each, one series per link),
+``plots/run/real_time_factor``, ``events``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import signal
+import sys
+import threading
+import time
+from collections import defaultdict, deque
+
+import numpy as np
+
+from comms.bus import BusConfig, ZenohBus
+from comms.channel import table_from_bytes
+from comms.codec import decode
+from comms.keys import Keys
+from comms.lockstep import MASTER_NODE, ClockMessage, decode_stamp
+from comms.scenario import Scenario, load_scenario
+
+log = logging.getLogger(__name__)
+
+RECORDER_NODE = "recorder"
+FAN_RANGE_M = 40.0  # drawn length of an antenna's beam fan
+GPS_OK, GPS_DENIED = (40, 120, 255), (255, 60, 60)
+TRAIL_TICKS = 300  # trail length (30 s at 10 Hz), re-logged every TRAIL_EVERY ticks
+TRAIL_EVERY = 10
+
+
+def rssi_colours(rssi_dbm: np.ndarray, sensitivity_dbm: float) -> np.ndarray:
+    """Red at the sensitivity, green 40 dB above it (RGBA uint8, one row per link)."""
+    f = np.clip((rssi_dbm - sensitivity_dbm) / 40.0, 0.0, 1.0)
+    rgba = np.zeros((len(f), 4), dtype=np.uint8)
+    rgba[:, 0] = (255 * (1 - f)).astype(np.uint8)
+    rgba[:, 1] = (255 * f).astype(np.uint8)
+    rgba[:, 2] = 40
+    rgba[:, 3] = 255
+    return rgba
+
+
+def blueprint(rrb):
+    return rrb.Blueprint(rrb.Horizontal(
+        rrb.Spatial3DView(origin="world", name="swarm"),
+        rrb.Vertical(
+            rrb.TimeSeriesView(origin="plots/links/rssi_dbm", name="RSSI (dBm)"),
+            rrb.TimeSeriesView(origin="plots/links/pointing_error_rad", name="pointing error"),
+            rrb.TimeSeriesView(origin="plots/links/delivered", name="frames delivered"),
+            rrb.TextLogView(origin="events", name="events"),
+        ),
+        column_shares=[3, 2]))
+
+
+class RerunRecorder:
+    """Turns stamped payloads into Rerun log calls (thread-safe, one lock)."""
+
+    def __init__(self, rr, rec, scn: Scenario) -> None:
+        self.rr, self.rec, self.scn = rr, rec, scn
+        self.lock = threading.Lock()
+        self.dt = scn.run.dt_s
+        self.links = scn.links()
+        self.trails: dict[int, deque] = defaultdict(lambda: deque(maxlen=TRAIL_TICKS))
+        self.t0 = time.monotonic()
+        self.logged_ticks = 0
+        self.positions: dict[int, dict[int, tuple]] = defaultdict(dict)  # tick -> sysid -> xyz
+        self.latest: dict[int, tuple] = {}
+        self.truth_samples = 0
+        # the main lobe out to the first null of the datasheet pattern (68 deg for 8 x 0.1)
+        n, d = scn.antenna.elements, scn.antenna.spacing_wavelengths
+        cos_null = 1.0 - 1.0 / (2.0 * n * d)
+        self.half_beam_rad = math.acos(cos_null) if -1.0 <= cos_null <= 1.0 else math.pi / 2
+        ring = np.linspace(0, 2 * math.pi, 49)
+        self.circle = np.stack([np.cos(ring), np.sin(ring), np.zeros_like(ring)], 1) \
+            * scn.onboard.sense_m if scn.onboard.avoidance != "none" else None
+        names = [f"{a}->{b}" for a, b in self.links]
+        for path in ("rssi_dbm", "delivered", "pointing_error_rad"):
+            rec.log(f"plots/links/{path}", rr.SeriesLines(names=names), static=True)
+        for i, zone in enumerate(scn.radio.blockage):
+            ring = [(x, y, 0.0) for x, y in zone.polygon] + [(*zone.polygon[0], 0.0)]
+            rec.log(f"world/blockage/{i}", rr.LineStrips3D([ring], colors=[(120, 120, 120)]),
+                    static=True)
+
+    def _time(self, tick: int) -> None:
+        self.rec.set_time("tick", sequence=tick)
+        self.rec.set_time("sim_time", duration=tick * self.dt)
+
+    def truth(self, sysid: int, tick: int, payload: bytes) -> None:
+        rr = self.rr
+        msgs = decode(payload)
+        body = next((m for m in msgs if m.get_type() == "SWARM_TRUTH"), None)
+        if body is None:
+            return
+        plates = [m for m in msgs if m.get_type() == "SWARM_PLATE_TRUTH"]
+        p = (body.x_m, body.y_m, body.z_m)
+        with self.lock:
+            self.truth_samples += 1
+            self.positions[tick][sysid] = p
+            self.latest[sysid] = p
+            self._time(tick)
+            colour = GPS_OK if body.gps_fix else GPS_DENIED  # red while GPS is denied
+            self.rec.log(f"world/uav/{sysid}", rr.Points3D([p], radii=[3.0], colors=[colour],
+                                                           labels=[f"UAV {sysid}"]))
+            if plates:
+                vec = [(30 * math.cos(m.heading_rad), 30 * math.sin(m.heading_rad), 0.0)
+                       for m in plates]
+                self.rec.log(f"world/uav/{sysid}/antenna",
+                             rr.Arrows3D(vectors=vec, origins=[p] * len(vec),
+                                         labels=[f"to {m.peer_sysid}" for m in plates]))
+                self.rec.log(f"world/uav/{sysid}/beam", rr.LineStrips3D(
+                    [self._fan(p, m.heading_rad) for m in plates], colors=[(255, 200, 0, 120)]))
+            if self.circle is not None:
+                self.rec.log(f"world/uav/{sysid}/sensing",
+                             rr.LineStrips3D([self.circle + np.array(p)],
+                                             colors=[(160, 160, 160)]))
+            trail = self.trails[sysid]
+            trail.append(p)
+            if tick % TRAIL_EVERY == 0 and len(trail) > 1:
+                self.rec.log(f"world/uav/{sysid}/trail", rr.LineStrips3D([list(trail)]))
+
+    def _fan(self, p: tuple, heading: float) -> list[tuple]:
+        """The beam's outline: apex, the arc between the first nulls, back to the apex."""
+        arc = np.linspace(heading - self.half_beam_rad, heading + self.half_beam_rad, 9)
+        edge = [(p[0] + FAN_RANGE_M * math.cos(a), p[1] + FAN_RANGE_M * math.sin(a), p[2])
+                for a in arc]
+        return [p, *edge, p]
+
+    def link_table(self, tick: int, payload: bytes) -> None:
+        rr = self.rr
+        table = table_from_bytes(payload)
+        active = table["active"].astype(bool)
+        with self.lock:
+            truth_xyz = self.positions.pop(tick, {})
+            for old in [t for t in self.positions if t < tick - 5]:
+                del self.positions[old]
+            self._time(tick)
+            rssi = np.where(active, table["rssi_dbm"], np.nan)
+            self.rec.log("plots/links/rssi_dbm", rr.Scalars(rssi))
+            self.rec.log("plots/links/delivered", rr.Scalars(table["delivered"].astype(float)))
+            self.rec.log("plots/links/pointing_error_rad",
+                         rr.Scalars(np.where(active, table["pointing_error_rad"], np.nan)))
+            strips, colours = [], []
+            for k in np.flatnonzero(active & (table["delivered"] > 0)):
+                a, b = int(table["tx"][k]), int(table["rx"][k])
+                if a < b and a in truth_xyz and b in truth_xyz:
+                    strips.append([truth_xyz[a], truth_xyz[b]])
+                    colours.append(rssi_colours(np.array([rssi[k]]),
+                                                self.scn.radio.sensitivity_dbm)[0])
+            self.rec.log("world/links", rr.LineStrips3D(strips, colors=colours or None))
+            wall = time.monotonic() - self.t0
+            if wall > 0:
+                self.rec.log("plots/run/real_time_factor", rr.Scalars(tick * self.dt / wall))
+            self.logged_ticks = max(self.logged_ticks, tick + 1)
+
+    def event(self, event: dict) -> None:
+        rr = self.rr
+        tick = int(round(event["t_s"] / self.dt))
+        level = "WARN" if event["kind"] in ("vehicle_lost", "node_lost", "collision",
+                                            "link_down") else "INFO"
+        with self.lock:
+            self._time(tick)
+            self.rec.log("events", rr.TextLog(json.dumps(event, sort_keys=True), level=level))
+            if event["kind"] == "collision":
+                where = [self.latest[s] for s in event.get("sysids", []) if s in self.latest]
+                self.rec.log("world/collisions", rr.Points3D(where, radii=[6.0],
+                                                             colors=[(255, 0, 0)]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="swarmlink Rerun recorder")
+    parser.add_argument("--scenario", required=True)
+    parser.add_argument("--bus", required=True)
+    parser.add_argument("--rrd", required=True, help="the .rrd file to write")
+    parser.add_argument("--viewer", action="store_true", help="also stream to a Rerun viewer")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    scn = load_scenario(args.scenario)
+    cfg = BusConfig.from_json(args.bus)
+    keys = Keys(cfg.prefix)
+    rec = rr.RecordingStream("swarmlink", recording_id=cfg.prefix.replace("/", "-"))
+    if args.viewer:
+        rec.spawn(default_blueprint=blueprint(rrb))
+        rec.set_sinks(rr.FileSink(args.rrd), rr.GrpcSink())
+    else:
+        rec.save(args.rrd, default_blueprint=blueprint(rrb))
+    recorder = RerunRecorder(rr, rec, scn)
+    stop = threading.Event()
+
+    def on_truth(key: str, payload: bytes, att: bytes | None) -> None:
+        stamp = decode_stamp(att)
+        if stamp is not None:
+            recorder.truth(int(key.split("/")[-2]), stamp[0], payload)
+
+    def on_links(_key: str, payload: bytes, att: bytes | None) -> None:
+        stamp = decode_stamp(att)
+        if stamp is not None:
+            recorder.link_table(stamp[0], payload)
+
+    def on_event(_key: str, payload: bytes, _att: bytes | None) -> None:
+        recorder.event(json.loads(payload))
+
+    def on_clock(_key: str, payload: bytes, _att: bytes | None) -> None:
+        if ClockMessage.decode(payload).stop:
+            stop.set()
+
+    def on_signal(signum, _frame):
+        log.info("signal %d: closing the recording", signum)
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    with ZenohBus(cfg) as bus:
+        bus.subscribe(keys.uav_all("truth"), on_truth)
+        bus.subscribe(keys.links, on_links)
+        bus.subscribe(keys.events, on_event)
+        bus.subscribe(keys.clock, on_clock)
+        bus.subscribe_liveliness(keys.alive(MASTER_NODE),
+                                 lambda _k, alive: None if alive else stop.set())
+        bus.declare_token(keys.alive(RECORDER_NODE))
+        while not stop.wait(0.2):
+            pass
+    with recorder.lock:
+        rec.flush()
+        rec.disconnect()
+    log.info("wrote %s: %d truth samples, %d ticks with link tables", args.rrd,
+             recorder.truth_samples, recorder.logged_ticks)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
