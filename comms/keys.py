@@ -3,7 +3,7 @@
 | key | producer | phase | payload |
 | --- | --- | --- | --- |
 | <prefix>/clock | ground (master) | - | clock message (lockstep.py) |
-| <prefix>/ack/<node> | every participant | - | tick, phase |
+| <prefix>/ack/<node> | every participant | - | tick, phase, step time (us) |
 | <prefix>/alive/<node> | every node | - | liveliness token |
 | <prefix>/uav/<sysid>/fc/tx | vehicle <sysid> | SENSE | MAVLink telemetry frames |
 | <prefix>/uav/<sysid>/truth | vehicle <sysid> | SENSE | SWARM_TRUTH, SWARM_PLATE_TRUTH |

@@ -88,6 +88,22 @@ def encode_stamp(tick: int, phase: Phase) -> bytes:
     return _STAMP.pack(tick, int(phase))
 
 
+_ACK = struct.Struct("<IBI")  # tick, phase, step time (us): what a node acks
+
+
+def encode_ack(tick: int, phase: Phase, step_us: int) -> bytes:
+    return _ACK.pack(tick, int(phase), step_us)
+
+
+def decode_ack(payload: bytes) -> tuple[int, Phase, int] | None:
+    """(tick, phase, step_us) of an ack; a bare stamp (no step time) gives step_us 0."""
+    if len(payload) == _ACK.size:
+        tick, phase, step_us = _ACK.unpack(payload)
+        return tick, Phase(phase), step_us
+    stamp = decode_stamp(payload)
+    return None if stamp is None else (stamp[0], stamp[1], 0)
+
+
 def decode_stamp(attachment: bytes | None) -> tuple[int, Phase] | None:
     if attachment is None or len(attachment) != _STAMP.size:
         return None
@@ -276,11 +292,13 @@ class NodeShell:
             self.missing_inputs += len(absent)
             log.error("tick %d %s: inputs never arrived: %s", msg.tick, msg.phase.name,
                       ", ".join(absent))
+        started = time.perf_counter()
         outputs = self.p.step(msg.tick, msg.phase, msg.t_s, inputs)
+        step_us = int(min(2**32 - 1, (time.perf_counter() - started) * 1e6))
         stamp = encode_stamp(msg.tick, msg.phase)
         for key in self.p.outputs.get(msg.phase, ()):
             self._publishers[key].put(outputs.get(key, b""), stamp)
-        self._ack.put(stamp)
+        self._ack.put(encode_ack(msg.tick, msg.phase, step_us))
         self.steps += 1
 
     def install_signal_handlers(self) -> None:

@@ -20,7 +20,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 from comms.keys import Keys
-from comms.lockstep import MASTER_NODE, ClockMessage, Mode, Phase, decode_stamp
+from comms.lockstep import MASTER_NODE, ClockMessage, Mode, Phase, decode_ack
 
 log = logging.getLogger(__name__)
 
@@ -80,7 +80,7 @@ class Master:
 
     # ------------------------------------------------------------------ callbacks
     def _on_ack(self, key: str, payload: bytes, _att: bytes | None) -> None:
-        stamp = decode_stamp(payload)
+        stamp = decode_ack(payload)
         if stamp is None:
             return
         name = key.rsplit("/", 1)[-1]

@@ -14,7 +14,7 @@ while GPS is denied), ``world/uav/<sysid>/trail``, ``world/uav/<sysid>/antenna``
 ``world/links`` (one strip per active link, coloured by RSSI),
 ``world/blockage``, ``plots/links/rssi_dbm``, ``plots/links/delivered``,
 ``plots/links/pointing_error_rad`` (one entity each, one series per link),
-``plots/run/real_time_factor``, ``events``.
+``plots/run/real_time_factor``, ``plots/nodes/<node>/step_ms``, ``events``.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from comms.bus import BusConfig, ZenohBus
 from comms.channel import table_from_bytes
 from comms.codec import decode
 from comms.keys import Keys
-from comms.lockstep import MASTER_NODE, ClockMessage, decode_stamp
+from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
 from comms.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
@@ -170,6 +170,11 @@ class RerunRecorder:
                 self.rec.log("plots/run/real_time_factor", rr.Scalars(tick * self.dt / wall))
             self.logged_ticks = max(self.logged_ticks, tick + 1)
 
+    def step_time(self, node: str, tick: int, step_us: int) -> None:
+        with self.lock:
+            self._time(tick)
+            self.rec.log(f"plots/nodes/{node}/step_ms", self.rr.Scalars(step_us / 1000.0))
+
     def event(self, event: dict) -> None:
         rr = self.rr
         tick = int(round(event["t_s"] / self.dt))
@@ -218,6 +223,11 @@ def main(argv: list[str] | None = None) -> int:
         if stamp is not None:
             recorder.link_table(stamp[0], payload)
 
+    def on_ack(key: str, payload: bytes, _att: bytes | None) -> None:
+        ack = decode_ack(payload)
+        if ack is not None:
+            recorder.step_time(key.rsplit("/", 1)[-1], ack[0], ack[2])
+
     def on_event(_key: str, payload: bytes, _att: bytes | None) -> None:
         recorder.event(json.loads(payload))
 
@@ -236,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         bus.subscribe(keys.links, on_links)
         bus.subscribe(keys.events, on_event)
         bus.subscribe(keys.clock, on_clock)
+        bus.subscribe(keys.ack_all, on_ack)
         bus.subscribe_liveliness(keys.alive(MASTER_NODE),
                                  lambda _k, alive: None if alive else stop.set())
         bus.declare_token(keys.alive(RECORDER_NODE))
