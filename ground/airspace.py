@@ -98,24 +98,27 @@ def simulate(protocol: str, n: int, p: AirspaceParams, *, distance_bins: int = 2
     pairs = pair_deltas(pos, b)
     d2 = pairs[0] * pairs[0] + pairs[1] * pairs[1]
     for step in range(-p.burn_in, k):
-        redraw = left <= 0
         draw = rng.random((r, n), dtype=np.float32) * np.float32(2 * math.pi)
-        heading = np.where(redraw, draw, heading)
-        left = np.where(redraw, p.travel_steps, left) - 1
+        if p.travel_steps == 1:  # a new heading every step
+            heading = draw
+        else:
+            redraw = left <= 0
+            heading = np.where(redraw, draw, heading)
+            left = np.where(redraw, p.travel_steps, left) - 1
         if protocol == "none":
             fly, speed = heading, p.speed_mps
         elif protocol == "stop":  # the same rule on pairs only (see stop_actions)
             fly = heading
             stops = stop_actions(pairs, n, p.sense_m, rng, d2=d2)
-            speed = np.where(stops, 0.0, p.speed_mps)[..., None]
+            speed = np.where(stops, np.float32(0.0), np.float32(p.speed_mps))
         else:
             dec = decide(protocol, pos, p.sense_m, b, rng)
             fly = np.where(dec.action == STEER, dec.heading_rad, heading)
-            speed = np.where(dec.action == STOP, 0.0, p.speed_mps)[..., None]
+            speed = np.where(dec.action == STOP, 0.0, p.speed_mps).astype(np.float32)
         fly32 = fly.astype(np.float32, copy=False)  # float32 trig is ~5x faster here
-        step_xy = np.stack([np.cos(fly32), np.sin(fly32)], axis=-1) * \
-            np.asarray(speed, dtype=np.float32)
-        pos = pos + step_xy
+        speed32 = np.float32(speed) if np.isscalar(speed) else speed
+        pos[..., 0] += np.cos(fly32) * speed32
+        pos[..., 1] += np.sin(fly32) * speed32
         pos -= np.float32(b) * np.floor(pos / np.float32(b))  # wrap into [0, B)
         pairs = pair_deltas(pos, b)
         d2 = pairs[0] * pairs[0] + pairs[1] * pairs[1]  # also the next step's decision input
