@@ -114,12 +114,14 @@ class Swarm:
 
     def send(self, sysid: int, msg) -> None:
         """A MAVLink message to vehicle ``sysid``, from a ground-station identity."""
-        frame = self.encoder.pack(msg)
-        key = self.keys.fc_rx(sysid)
+        self.send_raw(self.keys.fc_rx(sysid), self.encoder.pack(msg))
+
+    def send_raw(self, key: str, payload: bytes) -> None:
+        """Any bytes, unstamped, onto any key (fuzzing, foreign tools)."""
         if self.mode == "inprocess":
-            self._run.inject(key, frame)
+            self._run.inject(key, payload)
         else:
-            self._run.send(key, frame)
+            self._run.send(key, payload)
 
     def command(self, sysid: int, command: int, *params: float, timeout_s: float = 2.0):
         """Send COMMAND_LONG and step until its COMMAND_ACK; returns the ACK."""

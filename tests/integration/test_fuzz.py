@@ -1,0 +1,62 @@
+"""Every MAVLink input survives arbitrary bytes: random and mutated frames into a running swarm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from comms.codec import Encoder
+from comms.dialect import swarmlink as mav
+
+pytestmark = pytest.mark.integration
+
+
+def fuzz_payloads(rng: np.random.Generator, count: int, per_payload: int = 500):
+    """Random bytes, and valid frames (correct CRC) with random fields or mutated bytes."""
+    enc = Encoder(255, mav.MAV_COMP_ID_MISSIONPLANNER)
+    templates = [
+        mav.MAVLink_command_long_message(1, 1, int(c), 0, *rng.normal(size=7))
+        for c in (mav.MAV_CMD_DO_PAUSE_CONTINUE, mav.MAV_CMD_REQUEST_MESSAGE,
+                  mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, 1)
+    ] + [
+        mav.MAVLink_param_set_message(1, 1, b"SIM_GPS_SIGMA", 1e30, 9),
+        mav.MAVLink_param_request_read_message(1, 1, b"", 99),
+        mav.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0, *[float("nan")] * 11),
+        mav.MAVLink_param_set_message(250, 0, b"ENV9_SHIFT", 5.0, 9),
+    ]
+    sent = 0
+    while sent < count:
+        frames = []
+        for _ in range(per_payload):
+            kind = rng.integers(0, 3)
+            if kind == 0:
+                frames.append(bytes(rng.integers(0, 256, size=int(rng.integers(1, 300)),
+                                                 dtype=np.uint8)))
+            else:
+                frame = bytearray(enc.pack(templates[int(rng.integers(0, len(templates)))]))
+                if kind == 2:  # mutate a byte: most fail the CRC, some are headers gone wrong
+                    frame[int(rng.integers(0, len(frame)))] = int(rng.integers(0, 256))
+                frames.append(bytes(frame))
+        sent += per_payload
+        yield b"".join(frames)
+
+
+def test_100k_random_and_mutated_frames_into_a_running_swarm(swarm):
+    s = swarm("acda_pair", mode="multiprocess", overrides=("run.duration_s=30",))
+    s.run_until(1.0)
+    rng = np.random.default_rng(7)
+    keys = s.keys
+    for i, payload in enumerate(fuzz_payloads(rng, 100_000)):
+        s.send_raw(keys.fc_rx(1), payload)  # the flight controller
+        s.send_raw(keys.radio_rx(2), payload)  # what a companion hears
+        s.send_raw(keys.channel_rx, payload)  # the channel model's own input
+        if i % 20 == 0:
+            s.step()
+    s.run_until(s.t_s + 2.0)
+    ack = s.command(1, mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    assert ack.result == mav.MAV_RESULT_ACCEPTED  # still answering commands
+    metrics = s.metrics()
+    assert not any(v["lost"] for v in metrics["vehicles"].values())  # nobody crashed
+    assert metrics["vehicles"]["1"]["samples"] == s.tick  # and no tick was missed
+    for proc in s._run.children.procs.values():
+        assert proc.poll() is None
