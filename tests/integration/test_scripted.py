@@ -73,7 +73,7 @@ def test_two_fixtures_with_the_same_seed_read_the_same_telemetry(swarm):
     assert seen[0] == seen[1] and len(seen[0]) == 3 * 31
 
 
-def test_scripted_kill_and_environment_change_in_process():
+def test_scripted_environment_change_moves_the_rssi_in_process():
     scn = load_scenario("acda_pair", (
         "run.duration_s=20", "onboard.antenna_controller=fixed",
         "vehicle.1.mobility={model='hold'}", "vehicle.2.mobility={model='hold'}",
