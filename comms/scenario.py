@@ -144,6 +144,12 @@ class TelemetryConfig:
 
 
 @dataclass(frozen=True)
+class GcsConfig:
+    failsafe: str = "continue"  # on ground-station heartbeat loss: "continue" or "hold"
+    heartbeat_timeout_s: float = 5.0  # sim time without a GCS HEARTBEAT that counts as lost
+
+
+@dataclass(frozen=True)
 class BusSection:
     zenoh_connect: tuple[str, ...] = ()
     lease_s: float = 10.0
@@ -265,6 +271,7 @@ class Scenario:
     onboard: OnboardConfig = OnboardConfig()
     telemetry: TelemetryConfig = TelemetryConfig()
     bus: BusSection = BusSection()
+    gcs: GcsConfig = GcsConfig()
     script: tuple[ScriptAction, ...] = ()
     expect: tuple[Expect, ...] = ()
     source: str = field(default="<scenario>", compare=False)
@@ -637,7 +644,7 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
     run_r = top.table_of("run", required=True)
     run = _run(run_r, default_name)
     sections = {name: top.table_of(name) for name in
-                ("world", "gps", "radio", "antenna", "onboard", "telemetry", "bus")}
+                ("world", "gps", "radio", "antenna", "onboard", "telemetry", "bus", "gcs")}
     vehicles = tuple(tables(top, "vehicle", _vehicle, required=True))
     if "vehicle" in raw and not vehicles:
         issues.add("vehicle", "at least one [[vehicle]]", "an empty array")
@@ -651,6 +658,10 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
         onboard=_onboard(sections["onboard"]),
         telemetry=_telemetry(sections["telemetry"], run.dt_s),
         bus=_bus(sections["bus"]),
+        gcs=GcsConfig(
+            failsafe=sections["gcs"].string("failsafe", "continue", choices=("continue", "hold")),
+            heartbeat_timeout_s=sections["gcs"].number("heartbeat_timeout_s", 5.0, minimum=0.0,
+                                                       exclusive_minimum=True)),
         script=tuple(tables(top, "script", _script)),
         expect=tuple(tables(top, "expect", _expect)),
         source=source,

@@ -68,9 +68,15 @@ def _summary(metrics: dict) -> str:
 
 
 def cmd_run(args) -> int:
+    from ground.bridge import parse_endpoint
     from ground.launcher import LaunchError, launch
 
     scn = _load(args)
+    try:
+        gcs = parse_endpoint(args.gcs) if args.gcs else None
+    except ValueError as exc:
+        print(f"swarmlink run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     out_dir = _out_dir(args, scn.run.name)
     stop = threading.Event()
 
@@ -82,7 +88,7 @@ def cmd_run(args) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     try:
         result = launch(scn, out_dir, show_progress=not args.quiet, stop=stop,
-                        viewer=args.viewer)
+                        viewer=args.viewer, gcs=gcs, gcs_per_vehicle=args.gcs_per_vehicle)
     except LaunchError as exc:
         print(f"swarmlink run: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -206,6 +212,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress line")
     run.add_argument("--viewer", action="store_true",
                      help="also stream the recording to a Rerun viewer it spawns")
+    run.add_argument("--gcs", metavar="udp:HOST:PORT",
+                     help="send every vehicle's MAVLink there "
+                          "(QGroundControl: udp:127.0.0.1:14550)")
+    run.add_argument("--gcs-per-vehicle", action="store_true", dest="gcs_per_vehicle",
+                     help="one local UDP port per vehicle instead of one for all")
     run.set_defaults(func=cmd_run)
 
     check = sub.add_parser("check", help="validate a scenario only")

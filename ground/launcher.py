@@ -31,6 +31,7 @@ from comms.keys import Keys
 from comms.lockstep import Mode, decode_stamp
 from comms.scenario import Scenario, dump_scenario
 from ground import GroundError
+from ground.bridge import Bridge
 from ground.clock import Master, MasterStats
 from ground.nodes import NodeSpec, node_specs
 from ground.progress import Progress
@@ -146,9 +147,13 @@ class LiveRun:
     def __init__(self, scn: Scenario, out_dir: Path, *, show_progress: bool = True,
                  stop: threading.Event | None = None,
                  on_tick: Callable[[int, Children], None] | None = None,
-                 viewer: bool = False) -> None:
+                 viewer: bool = False, gcs: tuple[str, int] | None = None,
+                 gcs_per_vehicle: bool = False) -> None:
         self.scn = scn
         self.viewer = viewer
+        self.gcs, self.gcs_per_vehicle = gcs, gcs_per_vehicle
+        self.bridge: Bridge | None = None
+        self._send_lock = threading.Lock()
         self._events_sent = 0
         self.out_dir = out_dir
         self.stop = stop or threading.Event()
@@ -191,6 +196,10 @@ class LiveRun:
                              is_dead=self.children.is_dead, stop=self.stop)
         self._publishers: dict[str, Any] = {}
         self._events = self.bus.publisher(keys.events)
+        if self.gcs is not None:
+            self.bridge = Bridge(keys, scn.sysids, self.gcs, self.send,
+                                 per_vehicle=self.gcs_per_vehicle)
+            self.listen(self.bridge.telemetry)
         node_bus = BusConfig(keys.prefix, mode=NODE_MODE, connect=(endpoint(router_port),),
                              lease_s=scn.bus.lease_s)
         also: tuple[str, ...] = ()
@@ -293,9 +302,10 @@ class LiveRun:
     # ------------------------------------------------------------------ driving
     def send(self, key: str, frames: bytes) -> None:
         """Unstamped MAVLink frames onto a key, as a ground station would send them."""
-        if key not in self._publishers:
-            self._publishers[key] = self.bus.publisher(key)
-        self._publishers[key].put(frames)
+        with self._send_lock:  # the script (master thread) and the GCS bridge both send
+            if key not in self._publishers:
+                self._publishers[key] = self.bus.publisher(key)
+            self._publishers[key].put(frames)
 
     def listen(self, callback: Callable[[str, int, bytes], None]) -> None:
         """Also call ``callback(key, tick, payload)`` for every stamped telemetry payload."""
@@ -332,6 +342,8 @@ class LiveRun:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGCONT)
         codes = self.children.shutdown()
+        if self.bridge is not None:
+            self.bridge.close()
         self.bus.close()
         rec = self.recorder
         rec.late = dict(stats.late)
@@ -354,12 +366,16 @@ class LiveRun:
 def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,
            stop: threading.Event | None = None,
            on_tick: Callable[[int, Children], None] | None = None,
-           viewer: bool = False) -> RunResult:
+           viewer: bool = False, gcs: tuple[str, int] | None = None,
+           gcs_per_vehicle: bool = False) -> RunResult:
     """Run ``scn`` as a multi-process co-simulation and write ``out_dir``.
 
     ``on_tick(tick, children)`` runs on the master thread after each tick (tests
     use it to act at an exact sim time).
     """
     with LiveRun(scn, out_dir, show_progress=show_progress, stop=stop, on_tick=on_tick,
-                 viewer=viewer) as run:
+                 viewer=viewer, gcs=gcs, gcs_per_vehicle=gcs_per_vehicle) as run:
+        if run.bridge is not None:
+            log.warning("ground stations: telemetry to udp:%s:%d from 127.0.0.1 port(s) %s",
+                        *run.gcs, ", ".join(map(str, run.bridge.ports)))
         return run.run_all()

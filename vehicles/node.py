@@ -46,10 +46,26 @@ class VehicleNode:
         self.params = params.defaults(scn)
         self.sim_scn = params.effective(scn, sysid, self.params)  # the scenario as params make it
         self.state: sim.VehicleState | None = None
+        self.last_gcs_s: float | None = None  # sim time of the last ground-station HEARTBEAT
+        self.failsafe = False
 
     def external_input_key(self) -> str:
         """Where ground stations and scripts send commands (unstamped frames are accepted)."""
         return self.keys.fc_rx(self.sysid)
+
+    def _gcs_failsafe(self, res, msgs, t_s: float):
+        """Hold when a ground station that was there stops sending heartbeats (if so set)."""
+        if any(m.get_type() == "HEARTBEAT" and m.type == wire.mav.MAV_TYPE_GCS for m in msgs):
+            self.last_gcs_s = t_s
+            self.failsafe = False
+        gcs = self.scn.gcs
+        lost = self.last_gcs_s is not None and t_s - self.last_gcs_s > gcs.heartbeat_timeout_s
+        if lost and not self.failsafe and gcs.failsafe == "hold":
+            self.failsafe = True
+            res.replies.append(wire.mav.MAVLink_statustext_message(
+                wire.mav.MAV_SEVERITY_CRITICAL, b"failsafe: GCS heartbeat lost, holding"))
+            return sim.command_hold(res.state, True)
+        return res.state
 
     def step(self, tick: int, phase: Phase, t_s: float,
              inputs: Mapping[str, bytes]) -> dict[str, bytes]:
@@ -58,6 +74,7 @@ class VehicleNode:
         if first:
             self.state = sim.initial_state(self.sim_scn, self.sysid, self.streams)
         res = wire.handle(self.scn, self.state, msgs, self.params)
+        res.state = self._gcs_failsafe(res, msgs, t_s)
         if res.params:
             self.params.update(res.params)
             self.sim_scn = params.effective(self.scn, self.sysid, self.params)

@@ -1,0 +1,93 @@
+"""A real MAVLink client (pymavlink's mavutil) on UDP, through the bridge, in realtime mode."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import pytest
+
+from comms.scenario import load_scenario
+from ground.launcher import launch
+
+pytestmark = pytest.mark.integration
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_mavutil_sees_every_vehicle_lists_and_sets_parameters_and_gets_acks(tmp_path):
+    from pymavlink import mavutil
+
+    port = free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="common",
+                                     source_system=255, source_component=190)
+    scn = load_scenario("swarm_small", ("run.duration_s=60", "run.mode=realtime", "expect=[]",
+                                        "run.record=false"))
+    stop = threading.Event()
+    result = {}
+    runner = threading.Thread(target=lambda: result.update(res=launch(
+        scn, tmp_path, show_progress=False, stop=stop, gcs=("127.0.0.1", port))), daemon=True)
+    runner.start()
+    try:
+        seen, deadline = set(), time.monotonic() + 40
+        while seen != {1, 2, 3, 4} and time.monotonic() < deadline:
+            msg = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
+            if msg is not None:
+                seen.add(msg.get_srcSystem())
+        assert seen == {1, 2, 3, 4}
+
+        def wait(kind, sysid, pred=lambda m: True, timeout=10):
+            end = time.monotonic() + timeout
+            while time.monotonic() < end:
+                m = gcs.recv_match(type=kind, blocking=True, timeout=1)
+                if m is not None and m.get_srcSystem() == sysid and pred(m):
+                    return m
+            raise AssertionError(f"no {kind} from {sysid}")
+
+        gcs.mav.param_request_list_send(2, 1)
+        names = {wait("PARAM_VALUE", 2).param_id for _ in range(3)}
+        assert names == {"SIM_GPS_DISABLE", "SIM_GPS_SIGMA", "PLATE_RATE_MAX"}
+        gcs.mav.param_set_send(2, 1, b"SIM_GPS_DISABLE", 1.0,
+                               mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        echo = wait("PARAM_VALUE", 2, lambda m: m.param_id == "SIM_GPS_DISABLE")
+        assert echo.param_value == 1.0
+        assert wait("GPS_RAW_INT", 2, lambda m: m.fix_type == 0).fix_type == 0  # it changed
+        gcs.mav.command_long_send(3, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                  mavutil.mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                  0, 0, 0, 0, 0, 0)
+        ack = wait("COMMAND_ACK", 3)
+        assert ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+        assert wait("AUTOPILOT_VERSION", 3).uid == 3
+    finally:
+        stop.set()
+        runner.join(15)
+        gcs.close()
+    assert result["res"].metrics["vehicles"]["2"]["gps_fix_ratio"] < 1.0
+
+
+def test_gcs_heartbeat_loss_failsafe_holds_in_sim_time():
+    from comms.codec import Encoder, decode
+    from comms.dialect import swarmlink as mav
+    from comms.keys import Keys
+    from comms.lockstep import Phase
+    from tests.conftest import make_scenario
+    from vehicles.node import VehicleNode
+
+    scn = make_scenario(gcs={"failsafe": "hold", "heartbeat_timeout_s": 1.0})
+    keys = Keys("t")
+    node = VehicleNode(scn, 1, keys, has_companion=False)
+    hb = Encoder(255, 190).pack(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, 8, 0, 0, 4, 3))
+    texts = []
+    for tick in range(40):
+        rx = hb if tick < 5 else b""  # the ground station goes quiet after 0.4 s
+        out = node.step(tick, Phase.SENSE, tick * 0.1, {keys.fc_rx(1): rx})
+        texts += [m.text for m in decode(out[keys.fc_tx(1)]) if m.get_type() == "STATUSTEXT"]
+        if tick == 14:
+            assert not node.state.hold  # 1.0 s without heartbeat is not yet lost
+    assert node.state.hold and node.failsafe
+    assert any("GCS heartbeat lost" in t for t in texts)
