@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import socket
 import threading
 import time
@@ -91,3 +92,42 @@ def test_gcs_heartbeat_loss_failsafe_holds_in_sim_time():
             assert not node.state.hold  # 1.0 s without heartbeat is not yet lost
     assert node.state.hold and node.failsafe
     assert any("GCS heartbeat lost" in t for t in texts)
+
+
+def test_mavsdk_sees_every_vehicle_as_an_autopilot_and_reads_position_and_attitude(tmp_path):
+    mavsdk = pytest.importorskip("mavsdk")  # a dev dependency; the C library ships in its wheel
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port = free_udp_port()
+    cfg = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
+    client = mavsdk.Mavsdk(cfg)
+    client.add_any_connection(f"udpin://127.0.0.1:{port}")
+    scn = load_scenario("swarm_small", ("run.duration_s=60", "run.mode=realtime", "expect=[]",
+                                        "run.record=false"))
+    stop = threading.Event()
+    runner = threading.Thread(target=lambda: launch(
+        scn, tmp_path, show_progress=False, stop=stop, gcs=("127.0.0.1", port)), daemon=True)
+    runner.start()
+    try:
+        deadline = time.monotonic() + 40
+        autopilots = {}
+        while len(autopilots) < 4 and time.monotonic() < deadline:
+            for system in client.get_systems():
+                if system.has_autopilot():
+                    autopilots[system.get_system_id()] = system
+            time.sleep(0.2)  # noqa: polling a C library that offers no event here
+        assert sorted(autopilots) == [1, 2, 3, 4]
+        tel = Telemetry(autopilots[1])
+        pos = att = None
+        while time.monotonic() < deadline:
+            pos, att = tel.position(), tel.attitude_euler()
+            if math.isfinite(pos.latitude_deg) and math.isfinite(att.yaw_deg):
+                break
+            time.sleep(0.2)  # noqa: the getters return NaN until the first message
+        assert abs(pos.latitude_deg - scn.world.home_lat_deg) < 0.01
+        assert abs(pos.longitude_deg - scn.world.home_lon_deg) < 0.01
+        assert math.isfinite(att.yaw_deg)
+    finally:
+        stop.set()
+        runner.join(15)
+        client.destroy()
