@@ -115,7 +115,7 @@ def test_mavsdk_sees_every_vehicle_as_an_autopilot_and_reads_position_and_attitu
             for system in client.get_systems():
                 if system.has_autopilot():
                     autopilots[system.get_system_id()] = system
-            time.sleep(0.2)  # noqa: polling a C library that offers no event here
+            time.sleep(0.2)  # polling: the C library offers no event for this
         assert sorted(autopilots) == [1, 2, 3, 4]
         tel = Telemetry(autopilots[1])
         pos = att = None
@@ -123,7 +123,7 @@ def test_mavsdk_sees_every_vehicle_as_an_autopilot_and_reads_position_and_attitu
             pos, att = tel.position(), tel.attitude_euler()
             if math.isfinite(pos.latitude_deg) and math.isfinite(att.yaw_deg):
                 break
-            time.sleep(0.2)  # noqa: the getters return NaN until the first message
+            time.sleep(0.2)  # polling: the getters return NaN until the first message
         assert abs(pos.latitude_deg - scn.world.home_lat_deg) < 0.01
         assert abs(pos.longitude_deg - scn.world.home_lon_deg) < 0.01
         assert math.isfinite(att.yaw_deg)
