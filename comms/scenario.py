@@ -147,6 +147,7 @@ class TelemetryConfig:
 class GcsConfig:
     failsafe: str = "continue"  # on ground-station heartbeat loss: "continue" or "hold"
     heartbeat_timeout_s: float = 5.0  # sim time without a GCS HEARTBEAT that counts as lost
+    signing_key: str = ""  # 64 hex digits: vehicles then accept only signed commands
 
 
 @dataclass(frozen=True)
@@ -583,6 +584,13 @@ def _expect(r: Reader) -> Expect:
     return e
 
 
+def _signing_key(r: Reader) -> str:
+    key = r.string("signing_key", "")
+    ok = key == "" or (len(key) == 64 and all(c in "0123456789abcdefABCDEF" for c in key))
+    r.check(ok, "signing_key", "64 hex digits (a 32-byte key) or empty", f"{len(key)} characters")
+    return key.lower() if ok else ""
+
+
 def _cross_checks(s: Scenario, issues: Issues) -> None:
     seen: dict[int, int] = {}
     for i, v in enumerate(s.vehicles):
@@ -661,7 +669,8 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
         gcs=GcsConfig(
             failsafe=sections["gcs"].string("failsafe", "continue", choices=("continue", "hold")),
             heartbeat_timeout_s=sections["gcs"].number("heartbeat_timeout_s", 5.0, minimum=0.0,
-                                                       exclusive_minimum=True)),
+                                                       exclusive_minimum=True),
+            signing_key=_signing_key(sections["gcs"])),
         script=tuple(tables(top, "script", _script)),
         expect=tuple(tables(top, "expect", _expect)),
         source=source,

@@ -22,6 +22,7 @@ from comms.geo import Home
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
 from comms.lockstep import Phase, serve
 from comms.scenario import Scenario
+from comms.signing import Signer, parse_key
 from controllers.sense_avoid import Command, SenseAndAvoid
 
 log = logging.getLogger(__name__)
@@ -73,6 +74,9 @@ class CompanionNode:
             # not built yet (issue: antenna control); said once per companion, never hidden
             log.warning("antenna_controller %r is not implemented yet: the plates stay where "
                         "the scenario puts them (as 'fixed')", scn.onboard.antenna_controller)
+        # the companion holds the key too: its commands must pass the vehicle's check
+        self.signer = Signer(parse_key(scn.gcs.signing_key), link_id=1) \
+            if scn.gcs.signing_key else None
         self.avoid = None
         if scn.onboard.avoidance != "none":
             mob = scn.vehicle(sysid).mobility
@@ -138,6 +142,8 @@ class CompanionNode:
             return [], []
         cmd, _event = self.avoid.update(self.own_xy, traffic, self.rng)
         out = [] if cmd is None else [self.encoder.pack(self._mavlink(cmd, t_s))]
+        if self.signer is not None:
+            out = [self.signer.sign(f) for f in out]
         report = mav.MAVLink_named_value_int_message(int(round(t_s * 1000)) & 0xFFFFFFFF,
                                                      b"avoid", self.avoid.action)
         return out, [self.encoder.pack(report)]

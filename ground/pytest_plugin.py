@@ -40,6 +40,10 @@ class Swarm:
         self.scn = load_scenario(scenario, tuple(overrides) + ("run.mode=lockstep",), seed=seed)
         self.mode = mode
         self.encoder = Encoder(GCS_SYSID, mav.MAV_COMP_ID_MISSIONPLANNER)
+        from comms.signing import Signer, parse_key
+
+        self.signer = Signer(parse_key(self.scn.gcs.signing_key), link_id=3) \
+            if self.scn.gcs.signing_key else None
         self._telemetry: dict[int, list] = defaultdict(list)  # sysid -> messages since read
         self._latest: dict[tuple[int, str], Any] = {}
         self._tick = 0
@@ -114,7 +118,8 @@ class Swarm:
 
     def send(self, sysid: int, msg) -> None:
         """A MAVLink message to vehicle ``sysid``, from a ground-station identity."""
-        self.send_raw(self.keys.fc_rx(sysid), self.encoder.pack(msg))
+        frame = self.encoder.pack(msg)
+        self.send_raw(self.keys.fc_rx(sysid), self.signer.sign(frame) if self.signer else frame)
 
     def send_raw(self, key: str, payload: bytes) -> None:
         """Any bytes, unstamped, onto any key (fuzzing, foreign tools)."""

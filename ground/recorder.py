@@ -43,6 +43,7 @@ class VehicleTrack:
     last_xy: tuple[float, float] | None = None
     gps_fix: bool | None = None
     lost_at_s: float | None = None
+    signing_rejected: int | None = None  # frames the vehicle refused (signing on)
     telemetry: dict[str, int] = field(default_factory=lambda: defaultdict(int))
     decode: DecodeStats = field(default_factory=DecodeStats)
 
@@ -157,6 +158,8 @@ class Recorder:
         track = self.tracks[sysid]
         for msg in decode(payload, track.decode):
             track.telemetry[msg.get_type()] += 1
+            if msg.get_type() == "NAMED_VALUE_INT" and msg.name.rstrip("\x00") == "sig_rej":
+                track.signing_rejected = msg.value
 
     def _truth(self, tick: int, sysid: int, payload: bytes) -> None:
         track = self.tracks[sysid]
@@ -226,6 +229,8 @@ class Recorder:
                              for name, n in sorted(tr.telemetry.items())},
                 "frames": tr.decode.frames,
                 "bad_frames": tr.decode.bad_frames,
+                **({"signing_rejected": tr.signing_rejected}
+                   if tr.signing_rejected is not None else {}),
             }
         out: dict[str, Any] = {
             "scenario": run.name, "seed": run.seed, "mode": mode, "dt_s": run.dt_s,

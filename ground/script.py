@@ -19,6 +19,7 @@ from comms.dialect import swarmlink as mav
 from comms.keys import Keys, vehicle_node
 from comms.node import CHANNEL_SYSID
 from comms.scenario import SET_KEY, Scenario, ScriptAction
+from comms.signing import Signer, parse_key
 
 GCS_SYSID = 255
 _ENV_PARAM = {"shift_deg": "SHIFT", "gain_max_dbi": "GMAX", "gain_min_dbi": "GMIN"}
@@ -79,11 +80,13 @@ def messages(a: ScriptAction) -> list[tuple[int | None, mav.MAVLink_message]]:
 def schedule(scn: Scenario, keys: Keys) -> dict[int, Step]:
     """The steps of the scenario's script, by tick, in file order within a tick."""
     enc = Encoder(GCS_SYSID, mav.MAV_COMP_ID_MISSIONPLANNER)
+    signer = Signer(parse_key(scn.gcs.signing_key), link_id=2) if scn.gcs.signing_key else None
     steps: dict[int, Step] = {}
     for a in scn.script:
         k = tick_of(scn, a.at_s)
         cur = steps.get(k, Step())
-        frames = tuple((keys.fc_rx(s) if s is not None else keys.channel_rx, enc.pack(msg))
+        frames = tuple((keys.fc_rx(s) if s is not None else keys.channel_rx,
+                        signer.sign(enc.pack(msg)) if signer else enc.pack(msg))
                        for s, msg in messages(a))
         nodes = (a.node,) if a.node else tuple(vehicle_node(s) for s in a.sysids)
         steps[k] = Step(

@@ -14,10 +14,11 @@ import logging
 from collections.abc import Mapping
 
 from comms import streams
-from comms.codec import MAV_COMP_ID_AUTOPILOT1, DecodeStats, Encoder, decode
+from comms.codec import MAV_COMP_ID_AUTOPILOT1, DecodeStats, Encoder, frames
 from comms.keys import Keys, companion_node, vehicle_node
 from comms.lockstep import Phase, serve
 from comms.scenario import Scenario
+from comms.signing import Verifier, parse_key
 from vehicles import params, sim, wire
 from vehicles.gps import interval_ticks
 
@@ -46,6 +47,7 @@ class VehicleNode:
         self.params = params.defaults(scn)
         self.sim_scn = params.effective(scn, sysid, self.params)  # the scenario as params make it
         self.state: sim.VehicleState | None = None
+        self.verifier = Verifier(parse_key(scn.gcs.signing_key)) if scn.gcs.signing_key else None
         self.last_gcs_s: float | None = None  # sim time of the last ground-station HEARTBEAT
         self.failsafe = False
 
@@ -69,7 +71,8 @@ class VehicleNode:
 
     def step(self, tick: int, phase: Phase, t_s: float,
              inputs: Mapping[str, bytes]) -> dict[str, bytes]:
-        msgs = decode(inputs.get(self.keys.fc_rx(self.sysid), b""), self.rx_stats)
+        received = frames(inputs.get(self.keys.fc_rx(self.sysid), b""), self.rx_stats)
+        msgs = [m for m, raw in received if self.verifier is None or self.verifier.accept(m, raw)]
         first = self.state is None
         if first:
             self.state = sim.initial_state(self.sim_scn, self.sysid, self.streams)
@@ -91,6 +94,9 @@ class VehicleNode:
         for name, every in self.intervals.items():
             if every and tick % every == 0:
                 out += wire.telemetry(self.sim_scn, self.state, name)
+        if self.verifier is not None and tick % self.intervals.get("HEARTBEAT", 10) == 0:
+            out.append(wire.mav.MAVLink_named_value_int_message(
+                int(round(t_s * 1000)) & 0xFFFFFFFF, b"sig_rej", self.verifier.total_rejected))
         return {
             self.keys.fc_tx(self.sysid): self.encoder.pack_all(out),
             self.keys.truth(self.sysid): self.truth_encoder.pack_all(wire.truth(self.state)),
