@@ -85,6 +85,21 @@ class Bridge:
                     if sysid in self.sysids:
                         self.send(self.keys.fc_rx(sysid), raw)
 
+    def serve(self, bus, stop) -> None:
+        """Standalone: feed the bridge from ``bus`` until ``stop`` is set (or the run ends)."""
+        from comms.lockstep import MASTER_NODE, decode_stamp
+
+        def on_fc_tx(key: str, payload: bytes, att: bytes | None) -> None:
+            stamp = decode_stamp(att)
+            if stamp is not None:
+                self.telemetry(key, stamp[0], payload)
+
+        bus.subscribe(self.keys.uav_all("fc/tx"), on_fc_tx)
+        bus.subscribe_liveliness(self.keys.alive(MASTER_NODE),
+                                 lambda _k, alive: None if alive else stop.set())
+        while not stop.wait(0.2):
+            pass
+
     def close(self) -> None:
         self._stop.set()
         for t in self.threads:

@@ -175,6 +175,45 @@ def cmd_airspace(args) -> int:
     return EXIT_OK
 
 
+def cmd_bridge(args) -> int:
+    import json
+
+    from comms.bus import BusConfig, ZenohBus
+    from comms.keys import Keys
+    from ground.bridge import Bridge, parse_endpoint
+
+    try:
+        gcs = parse_endpoint(args.gcs)
+        info = json.loads((Path(args.run) / "bus.json").read_text())
+    except ValueError as exc:
+        print(f"swarmlink bridge: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"swarmlink bridge: expected a running run's folder with bus.json, found: {exc}",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    keys = Keys(info["prefix"])
+    with ZenohBus(BusConfig(info["prefix"], mode="client", connect=(info["router"],))) as bus:
+        publishers: dict = {}
+
+        def send(key: str, frames: bytes) -> None:
+            if key not in publishers:
+                publishers[key] = bus.publisher(key)
+            publishers[key].put(frames)
+
+        bridge = Bridge(keys, tuple(info["sysids"]), gcs, send, per_vehicle=args.per_vehicle)
+        print(f"bridging {info['prefix']} to udp:{gcs[0]}:{gcs[1]} from 127.0.0.1 port(s) "
+              + ", ".join(map(str, bridge.ports)), flush=True)
+        try:
+            bridge.serve(bus, stop)
+        finally:
+            bridge.close()
+    return EXIT_OK
+
+
 def cmd_test(args) -> int:
     from ground.scenario_tests import collect, junit, run_all, table
 
@@ -239,6 +278,12 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument("--inprocess", action="store_true", help="run without processes")
     test.add_argument("--out", help="output folder (default runs/test-<UTC time>)")
     test.set_defaults(func=cmd_test)
+
+    bridge = sub.add_parser("bridge", help="connect ground stations to a running swarm")
+    bridge.add_argument("run", help="the output folder of a running `swarmlink run`")
+    bridge.add_argument("--gcs", required=True, metavar="udp:HOST:PORT")
+    bridge.add_argument("--per-vehicle", action="store_true", dest="per_vehicle")
+    bridge.set_defaults(func=cmd_bridge)
 
     air = sub.add_parser("airspace", help="airspace statistics: theory beside simulation")
     air.add_argument("--protocol", default="none,stop,turn,reverse")

@@ -183,6 +183,10 @@ class LiveRun:
                                       connect=scn.bus.zenoh_connect, lease_s=scn.bus.lease_s))
         self.bus.__enter__()
         self.t_wall = time.monotonic()
+        # where other tools (`swarmlink bridge`) find this run's bus
+        write_text_atomic(self.out_dir / "bus.json", json.dumps(
+            {"prefix": keys.prefix, "router": endpoint(router_port),
+             "sysids": list(scn.sysids)}) + "\n")
         for leaf in ("truth", "fc/tx", "onboard"):
             self.bus.subscribe(keys.uav_all(leaf), self._feed)
         self.bus.subscribe(keys.links, self._feed)

@@ -32,6 +32,7 @@ MSG_IDS = {
     "GIMBAL_DEVICE_ATTITUDE_STATUS": mav.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS,
     "AUTOPILOT_VERSION": mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
     "HOME_POSITION": mav.MAVLINK_MSG_ID_HOME_POSITION,
+    "GIMBAL_MANAGER_INFORMATION": mav.MAVLINK_MSG_ID_GIMBAL_MANAGER_INFORMATION,
 }
 MSG_NAMES = {v: k for k, v in MSG_IDS.items()}
 
@@ -122,6 +123,13 @@ def telemetry(scn: Scenario, s: VehicleState, name: str) -> list[mav.MAVLink_mes
             int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)),
             int(round(home.alt_m * 1000.0)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
             _us(s.t_s))]
+    if name == "GIMBAL_MANAGER_INFORMATION":  # the FC manages every plate: yaw only
+        caps = (mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_AXIS
+                | mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_FOLLOW
+                | mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_LOCK)
+        return [mav.MAVLink_gimbal_manager_information_message(
+            _ms(s.t_s), caps, p.plate_id, 0.0, 0.0, 0.0, 0.0, -math.pi, math.pi)
+            for p in s.plates]
     raise KeyError(f"unknown telemetry stream {name!r}")
 
 

@@ -41,12 +41,17 @@ def fuzz_payloads(rng: np.random.Generator, count: int, per_payload: int = 500):
         yield b"".join(frames)
 
 
-def test_100k_random_and_mutated_frames_into_a_running_swarm(swarm):
-    s = swarm("acda_pair", mode="multiprocess", overrides=("run.duration_s=30",))
+@pytest.mark.parametrize("count", [
+    100_000,
+    pytest.param(1_000_000, marks=pytest.mark.slow),  # `make test-slow`
+])
+def test_random_and_mutated_frames_into_a_running_swarm(swarm, count):
+    s = swarm("acda_pair", mode="multiprocess",
+              overrides=(f"run.duration_s={30 if count <= 100_000 else 300}",))
     s.run_until(1.0)
     rng = np.random.default_rng(7)
     keys = s.keys
-    for i, payload in enumerate(fuzz_payloads(rng, 100_000)):
+    for i, payload in enumerate(fuzz_payloads(rng, count)):
         s.send_raw(keys.fc_rx(1), payload)  # the flight controller
         s.send_raw(keys.radio_rx(2), payload)  # what a companion hears
         s.send_raw(keys.channel_rx, payload)  # the channel model's own input

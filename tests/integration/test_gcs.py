@@ -131,3 +131,41 @@ def test_mavsdk_sees_every_vehicle_as_an_autopilot_and_reads_position_and_attitu
         stop.set()
         runner.join(15)
         client.destroy()
+
+
+def test_standalone_bridge_joins_a_running_swarm(tmp_path):
+    import subprocess
+    import sys
+
+    from pymavlink import mavutil
+
+    port = free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="common")
+    scn = load_scenario("acda_pair", ("run.duration_s=60", "run.mode=realtime", "expect=[]",
+                                      "run.record=false"))
+    stop = threading.Event()
+    runner = threading.Thread(target=lambda: launch(scn, tmp_path, show_progress=False,
+                                                    stop=stop), daemon=True)
+    runner.start()
+    bridge = None
+    try:
+        deadline = time.monotonic() + 30
+        while not (tmp_path / "bus.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)  # polling: the run writes bus.json once its router is up
+        bridge = subprocess.Popen([sys.executable, "-m", "ground.cli", "bridge", str(tmp_path),
+                                   "--gcs", f"udp:127.0.0.1:{port}", "--per-vehicle"],
+                                  stdout=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+        assert "bridging" in bridge.stdout.readline()
+        seen = set()
+        while seen != {1, 2} and time.monotonic() < deadline:
+            msg = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
+            if msg is not None:
+                seen.add(msg.get_srcSystem())
+        assert seen == {1, 2}
+    finally:
+        if bridge is not None:
+            bridge.terminate()
+            bridge.wait(10)
+        stop.set()
+        runner.join(15)
+        gcs.close()

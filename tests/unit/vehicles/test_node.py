@@ -74,6 +74,16 @@ def test_request_message_sends_autopilot_version_and_home_position():
     assert home.latitude == int(round(fc.scn.world.home_lat_deg * 1e7))
 
 
+def test_gimbal_manager_information_describes_each_plate():
+    fc = Fc()
+    fc.step()
+    out = fc.step(command(mav.MAV_CMD_REQUEST_MESSAGE,
+                          mav.MAVLINK_MSG_ID_GIMBAL_MANAGER_INFORMATION))
+    info = [m for m in out if m.get_type() == "GIMBAL_MANAGER_INFORMATION"]
+    assert [m.gimbal_device_id for m in info] == [1]
+    assert info[0].cap_flags & mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_AXIS
+
+
 def test_set_message_interval_changes_the_stream_rate():
     fc = Fc()
     fc.step()
