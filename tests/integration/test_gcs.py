@@ -169,3 +169,46 @@ def test_standalone_bridge_joins_a_running_swarm(tmp_path):
         stop.set()
         runner.join(15)
         gcs.close()
+
+
+def test_mavproxy_connects_non_interactively(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    mavproxy = Path(sys.executable).with_name("mavproxy.py")
+    if not mavproxy.exists():
+        pytest.skip("MAVProxy is not installed")  # it is in the dev extra
+    port = free_udp_port()
+    scn = load_scenario("acda_pair", ("run.duration_s=60", "run.mode=realtime", "expect=[]",
+                                      "run.record=false"))
+    stop = threading.Event()
+    runner = threading.Thread(target=lambda: launch(scn, tmp_path / "run", show_progress=False,
+                                                    stop=stop, gcs=("127.0.0.1", port)),
+                              daemon=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(mavproxy), f"--master=udpin:127.0.0.1:{port}", "--non-interactive",
+         "--default-modules=", f"--state-basedir={tmp_path}"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True,
+        cwd=tmp_path)
+    runner.start()
+    lines: list[str] = []
+    detected = threading.Event()
+
+    def read():
+        for line in proc.stdout:
+            lines.append(line)
+            if "Detected vehicle" in line:
+                detected.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    try:
+        assert detected.wait(40), "".join(lines[-20:])
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        stop.set()
+        runner.join(15)
