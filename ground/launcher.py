@@ -128,6 +128,20 @@ class Children:
         return {name: p.returncode for name, p in self.procs.items()}
 
 
+def _wait_stopped(pid: int, timeout_s: float = 2.0) -> None:
+    """Until the kernel reports the process stopped (state T in /proc/<pid>/stat)."""
+    stat = Path(f"/proc/{pid}/stat")
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            state = stat.read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            return  # gone, or no procfs: nothing better to wait on
+        if state in ("T", "t"):
+            return
+        time.sleep(0.001)  # a stop takes microseconds; there is no event to wait on
+
+
 def _wait(proc: subprocess.Popen, deadline: float) -> None:
     try:
         proc.wait(timeout=max(0.0, deadline - time.monotonic()))
@@ -298,7 +312,9 @@ class LiveRun:
                 self.children.procs[name].wait()
         for name in step.freeze:
             if name in self.children.procs:
-                self.children.procs[name].send_signal(signal.SIGSTOP)
+                proc = self.children.procs[name]
+                proc.send_signal(signal.SIGSTOP)
+                _wait_stopped(proc.pid)  # signals land asynchronously: be sure before ticking
         if step.pause_s > 0:
             self.stop.wait(step.pause_s)
         return sent

@@ -65,3 +65,32 @@ def test_random_and_mutated_frames_into_a_running_swarm(swarm, count):
     assert metrics["vehicles"]["1"]["samples"] == s.tick  # and no tick was missed
     for proc in s._run.children.procs.values():
         assert proc.poll() is None
+
+
+def test_fuzz_through_the_ground_station_port_in_realtime_keeps_the_tick_rate(tmp_path):
+    import socket
+
+    from comms.scenario import load_scenario
+    from ground.launcher import LiveRun
+
+    scn = load_scenario("swarm_small", ("run.duration_s=15", "run.mode=realtime", "expect=[]",
+                                        "run.record=false"))
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    rng = np.random.default_rng(11)
+    payloads = fuzz_payloads(rng, 100_000, per_payload=250)
+    with LiveRun(scn, tmp_path, show_progress=False, gcs=gcs.getsockname()) as run:
+        target = ("127.0.0.1", run.bridge.ports[0])
+        while run.step():
+            if 20 <= run.tick <= 120:  # 10 s of fuzz: ~400 frames every 0.1 s tick
+                for _ in range(4):
+                    payload = next(payloads, None)
+                    if payload is not None:
+                        gcs.sendto(payload[:60_000], target)
+        res = run.finish()
+    gcs.close()
+    m = res.metrics
+    assert m["ticks"] == 150 and not res.lost
+    assert sum(m.get("late_acks", {}).values()) == 0  # the tick rate held
+    assert 0.9 <= m["real_time_factor"] <= 1.1
+    assert run.bridge.received > 10_000  # the bridge decoded and routed the valid frames
