@@ -78,12 +78,15 @@ class Bridge:
                 data, _addr = sock.recvfrom(65535)
             except (TimeoutError, OSError):
                 continue
+            routed: dict[int, list[bytes]] = {}  # one put per vehicle per datagram
             for msg, raw in frames(data, self.stats):
                 self.received += 1
                 target = getattr(msg, "target_system", 0)
                 for sysid in self.sysids if target == 0 else (target,):
                     if sysid in self.sysids:
-                        self.send(self.keys.fc_rx(sysid), raw)
+                        routed.setdefault(sysid, []).append(raw)
+            for sysid, raws in routed.items():
+                self.send(self.keys.fc_rx(sysid), b"".join(raws))
 
     def serve(self, bus, stop) -> None:
         """Standalone: feed the bridge from ``bus`` until ``stop`` is set (or the run ends)."""
