@@ -84,6 +84,7 @@ class RerunRecorder:
         self.positions: dict[int, dict[int, tuple]] = defaultdict(dict)  # tick -> sysid -> xyz
         self.latest: dict[int, tuple] = {}
         self.truth_samples = 0
+        self.last_tick: dict[int, int] = {}  # sysid -> last tick whose truth was logged
         # the main lobe out to the first null of the datasheet pattern (68 deg for 8 x 0.1)
         n, d = scn.antenna.elements, scn.antenna.spacing_wavelengths
         cos_null = 1.0 - 1.0 / (2.0 * n * d)
@@ -113,6 +114,7 @@ class RerunRecorder:
         p = (body.x_m, body.y_m, body.z_m)
         with self.lock:
             self.truth_samples += 1
+            self.last_tick[sysid] = max(tick, self.last_tick.get(sysid, -1))
             self.positions[tick][sysid] = p
             self.latest[sysid] = p
             self._time(tick)
@@ -231,9 +233,21 @@ def main(argv: list[str] | None = None) -> int:
     def on_event(_key: str, payload: bytes, _att: bytes | None) -> None:
         recorder.event(json.loads(payload))
 
+    final: dict[str, object] = {}
+
     def on_clock(_key: str, payload: bytes, _att: bytes | None) -> None:
-        if ClockMessage.decode(payload).stop:
+        msg = ClockMessage.decode(payload)
+        if msg.stop:
+            final["tick"], final["lost"] = msg.tick, set(msg.lost)
             stop.set()
+
+    def complete() -> bool:
+        """Every vehicle still in the run has its last tick's truth logged."""
+        if "tick" not in final:
+            return True  # stopped by a signal or the launcher's loss: nothing to wait for
+        with recorder.lock:
+            return all(t >= final["tick"] - 1 for s, t in recorder.last_tick.items()
+                       if f"vehicle-{s}" not in final["lost"])
 
     def on_signal(signum, _frame):
         log.info("signal %d: closing the recording", signum)
@@ -252,6 +266,10 @@ def main(argv: list[str] | None = None) -> int:
         bus.declare_token(keys.alive(RECORDER_NODE))
         while not stop.wait(0.2):
             pass
+        # the stop message can overtake the last samples' callbacks: drain them (<= 2 s)
+        deadline = time.monotonic() + 2.0
+        while not complete() and time.monotonic() < deadline:
+            stop.wait(0.01)
     with recorder.lock:
         rec.flush()
         rec.disconnect()
