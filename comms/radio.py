@@ -35,8 +35,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from comms.angles import wrap_angle
-
 SPEED_OF_LIGHT_MPS = 299_792_458.0
 
 
@@ -110,12 +108,6 @@ class Geometry:
 
     tx_xyz: np.ndarray  # (n_links, 3)
     rx_xyz: np.ndarray
-
-
-def optimum_heading(from_xyz: np.ndarray, to_xyz: np.ndarray, shift_rad: np.ndarray):
-    """The heading that maximises gain at ``from`` towards ``to``: line of sight + shift."""
-    d = to_xyz - from_xyz
-    return wrap_angle(np.arctan2(d[:, 1], d[:, 0]) + shift_rad)
 
 
 def _cos_error(los_x, los_y, side: LinkSide):

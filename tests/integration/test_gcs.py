@@ -143,15 +143,15 @@ def test_standalone_bridge_joins_a_running_swarm(tmp_path):
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="common")
     scn = load_scenario("acda_pair", ("run.duration_s=60", "run.mode=realtime", "expect=[]",
                                       "run.record=false"))
-    stop = threading.Event()
-    runner = threading.Thread(target=lambda: launch(scn, tmp_path, show_progress=False,
-                                                    stop=stop), daemon=True)
+    stop, ticking = threading.Event(), threading.Event()
+    runner = threading.Thread(target=lambda: launch(
+        scn, tmp_path, show_progress=False, stop=stop,
+        on_tick=lambda tick, _children: ticking.set()), daemon=True)
     runner.start()
     bridge = None
     try:
         deadline = time.monotonic() + 30
-        while not (tmp_path / "bus.json").exists() and time.monotonic() < deadline:
-            time.sleep(0.1)  # polling: the run writes bus.json once its router is up
+        assert ticking.wait(30)  # running: bus.json was written before the first tick
         bridge = subprocess.Popen([sys.executable, "-m", "ground.cli", "bridge", str(tmp_path),
                                    "--gcs", f"udp:127.0.0.1:{port}", "--per-vehicle"],
                                   stdout=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)

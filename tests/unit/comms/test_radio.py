@@ -15,7 +15,6 @@ from comms.radio import (
     delivery_probability,
     free_space_dbm,
     mean_rssi_dbm,
-    optimum_heading,
     shadowing_step,
     wavelength_m,
 )
@@ -55,10 +54,6 @@ def test_friis_slope_is_minus_20_db_per_decade():
 
 def test_a_shift_angle_moves_the_optimum_by_exactly_that_angle():
     a, b = np.array([[0.0, 0.0, 0.0]]), np.array([[100.0, 100.0, 0.0]])
-    base = optimum_heading(a, b, np.array([0.0]))[0]
-    shifted = optimum_heading(a, b, np.array([math.radians(12.0)]))[0]
-    assert base == pytest.approx(math.pi / 4)
-    assert shifted - base == pytest.approx(math.radians(12.0))
     # the RSSI peak over receiver headings sits at line of sight + shift
     headings = np.radians(np.linspace(0, 90, 9001))
     n = len(headings)
@@ -67,8 +62,13 @@ def test_a_shift_angle_moves_the_optimum_by_exactly_that_angle():
                   np.ones(n, bool))
     rx = LinkSide(np.full(n, 13.0), np.full(n, -10.0), np.full(n, math.radians(12.0)), headings,
                   np.ones(n, bool))
-    rssi, _ = mean_rssi_dbm(P, 20.0, 5.8e9, geo, tx, rx)
-    assert math.degrees(headings[np.argmax(rssi)]) == pytest.approx(45.0 + 12.0, abs=0.02)
+    rssi, err = mean_rssi_dbm(P, 20.0, 5.8e9, geo, tx, rx)
+    best = np.argmax(rssi)
+    assert math.degrees(headings[best]) == pytest.approx(45.0 + 12.0, abs=0.02)
+    # the receiver's pointing error is measured from line of sight + shift, not from LOS
+    assert np.degrees(err[best]) == pytest.approx(0.0, abs=0.02)
+    assert np.degrees(err[np.argmin(np.abs(headings - math.pi / 4))]) == \
+        pytest.approx(-12.0, abs=0.02)
 
 
 def scalar_rssi(p_t, f, xt, yt, zt, xr, yr, zr, th_t, th_r, env_t, env_r, gmax, gmin, n, da):
