@@ -296,6 +296,10 @@ class Scenario:
             pairs = {p for a, b in self.radio.topology for p in ((a, b), (b, a))}
         return tuple(sorted(pairs))
 
+    def peers_of(self, sysid: int) -> tuple[int, ...]:
+        """The neighbours ``sysid`` hears over the radio topology, sorted."""
+        return tuple(t for t, r in self.links() if r == sysid)
+
 
 # --------------------------------------------------------------------------- parsing
 

@@ -1,21 +1,24 @@
 """Process shell of one companion computer (``python -m controllers.node``).
 
-First version: it sees only what a real UAV would (its own flight
-controller's telemetry on ``fc/tx`` and what the channel delivered on
-``radio/rx``), relays its own GPS report and heartbeat over the air every
-tick, and keeps, per neighbour, the last GPS report and RSSI that reached it.
-The `fixed` antenna controller leaves the plates where the scenario put them,
-so it sends no commands yet; the estimators and controllers plug in here.
+It sees only what a real UAV would (its own flight controller's telemetry on
+``fc/tx`` and what the channel delivered on ``radio/rx``), relays its own GPS
+report and heartbeat over the air every tick, runs the onboard estimators
+(`estimators.onboard`: own-state UKF, one UKF+MPCM and intention estimator per
+neighbour) and publishes their estimates on its ``onboard`` key as
+SWARM_ESTIMATE / SWARM_INTENTION. The `fixed` antenna controller leaves the
+plates where the scenario put them.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from comms import streams
+from comms.angles import ned_yaw_to_enu_rad
 from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, DecodeStats, Encoder, frames
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
@@ -24,6 +27,7 @@ from comms.lockstep import Phase, serve
 from comms.scenario import Scenario
 from comms.signing import Signer, parse_key
 from controllers.sense_avoid import Command, SenseAndAvoid
+from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators, OwnInputs
 
 log = logging.getLogger(__name__)
 
@@ -83,11 +87,14 @@ class CompanionNode:
             speed = mob.speed_mps if mob.model == "random_direction" else mob.speed_max_mps
             box = scn.world.airspace.size_m if scn.world.airspace.kind == "torus" else None
             self.avoid = SenseAndAvoid(scn.onboard.avoidance, scn.onboard.sense_m, speed, box)
+        self.estimators = OnboardEstimators(scn, sysid)
+        self.plate_peer = {i + 1: m.peer for i, m in enumerate(scn.vehicle(sysid).antennas)}
 
     def step(self, tick: int, phase: Phase, t_s: float,
              inputs: Mapping[str, bytes]) -> dict[str, bytes]:
         st = self.state
         relay: list[bytes] = []
+        own = _OwnTelemetry()
         for msg, raw in frames(inputs.get(self.keys.fc_tx(self.sysid), b""), self.stats):
             if msg.get_srcSystem() != self.sysid:
                 continue
@@ -96,6 +103,7 @@ class CompanionNode:
                 relay.append(raw)
                 if kind == "GPS_RAW_INT":
                     st.own_gps = msg
+            own.add(msg, self.home, self.plate_peer)
             if kind == "GLOBAL_POSITION_INT":
                 x, y, _z = self.home.to_enu(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
                 self.own_xy = (x, y)
@@ -105,7 +113,9 @@ class CompanionNode:
                 if not ok:
                     log.warning("command %d refused by the flight controller: result %d",
                                 msg.command, msg.result)
+        self.estimators.own_step(own.inputs(t_s))
         traffic: dict[int, tuple[float, float]] = {}
+        heard: dict[int, _Heard] = {}
         for msg, _raw in frames(inputs.get(self.keys.radio_rx(self.sysid), b""), self.stats):
             kind = msg.get_type()
             if kind == "ADSB_VEHICLE":
@@ -116,6 +126,7 @@ class CompanionNode:
                 nb = st.neighbours.setdefault(msg.peer_sysid, Neighbour())
                 nb.rssi_dbm = msg.rssi_dbm
                 nb.rssi_reports += 1
+                heard.setdefault(msg.peer_sysid, _Heard()).rssi_dbm = msg.rssi_dbm
                 continue
             src = msg.get_srcSystem()
             if src == self.sysid:
@@ -126,15 +137,43 @@ class CompanionNode:
                 nb.gps_reports += 1
                 nb.last_gps = msg
                 nb.last_gps_tick = tick
+                x, y, z = self.home.to_enu(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
+                h = heard.setdefault(src, _Heard())
+                h.gps_xy, h.gps_time_s, h.altitude_m = (x, y), msg.time_usec * 1e-6, z
         if tick % self.heartbeat_every == 0:
             relay.insert(0, self.encoder.pack(mav.MAVLink_heartbeat_message(
                 mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                 mav.MAV_STATE_ACTIVE, 3)))
-        commands, onboard = self._avoidance(t_s, traffic)
+        onboard = self._estimate(t_s, heard)
+        commands, avoid_report = self._avoidance(t_s, traffic)
+        onboard += avoid_report
         st.ticks += 1
         return {self.keys.fc_rx(self.sysid): b"".join(commands),
                 self.keys.radio_tx(self.sysid): b"".join(relay),
                 self.keys.onboard(self.sysid): b"".join(onboard)}
+
+    def _estimate(self, t_s: float, heard: dict[int, _Heard]) -> list[bytes]:
+        """Step every estimator; their SWARM_ESTIMATE / SWARM_INTENTION frames."""
+        est = self.estimators
+        out = [self.encoder.pack(_estimate_message(
+            t_s, self.sysid, est.own.x, est.own.P, est.own_gps, 0.0, ESTIMATOR_CODES["own"]))]
+        code = ESTIMATOR_CODES[est.mode]
+        for peer in sorted(est.tracks):
+            h = heard.get(peer, _Heard())
+            res = est.neighbour_step(peer, t_s, h.gps_xy, h.gps_time_s, h.rssi_dbm, h.altitude_m)
+            if res is None:
+                continue
+            tr = est.tracks[peer]
+            flags = (1 if res.used_gps else 0) | (2 if res.used_rssi else 0)
+            out.append(self.encoder.pack(_estimate_message(
+                tr.t_s, peer, res.x, res.P, tr.last_gps, res.switch_probability, code, flags)))
+            intent = est.intention(peer)
+            if intent is not None:
+                out.append(self.encoder.pack(mav.MAVLink_swarm_intention_message(
+                    _us(t_s), intent.speed_mean_mps, intent.speed_var,
+                    intent.curvature_mean_per_m, intent.curvature_var,
+                    min(intent.mean_hold_s, 3.0e38), min(intent.segments, 65535), peer)))
+        return out
 
     def _avoidance(self, t_s: float, traffic) -> tuple[list[bytes], list[bytes]]:
         """Run the sense-and-avoid protocol; the commands for the FC and the onboard report."""
@@ -169,6 +208,66 @@ class CompanionNode:
                  for peer, nb in sorted(self.state.neighbours.items())]
         return (f"{self.name} after {self.state.ticks} ticks: " + ("; ".join(parts) or "none")
                 + f"; commands acked {self.acks['accepted']}, refused {self.acks['refused']}")
+
+
+@dataclass
+class _Heard:
+    """What arrived from one neighbour this tick."""
+
+    rssi_dbm: float | None = None
+    gps_xy: tuple[float, float] | None = None
+    gps_time_s: float | None = None
+    altitude_m: float | None = None
+
+
+class _OwnTelemetry:
+    """The own flight controller's telemetry of one tick, as estimator inputs."""
+
+    def __init__(self) -> None:
+        self.gps_xy = None
+        self.altitude_m = None
+        self.heading_rad = None
+        self.turn_rate_rps = 0.0
+        self.speed_mps = 0.0
+        self.plate_yaw: dict[int, float] = {}
+
+    def add(self, msg, home: Home, plate_peer: dict[int, int]) -> None:
+        kind = msg.get_type()
+        if kind == "GPS_RAW_INT" and msg.fix_type >= mav.GPS_FIX_TYPE_2D_FIX:
+            x, y, z = home.to_enu(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
+            self.gps_xy, self.altitude_m = (x, y), z
+        elif kind == "ATTITUDE":
+            self.heading_rad = ned_yaw_to_enu_rad(msg.yaw)
+            self.turn_rate_rps = -msg.yawspeed  # NED yaw rate is clockwise
+        elif kind == "GLOBAL_POSITION_INT":
+            self.speed_mps = math.hypot(msg.vx, msg.vy) * 0.01
+        elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS" and msg.gimbal_device_id in plate_peer:
+            w, x, y, z = msg.q
+            yaw_cw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+            self.plate_yaw[plate_peer[msg.gimbal_device_id]] = -yaw_cw
+
+    def inputs(self, t_s: float) -> OwnInputs:
+        return OwnInputs(t_s, self.gps_xy, self.heading_rad, self.speed_mps, self.turn_rate_rps,
+                         self.plate_yaw, self.altitude_m)
+
+
+def _us(t_s: float) -> int:
+    return int(round(t_s * 1e6))
+
+
+def _estimate_message(t_s: float, target: int, x, cov, gps_xy, switch_probability: float,
+                      estimator: int, flags: int | None = None):
+    nan = math.nan
+    gx, gy = gps_xy if gps_xy is not None else (nan, nan)
+    if flags is None:
+        flags = 1 if gps_xy is not None else 0
+    speed = float(x[3]) if len(x) > 3 else nan
+    turn = float(x[4]) if len(x) > 4 else nan
+    upper = [float(cov[0, 0]), float(cov[0, 1]), float(cov[0, 2]), float(cov[1, 1]),
+             float(cov[1, 2]), float(cov[2, 2])]
+    return mav.MAVLink_swarm_estimate_message(
+        _us(t_s), float(x[0]), float(x[1]), float(x[2]), speed, turn, upper, gx, gy,
+        switch_probability, target, estimator, flags)
 
 
 def main(argv: list[str] | None = None) -> int:

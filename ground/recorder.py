@@ -32,6 +32,33 @@ TRUTH_COLUMNS = ("tick", "t_s", "sysid", "x_m", "y_m", "z_m", "heading_rad", "sp
                  "turn_rate_rps", "control_mode", "gps_fix")
 PLATE_COLUMNS = ("tick", "t_s", "sysid", "plate_id", "peer_sysid", "heading_rad",
                  "plate_rate_rps")
+ESTIMATE_COLUMNS = ("tick", "t_s", "observer", "target", "estimator", "x_m", "y_m",
+                    "heading_rad", "true_x_m", "true_y_m", "true_heading_rad",
+                    "position_error_m", "gps_error_m", "nees", "switch_probability")
+ESTIMATOR_NAMES = {0: "own", 1: "gps", 2: "rssi", 3: "fusion"}
+TRUTH_HISTORY_TICKS = 8  # estimates may refer to a few ticks back (relayed measurements)
+
+
+@dataclass
+class EstimationTrack:
+    """UAV i's estimates of UAV j, judged against truth at the estimate's own time."""
+
+    estimator: str = ""
+    samples: int = 0
+    position_error_sum: float = 0.0
+    heading_error_sum: float = 0.0
+    nees_sum: float = 0.0
+    gps_samples: int = 0
+    gps_error_sum: float = 0.0
+
+    def metrics(self) -> dict[str, Any]:
+        out = {"estimator": self.estimator, "samples": self.samples,
+               "mean_position_error_m": self.position_error_sum / self.samples,
+               "mean_abs_heading_error_rad": self.heading_error_sum / self.samples,
+               "mean_nees": self.nees_sum / self.samples, "gps_samples": self.gps_samples}
+        if self.gps_samples:
+            out["raw_gps_mean_error_m"] = self.gps_error_sum / self.gps_samples
+        return out
 
 
 @dataclass
@@ -68,6 +95,11 @@ class Recorder:
         self._avoiding: dict[int, bool] = {}
         self.avoidance_ticks: dict[int, int] = {}
         self.collision_ticks = 0
+        self._truth_hist: dict[int, dict[int, tuple[float, float, float]]] = {}
+        self._estimates: list[tuple[int, int, Any]] = []  # (tick received, observer, msg)
+        self.estimation: dict[tuple[int, int], EstimationTrack] = {}
+        self.estimate_rows: list[tuple] = []
+        self.intention: dict[tuple[int, int], dict[str, Any]] = {}
         # time series that expectations ask for: path -> [(t_s, value)]
         self.series: dict[str, list[tuple[float, float]]] = {
             x.series: [] for x in scn.expect if x.series}
@@ -119,10 +151,22 @@ class Recorder:
                 else:
                     self._telemetry(sysid, payload)
             self._collisions(t)
+            self._judge_estimates(t)
         self.ticks_closed = max(self.ticks_closed, tick + 1)
 
     def _onboard(self, tick: int, sysid: int, payload: bytes) -> None:
         for msg in decode(payload, self.tracks[sysid].decode):
+            kind = msg.get_type()
+            if kind == "SWARM_ESTIMATE":
+                self._estimates.append((tick, sysid, msg))
+                continue
+            if kind == "SWARM_INTENTION":
+                self.intention[(sysid, msg.target_sysid)] = {
+                    "speed_mean_mps": msg.speed_mean_mps, "speed_var": msg.speed_var,
+                    "curvature_mean_per_m": msg.curvature_mean_per_m,
+                    "curvature_var": msg.curvature_var, "mean_hold_s": msg.mean_hold_s,
+                    "segments": msg.segments}
+                continue
             if msg.get_type() == "NAMED_VALUE_INT" and msg.name.rstrip("\x00") == "avoid":
                 active = msg.value != 0
                 if active != self._avoiding.get(sysid, False):
@@ -154,6 +198,44 @@ class Recorder:
         self.collision_ticks += bool(colliding)
         self._colliding = colliding
 
+    def _judge_estimates(self, tick: int) -> None:
+        """Compare this tick's onboard estimates with truth at the time each refers to."""
+        dt = self.scn.run.dt_s
+        for _received, observer, msg in self._estimates:
+            at = int(round(msg.time_usec * 1e-6 / dt))
+            truth = self._truth_hist.get(at, {}).get(msg.target_sysid)
+            if truth is None:
+                continue  # before the first truth sample, or a vehicle already lost
+            tx, ty, th = truth
+            ex, ey = msg.x_m - tx, msg.y_m - ty
+            eh = math.remainder(msg.heading_rad - th, 2.0 * math.pi)
+            c = msg.covariance
+            cov = np.array([[c[0], c[1], c[2]], [c[1], c[3], c[4]], [c[2], c[4], c[5]]])
+            err = np.array([ex, ey, eh])
+            try:
+                nees = float(err @ np.linalg.solve(cov, err))
+            except np.linalg.LinAlgError:
+                nees = math.inf
+            gps_err = math.hypot(msg.gps_x_m - tx, msg.gps_y_m - ty) \
+                if math.isfinite(msg.gps_x_m) else math.nan
+            track = self.estimation.setdefault((observer, msg.target_sysid), EstimationTrack())
+            track.estimator = ESTIMATOR_NAMES.get(msg.estimator, str(msg.estimator))
+            track.samples += 1
+            pos_err = math.hypot(ex, ey)
+            track.position_error_sum += pos_err
+            track.heading_error_sum += abs(eh)
+            track.nees_sum += nees
+            if math.isfinite(gps_err):
+                track.gps_samples += 1
+                track.gps_error_sum += gps_err
+            self.estimate_rows.append((at, at * dt, observer, msg.target_sysid,
+                                       track.estimator, msg.x_m, msg.y_m, msg.heading_rad,
+                                       tx, ty, th, pos_err, gps_err, nees,
+                                       msg.switch_probability))
+        self._estimates.clear()
+        for old in [k for k in self._truth_hist if k < tick - TRUTH_HISTORY_TICKS]:
+            del self._truth_hist[old]
+
     def _telemetry(self, sysid: int, payload: bytes) -> None:
         track = self.tracks[sysid]
         for msg in decode(payload, track.decode):
@@ -174,6 +256,8 @@ class Recorder:
                     if who == sysid:
                         self.series[path].append((t_s, float(row[col])))
                 self._tick_xy.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m)
+                self._truth_hist.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m,
+                                                                msg.heading_rad)
                 self._track(track, tick, t_s, sysid, msg)
             elif kind == "SWARM_PLATE_TRUTH":
                 self.plate_rows.append((tick, t_s, sysid, msg.plate_id, msg.peer_sysid,
@@ -245,6 +329,11 @@ class Recorder:
             "avoidance_ratio": {str(s): n / ticks for s, n in sorted(self.avoidance_ticks.items())}
             if ticks else {},
         }
+        if self.estimation:
+            out["estimation"] = {f"{i}/{j}": tr.metrics()
+                                 for (i, j), tr in sorted(self.estimation.items())}
+        if self.intention:
+            out["intention"] = {f"{i}/{j}": v for (i, j), v in sorted(self.intention.items())}
         links = self.link_stats.metrics()
         if links:
             out["links"] = links
@@ -271,6 +360,8 @@ class Recorder:
                           "".join(json.dumps(e, sort_keys=True) + "\n" for e in events))
         write_text_atomic(self.out_dir / "truth.csv", _csv(TRUTH_COLUMNS, self.truth_rows))
         write_text_atomic(self.out_dir / "plates.csv", _csv(PLATE_COLUMNS, self.plate_rows))
+        write_text_atomic(self.out_dir / "estimates.csv",
+                          _csv(ESTIMATE_COLUMNS, self.estimate_rows))
 
 
 def _csv(columns: tuple[str, ...], rows: list[tuple]) -> str:

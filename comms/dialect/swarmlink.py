@@ -6319,6 +6319,8 @@ MAVLINK_MSG_ID_UNKNOWN = -2
 MAVLINK_MSG_ID_SWARM_TRUTH = 52500
 MAVLINK_MSG_ID_SWARM_PLATE_TRUTH = 52501
 MAVLINK_MSG_ID_LINK_RSSI = 52502
+MAVLINK_MSG_ID_SWARM_ESTIMATE = 52503
+MAVLINK_MSG_ID_SWARM_INTENTION = 52504
 MAVLINK_MSG_ID_SYS_STATUS = 1
 MAVLINK_MSG_ID_SYSTEM_TIME = 2
 MAVLINK_MSG_ID_PING = 4
@@ -6666,6 +6668,105 @@ class MAVLink_link_rssi_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_link_rssi_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_swarm_estimate_message(MAVLink_message):
+    """
+    An onboard estimate of one vehicle's state (ENU local tangent
+    plane), published by the observing UAV's companion computer on its
+    onboard key. target_sysid equal to the sender: its own state.
+    """
+
+    id = MAVLINK_MSG_ID_SWARM_ESTIMATE
+    msgname = "SWARM_ESTIMATE"
+    fieldnames = ["time_usec", "x_m", "y_m", "heading_rad", "speed_mps", "turn_rate_rps", "covariance", "gps_x_m", "gps_y_m", "switch_probability", "target_sysid", "estimator", "flags"]
+    ordered_fieldnames = ["time_usec", "x_m", "y_m", "heading_rad", "speed_mps", "turn_rate_rps", "covariance", "gps_x_m", "gps_y_m", "switch_probability", "target_sysid", "estimator", "flags"]
+    fieldtypes = ["uint64_t", "float", "float", "float", "float", "float", "float", "float", "float", "float", "uint8_t", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "x_m": "m", "y_m": "m", "heading_rad": "rad", "speed_mps": "m/s", "turn_rate_rps": "rad/s", "gps_x_m": "m", "gps_y_m": "m"}
+    native_format = bytearray(b"<QfffffffffBBB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]
+    lengths = [1, 1, 1, 1, 1, 1, 6, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 6, 0, 0, 0, 0, 0, 0]
+    crc_extra = 218
+    unpacker = struct.Struct("<Qfffff6ffffBBB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_usec: int, x_m: float, y_m: float, heading_rad: float, speed_mps: float, turn_rate_rps: float, covariance: Sequence[float], gps_x_m: float, gps_y_m: float, switch_probability: float, target_sysid: int, estimator: int, flags: int):
+        MAVLink_message.__init__(self, MAVLink_swarm_estimate_message.id, MAVLink_swarm_estimate_message.msgname)
+        self._fieldnames = MAVLink_swarm_estimate_message.fieldnames
+        self._instance_field = MAVLink_swarm_estimate_message.instance_field
+        self._instance_offset = MAVLink_swarm_estimate_message.instance_offset
+        self.time_usec = time_usec
+        self.x_m = x_m
+        self.y_m = y_m
+        self.heading_rad = heading_rad
+        self.speed_mps = speed_mps
+        self.turn_rate_rps = turn_rate_rps
+        self.covariance = covariance
+        self.gps_x_m = gps_x_m
+        self.gps_y_m = gps_y_m
+        self.switch_probability = switch_probability
+        self.target_sysid = target_sysid
+        self.estimator = estimator
+        self.flags = flags
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.x_m, self.y_m, self.heading_rad, self.speed_mps, self.turn_rate_rps, self.covariance[0], self.covariance[1], self.covariance[2], self.covariance[3], self.covariance[4], self.covariance[5], self.gps_x_m, self.gps_y_m, self.switch_probability, self.target_sysid, self.estimator, self.flags), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_swarm_estimate_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_swarm_intention_message(MAVLink_message):
+    """
+    Online estimate of a neighbour's maneuver distribution (smooth-
+    turn model): uniform speed, normal curvature, exponential holding
+    time.
+    """
+
+    id = MAVLINK_MSG_ID_SWARM_INTENTION
+    msgname = "SWARM_INTENTION"
+    fieldnames = ["time_usec", "speed_mean_mps", "speed_var", "curvature_mean_per_m", "curvature_var", "mean_hold_s", "segments", "target_sysid"]
+    ordered_fieldnames = ["time_usec", "speed_mean_mps", "speed_var", "curvature_mean_per_m", "curvature_var", "mean_hold_s", "segments", "target_sysid"]
+    fieldtypes = ["uint64_t", "float", "float", "float", "float", "float", "uint16_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "speed_mean_mps": "m/s", "curvature_mean_per_m": "1/m", "mean_hold_s": "s"}
+    native_format = bytearray(b"<QfffffHB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0]
+    crc_extra = 215
+    unpacker = struct.Struct("<QfffffHB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_usec: int, speed_mean_mps: float, speed_var: float, curvature_mean_per_m: float, curvature_var: float, mean_hold_s: float, segments: int, target_sysid: int):
+        MAVLink_message.__init__(self, MAVLink_swarm_intention_message.id, MAVLink_swarm_intention_message.msgname)
+        self._fieldnames = MAVLink_swarm_intention_message.fieldnames
+        self._instance_field = MAVLink_swarm_intention_message.instance_field
+        self._instance_offset = MAVLink_swarm_intention_message.instance_offset
+        self.time_usec = time_usec
+        self.speed_mean_mps = speed_mean_mps
+        self.speed_var = speed_var
+        self.curvature_mean_per_m = curvature_mean_per_m
+        self.curvature_var = curvature_var
+        self.mean_hold_s = mean_hold_s
+        self.segments = segments
+        self.target_sysid = target_sysid
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.speed_mean_mps, self.speed_var, self.curvature_mean_per_m, self.curvature_var, self.mean_hold_s, self.segments, self.target_sysid), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_swarm_intention_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sys_status_message(MAVLink_message):
@@ -16744,6 +16845,8 @@ mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_SWARM_TRUTH: MAVLink_swarm_truth_message,
     MAVLINK_MSG_ID_SWARM_PLATE_TRUTH: MAVLink_swarm_plate_truth_message,
     MAVLINK_MSG_ID_LINK_RSSI: MAVLink_link_rssi_message,
+    MAVLINK_MSG_ID_SWARM_ESTIMATE: MAVLink_swarm_estimate_message,
+    MAVLINK_MSG_ID_SWARM_INTENTION: MAVLink_swarm_intention_message,
     MAVLINK_MSG_ID_SYS_STATUS: MAVLink_sys_status_message,
     MAVLINK_MSG_ID_SYSTEM_TIME: MAVLink_system_time_message,
     MAVLINK_MSG_ID_PING: MAVLink_ping_message,
@@ -17449,6 +17552,88 @@ class MAVLink(object):
 
         """
         self.send(self.link_rssi_encode(time_usec, rssi_dbm, peer_sysid, antenna_id, delivered, dropped), force_mavlink1=force_mavlink1)
+
+    def swarm_estimate_encode(self, time_usec: int, x_m: float, y_m: float, heading_rad: float, speed_mps: float, turn_rate_rps: float, covariance: Sequence[float], gps_x_m: float, gps_y_m: float, switch_probability: float, target_sysid: int, estimator: int, flags: int) -> MAVLink_swarm_estimate_message:
+        """
+        An onboard estimate of one vehicle's state (ENU local tangent plane),
+        published by the observing UAV's companion computer on its
+        onboard key. target_sysid equal to the sender: its own state.
+
+        time_usec                 : Simulation time of the estimated state (a relayed measurement arrives one tick late, so a neighbour estimate refers to the previous tick). [us] (type:uint64_t)
+        x_m                       : East position. [m] (type:float)
+        y_m                       : North position. [m] (type:float)
+        heading_rad               : Heading, from East counter-clockwise. [rad] (type:float)
+        speed_mps                 : Estimated speed of the maneuver flown. [m/s] (type:float)
+        turn_rate_rps             : Estimated turn rate, counter-clockwise positive. [rad/s] (type:float)
+        covariance                : Upper triangle of the (x, y, heading) covariance, row-major: xx, xy, xh, yy, yh, hh. (type:float)
+        gps_x_m                   : The GPS position measurement used this step (east), NaN if none. [m] (type:float)
+        gps_y_m                   : The GPS position measurement used this step (north), NaN if none. [m] (type:float)
+        switch_probability        : Posterior weight of the maneuver-switch branch this step (0 for the own state). (type:float)
+        target_sysid              : The vehicle whose state this is. (type:uint8_t)
+        estimator                 : 0: own state, 1: GPS, 2: RSSI only, 3: fusion. (type:uint8_t)
+        flags                     : Bit 0: a GPS measurement was used; bit 1: an RSSI measurement was used. (type:uint8_t)
+
+        """
+        return MAVLink_swarm_estimate_message(time_usec, x_m, y_m, heading_rad, speed_mps, turn_rate_rps, covariance, gps_x_m, gps_y_m, switch_probability, target_sysid, estimator, flags)
+
+    def swarm_estimate_send(self, time_usec: int, x_m: float, y_m: float, heading_rad: float, speed_mps: float, turn_rate_rps: float, covariance: Sequence[float], gps_x_m: float, gps_y_m: float, switch_probability: float, target_sysid: int, estimator: int, flags: int, force_mavlink1: bool = False) -> None:
+        """
+        An onboard estimate of one vehicle's state (ENU local tangent plane),
+        published by the observing UAV's companion computer on its
+        onboard key. target_sysid equal to the sender: its own state.
+
+        time_usec                 : Simulation time of the estimated state (a relayed measurement arrives one tick late, so a neighbour estimate refers to the previous tick). [us] (type:uint64_t)
+        x_m                       : East position. [m] (type:float)
+        y_m                       : North position. [m] (type:float)
+        heading_rad               : Heading, from East counter-clockwise. [rad] (type:float)
+        speed_mps                 : Estimated speed of the maneuver flown. [m/s] (type:float)
+        turn_rate_rps             : Estimated turn rate, counter-clockwise positive. [rad/s] (type:float)
+        covariance                : Upper triangle of the (x, y, heading) covariance, row-major: xx, xy, xh, yy, yh, hh. (type:float)
+        gps_x_m                   : The GPS position measurement used this step (east), NaN if none. [m] (type:float)
+        gps_y_m                   : The GPS position measurement used this step (north), NaN if none. [m] (type:float)
+        switch_probability        : Posterior weight of the maneuver-switch branch this step (0 for the own state). (type:float)
+        target_sysid              : The vehicle whose state this is. (type:uint8_t)
+        estimator                 : 0: own state, 1: GPS, 2: RSSI only, 3: fusion. (type:uint8_t)
+        flags                     : Bit 0: a GPS measurement was used; bit 1: an RSSI measurement was used. (type:uint8_t)
+
+        """
+        self.send(self.swarm_estimate_encode(time_usec, x_m, y_m, heading_rad, speed_mps, turn_rate_rps, covariance, gps_x_m, gps_y_m, switch_probability, target_sysid, estimator, flags), force_mavlink1=force_mavlink1)
+
+    def swarm_intention_encode(self, time_usec: int, speed_mean_mps: float, speed_var: float, curvature_mean_per_m: float, curvature_var: float, mean_hold_s: float, segments: int, target_sysid: int) -> MAVLink_swarm_intention_message:
+        """
+        Online estimate of a neighbour's maneuver distribution (smooth-turn
+        model): uniform speed, normal curvature, exponential holding
+        time.
+
+        time_usec                 : Simulation time. [us] (type:uint64_t)
+        speed_mean_mps            : Mean speed. [m/s] (type:float)
+        speed_var                 : Speed variance (m^2/s^2). (type:float)
+        curvature_mean_per_m        : Mean curvature. [1/m] (type:float)
+        curvature_var             : Curvature variance (1/m^2). (type:float)
+        mean_hold_s               : Mean holding time between maneuver switches. [s] (type:float)
+        segments                  : Completed maneuver segments behind the estimate. (type:uint16_t)
+        target_sysid              : The neighbour. (type:uint8_t)
+
+        """
+        return MAVLink_swarm_intention_message(time_usec, speed_mean_mps, speed_var, curvature_mean_per_m, curvature_var, mean_hold_s, segments, target_sysid)
+
+    def swarm_intention_send(self, time_usec: int, speed_mean_mps: float, speed_var: float, curvature_mean_per_m: float, curvature_var: float, mean_hold_s: float, segments: int, target_sysid: int, force_mavlink1: bool = False) -> None:
+        """
+        Online estimate of a neighbour's maneuver distribution (smooth-turn
+        model): uniform speed, normal curvature, exponential holding
+        time.
+
+        time_usec                 : Simulation time. [us] (type:uint64_t)
+        speed_mean_mps            : Mean speed. [m/s] (type:float)
+        speed_var                 : Speed variance (m^2/s^2). (type:float)
+        curvature_mean_per_m        : Mean curvature. [1/m] (type:float)
+        curvature_var             : Curvature variance (1/m^2). (type:float)
+        mean_hold_s               : Mean holding time between maneuver switches. [s] (type:float)
+        segments                  : Completed maneuver segments behind the estimate. (type:uint16_t)
+        target_sysid              : The neighbour. (type:uint8_t)
+
+        """
+        self.send(self.swarm_intention_encode(time_usec, speed_mean_mps, speed_var, curvature_mean_per_m, curvature_var, mean_hold_s, segments, target_sysid), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

@@ -38,5 +38,32 @@
       <field type="uint8_t" name="delivered">Frames from this neighbour delivered this tick.</field>
       <field type="uint8_t" name="dropped">Frames from this neighbour dropped this tick.</field>
     </message>
+    <message id="52503" name="SWARM_ESTIMATE">
+      <description>An onboard estimate of one vehicle's state (ENU local tangent plane), published by the observing UAV's companion computer on its onboard key. target_sysid equal to the sender: its own state.</description>
+      <field type="uint64_t" name="time_usec" units="us">Simulation time of the estimated state (a relayed measurement arrives one tick late, so a neighbour estimate refers to the previous tick).</field>
+      <field type="float" name="x_m" units="m">East position.</field>
+      <field type="float" name="y_m" units="m">North position.</field>
+      <field type="float" name="heading_rad" units="rad">Heading, from East counter-clockwise.</field>
+      <field type="float" name="speed_mps" units="m/s">Estimated speed of the maneuver flown.</field>
+      <field type="float" name="turn_rate_rps" units="rad/s">Estimated turn rate, counter-clockwise positive.</field>
+      <field type="float[6]" name="covariance">Upper triangle of the (x, y, heading) covariance, row-major: xx, xy, xh, yy, yh, hh.</field>
+      <field type="float" name="gps_x_m" units="m">The GPS position measurement used this step (east), NaN if none.</field>
+      <field type="float" name="gps_y_m" units="m">The GPS position measurement used this step (north), NaN if none.</field>
+      <field type="float" name="switch_probability">Posterior weight of the maneuver-switch branch this step (0 for the own state).</field>
+      <field type="uint8_t" name="target_sysid">The vehicle whose state this is.</field>
+      <field type="uint8_t" name="estimator">0: own state, 1: GPS, 2: RSSI only, 3: fusion.</field>
+      <field type="uint8_t" name="flags">Bit 0: a GPS measurement was used; bit 1: an RSSI measurement was used.</field>
+    </message>
+    <message id="52504" name="SWARM_INTENTION">
+      <description>Online estimate of a neighbour's maneuver distribution (smooth-turn model): uniform speed, normal curvature, exponential holding time.</description>
+      <field type="uint64_t" name="time_usec" units="us">Simulation time.</field>
+      <field type="float" name="speed_mean_mps" units="m/s">Mean speed.</field>
+      <field type="float" name="speed_var">Speed variance (m^2/s^2).</field>
+      <field type="float" name="curvature_mean_per_m" units="1/m">Mean curvature.</field>
+      <field type="float" name="curvature_var">Curvature variance (1/m^2).</field>
+      <field type="float" name="mean_hold_s" units="s">Mean holding time between maneuver switches.</field>
+      <field type="uint16_t" name="segments">Completed maneuver segments behind the estimate.</field>
+      <field type="uint8_t" name="target_sysid">The neighbour.</field>
+    </message>
   </messages>
 </mavlink>

@@ -1,0 +1,150 @@
+"""The estimators one companion computer runs, as a pure object: values in, values out.
+
+Per tick k the companion knows (and nothing else: never truth):
+
+* from its own flight controller, at t_k: the GPS fix (if any), the compass
+  heading, the maneuver it will fly to t_k+1 (speed and turn rate), and each
+  plate's yaw relative to the body;
+* from the channel, at t_k: the RSSI of each linked neighbour, and the frames
+  that neighbour transmitted at tick k-1, among them its GPS fix of t_k-1.
+
+So the own-state filter runs at t_k, and each neighbour filter runs one tick
+behind, at t_k-1, where its relayed GPS belongs; the RSSI of t_k-1 (kept from
+the previous tick with the own geometry of that moment) is fused there too.
+Each neighbour filter gets its MPCM points from its intention estimator once
+that has seen enough segments, and from the scenario's declared mobility
+model until then.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+from comms.angles import compass_deg_to_enu_rad, wrap_angle
+from comms.scenario import Scenario
+from estimators.intention import IntentionEstimate, IntentionEstimator
+from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement, StepResult
+from estimators.rssi_model import RssiModel
+from estimators.ukf import OwnStateUkf
+
+log = logging.getLogger(__name__)
+
+ESTIMATOR_CODES = {"own": 0, "gps": 1, "rssi": 2, "fusion": 3}
+
+
+@dataclass(frozen=True)
+class OwnInputs:
+    """What the own flight controller reported at tick k."""
+
+    t_s: float
+    gps_xy: tuple[float, float] | None
+    heading_rad: float | None
+    speed_mps: float  # flown from t_k to t_k+1
+    turn_rate_rps: float
+    plate_yaw_rad: dict[int, float] = field(default_factory=dict)  # peer -> yaw rel. body, CCW
+    altitude_m: float | None = None
+
+
+@dataclass
+class NeighbourTrack:
+    peer: int
+    ukf: NeighbourUkf
+    intention: IntentionEstimator
+    t_s: float  # time of the filter's state
+    pending_rssi: RssiMeasurement | None = None  # taken at the previous tick, used now
+    last: StepResult | None = None
+    last_gps: tuple[float, float] | None = None
+    peer_altitude_m: float | None = None
+
+
+class OnboardEstimators:
+    def __init__(self, scn: Scenario, sysid: int) -> None:
+        self.scn = scn
+        self.sysid = sysid
+        self.dt_s = scn.run.dt_s
+        self.mode = scn.onboard.estimator
+        self.rssi_model = RssiModel.datasheet(scn)  # the learned model replaces this
+        start = scn.vehicle(sysid).start
+        self.own = OwnStateUkf((start.x_m, start.y_m, compass_deg_to_enu_rad(start.heading_deg)),
+                               self.dt_s, scn.gps.sigma_m)
+        self.own_t_s: float | None = None
+        self._own_maneuver = (0.0, 0.0)
+        self.own_gps: tuple[float, float] | None = None
+        self.own_altitude_m = start.alt_m
+        self.own_antenna: dict[int, float] = {}  # peer -> world heading at t_k
+        self.tracks: dict[int, NeighbourTrack] = {}
+        for peer in scn.peers_of(sysid):
+            v = scn.vehicle(peer)
+            prior = ManeuverPrior.from_mobility(v.mobility)
+            if prior is None:
+                log.info("UAV %d: neighbour %d flies %r, which has no switching prior: "
+                         "not estimated", sysid, peer, v.mobility.model)
+                continue
+            phi0 = compass_deg_to_enu_rad(v.start.heading_deg)
+            # the filter starts one step before t=0 so that its first step lands on the
+            # first relayed fix (t=0); the launch plan is the only prior knowledge
+            x0 = (v.start.x_m - prior.speed_mean * math.cos(phi0) * self.dt_s,
+                  v.start.y_m - prior.speed_mean * math.sin(phi0) * self.dt_s, phi0)
+            ukf = NeighbourUkf(x0, prior, self.dt_s, self.mode, scn.gps.sigma_m,
+                               self.rssi_model)
+            self.tracks[peer] = NeighbourTrack(peer, ukf, IntentionEstimator(prior, self.dt_s),
+                                               -self.dt_s, peer_altitude_m=v.start.alt_m)
+
+    # ------------------------------------------------------------------ own
+    def own_step(self, inputs: OwnInputs) -> None:
+        if self.own_t_s is not None:
+            self.own.predict(*self._own_maneuver)
+        self.own.update(inputs.gps_xy, inputs.heading_rad)
+        self.own_t_s = inputs.t_s
+        self._own_maneuver = (inputs.speed_mps, inputs.turn_rate_rps)
+        self.own_gps = inputs.gps_xy
+        if inputs.altitude_m is not None:
+            self.own_altitude_m = inputs.altitude_m
+        heading = float(self.own.x[2]) if inputs.heading_rad is None else inputs.heading_rad
+        self.own_antenna = {peer: wrap_angle(heading + yaw)
+                            for peer, yaw in inputs.plate_yaw_rad.items()}
+
+    # ------------------------------------------------------------ neighbours
+    def set_rssi_model(self, model: RssiModel) -> None:
+        """Plug in a (learned) model: the RSSI-only and fusion filters use it from now on."""
+        self.rssi_model = model
+        for tr in self.tracks.values():
+            tr.ukf.rssi_model = model
+
+    def neighbour_step(self, peer: int, t_s: float, gps_xy: tuple[float, float] | None,
+                       gps_time_s: float | None, rssi_dbm: float | None,
+                       peer_altitude_m: float | None = None) -> StepResult | None:
+        """Advance neighbour ``peer``'s filter to t_s - dt with what arrived at tick t_s.
+
+        ``gps_xy`` counts only if it was taken at t_s - dt (a stale or future fix
+        is not a measurement of that state); ``rssi_dbm`` was measured at t_s
+        and is fused at the next step, with the own geometry of now.
+        """
+        tr = self.tracks.get(peer)
+        if tr is None:
+            return None
+        target_s = t_s - self.dt_s
+        if peer_altitude_m is not None:
+            tr.peer_altitude_m = peer_altitude_m
+        if target_s >= tr.t_s + 0.5 * self.dt_s:
+            fresh = gps_time_s is not None and abs(gps_time_s - target_s) < 0.5 * self.dt_s
+            gps = gps_xy if fresh else None
+            tr.last = tr.ukf.step(gps, tr.pending_rssi, tr.intention.current_prior())
+            tr.last_gps = gps if tr.last.used_gps else None
+            tr.t_s = target_s
+            tr.intention.update(target_s, float(tr.last.keep[3]), float(tr.last.keep[4]))
+        tr.pending_rssi = None
+        antenna = self.own_antenna.get(peer)
+        sensitivity = self.scn.radio.sensitivity_dbm
+        if rssi_dbm is not None and antenna is not None and rssi_dbm >= sensitivity:
+            own = self.own.x
+            dz = (tr.peer_altitude_m or 0.0) - self.own_altitude_m
+            tr.pending_rssi = RssiMeasurement(rssi_dbm, (float(own[0]), float(own[1])), antenna,
+                                              dz)
+        return tr.last
+
+    def intention(self, peer: int) -> IntentionEstimate | None:
+        tr = self.tracks.get(peer)
+        return None if tr is None else tr.intention.estimate()

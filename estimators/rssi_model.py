@@ -1,0 +1,82 @@
+"""What onboard software believes about a link's RSSI (MODELS.md section 3.2).
+
+The receiving side of UAV i pointing its antenna at ``theta_r`` towards a
+neighbour at distance d:
+
+    z = P_t + 20 log10(lambda / (4 pi)) - 20 log10(d) + G_peer + G_r(gamma_r - theta_r)
+
+with ``gamma_r`` the line of sight turned by the own side's environment shift.
+The transmitter's term ``G_peer`` is taken as the peer's peak gain: the
+decentralised assumption of MODELS.md 6.2 that the neighbour points at us
+optimally. The own side's ``gain_max``, ``gain_min`` and ``shift`` start at the
+datasheet values (shift 0) and are replaced by learned ones (the antenna
+control issue) through `RssiModel.learned`: every consumer (the RSSI-only and
+fusion estimators, the pointing controller) takes an `RssiModel`, so the
+learned model plugs in where the datasheet one was.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from comms.radio import Pattern, wavelength_m
+from comms.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class RssiModel:
+    pattern: Pattern
+    tx_power_dbm: float
+    frequency_hz: float
+    gain_max_dbi: float  # own receiving side
+    gain_min_dbi: float
+    shift_rad: float  # own environment angle, counter-clockwise
+    peer_gain_dbi: float  # the transmitter's gain: it points at us (decentralised optimum)
+    sigma_db: float  # measurement noise plus what the model does not explain
+    source: str = "datasheet"
+
+    @classmethod
+    def datasheet(cls, scn: Scenario, model_error_db: float = 3.0) -> RssiModel:
+        """The model from the datasheet alone: no environment shift, datasheet gains.
+
+        ``model_error_db`` widens the noise for what a datasheet cannot know (a
+        real environment's shift and gain loss): with 1 dB of receiver noise an
+        unwidened model would trust a biased prediction.
+        """
+        a, r = scn.antenna, scn.radio
+        return cls(Pattern(a.elements, a.spacing_wavelengths), r.tx_power_dbm, r.frequency_hz,
+                   a.gain_max_dbi, a.gain_min_dbi, 0.0, a.gain_max_dbi,
+                   math.hypot(r.noise_sigma_db, model_error_db))
+
+    def learned(self, gain_max_dbi: float, gain_min_dbi: float, shift_rad: float,
+                sigma_db: float) -> RssiModel:
+        return replace(self, gain_max_dbi=gain_max_dbi, gain_min_dbi=gain_min_dbi,
+                       shift_rad=shift_rad, sigma_db=sigma_db, source="learned")
+
+    def free_space_db(self, distance_m) -> np.ndarray:
+        d2 = np.maximum(np.asarray(distance_m, dtype=float) ** 2, 1e-4)
+        return (self.tx_power_dbm + 20.0 * math.log10(wavelength_m(self.frequency_hz)
+                                                      / (4.0 * math.pi))
+                - 10.0 * np.log10(d2))
+
+    def gain_dbi(self, pointing_error_rad) -> np.ndarray:
+        """Own-side gain at a pointing error from the (shifted) optimum."""
+        return self.pattern.gain_dbi(pointing_error_rad, self.gain_max_dbi, self.gain_min_dbi)
+
+    def optimum_heading(self, own_xy, peer_xy) -> np.ndarray:
+        """World heading of the best pointing: line of sight plus the shift."""
+        own_xy, peer_xy = np.asarray(own_xy, dtype=float), np.asarray(peer_xy, dtype=float)
+        return np.arctan2(peer_xy[..., 1] - own_xy[..., 1],
+                          peer_xy[..., 0] - own_xy[..., 0]) + self.shift_rad
+
+    def predict(self, own_xy, own_heading_rad, peer_xy, dz_m: float = 0.0) -> np.ndarray:
+        """Expected RSSI (dBm) for peer positions ``peer_xy`` (..., 2); broadcasts."""
+        own_xy, peer_xy = np.asarray(own_xy, dtype=float), np.asarray(peer_xy, dtype=float)
+        dx = peer_xy[..., 0] - own_xy[..., 0]
+        dy = peer_xy[..., 1] - own_xy[..., 1]
+        d = np.sqrt(dx * dx + dy * dy + dz_m * dz_m)
+        error = np.arctan2(dy, dx) + self.shift_rad - own_heading_rad
+        return self.free_space_db(d) + self.peer_gain_dbi + self.gain_dbi(error)

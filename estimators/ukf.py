@@ -1,0 +1,153 @@
+"""UKF building blocks on filterpy (MODELS.md section 5.1) and the own-state filter.
+
+The state of every filter here starts with ``(x, y, phi)`` in the ENU plane
+(``phi`` from East, counter-clockwise). Angles cannot be averaged or subtracted
+as numbers, so filterpy gets wrap-aware mean and residual functions: the mean
+of an angle is the direction of the weighted sum of unit vectors (a weight may
+be negative: Julier's centre point) and every residual is wrapped to (-pi, pi].
+
+The own-state filter knows its own maneuver: the flight controller reports the
+speed it flies (GLOBAL_POSITION_INT vx, vy) and its turn rate (ATTITUDE), so
+the prediction is the unicycle step of MODELS.md section 1 with those inputs,
+and GPS (x, y) plus the compass heading (ATTITUDE yaw) update it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
+
+from comms.angles import wrap_angle
+
+PHI = 2  # index of the heading in every state vector here
+
+
+def angle_mean(angles: np.ndarray, weights: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Weighted circular mean along ``axis`` (weights may be negative; they sum to 1)."""
+    s = np.tensordot(weights, np.sin(angles), axes=([0], [axis]))
+    c = np.tensordot(weights, np.cos(angles), axes=([0], [axis]))
+    return np.arctan2(s, c)
+
+
+def state_mean(sigmas: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """filterpy ``x_mean_fn``: linear mean, circular for the heading."""
+    x = np.dot(weights, sigmas)
+    x[PHI] = angle_mean(sigmas[:, PHI], weights)
+    return x
+
+
+def state_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """filterpy ``residual_x``: a - b with the heading difference wrapped."""
+    d = np.subtract(a, b)
+    d[..., PHI] = wrap_angle(np.asarray(d[..., PHI], dtype=float))
+    return d
+
+
+def unicycle(states: np.ndarray, speed, turn_rate, dt_s: float) -> np.ndarray:
+    """The discrete dynamics of MODELS.md 1.1 for states (..., >= 3); heading wrapped."""
+    out = np.array(states, dtype=float, copy=True)
+    phi = out[..., PHI]
+    out[..., 0] += speed * np.cos(phi) * dt_s
+    out[..., 1] += speed * np.sin(phi) * dt_s
+    out[..., PHI] = wrap_angle(phi + turn_rate * dt_s)
+    return out
+
+
+def julier_points(dim: int) -> JulierSigmaPoints:
+    """The classic 2L+1 set with kappa = 3 - L (MODELS.md 5.1).
+
+    Sigma points are x +- columns of a matrix square root: a heading beyond pi
+    is harmless there (the dynamics wrap it), so plain subtraction is used.
+    """
+    return JulierSigmaPoints(dim, kappa=3.0 - dim)
+
+
+def batch_sigma_points(points: JulierSigmaPoints, means: np.ndarray,
+                       covs: np.ndarray) -> np.ndarray:
+    """``points.sigma_points(means[b], covs[b])`` for every b at once, (B, 2L+1, L).
+
+    The same points in the same order as filterpy (x, then x + row k of the
+    upper Cholesky factor U of (L + kappa) P, then x - row k), with one batched
+    factorisation instead of one scipy call per branch.
+    """
+    n = means.shape[-1]
+    lower = np.linalg.cholesky((n + points.kappa) * covs)  # L L^T; rows of U = L^T
+    rows = np.swapaxes(lower, -1, -2)
+    return np.concatenate([means[:, None, :], means[:, None, :] + rows,
+                           means[:, None, :] - rows], axis=1)
+
+
+def angle_aware_z(angle_index: int | None):
+    """``(z_mean_fn, residual_z)`` for a measurement vector whose ``angle_index`` is an angle."""
+    if angle_index is None:
+        return None, np.subtract
+
+    def mean(sigmas: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        z = np.dot(weights, sigmas)
+        z[angle_index] = angle_mean(sigmas[:, angle_index], weights)
+        return z
+
+    def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        d = np.atleast_1d(np.subtract(a, b)).astype(float)
+        d[angle_index] = wrap_angle(float(d[angle_index]))
+        return d
+
+    return mean, residual
+
+
+class OwnStateUkf:
+    """The local UAV's (x, y, phi), with its own maneuver known (filterpy UKF).
+
+    ``predict(speed, turn_rate)`` flies one step of the maneuver reported at the
+    previous tick; ``update(gps_xy, heading)`` takes whichever is available
+    (a denied GPS is a missing measurement, not a zero).
+    """
+
+    def __init__(self, x0: tuple[float, float, float], dt_s: float, gps_sigma_m: float,
+                 compass_sigma_rad: float = math.radians(2.0), position_sigma0_m: float = 3.0,
+                 q_position_m: float = 0.05, q_heading_rad: float = 0.005) -> None:
+        points = JulierSigmaPoints(3, kappa=0.0, subtract=state_residual)  # 3 - L = 0
+        ukf = UnscentedKalmanFilter(3, 3, dt_s, hx=None, fx=self._fx, points=points,
+                                    x_mean_fn=state_mean, residual_x=state_residual)
+        ukf.x = np.array(x0, dtype=float)
+        ukf.P = np.diag([position_sigma0_m**2, position_sigma0_m**2, 0.1**2])
+        ukf.Q = np.diag([q_position_m**2, q_position_m**2, q_heading_rad**2])
+        self.ukf = ukf
+        self.dt_s = dt_s
+        self.r_gps = gps_sigma_m**2
+        self.r_compass = compass_sigma_rad**2
+
+    @staticmethod
+    def _fx(x: np.ndarray, dt: float, speed: float = 0.0, turn_rate: float = 0.0) -> np.ndarray:
+        return unicycle(x, speed, turn_rate, dt)
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.ukf.x
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 - the filter's own name for it
+        return self.ukf.P
+
+    def predict(self, speed_mps: float, turn_rate_rps: float) -> None:
+        self.ukf.predict(speed=speed_mps, turn_rate=turn_rate_rps)
+
+    def update(self, gps_xy: tuple[float, float] | None, heading_rad: float | None) -> None:
+        """Update with what is available; neither: the prior stays (a missing measurement)."""
+        z, r, rows = [], [], []
+        if gps_xy is not None:
+            z += [gps_xy[0], gps_xy[1]]
+            r += [self.r_gps, self.r_gps]
+            rows += [0, 1]
+        if heading_rad is not None:
+            z.append(heading_rad)
+            r.append(self.r_compass)
+            rows.append(PHI)
+        if not z:
+            self.ukf.update(None)
+            return
+        angle = rows.index(PHI) if PHI in rows else None
+        self.ukf.z_mean, self.ukf.residual_z = angle_aware_z(angle)
+        self.ukf.update(np.array(z), R=np.diag(r), hx=lambda x: x[rows])

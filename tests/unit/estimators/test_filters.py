@@ -1,0 +1,158 @@
+"""The UKF building blocks, the own-state filter and the neighbour UKF+MPCM."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from comms.angles import wrap_angle
+from comms.radio import Pattern
+from estimators.neighbour import (
+    ManeuverPrior,
+    NeighbourUkf,
+    RssiMeasurement,
+    _moment_match,
+)
+from estimators.rssi_model import RssiModel
+from estimators.ukf import OwnStateUkf, batch_sigma_points, julier_points, state_mean
+from tests.unit.estimators.paths import smooth_turn
+
+PRIOR = ManeuverPrior(10.0, 15.0, 0.0, 0.01**2, 20.0)
+
+
+def pose_nees(x, cov, truth) -> float:
+    e = np.array([x[0] - truth[0], x[1] - truth[1], wrap_angle(x[2] - truth[2])])
+    return float(e @ np.linalg.solve(cov[:3, :3], e))
+
+
+def test_batched_sigma_points_are_filterpys_points():
+    points = julier_points(5)
+    rng = np.random.default_rng(3)
+    means = rng.normal(size=(4, 5))
+    a = rng.normal(size=(4, 5, 5))
+    covs = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(5)
+    batch = batch_sigma_points(points, means, covs)
+    for b in range(4):
+        np.testing.assert_allclose(batch[b], points.sigma_points(means[b], covs[b]),
+                                   rtol=1e-12, atol=1e-12)
+
+
+def test_heading_mean_is_circular_across_the_wrap():
+    sig = np.array([[0.0, 0.0, math.pi - 0.1], [0.0, 0.0, -math.pi + 0.1]])
+    x = state_mean(sig, np.array([0.5, 0.5]))
+    assert abs(abs(x[2]) - math.pi) < 1e-12  # not 0, which a linear mean would give
+
+
+def test_moment_match_includes_the_spread_of_the_means():
+    means = np.array([[0.0, 0, 0, 0, 0], [2.0, 0, 0, 0, 0]])
+    covs = np.stack([np.eye(5), np.eye(5)])
+    x, cov = _moment_match(means, covs, np.array([0.5, 0.5]))
+    assert x[0] == pytest.approx(1.0)
+    assert cov[0, 0] == pytest.approx(1.0 + 1.0)  # E[P] + Var(mean): 1 + 1
+    assert cov[1, 1] == pytest.approx(1.0)
+
+
+def test_own_state_ukf_beats_raw_gps_and_predicts_through_a_denial():
+    path = smooth_turn(seed=11, steps=601)
+    ukf = OwnStateUkf(tuple(path.truth[0]), 0.1, 1.0)
+    errors, raw, nees = [], [], []
+    for k in range(1, 601):
+        ukf.predict(*path.maneuver[k - 1])
+        denied = 300 <= k < 350
+        ukf.update(None if denied else tuple(path.gps[k]), path.truth[k][2])
+        if k == 299:
+            sd_before = math.sqrt(ukf.P[0, 0])
+        if k == 349:
+            # 5 s without GPS: the position uncertainty grew, the estimate stayed close
+            assert math.sqrt(ukf.P[0, 0]) > 1.5 * sd_before
+            assert math.hypot(*(ukf.x[:2] - path.truth[k][:2])) < 3.0
+        if not denied:
+            errors.append(math.hypot(*(ukf.x[:2] - path.truth[k][:2])))
+            raw.append(math.hypot(*(path.gps[k] - path.truth[k][:2])))
+            nees.append(pose_nees(ukf.x, ukf.P, path.truth[k]))
+    # the maneuver is known exactly, so the filter averages GPS over many fixes
+    assert np.mean(errors) < 0.5 * np.mean(raw)
+    # a perfect compass against its 2 deg model: the heading term makes NEES small, never big
+    assert 0.5 < np.mean(nees) < 3.5
+
+
+def test_a_missing_measurement_predicts_only():
+    f = NeighbourUkf((0.0, 0.0, 0.0), PRIOR, 0.1, "gps", 1.0)
+    f.step((1.25, 0.0), None)
+    before = np.trace(f.P[:2, :2])
+    res = f.step(None, None)
+    assert not res.used_gps and not res.used_rssi
+    assert np.trace(res.P[:2, :2]) > before
+    assert res.switch_probability == pytest.approx(PRIOR.switch_probability(0.1))
+
+
+def test_unknown_mode_and_missing_model_are_clear_errors():
+    with pytest.raises(ValueError, match="expected one of"):
+        NeighbourUkf((0, 0, 0), PRIOR, 0.1, "lidar", 1.0)
+    with pytest.raises(ValueError, match="needs an RSSI model"):
+        NeighbourUkf((0, 0, 0), PRIOR, 0.1, "rssi", 1.0)
+
+
+def _monte_carlo(mode: str, runs: int, steps: int, model: RssiModel | None = None):
+    nees = np.zeros((runs, steps))
+    err = np.zeros((runs, steps))
+    raw = np.zeros((runs, steps))
+    observer = (0.0, -150.0)
+    for r in range(runs):
+        path = smooth_turn(seed=100 + r, steps=steps + 1)
+        rng = np.random.default_rng(5000 + r)
+        # the initial estimate is drawn from the filter's own initial uncertainty
+        x0 = path.truth[0] + rng.standard_normal(3) * [3.0, 3.0, 0.2]
+        f = NeighbourUkf(tuple(x0), PRIOR, 0.1, mode, 1.0, model)
+        for k in range(steps):
+            truth = path.truth[k + 1]
+            rssi = None
+            if model is not None:
+                boresight = math.atan2(truth[1] - observer[1], truth[0] - observer[0])
+                z = float(model.predict(observer, boresight, truth[None, :2])[0])
+                rssi = RssiMeasurement(z + rng.normal(0.0, 1.0), observer, boresight)
+            res = f.step(tuple(path.gps[k + 1]), rssi)
+            nees[r, k] = pose_nees(res.x, res.P, truth)
+            err[r, k] = math.hypot(*(res.x[:2] - truth[:2]))
+            raw[r, k] = math.hypot(*(path.gps[k + 1] - truth[:2]))
+    return nees, err, raw
+
+
+def test_neighbour_ukf_mpcm_is_consistent_in_gps_mode():
+    """50 seeded runs of 30 s on smooth-turn paths (mean hold 20 s: about 1.5 switches each).
+
+    NEES of the pose (x, y, phi), 3 degrees of freedom. Checked: at least 90 %
+    of the (run, step) samples inside the two-sided 95 % chi-square interval,
+    and the average over runs and steps within 15 % of 3. Measured here: 92 %
+    inside, average 2.8. The run-averaged NEES per step lies inside the
+    50-run band [2.36, 3.72] for about 72 % of steps only: collapsing the
+    mixture each step (first-order GPB) makes the filter slightly conservative
+    between switches and overconfident for 1-2 s after one (closing note).
+    """
+    runs, steps = 50, 300
+    nees, err, raw = _monte_carlo("gps", runs, steps)
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 3)
+    inside = float(((nees >= lo) & (nees <= hi)).mean())
+    assert inside >= 0.90, inside
+    assert abs(nees.mean() - 3.0) < 0.45, nees.mean()
+    # mean position error below raw GPS (sigma sqrt(pi/2) = 1.25 m): measured 0.52 m
+    assert err.mean() < 0.6 * raw.mean()
+
+
+def test_rssi_only_tracks_worse_than_gps_and_fusion_no_worse(capsys):
+    model = RssiModel(Pattern(8, 0.1), 20.0, 5.8e9, 13.0, -10.0, 0.0, 13.0, 1.0)
+    _, gps_err, raw = _monte_carlo("gps", 8, 200)
+    _, rssi_err, _ = _monte_carlo("rssi", 8, 200, model)
+    _, fusion_err, _ = _monte_carlo("fusion", 8, 200, model)
+    with capsys.disabled():
+        print(f"\nmean position error over 8 x 20 s: gps {gps_err.mean():.2f} m, "
+              f"rssi-only {rssi_err.mean():.2f} m, fusion {fusion_err.mean():.2f} m, "
+              f"raw GPS {raw.mean():.2f} m")
+    # RSSI gives range (and a little bearing through the pattern) only: worse than GPS
+    assert rssi_err.mean() > gps_err.mean()
+    assert np.isfinite(rssi_err).all()
+    # with the exact model, RSSI adds range information: fusion is not worse than GPS
+    assert fusion_err.mean() <= gps_err.mean() * 1.02
