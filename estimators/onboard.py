@@ -32,6 +32,9 @@ from estimators.ukf import OwnStateUkf
 log = logging.getLogger(__name__)
 
 ESTIMATOR_CODES = {"own": 0, "gps": 1, "rssi": 2, "fusion": 3}
+#: GPS_RAW_INT carries 1e-7 degree (about 1.1 cm): a "perfect" GPS is still this good, and a
+#: zero measurement noise would make the filters' innovation covariance singular
+GPS_SIGMA_FLOOR_M = 0.011
 
 
 @dataclass(frozen=True)
@@ -67,8 +70,11 @@ class OnboardEstimators:
         self.mode = scn.onboard.estimator
         self.rssi_model = RssiModel.datasheet(scn)  # the learned model replaces this
         start = scn.vehicle(sysid).start
+        gps_sigma = max(scn.gps.sigma_m, GPS_SIGMA_FLOOR_M)
+        airspace = scn.world.airspace
+        self.torus_m = airspace.size_m if airspace.kind == "torus" else None
         self.own = OwnStateUkf((start.x_m, start.y_m, compass_deg_to_enu_rad(start.heading_deg)),
-                               self.dt_s, scn.gps.sigma_m)
+                               self.dt_s, gps_sigma)
         self.own_t_s: float | None = None
         self._own_maneuver = (0.0, 0.0)
         self.own_gps: tuple[float, float] | None = None
@@ -87,8 +93,7 @@ class OnboardEstimators:
             # first relayed fix (t=0); the launch plan is the only prior knowledge
             x0 = (v.start.x_m - prior.speed_mean * math.cos(phi0) * self.dt_s,
                   v.start.y_m - prior.speed_mean * math.sin(phi0) * self.dt_s, phi0)
-            ukf = NeighbourUkf(x0, prior, self.dt_s, self.mode, scn.gps.sigma_m,
-                               self.rssi_model)
+            ukf = NeighbourUkf(x0, prior, self.dt_s, self.mode, gps_sigma, self.rssi_model)
             self.tracks[peer] = NeighbourTrack(peer, ukf, IntentionEstimator(prior, self.dt_s),
                                                -self.dt_s, peer_altitude_m=v.start.alt_m)
 
@@ -96,7 +101,8 @@ class OnboardEstimators:
     def own_step(self, inputs: OwnInputs) -> None:
         if self.own_t_s is not None:
             self.own.predict(*self._own_maneuver)
-        self.own.update(inputs.gps_xy, inputs.heading_rad)
+        self.own.update(self._nearest_image(inputs.gps_xy, self.own.x), inputs.heading_rad)
+        self._wrap_into_torus(self.own.ukf.x)
         self.own_t_s = inputs.t_s
         self._own_maneuver = (inputs.speed_mps, inputs.turn_rate_rps)
         self.own_gps = inputs.gps_xy
@@ -131,7 +137,9 @@ class OnboardEstimators:
         if target_s >= tr.t_s + 0.5 * self.dt_s:
             fresh = gps_time_s is not None and abs(gps_time_s - target_s) < 0.5 * self.dt_s
             gps = gps_xy if fresh else None
-            tr.last = tr.ukf.step(gps, tr.pending_rssi, tr.intention.current_prior())
+            tr.last = tr.ukf.step(self._nearest_image(gps, tr.ukf.x), tr.pending_rssi,
+                                  tr.intention.current_prior())
+            self._wrap_into_torus(tr.ukf.x)
             tr.last_gps = gps if tr.last.used_gps else None
             tr.t_s = target_s
             tr.intention.update(target_s, float(tr.last.keep[3]), float(tr.last.keep[4]))
@@ -144,6 +152,20 @@ class OnboardEstimators:
             tr.pending_rssi = RssiMeasurement(rssi_dbm, (float(own[0]), float(own[1])), antenna,
                                               dz)
         return tr.last
+
+    def _nearest_image(self, xy: tuple[float, float] | None,
+                       estimate) -> tuple[float, float] | None:
+        """In a wrap-around airspace: the copy of a fix nearest to the estimate."""
+        if xy is None or self.torus_m is None:
+            return xy
+        b = self.torus_m
+        return tuple(float(e + math.remainder(z - e, b)) for z, e in zip(xy, estimate[:2],
+                                                                          strict=False))
+
+    def _wrap_into_torus(self, x) -> None:
+        if self.torus_m is not None:
+            x[0] %= self.torus_m
+            x[1] %= self.torus_m
 
     def intention(self, peer: int) -> IntentionEstimate | None:
         tr = self.tracks.get(peer)

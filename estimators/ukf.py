@@ -19,13 +19,16 @@ import math
 import numpy as np
 from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
 
-from comms.angles import wrap_angle
+from comms.angles import TWO_PI, wrap_angle
 
 PHI = 2  # index of the heading in every state vector here
 
 
 def angle_mean(angles: np.ndarray, weights: np.ndarray, axis: int = 0) -> np.ndarray:
     """Weighted circular mean along ``axis`` (weights may be negative; they sum to 1)."""
+    if angles.ndim == 1:
+        return math.atan2(float(np.dot(weights, np.sin(angles))),
+                          float(np.dot(weights, np.cos(angles))))
     s = np.tensordot(weights, np.sin(angles), axes=([0], [axis]))
     c = np.tensordot(weights, np.cos(angles), axes=([0], [axis]))
     return np.arctan2(s, c)
@@ -39,9 +42,16 @@ def state_mean(sigmas: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 def state_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """filterpy ``residual_x``: a - b with the heading difference wrapped."""
-    d = np.subtract(a, b)
-    d[..., PHI] = wrap_angle(np.asarray(d[..., PHI], dtype=float))
+    """filterpy ``residual_x``: a - b with the heading difference wrapped.
+
+    filterpy calls it once per sigma point, so the one-state case takes the
+    scalar path (``math.remainder``: the same (-pi, pi] up to the sign at pi).
+    """
+    d = np.subtract(a, b, dtype=float)
+    if d.ndim == 1:
+        d[PHI] = math.remainder(d[PHI], TWO_PI)
+    else:
+        d[..., PHI] = wrap_angle(d[..., PHI])
     return d
 
 
@@ -90,8 +100,8 @@ def angle_aware_z(angle_index: int | None):
         return z
 
     def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        d = np.atleast_1d(np.subtract(a, b)).astype(float)
-        d[angle_index] = wrap_angle(float(d[angle_index]))
+        d = np.subtract(a, b, dtype=float)
+        d[angle_index] = math.remainder(d[angle_index], TWO_PI)
         return d
 
     return mean, residual
@@ -135,7 +145,21 @@ class OwnStateUkf:
         self.ukf.predict(speed=speed_mps, turn_rate=turn_rate_rps)
 
     def update(self, gps_xy: tuple[float, float] | None, heading_rad: float | None) -> None:
-        """Update with what is available; neither: the prior stays (a missing measurement)."""
+        """Update with what is available; neither: the prior stays (a missing measurement).
+
+        A heading far outside the filter's uncertainty is a commanded heading
+        change (random direction, a velocity override): part of the known own
+        maneuver, so the heading is set to it rather than filtered towards it.
+        """
+        if heading_rad is not None:
+            jump = math.remainder(heading_rad - self.ukf.x[PHI], TWO_PI)
+            if abs(jump) > 5.0 * math.sqrt(self.r_compass + self.ukf.P[PHI, PHI]):
+                self.ukf.x[PHI] = heading_rad
+                self.ukf.P[PHI, :] = 0.0
+                self.ukf.P[:, PHI] = 0.0
+                self.ukf.P[PHI, PHI] = self.r_compass
+                # filterpy's update uses the prior's sigma points: redraw them
+                self.ukf.sigmas_f = self.ukf.points_fn.sigma_points(self.ukf.x, self.ukf.P)
         z, r, rows = [], [], []
         if gps_xy is not None:
             z += [gps_xy[0], gps_xy[1]]

@@ -208,6 +208,12 @@ class Recorder:
                 continue  # before the first truth sample, or a vehicle already lost
             tx, ty, th = truth
             ex, ey = msg.x_m - tx, msg.y_m - ty
+            gx, gy = msg.gps_x_m - tx, msg.gps_y_m - ty
+            if self.scn.world.airspace.kind == "torus":  # the cyclic difference
+                b = self.scn.world.airspace.size_m
+                ex, ey = math.remainder(ex, b), math.remainder(ey, b)
+                if math.isfinite(gx):
+                    gx, gy = math.remainder(gx, b), math.remainder(gy, b)
             eh = math.remainder(msg.heading_rad - th, 2.0 * math.pi)
             c = msg.covariance
             cov = np.array([[c[0], c[1], c[2]], [c[1], c[3], c[4]], [c[2], c[4], c[5]]])
@@ -216,8 +222,7 @@ class Recorder:
                 nees = float(err @ np.linalg.solve(cov, err))
             except np.linalg.LinAlgError:
                 nees = math.inf
-            gps_err = math.hypot(msg.gps_x_m - tx, msg.gps_y_m - ty) \
-                if math.isfinite(msg.gps_x_m) else math.nan
+            gps_err = math.hypot(gx, gy) if math.isfinite(gx) else math.nan
             track = self.estimation.setdefault((observer, msg.target_sysid), EstimationTrack())
             track.estimator = ESTIMATOR_NAMES.get(msg.estimator, str(msg.estimator))
             track.samples += 1
