@@ -12,7 +12,9 @@ while GPS is denied), ``world/uav/<sysid>/trail``, ``world/uav/<sysid>/antenna``
 ``world/uav/<sysid>/sensing`` (sensing circle, with sense-and-avoid),
 ``world/collisions``,
 ``world/links`` (one strip per active link, coloured by RSSI),
-``world/blockage``, ``plots/links/rssi_dbm``, ``plots/links/delivered``,
+``world/blockage``, ``world/uav/<i>/estimate/<j>`` (UAV i's estimate of j, with
+its 2-sigma position ellipse), ``plots/estimation/<i>/<j>/position_sd_m``,
+``plots/links/rssi_dbm``, ``plots/links/delivered``,
 ``plots/links/pointing_error_rad`` (one entity each, one series per link),
 ``plots/run/real_time_factor``, ``plots/nodes/<node>/step_ms``, ``events``.
 """
@@ -172,6 +174,31 @@ class RerunRecorder:
                 self.rec.log("plots/run/real_time_factor", rr.Scalars(tick * self.dt / wall))
             self.logged_ticks = max(self.logged_ticks, tick + 1)
 
+    def onboard(self, observer: int, payload: bytes) -> None:
+        """Estimates, at the tick each refers to: a point and its 2-sigma ellipse."""
+        rr = self.rr
+        for m in decode(payload):
+            if m.get_type() != "SWARM_ESTIMATE":
+                continue
+            tick = int(round(m.time_usec * 1e-6 / self.dt))
+            c = m.covariance
+            cov = np.array([[c[0], c[1]], [c[1], c[3]]])
+            values, vectors = np.linalg.eigh(cov)
+            axes = vectors * (2.0 * np.sqrt(np.maximum(values, 0.0)))
+            z = self.latest.get(m.target_sysid, (0.0, 0.0, 0.0))[2]
+            ring = [(m.x_m + axes[0, 0] * math.cos(a) + axes[0, 1] * math.sin(a),
+                     m.y_m + axes[1, 0] * math.cos(a) + axes[1, 1] * math.sin(a), z)
+                    for a in np.linspace(0.0, 2.0 * math.pi, 33)]
+            path = f"world/uav/{observer}/estimate/{m.target_sysid}"
+            with self.lock:
+                self._time(tick)
+                self.rec.log(path, rr.Points3D([(m.x_m, m.y_m, z)], radii=[1.5],
+                                               colors=[(60, 200, 120)]))
+                self.rec.log(f"{path}/ellipse", rr.LineStrips3D([ring],
+                                                                colors=[(60, 200, 120)]))
+                self.rec.log(f"plots/estimation/{observer}/{m.target_sysid}/position_sd_m",
+                             rr.Scalars(math.sqrt(max(c[0] + c[3], 0.0))))
+
     def step_time(self, node: str, tick: int, step_us: int) -> None:
         with self.lock:
             self._time(tick)
@@ -225,6 +252,9 @@ def main(argv: list[str] | None = None) -> int:
         if stamp is not None:
             recorder.link_table(stamp[0], payload)
 
+    def on_onboard(key: str, payload: bytes, _att: bytes | None) -> None:
+        recorder.onboard(int(key.split("/")[-2]), payload)
+
     def on_ack(key: str, payload: bytes, _att: bytes | None) -> None:
         ack = decode_ack(payload)
         if ack is not None:
@@ -258,6 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     with ZenohBus(cfg) as bus:
         bus.subscribe(keys.uav_all("truth"), on_truth)
         bus.subscribe(keys.links, on_links)
+        bus.subscribe(keys.uav_all("onboard"), on_onboard)
         bus.subscribe(keys.events, on_event)
         bus.subscribe(keys.clock, on_clock)
         bus.subscribe(keys.ack_all, on_ack)

@@ -109,3 +109,21 @@ def test_no_recording_when_switched_off(tmp_path):
            show_progress=False)
     assert not (tmp_path / "run.rrd").exists()
     assert shutil.which(str(RERUN))  # the viewer script ships in the wheel
+
+
+def test_onboard_estimates_are_recorded_at_the_tick_they_refer_to(recorded):
+    import csv
+
+    _, out = recorded
+    table = read_by_tick(out / "run.rrd")
+    col = "/world/uav/1/estimate/2:Points3D:positions"
+    assert col in table.column_names
+    assert "/world/uav/1/estimate/2/ellipse:LineStrips3D:strips" in table.column_names
+    by_tick = dict(zip(table.column("tick").to_pylist(), table.column(col).to_pylist(),
+                       strict=True))
+    rows = [r for r in csv.DictReader((out / "estimates.csv").open())
+            if r["observer"] == "1" and r["target"] == "2"]
+    assert len(rows) > 100
+    for r in rows[::25]:
+        (x, y, _z), = by_tick[int(r["tick"])]
+        assert (x, y) == pytest.approx((float(r["x_m"]), float(r["y_m"])), abs=1e-3)
