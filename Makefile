@@ -25,6 +25,8 @@ test-slow: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_channel.py
 	$(BIN)/python benchmarks/bench_airspace.py
+	$(BIN)/python benchmarks/bench_mpcm.py
+	$(BIN)/python benchmarks/bench_estimator.py
 	$(BIN)/python benchmarks/bench_lockstep.py
 	$(BIN)/python benchmarks/bench_recorder.py
 
