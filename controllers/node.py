@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from comms import streams
-from comms.angles import ned_yaw_to_enu_rad
+from comms.angles import enu_rad_to_compass_deg, ned_yaw_to_enu_rad
 from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, DecodeStats, Encoder, frames
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
@@ -26,6 +26,7 @@ from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
 from comms.lockstep import Phase, serve
 from comms.scenario import Scenario
 from comms.signing import Signer, parse_key
+from controllers.antenna import AntennaControl
 from controllers.sense_avoid import Command, SenseAndAvoid
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators, OwnInputs
 
@@ -74,10 +75,6 @@ class CompanionNode:
         self.rng = streams.stream(scn.run.seed, sysid, streams.ONBOARD)
         self.own_xy: tuple[float, float] | None = None
         self.acks = {"accepted": 0, "refused": 0}
-        if scn.onboard.antenna_controller != "fixed" and any(v.antennas for v in scn.vehicles):
-            # not built yet (issue: antenna control); said once per companion, never hidden
-            log.warning("antenna_controller %r is not implemented yet: the plates stay where "
-                        "the scenario puts them (as 'fixed')", scn.onboard.antenna_controller)
         # the companion holds the key too: its commands must pass the vehicle's check
         self.signer = Signer(parse_key(scn.gcs.signing_key), link_id=1) \
             if scn.gcs.signing_key else None
@@ -88,6 +85,9 @@ class CompanionNode:
             box = scn.world.airspace.size_m if scn.world.airspace.kind == "torus" else None
             self.avoid = SenseAndAvoid(scn.onboard.avoidance, scn.onboard.sense_m, speed, box)
         self.estimators = OnboardEstimators(scn, sysid)
+        self.antennas = AntennaControl(scn, sysid, self.estimators)
+        self.gimbal = {"sent": 0, "accepted": 0, "refused": 0}
+        self._unacked_warned = False
         self.plate_peer = {i + 1: m.peer for i, m in enumerate(scn.vehicle(sysid).antennas)}
 
     def step(self, tick: int, phase: Phase, t_s: float,
@@ -110,6 +110,8 @@ class CompanionNode:
             elif kind == "COMMAND_ACK":
                 ok = msg.result == mav.MAV_RESULT_ACCEPTED
                 self.acks["accepted" if ok else "refused"] += 1
+                if msg.command == mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW:
+                    self.gimbal["accepted" if ok else "refused"] += 1
                 if not ok:
                     log.warning("command %d refused by the flight controller: result %d",
                                 msg.command, msg.result)
@@ -147,6 +149,9 @@ class CompanionNode:
         onboard = self._estimate(t_s, heard)
         commands, avoid_report = self._avoidance(t_s, traffic)
         onboard += avoid_report
+        plates = self._point(t_s, own, heard)
+        commands += plates
+        onboard += self._learning_report(t_s)
         st.ticks += 1
         return {self.keys.fc_rx(self.sysid): b"".join(commands),
                 self.keys.radio_tx(self.sysid): b"".join(relay),
@@ -173,6 +178,41 @@ class CompanionNode:
                     _us(t_s), intent.speed_mean_mps, intent.speed_var,
                     intent.curvature_mean_per_m, intent.curvature_var,
                     min(intent.mean_hold_s, 3.0e38), min(intent.segments, 65535), peer)))
+        return out
+
+    def _point(self, t_s: float, own: _OwnTelemetry, heard: dict[int, _Heard]) -> list[bytes]:
+        """The antenna controller's plate headings, as gimbal-manager commands."""
+        rssi = {p: h.rssi_dbm for p, h in heard.items() if h.rssi_dbm is not None}
+        gps = {p: h.gps_xy for p, h in heard.items() if h.gps_xy is not None}
+        out = []
+        for cmd in self.antennas.decide(t_s, own.speed_mps, own.turn_rate_rps, rssi, gps):
+            out.append(self.encoder.pack(mav.MAVLink_command_long_message(
+                self.sysid, mav.MAV_COMP_ID_AUTOPILOT1, mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+                0, math.nan, enu_rad_to_compass_deg(cmd.heading_rad), math.nan, math.nan,
+                mav.GIMBAL_MANAGER_FLAGS_YAW_IN_EARTH_FRAME, 0, cmd.plate_id)))
+        self.gimbal["sent"] += len(out)
+        unacked = self.gimbal["sent"] - self.gimbal["accepted"] - self.gimbal["refused"]
+        if unacked > 3 * max(1, len(self.plate_peer)) and not self._unacked_warned:
+            # each command is answered by the next tick: more outstanding means a lost link
+            log.warning("%d gimbal commands without an ACK from the flight controller", unacked)
+            self._unacked_warned = True
+        if self.signer is not None:
+            out = [self.signer.sign(f) for f in out]
+        return out
+
+    def _learning_report(self, t_s: float) -> list[bytes]:
+        """The learned RSSI model of each antenna (NAMED_VALUE_FLOAT, for the recorder)."""
+        out = []
+        ms = int(round(t_s * 1000)) & 0xFFFFFFFF
+        for peer, learner in sorted(self.antennas.learners.items()):
+            if learner.diagnostics is None:
+                continue
+            m = learner.model
+            for name, value in (("gmax", m.gain_max_dbi), ("gmin", m.gain_min_dbi),
+                                ("shft", -math.degrees(m.shift_rad)),
+                                ("conv", float(learner.converged))):
+                out.append(self.encoder.pack(mav.MAVLink_named_value_float_message(
+                    ms, f"L{peer}{name}".encode(), value)))
         return out
 
     def _avoidance(self, t_s: float, traffic) -> tuple[list[bytes], list[bytes]]:
@@ -207,7 +247,9 @@ class CompanionNode:
                  f"{nb.rssi_dbm if nb.rssi_dbm is None else round(nb.rssi_dbm, 1)} dBm"
                  for peer, nb in sorted(self.state.neighbours.items())]
         return (f"{self.name} after {self.state.ticks} ticks: " + ("; ".join(parts) or "none")
-                + f"; commands acked {self.acks['accepted']}, refused {self.acks['refused']}")
+                + f"; commands acked {self.acks['accepted']}, refused {self.acks['refused']}"
+                + f"; gimbal commands sent {self.gimbal['sent']}, acked "
+                f"{self.gimbal['accepted']}, refused {self.gimbal['refused']}")
 
 
 @dataclass

@@ -113,11 +113,16 @@ class OnboardEstimators:
                             for peer, yaw in inputs.plate_yaw_rad.items()}
 
     # ------------------------------------------------------------ neighbours
-    def set_rssi_model(self, model: RssiModel) -> None:
-        """Plug in a (learned) model: the RSSI-only and fusion filters use it from now on."""
-        self.rssi_model = model
-        for tr in self.tracks.values():
-            tr.ukf.rssi_model = model
+    def set_rssi_model(self, model: RssiModel, peer: int | None = None) -> None:
+        """Plug in a (learned) model: the RSSI-only and fusion filters use it from now on.
+
+        ``peer``: only for the antenna serving that neighbour (each antenna learns its own).
+        """
+        if peer is None:
+            self.rssi_model = model
+        for p, tr in self.tracks.items():
+            if peer is None or p == peer:
+                tr.ukf.rssi_model = model
 
     def neighbour_step(self, peer: int, t_s: float, gps_xy: tuple[float, float] | None,
                        gps_time_s: float | None, rssi_dbm: float | None,

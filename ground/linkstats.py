@@ -28,8 +28,15 @@ class LinkStats:
         self.delivered = np.zeros(n, dtype=int)
         self.dropped = np.zeros(n, dtype=int)
         self.state = np.full(n, UNKNOWN)
+        self.above = np.zeros(n, dtype=int)  # ticks at or above the sensitivity
         self.up_run = np.zeros(n, dtype=int)
         self.down_run = np.zeros(n, dtype=int)
+        # the same, over the ticks when either end's GPS is denied by the scenario
+        self.denied_samples = np.zeros(n, dtype=int)
+        self.denied_rssi_sum = np.zeros(n)
+        self.denied_err_sum = np.zeros(n)
+        self.denied_delivered = np.zeros(n, dtype=int)
+        self.denied_dropped = np.zeros(n, dtype=int)
 
     def add(self, tick: int, table: np.ndarray) -> list[dict[str, Any]]:
         """Accumulate one tick's table; returns the link events it causes."""
@@ -41,12 +48,21 @@ class LinkStats:
         self.abs_err_sum += np.where(act, np.abs(table["pointing_error_rad"]), 0.0)
         self.delivered += table["delivered"]
         self.dropped += table["dropped"]
+        self.above += act & (rssi >= self.scn.radio.sensitivity_dbm)
+        t_s = tick * self.scn.run.dt_s
+        if self.scn.gps.denied:
+            den = act & np.array([any(w.covers(t_s, a) or w.covers(t_s, b)
+                                      for w in self.scn.gps.denied) for a, b in self.links])
+            self.denied_samples += den
+            self.denied_rssi_sum += np.where(den, rssi, 0.0)
+            self.denied_err_sum += np.where(den, np.abs(table["pointing_error_rad"]), 0.0)
+            self.denied_delivered += np.where(den, table["delivered"], 0)
+            self.denied_dropped += np.where(den, table["dropped"], 0)
         good = act & (rssi >= radio.sensitivity_dbm + radio.link_up_margin_db)
         bad = act & (rssi < radio.sensitivity_dbm)
         self.up_run = np.where(good, self.up_run + 1, 0)
         self.down_run = np.where(bad, self.down_run + 1, 0)
         hold = radio.link_hold_ticks
-        t_s = tick * self.scn.run.dt_s
         events = []
         for k in np.flatnonzero((self.up_run >= hold) & (self.state != UP)):
             self.state[k] = UP
@@ -74,5 +90,15 @@ class LinkStats:
                 "mean_abs_pointing_error_rad": float(self.abs_err_sum[k] / n),
                 "frames_sent": frames,
                 "samples": n,
+                "up_ratio": float(self.above[k] / n),
             }
+            nd = int(self.denied_samples[k])
+            if nd:
+                fd = int(self.denied_delivered[k] + self.denied_dropped[k])
+                out[f"{tx}->{rx}"]["gps_denied"] = {
+                    "mean_rssi_dbm": float(self.denied_rssi_sum[k] / nd),
+                    "delivered_ratio": float(self.denied_delivered[k] / fd) if fd else 0.0,
+                    "mean_abs_pointing_error_rad": float(self.denied_err_sum[k] / nd),
+                    "samples": nd,
+                }
         return out

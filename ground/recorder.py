@@ -27,6 +27,9 @@ from ground.linkstats import LinkStats
 
 _UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth|onboard)$")
 _LINKS_KEY = re.compile(r".*/links$")
+_LEARNED = re.compile(r"L(\d+)(gmax|gmin|shft|conv)")
+_LEARNED_FIELDS = {"gmax": "gain_max_dbi", "gmin": "gain_min_dbi", "shft": "shift_deg",
+                   "conv": "converged"}
 
 TRUTH_COLUMNS = ("tick", "t_s", "sysid", "x_m", "y_m", "z_m", "heading_rad", "speed_mps",
                  "turn_rate_rps", "control_mode", "gps_fix")
@@ -100,6 +103,7 @@ class Recorder:
         self.estimation: dict[tuple[int, int], EstimationTrack] = {}
         self.estimate_rows: list[tuple] = []
         self.intention: dict[tuple[int, int], dict[str, Any]] = {}
+        self.learning: dict[tuple[int, int], dict[str, Any]] = {}
         # time series that expectations ask for: path -> [(t_s, value)]
         self.series: dict[str, list[tuple[float, float]]] = {
             x.series: [] for x in scn.expect if x.series}
@@ -159,6 +163,13 @@ class Recorder:
             kind = msg.get_type()
             if kind == "SWARM_ESTIMATE":
                 self._estimates.append((tick, sysid, msg))
+                continue
+            if kind == "NAMED_VALUE_FLOAT":
+                m = _LEARNED.fullmatch(msg.name.rstrip("\x00"))
+                if m is not None:  # the antenna controller's learned RSSI model, per peer
+                    entry = self.learning.setdefault((sysid, int(m.group(1))), {})
+                    field = _LEARNED_FIELDS[m.group(2)]
+                    entry[field] = bool(msg.value) if field == "converged" else msg.value
                 continue
             if kind == "SWARM_INTENTION":
                 self.intention[(sysid, msg.target_sysid)] = {
@@ -339,6 +350,8 @@ class Recorder:
                                  for (i, j), tr in sorted(self.estimation.items())}
         if self.intention:
             out["intention"] = {f"{i}/{j}": v for (i, j), v in sorted(self.intention.items())}
+        if self.learning:
+            out["learning"] = {f"{i}/{j}": v for (i, j), v in sorted(self.learning.items())}
         links = self.link_stats.metrics()
         if links:
             out["links"] = links

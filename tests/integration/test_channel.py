@@ -41,7 +41,7 @@ def events(out_dir):
 def test_plates_facing_each_other_deliver_and_match_the_closed_form(tmp_path):
     scn = pair(90.0, 270.0)  # east from 1, west from 2: both on the line of sight
     res = launch(scn, tmp_path, show_progress=False)
-    closed = float(free_space_dbm(20.0, 5.8e9, 300.0)) + 2 * 13.0
+    closed = float(free_space_dbm(scn.radio.tx_power_dbm, 5.8e9, 300.0)) + 2 * 13.0
     for link in ("1->2", "2->1"):
         m = res.metrics["links"][link]
         assert m["delivered_ratio"] >= 0.99

@@ -1,0 +1,115 @@
+"""What one companion does with its antennas each tick, as a pure object.
+
+`onboard.antenna_controller` picks one of:
+
+* ``mpcm_pi``: per antenna, the RSSI model of that antenna is learned online
+  (`controllers.rssi_learning`, with its dither while uncertain) and the
+  MPCM policy-iteration controller (`controllers.pointing`) points it, using
+  the neighbour filter's estimate (so it keeps pointing through a GPS denial,
+  on the RSSI-only or fusion filter and the learned model). The learned model
+  replaces the datasheet one in that neighbour's filter;
+* ``gps_align``: point at the neighbour's last relayed GPS report;
+* ``fixed``: leave the plates where the scenario put them (no commands).
+
+`decide` returns the world-frame heading each plate should reach by the next
+tick; the node turns it into gimbal-protocol commands.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from comms.scenario import Scenario
+from controllers.pointing import NeighbourBelief, OwnPath, PointingController, gps_align_heading
+from controllers.rssi_learning import RssiLearner, Sample
+from estimators.onboard import OnboardEstimators
+from estimators.ukf import unicycle
+
+CONTROLLERS = ("mpcm_pi", "gps_align", "fixed")
+BLIND_AFTER_S = 1.0  # no relayed fix from the neighbour for this long: probe with the beam
+PROBE_RAD = math.radians(10.0)
+# learn only from samples whose geometry is known: an uncertain bearing would be learned as
+# shift (measured: a GPS-denied neighbour's drift turned a -17 deg shift into +20)
+LEARN_BEARING_SD_RAD = math.radians(1.0)
+
+
+@dataclass(frozen=True)
+class PlateCommand:
+    plate_id: int
+    peer: int
+    heading_rad: float  # world frame, ENU
+
+
+class AntennaControl:
+    def __init__(self, scn: Scenario, sysid: int, estimators: OnboardEstimators) -> None:
+        self.kind = scn.onboard.antenna_controller
+        self.dt = scn.run.dt_s
+        self.est = estimators
+        self.plates = {m.peer: i + 1 for i, m in enumerate(scn.vehicle(sysid).antennas)}
+        rate = math.radians(scn.antenna.plate_rate_max_dps)
+        self.learners: dict[int, RssiLearner] = {}
+        self.controllers: dict[int, PointingController] = {}
+        if self.kind == "mpcm_pi":
+            slot = scn.sysids.index(sysid)  # dither slots: one UAV at a time (rssi_learning)
+            for peer in self.plates:
+                self.learners[peer] = RssiLearner(estimators.rssi_model, slot=slot,
+                                                  slots=len(scn.sysids))
+                self.controllers[peer] = PointingController(self.dt, rate)
+        self.last_gps: dict[int, tuple[float, float]] = {}
+        self.gps_time: dict[int, float] = {}
+
+    def decide(self, t_s: float, own_speed_mps: float, own_turn_rate_rps: float,
+               rssi_dbm: dict[int, float], gps_xy: dict[int, tuple[float, float]]
+               ) -> list[PlateCommand]:
+        """Plate headings for the next tick from this tick's estimates and measurements."""
+        self.last_gps.update(gps_xy)
+        self.gps_time.update({p: t_s for p in gps_xy})
+        if self.kind == "fixed":
+            return []
+        own_x = self.est.own.x
+        own_xy = (float(own_x[0]), float(own_x[1]))
+        out = []
+        for peer, plate in sorted(self.plates.items()):
+            theta0 = self.est.own_antenna.get(peer)
+            if theta0 is None:
+                continue
+            if self.kind == "gps_align":
+                if peer in self.last_gps:
+                    out.append(PlateCommand(plate, peer, gps_align_heading(
+                        own_xy, self.last_gps[peer])))
+                continue
+            heading = self._mpcm_pi(t_s, peer, theta0, own_xy, float(own_x[2]), own_speed_mps,
+                                    own_turn_rate_rps, rssi_dbm.get(peer))
+            if heading is not None:
+                out.append(PlateCommand(plate, peer, heading))
+        return out
+
+    @staticmethod
+    def _bearing_sd(own_xy, track) -> float:
+        """How well the neighbour's bearing is known (its position sd over the range)."""
+        x, p = track.ukf.x, track.ukf.P
+        rng = math.hypot(x[0] - own_xy[0], x[1] - own_xy[1])
+        return math.sqrt(max(p[0, 0] + p[1, 1], 0.0)) / max(rng, 1.0)
+
+    def _mpcm_pi(self, t_s, peer, theta0, own_xy, own_heading, speed, turn, rssi):
+        track = self.est.tracks.get(peer)
+        if track is None or track.last is None:
+            return None
+        learner = self.learners[peer]
+        state = track.ukf.x
+        dz = (track.peer_altitude_m or 0.0) - self.est.own_altitude_m
+        if rssi is not None and rssi >= self.est.scn.radio.sensitivity_dbm \
+                and self._bearing_sd(own_xy, track) < LEARN_BEARING_SD_RAD:
+            now = unicycle(state[None, :3], state[3], state[4], self.dt)[0]  # t_k - dt -> t_k
+            sample = Sample(rssi, own_xy, theta0, (float(now[0]), float(now[1])), dz)
+            if learner.add(sample, t_s):
+                self.est.set_rssi_model(learner.model, peer)
+        belief = NeighbourBelief(tuple(float(v) for v in state), track.intention.current_prior(),
+                                 lag_steps=1)
+        own = OwnPath(own_xy, own_heading, speed, turn)
+        # without the neighbour's GPS only RSSI locates it, and a symmetric beam gives no
+        # bearing unless the pointing varies: keep probing while its fixes are missing
+        blind = t_s - self.gps_time.get(peer, -math.inf) > BLIND_AFTER_S
+        dither = learner.dither_rad(t_s, PROBE_RAD if blind else 0.0)
+        return self.controllers[peer].step(theta0, own, belief, learner.model, dither, dz)

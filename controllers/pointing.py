@@ -1,0 +1,160 @@
+"""Antenna pointing: MPCM policy iteration and the GPS-alignment baseline (MODELS.md 6.2-6.3).
+
+The pointing controller of one antenna chooses the plate rates
+``u_0 .. u_{N-1}`` (relative to the body, ``|u| <= rate_max``) that maximise the
+expected discounted RSSI over the next N steps,
+
+    V(u) = sum_{l=1..N} alpha^(l-1) E[ z(l) ],
+    theta_l = theta_{l-1} + (u_{l-1} + omega_own) dt,
+
+with the own path predicted from its known maneuver and the neighbour's from
+its estimate: with probability (1 - P)^l it still flies its current maneuver,
+otherwise it switched, and the expectation over the new maneuver is the MPCM
+mean over the (speed, curvature) collocation points of its pdfs
+(`estimators.mpcm`, via the neighbour filter's grid). The transmitter is
+assumed to point at us optimally (decentralised; the optimum of each side does
+not depend on the other's heading).
+
+Policy iteration: evaluate V for the current policy (the previous step's,
+shifted by one: the warm start), then improve it one step at a time, each
+u_l the best of a few candidates (the rate limits, holding, its current value
+nudged, and the rate that turns onto the best heading for that step) with the
+others fixed; sweep until no u_l changes (or ``max_sweeps``). Every candidate
+of a sweep is evaluated in one vectorised call.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from comms.angles import wrap_angle
+from estimators.neighbour import ManeuverPrior, maneuver_grid
+from estimators.rssi_model import RssiModel
+
+
+@dataclass(frozen=True)
+class OwnPath:
+    xy: tuple[float, float]
+    heading_rad: float
+    speed_mps: float
+    turn_rate_rps: float
+
+
+@dataclass(frozen=True)
+class NeighbourBelief:
+    """The neighbour's estimated state (x, y, phi, v, omega) and maneuver pdfs, at ``lag`` steps
+    before now (a relayed fix arrives one tick late)."""
+
+    state: tuple[float, float, float, float, float]
+    prior: ManeuverPrior
+    lag_steps: int = 1
+
+
+def _fly(x, y, phi, v, w, steps: int, dt: float) -> np.ndarray:
+    """Positions after 1..steps steps of the unicycle, (..., steps, 2)."""
+    x, y, phi = (np.asarray(a, dtype=float) for a in (x, y, phi))
+    v, w = np.asarray(v, dtype=float), np.asarray(w, dtype=float)
+    out = np.empty(np.broadcast(x, v).shape + (steps, 2))
+    for k in range(steps):
+        x = x + v * np.cos(phi) * dt
+        y = y + v * np.sin(phi) * dt
+        phi = phi + w * dt
+        out[..., k, 0] = x
+        out[..., k, 1] = y
+    return out
+
+
+class PointingController:
+    def __init__(self, dt_s: float, rate_max_rps: float, *, horizon: int = 10,
+                 discount: float = 0.9, max_sweeps: int = 3) -> None:
+        self.dt = dt_s
+        self.rate_max = rate_max_rps
+        self.horizon = horizon
+        self.discount = discount
+        self.max_sweeps = max_sweeps
+        self.policy = np.zeros(horizon)
+        self.sweeps = 0  # of the last step
+        self.value = math.nan
+        self.dither = 0.0  # the dither offset applied at the last step
+
+    # ---------------------------------------------------------------- model
+    def scenarios(self, own: OwnPath, nb: NeighbourBelief):
+        """Own positions (N, 2), neighbour positions (B, N, 2) and weights (B, N)."""
+        n, dt = self.horizon, self.dt
+        own_xy = _fly(own.xy[0], own.xy[1], own.heading_rad, own.speed_mps, own.turn_rate_rps,
+                      n, dt)
+        x, y, phi, v, w = nb.state
+        lag = nb.lag_steps
+        keep = _fly(x, y, phi, v, w, n + lag, dt)[None, lag:]
+        p = nb.prior.switch_probability(dt)
+        steps = np.arange(1, n + 1) + lag
+        still = (1.0 - p) ** steps  # P(no switch yet) at each look-ahead step
+        if p == 0.0 or nb.prior.static:
+            return own_xy, keep, still[None, :] / still[None, :]
+        grid = maneuver_grid(nb.prior)
+        sv = grid.points[:, 0]
+        sw = sv * grid.points[:, 1]
+        switched = _fly(np.full_like(sv, x), np.full_like(sv, y), np.full_like(sv, phi), sv, sw,
+                        n + lag, dt)[:, lag:]
+        weights = np.vstack([still[None, :], (1.0 - still)[None, :] * grid.weights[:, None]])
+        return own_xy, np.concatenate([keep, switched]), weights
+
+    def evaluate(self, policies: np.ndarray, theta0: float, own: OwnPath, model: RssiModel,
+                 scen, dz_m: float = 0.0) -> np.ndarray:
+        """V for each policy (C, N) from antenna heading ``theta0`` (policy evaluation)."""
+        own_xy, nb_xy, weights = scen
+        theta = theta0 + np.cumsum((policies + own.turn_rate_rps) * self.dt, axis=1)  # (C, N)
+        # expected RSSI at each step: MPCM mean over the switch points, mixed with no-switch
+        z = model.predict(own_xy[None, None], theta[:, None, :], nb_xy[None], dz_m)  # (C, B, N)
+        expected = np.einsum("cbn,bn->cn", z, weights)
+        disc = self.discount ** np.arange(self.horizon)
+        return expected @ disc
+
+    # ---------------------------------------------------------------- control
+    def step(self, theta0: float, own: OwnPath, nb: NeighbourBelief, model: RssiModel,
+             dither_rad: float = 0.0, dz_m: float = 0.0) -> float:
+        """Improve the warm-started policy; the world heading to reach by the next step.
+
+        The plan runs on the nominal heading (the actual one minus the dither
+        applied last step), and this step's dither is added to its next heading:
+        a dither offsets the pointing, it does not accumulate.
+        """
+        actual = theta0
+        theta0 = wrap_angle(actual - self.dither)
+        self.dither = dither_rad
+        scen = self.scenarios(own, nb)
+        u = np.concatenate([self.policy[1:], self.policy[-1:]])  # warm start
+        r, dt = self.rate_max, self.dt
+        best_heading = model.optimum_heading(scen[0], np.einsum("bnk,bn->nk", scen[1],
+                                                                scen[2]))  # (N,)
+        self.sweeps = 0
+        while self.sweeps < self.max_sweeps:
+            self.sweeps += 1
+            changed = False
+            for j in range(self.horizon):
+                theta_j = theta0 + np.sum((u[:j] + own.turn_rate_rps) * dt)
+                track = wrap_angle(best_heading[j] - theta_j) / dt - own.turn_rate_rps
+                cands = np.clip(np.array([u[j], -r, r, 0.0, u[j] + 0.25 * r, u[j] - 0.25 * r,
+                                          track]), -r, r)
+                policies = np.repeat(u[None], len(cands), axis=0)
+                policies[:, j] = cands
+                values = self.evaluate(policies, theta0, own, model, scen, dz_m)
+                k = int(np.argmax(values))
+                if values[k] > values[0] + 1e-9:
+                    u[j] = cands[k]
+                    changed = True
+            if not changed:
+                break
+        self.policy = u
+        self.value = float(self.evaluate(u[None], theta0, own, model, scen, dz_m)[0])
+        target = theta0 + (u[0] + own.turn_rate_rps) * dt + dither_rad
+        step = max(-r * dt, min(r * dt, wrap_angle(target - actual - own.turn_rate_rps * dt)))
+        return wrap_angle(actual + own.turn_rate_rps * dt + step)
+
+
+def gps_align_heading(own_xy: tuple[float, float], peer_gps_xy: tuple[float, float]) -> float:
+    """The classic antenna tracker: point at the neighbour's last GPS report."""
+    return math.atan2(peer_gps_xy[1] - own_xy[1], peer_gps_xy[0] - own_xy[0])

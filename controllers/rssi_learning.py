@@ -1,0 +1,166 @@
+"""Learning the environment-specific RSSI model of the own antenna (MODELS.md section 6.1).
+
+Unknowns of the own receiving side: G_max, G_min and the shift angle
+theta_env. Each sample is an RSSI reading with the geometry it was taken in:
+the own position and antenna heading, the neighbour's estimated position.
+The model is `estimators.rssi_model.RssiModel` (the transmitter's term is its
+peak gain: the neighbour points at us), so
+
+    r_i(p) = z_i - [free(d_i) + G_peer + G(los_i + shift - theta_i; G_max, G_min)]
+
+is minimised over a sliding window by scipy's bounded trust-region least
+squares, warm-started from the previous solution, with bounds
+``G_max <= datasheet``, ``|shift| <= 20 deg``, ``G_min`` in
+[datasheet - 20 dB, G_max - 1 dB].
+
+Learning needs excitation: while the estimate is uncertain the controller adds
+a dither to its pointing (`dither_rad`), a slow sine that sweeps the pointing
+error across the main lobe; the dither stops once the standard deviations of
+the shift and of G_max (from the Gauss-Newton covariance at the solution, with
+the residual variance) are below their targets, and comes back if they grow.
+
+The received RSSI also carries the transmitter's gain, so a neighbour that
+dithers at the same time corrupts the fit (measured: a 12 degree shift learned
+as 1 to 5 degrees). Dithering is therefore time-slotted: UAV number ``slot``
+of ``slots`` (its index among the scenario's vehicles) dithers, and records
+samples, only during its own dither periods, when every neighbour holds its
+antenna steady.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from estimators.rssi_model import RssiModel
+
+SHIFT_BOUND_RAD = math.radians(20.0)
+PEER_POINTING_DB = 3.0  # what the neighbour's pointing adds to a learned model's error
+
+
+@dataclass(frozen=True)
+class Sample:
+    rssi_dbm: float
+    own_xy: tuple[float, float]
+    antenna_rad: float  # own boresight, world frame
+    peer_xy: tuple[float, float]
+    dz_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """What the last fit says about itself."""
+
+    samples: int
+    residual_rms_db: float
+    gain_max_sd_db: float
+    gain_min_sd_db: float
+    shift_sd_rad: float
+    converged: bool
+    fits: int
+    status: int  # scipy's least_squares status (> 0: a solution)
+
+
+class RssiLearner:
+    def __init__(self, datasheet: RssiModel, *, window: int = 150, min_samples: int = 40,
+                 refit_every: int = 10, shift_sd_target_rad: float = math.radians(1.5),
+                 gain_sd_target_db: float = 0.5, dither_amplitude_rad: float = math.radians(25.0),
+                 dither_period_s: float = 4.0, slot: int = 0, slots: int = 1) -> None:
+        self.datasheet = datasheet
+        self.samples: deque[Sample] = deque(maxlen=window)
+        self.min_samples = min_samples
+        self.refit_every = refit_every
+        self.shift_sd_target = shift_sd_target_rad
+        self.gain_sd_target = gain_sd_target_db
+        self.dither_amplitude = dither_amplitude_rad
+        self.dither_period_s = dither_period_s
+        self.slot, self.slots = slot, max(1, slots)
+        self.params = np.array([datasheet.gain_max_dbi, datasheet.gain_min_dbi, 0.0])
+        self.model = datasheet
+        self.diagnostics: Diagnostics | None = None
+        self._since_fit = 0
+        self.fits = 0
+
+    @property
+    def converged(self) -> bool:
+        return self.diagnostics is not None and self.diagnostics.converged
+
+    def in_slot(self, t_s: float) -> bool:
+        """Is ``t_s`` in one of this UAV's dither periods?"""
+        return int(math.floor(t_s / self.dither_period_s + 1e-9)) % self.slots == self.slot
+
+    def dither_rad(self, t_s: float, probe_rad: float = 0.0) -> float:
+        """The pointing offset to add now: a sine while uncertain, in the own slot; else 0.
+
+        ``probe_rad``: the amplitude to keep even once converged (the pointing
+        controller probes with it when RSSI is all it has to find the neighbour by).
+        """
+        amplitude = probe_rad if self.converged else self.dither_amplitude
+        if amplitude == 0.0 or not self.in_slot(t_s):
+            return 0.0
+        return amplitude * math.sin(2.0 * math.pi * t_s / self.dither_period_s)
+
+    def add(self, sample: Sample, t_s: float) -> bool:
+        """Store a sample taken at ``t_s`` (own slots only); refit every ``refit_every``.
+
+        True when the model changed.
+        """
+        if not self.in_slot(t_s):
+            return False
+        self.samples.append(sample)
+        self._since_fit += 1
+        if len(self.samples) < self.min_samples or self._since_fit < self.refit_every:
+            return False
+        self._since_fit = 0
+        return self.fit()
+
+    def _arrays(self):
+        s = self.samples
+        z = np.array([x.rssi_dbm for x in s])
+        own = np.array([x.own_xy for x in s])
+        peer = np.array([x.peer_xy for x in s])
+        theta = np.array([x.antenna_rad for x in s])
+        dz = np.array([x.dz_m for x in s])
+        d = np.sqrt(((peer - own) ** 2).sum(axis=1) + dz * dz)
+        los = np.arctan2(peer[:, 1] - own[:, 1], peer[:, 0] - own[:, 0])
+        base = self.datasheet.free_space_db(d) + self.datasheet.peer_gain_dbi
+        return z, base, los - theta
+
+    def fit(self) -> bool:
+        z, base, offset = self._arrays()
+        pattern = self.datasheet.pattern
+        ds = self.datasheet
+
+        def residual(p):
+            return z - base - pattern.gain_dbi(offset + p[2], p[0], p[1])
+
+        lower = [ds.gain_min_dbi + 1.0 - 20.0, ds.gain_min_dbi - 20.0, -SHIFT_BOUND_RAD]
+        upper = [ds.gain_max_dbi, ds.gain_max_dbi - 1.0, SHIFT_BOUND_RAD]
+        x0 = np.clip(self.params, np.array(lower) + 1e-9, np.array(upper) - 1e-9)
+        sol = least_squares(residual, x0, bounds=(lower, upper), method="trf", x_scale=[
+            1.0, 1.0, 0.1])
+        self.fits += 1
+        dof = max(len(z) - 3, 1)
+        rms = float(math.sqrt(np.sum(sol.fun**2) / dof))
+        jtj = sol.jac.T @ sol.jac
+        try:
+            cov = np.linalg.inv(jtj) * rms**2
+            sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        except np.linalg.LinAlgError:
+            sd = np.full(3, math.inf)
+        converged = bool(sol.success and sd[2] < self.shift_sd_target
+                         and sd[0] < self.gain_sd_target)
+        self.diagnostics = Diagnostics(len(z), rms, float(sd[0]), float(sd[1]), float(sd[2]),
+                                       converged, self.fits, int(sol.status))
+        if not sol.success:
+            return False
+        self.params = sol.x
+        # the fit saw a steady transmitter; in use the neighbour's own pointing varies
+        # by a few dB that the model cannot know: widen the noise by that much
+        self.model = ds.learned(float(sol.x[0]), float(sol.x[1]), float(sol.x[2]),
+                                math.hypot(rms, PEER_POINTING_DB))
+        return True

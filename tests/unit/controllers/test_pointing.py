@@ -1,0 +1,138 @@
+"""RSSI-model learning and the MPCM policy-iteration pointing controller."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from comms.angles import wrap_angle
+from comms.radio import Pattern
+from controllers.pointing import NeighbourBelief, OwnPath, PointingController, _fly
+from controllers.rssi_learning import RssiLearner, Sample
+from estimators.neighbour import ManeuverPrior
+from estimators.rssi_model import RssiModel
+
+DATASHEET = RssiModel(Pattern(8, 0.1), 20.0, 5.8e9, 13.0, -10.0, 0.0, 13.0, 1.0)
+TRUE = DATASHEET.learned(11.5, -12.0, math.radians(12.0), 1.0)
+RATE = math.radians(90.0)
+STILL = ManeuverPrior(0.0, 0.0, 0.0, 0.0, math.inf)
+ST = ManeuverPrior(10.0, 15.0, 0.0, 1e-4, 20.0)
+
+
+def test_policy_converges_to_line_of_sight_plus_shift_within_the_rate_limit():
+    ctl = PointingController(0.1, RATE)
+    own = OwnPath((0.0, 0.0), 0.0, 0.0, 0.0)
+    nb = NeighbourBelief((300.0, 100.0, 0.0, 0.0, 0.0), STILL)
+    optimum = math.atan2(100.0, 300.0) + TRUE.shift_rad
+    theta = optimum - math.radians(60.0)
+    for _ in range(12):
+        new = ctl.step(theta, own, nb, TRUE)
+        assert abs(wrap_angle(new - theta)) <= RATE * 0.1 + 1e-12  # never faster than the plate
+        theta = new
+    assert abs(wrap_angle(theta - optimum)) < math.radians(0.5)
+
+
+def test_policy_tracks_a_known_moving_neighbour_from_a_turning_uav():
+    ctl = PointingController(0.1, RATE)
+    errors = []
+    ox, oy, ophi = 0.0, 0.0, 0.0
+    nx, ny, nphi = 200.0, 50.0, 1.0
+    theta = 0.0
+    for k in range(100):
+        own = OwnPath((ox, oy), ophi, 12.0, 0.05)
+        # a known path: the neighbour never switches (an infinite mean hold)
+        nb = NeighbourBelief((nx, ny, nphi, 13.0, -0.04), ManeuverPrior(13.0, 13.0, 0.0, 0.0,
+                                                                        math.inf), lag_steps=0)
+        theta = ctl.step(theta, own, nb, TRUE)
+        # both move one step: compare the antenna with the optimum at the new positions
+        (ox, oy), = _fly(ox, oy, ophi, 12.0, 0.05, 1, 0.1)[0:1]
+        ophi += 0.005
+        (nx, ny), = _fly(nx, ny, nphi, 13.0, -0.04, 1, 0.1)[0:1]
+        nphi -= 0.004
+        if k >= 20:
+            errors.append(abs(wrap_angle(theta - (math.atan2(ny - oy, nx - ox)
+                                                  + TRUE.shift_rad))))
+    assert max(errors) < math.radians(1.0)
+
+
+def test_the_mpcm_value_of_a_policy_matches_monte_carlo():
+    """V of a fixed policy: MPCM (6 points) against 20,000 sampled neighbour futures.
+
+    The Monte Carlo futures follow the real switching process (a switch can
+    happen at any step, mean hold 20 s); the controller's model puts a switch
+    at the start of the window with the same probability. Over 1 s that
+    approximation is far below the Monte Carlo error (about 0.01 dB).
+    """
+    ctl = PointingController(0.1, RATE)
+    own = OwnPath((0.0, 0.0), 0.3, 12.0, 0.02)
+    state = (150.0, 60.0, 2.0, 12.5, 0.03)
+    # a prior with a short hold makes the switch branch matter: 40 % switch within 1 s
+    prior = ManeuverPrior(10.0, 15.0, 0.0, 0.02**2, 2.0)
+    nb = NeighbourBelief(state, prior, lag_steps=1)
+    policy = np.full((1, 10), math.radians(20.0))
+    v_mpcm = ctl.evaluate(policy, 0.4, own, TRUE, ctl.scenarios(own, nb))[0]
+    rng = np.random.default_rng(9)
+    m = 20_000
+    p = prior.switch_probability(0.1)
+    x = np.full(m, state[0])
+    y = np.full(m, state[1])
+    phi = np.full(m, state[2])
+    v = np.full(m, state[3])
+    w = np.full(m, state[4])
+    theta = 0.4
+    own_xy = _fly(*own.xy, own.heading_rad, own.speed_mps, own.turn_rate_rps, 10, 0.1)
+    total = np.zeros(m)
+    for step in range(11):  # one lag step, then the 10 look-ahead steps
+        switch = rng.random(m) < p
+        v = np.where(switch, rng.uniform(10.0, 15.0, m), v)
+        w = np.where(switch, v * rng.normal(0.0, 0.02, m), w)
+        x, y, phi = x + v * np.cos(phi) * 0.1, y + v * np.sin(phi) * 0.1, phi + w * 0.1
+        if step == 0:
+            continue
+        j = step - 1
+        theta += (policy[0, j] + own.turn_rate_rps) * 0.1
+        z = TRUE.predict(own_xy[j], theta, np.stack([x, y], axis=1))
+        total += 0.9**j * z
+    mc, se = total.mean(), total.std(ddof=1) / math.sqrt(m)
+    assert abs(v_mpcm - mc) < 3 * se + 0.02, (v_mpcm, mc, se)
+
+
+def test_learning_recovers_the_true_parameters_from_dithered_samples():
+    """Synthetic RSSI (1 dB noise) from the true environment, the antenna dithered +-25 deg.
+
+    Tolerances: shift 1 deg and G_max 0.5 dB (the learner's own convergence
+    targets are 1.5 deg and 0.5 dB at one standard deviation; 150 samples
+    with 1 dB noise give about 0.3 deg and 0.15 dB here); G_min 3 dB: within
+    +-25 deg of the optimum the pattern is near its peak and G_min is weakly
+    observable (the learner reports its standard deviation).
+    """
+    learner = RssiLearner(DATASHEET)
+    rng = np.random.default_rng(2)
+    own, peer = np.array([0.0, 0.0]), np.array([250.0, 80.0])
+    for k in range(300):
+        t = k * 0.1
+        peer_k = peer + np.array([0.0, 12.0 * t])
+        los = math.atan2(peer_k[1], peer_k[0])
+        antenna = los + learner.dither_rad(t)
+        z = float(TRUE.predict(own, antenna, peer_k[None])[0]) + rng.normal(0.0, 1.0)
+        learner.add(Sample(z, tuple(own), antenna, tuple(peer_k)), t)
+    d = learner.diagnostics
+    assert d is not None and d.converged
+    m = learner.model
+    assert math.degrees(abs(m.shift_rad - TRUE.shift_rad)) < 1.0
+    assert abs(m.gain_max_dbi - 11.5) < 0.5
+    assert abs(m.gain_min_dbi + 12.0) < 3.0
+    assert d.residual_rms_db == pytest.approx(1.0, abs=0.2)
+    assert learner.dither_rad(12.3) == 0.0  # converged: no more dither
+
+
+def test_learning_without_excitation_does_not_claim_convergence():
+    learner = RssiLearner(DATASHEET, dither_amplitude_rad=0.0)
+    rng = np.random.default_rng(3)
+    own, peer = (0.0, 0.0), (300.0, 0.0)
+    for _ in range(200):  # the antenna never moves: shift and gains are not separable
+        z = float(TRUE.predict(own, 0.0, np.array([peer]))[0]) + rng.normal(0.0, 1.0)
+        learner.add(Sample(z, own, 0.0, peer), 0.0)
+    assert learner.diagnostics is not None and not learner.converged
