@@ -16,11 +16,12 @@ assumed to point at us optimally (decentralised; the optimum of each side does
 not depend on the other's heading).
 
 Policy iteration: evaluate V for the current policy (the previous step's,
-shifted by one: the warm start), then improve it one step at a time, each
-u_l the best of a few candidates (the rate limits, holding, its current value
-nudged, and the rate that turns onto the best heading for that step) with the
-others fixed; sweep until no u_l changes (or ``max_sweeps``). Every candidate
-of a sweep is evaluated in one vectorised call.
+shifted by one: the warm start), then improve it: for every step l, a few
+candidate rates (the rate limits, holding, its current value nudged, and the
+rate that turns onto the best heading for that step) with the other steps
+fixed, all evaluated in one vectorised call; the policy takes each step's best
+candidate together, or the single best change if that is better; repeat
+until V stops improving (or ``max_sweeps``).
 """
 
 from __future__ import annotations
@@ -131,23 +132,34 @@ class PointingController:
         best_heading = model.optimum_heading(scen[0], np.einsum("bnk,bn->nk", scen[1],
                                                                 scen[2]))  # (N,)
         self.sweeps = 0
+        value = self.evaluate(u[None], theta0, own, model, scen, dz_m)[0]
+        n = self.horizon
+        rows = np.arange(n)
         while self.sweeps < self.max_sweeps:
             self.sweeps += 1
-            changed = False
-            for j in range(self.horizon):
-                theta_j = theta0 + np.sum((u[:j] + own.turn_rate_rps) * dt)
-                track = wrap_angle(best_heading[j] - theta_j) / dt - own.turn_rate_rps
-                cands = np.clip(np.array([u[j], -r, r, 0.0, u[j] + 0.25 * r, u[j] - 0.25 * r,
-                                          track]), -r, r)
-                policies = np.repeat(u[None], len(cands), axis=0)
-                policies[:, j] = cands
-                values = self.evaluate(policies, theta0, own, model, scen, dz_m)
-                k = int(np.argmax(values))
-                if values[k] > values[0] + 1e-9:
-                    u[j] = cands[k]
-                    changed = True
-            if not changed:
+            # every single-step change of the policy, evaluated in one call
+            theta = theta0 + np.concatenate([[0.0], np.cumsum((u + own.turn_rate_rps) * dt)])
+            track = wrap_angle(best_heading - theta[:-1]) / dt - own.turn_rate_rps
+            cands = np.clip(np.stack([u, np.full(n, -r), np.full(n, r), np.zeros(n),
+                                      u + 0.25 * r, u - 0.25 * r, track], axis=1), -r, r)
+            c = cands.shape[1]
+            policies = np.repeat(u[None], n * c, axis=0)
+            policies[np.arange(n * c), np.repeat(rows, c)] = cands.ravel()
+            values = self.evaluate(policies, theta0, own, model, scen, dz_m).reshape(n, c)
+            # improvement: each step's best change at once; if the changes do not add up,
+            # the single best change (which cannot be worse)
+            combined = cands[rows, np.argmax(values, axis=1)]
+            v_combined = self.evaluate(combined[None], theta0, own, model, scen, dz_m)[0]
+            j, k = np.unravel_index(int(np.argmax(values)), values.shape)
+            if v_combined >= values[j, k]:
+                candidate, v_new = combined, v_combined
+            else:
+                candidate = u.copy()
+                candidate[j] = cands[j, k]
+                v_new = values[j, k]
+            if v_new <= value + 1e-9:
                 break
+            u, value = candidate, v_new
         self.policy = u
         self.value = float(self.evaluate(u[None], theta0, own, model, scen, dz_m)[0])
         target = theta0 + (u[0] + own.turn_rate_rps) * dt + dither_rad

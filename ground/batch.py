@@ -60,8 +60,9 @@ class BatchSummary:
         return {"scenario": self.scenario, "runs": len(self.seeds), "seeds": self.seeds,
                 "metrics": self.metrics}
 
-    def table(self, headline: tuple[str, ...] = ("links.", "estimation.", "airspace.",
-                                                   "vehicles.")) -> str:
+    def table(self, headline: tuple[str, ...] = ("links.", "estimation.", "intention.",
+                                                   "learning.", "airspace.", "vehicles.")
+              ) -> str:
         keys = [k for k in self.metrics if k.startswith(headline) and "samples" not in k]
         width = max((len(k) for k in keys), default=10)
         lines = [f"{self.scenario}: {len(self.seeds)} runs, seeds {self.seeds[0]}.."
