@@ -642,10 +642,8 @@ def _cross_checks(s: Scenario, issues: Issues) -> None:
             if who not in ids:
                 issues.add(f"gps.denied[{i}].sysids", "sysids of vehicles in the scenario",
                            f"unknown sysid {who}")
-        if w.start_s > s.run.duration_s:
-            issues.add(f"gps.denied[{i}].start_s",
-                       f"a time within the run (<= duration_s = {s.run.duration_s:g})",
-                       f"{w.start_s:g}")
+        # a window after the run's end is allowed (it never applies): shortening a
+        # scenario with --set run.duration_s must not turn it invalid
 
 
 def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",

@@ -93,7 +93,7 @@ def test_scripted_environment_change_moves_the_rssi_in_process():
 def test_swarmlink_test_over_the_builtins_passes_and_writes_junit(tmp_path, capsys):
     xml = tmp_path / "junit.xml"
     assert main(["test", "builtins", "--junit", str(xml), "--out", str(tmp_path / "o")]) == 0
-    assert "4 passed, 0 failed" in capsys.readouterr().out
+    assert "5 passed, 0 failed" in capsys.readouterr().out
     suite = ET.parse(xml).getroot()
     assert suite.tag == "testsuite" and suite.get("tests") == "4"
     assert suite.get("failures") == "0" and suite.get("errors") == "0"

@@ -63,8 +63,6 @@ MALFORMED = [
      "after start_s"),
     (setv(["gps"], {"denied": [{"start_s": 1.0, "end_s": 2.0, "sysids": [9]}]}),
      "gps.denied[0].sysids", "vehicles in the scenario"),
-    (setv(["gps"], {"denied": [{"start_s": 50.0, "end_s": 60.0}]}), "gps.denied[0].start_s",
-     "within the run"),
     (setv(["radio"], {"topology": [[1, 3]]}), "radio.topology[0]", "vehicles in the scenario"),
     (setv(["radio"], {"topology": [[1, 1]]}), "radio.topology[0]", "two different sysids"),
     (setv(["radio"], {"topology": "ring"}), "radio.topology", "'all'"),
@@ -180,3 +178,9 @@ def test_override_without_equals_is_an_error():
 
 def test_seed_option_replaces_the_scenario_seed():
     assert load_scenario("swarm_small", seed=42).run.seed == 42
+
+
+def test_a_gps_denial_after_a_shortened_run_is_allowed():
+    # acda_pair denies GPS from 35 s: a 10 s run of it is still a valid scenario
+    scn = load_scenario("acda_pair", ("run.duration_s=10",))
+    assert scn.gps.denied[0].start_s == 35.0 and scn.run.duration_s == 10.0
