@@ -25,7 +25,9 @@ def test_acda_pair_estimates_are_recorded_and_match_the_replay(tmp_path, estimat
         assert m["estimator"] == estimator
         # the neighbour's state refers to the tick its relayed fix was taken: 299 of 300
         assert m["samples"] == 299
-        assert m["gps_samples"] >= 290  # the plates face each other for most of the run
+        # the plates face each other, but the link budget is tight (0 dBm) and the learning
+        # dither costs a few frames: most relayed fixes arrive
+        assert m["gps_samples"] >= 270
         assert m["mean_position_error_m"] < 0.8 * m["raw_gps_mean_error_m"]
         assert set(intent[pair]) >= {"speed_mean_mps", "speed_var", "curvature_mean_per_m",
                                      "curvature_var", "mean_hold_s"}

@@ -75,7 +75,7 @@ def test_two_fixtures_with_the_same_seed_read_the_same_telemetry(swarm):
 
 def test_scripted_environment_change_moves_the_rssi_in_process():
     scn = load_scenario("acda_pair", (
-        "run.duration_s=20", "onboard.antenna_controller=fixed",
+        "run.duration_s=20", "onboard.antenna_controller=fixed", "radio.tx_power_dbm=20.0",
         "vehicle.1.mobility={model='hold'}", "vehicle.2.mobility={model='hold'}",
         "vehicle.1.start={x_m=0.0, y_m=0.0}", "vehicle.2.start={x_m=300.0, y_m=0.0}",
         "vehicle.1.antennas=[{peer=2, yaw_deg=90.0}]",
@@ -90,12 +90,23 @@ def test_scripted_environment_change_moves_the_rssi_in_process():
     assert run.passed, run.outcomes
 
 
+def test_swarmlink_test_of_a_builtin_passes_and_writes_junit(tmp_path, capsys):
+    xml = tmp_path / "junit.xml"
+    assert main(["test", "scripted_swarm", "--junit", str(xml),
+                 "--out", str(tmp_path / "o")]) == 0
+    assert "1 passed, 0 failed" in capsys.readouterr().out
+    suite = ET.parse(xml).getroot()
+    assert suite.tag == "testsuite" and suite.get("tests") == "1"
+    assert suite.get("failures") == "0" and suite.get("errors") == "0"
+
+
+@pytest.mark.slow  # every built-in scenario in full: about 2 minutes
 def test_swarmlink_test_over_the_builtins_passes_and_writes_junit(tmp_path, capsys):
     xml = tmp_path / "junit.xml"
     assert main(["test", "builtins", "--junit", str(xml), "--out", str(tmp_path / "o")]) == 0
     assert "5 passed, 0 failed" in capsys.readouterr().out
     suite = ET.parse(xml).getroot()
-    assert suite.tag == "testsuite" and suite.get("tests") == "4"
+    assert suite.tag == "testsuite" and suite.get("tests") == "5"
     assert suite.get("failures") == "0" and suite.get("errors") == "0"
     names = {c.get("name") for c in suite.iter("testcase")}
     assert names == {"acda_pair", "airspace_rd", "scripted_swarm", "swarm_small"}

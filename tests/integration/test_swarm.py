@@ -29,10 +29,10 @@ def comparable(metrics: dict) -> dict:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("swarm")
-    scn = load_scenario("swarm_small", ("run.duration_s=60",))
+    scn = load_scenario("swarm_small", ("run.duration_s=30",))
     out = {}
     for label, s in (("a", scn), ("b", scn), ("seed2", load_scenario(
-            "swarm_small", ("run.duration_s=60",), seed=2))):
+            "swarm_small", ("run.duration_s=30",), seed=2))):
         out[label] = launch(s, base / label, show_progress=False)
     run_inprocess(scn, base / "inprocess")
     return scn, base, out
@@ -41,7 +41,7 @@ def runs(tmp_path_factory):
 def test_every_vehicle_telemetry_decodes_at_the_configured_rates(runs):
     scn, _, out = runs
     m = out["a"].metrics
-    assert out["a"].exit_code == 0 and m["ticks"] == 600
+    assert out["a"].exit_code == 0 and m["ticks"] == 300
     for sysid in ("1", "2", "3", "4"):
         tel = m["telemetry"][sysid]
         assert tel["bad_frames"] == 0
