@@ -74,7 +74,7 @@ def test_output_folder_is_complete(runs):
                  "logs/vehicle-1.log"):
         assert (base / "a" / name).exists(), name
     assert load_scenario(str(base / "a" / "scenario.toml")) == load_scenario(
-        "swarm_small", ("run.duration_s=60",))
+        "swarm_small", ("run.duration_s=30",))
 
 
 def test_kill_9_of_one_vehicle_is_reported_and_the_run_finishes(tmp_path):
