@@ -5,8 +5,9 @@ It sees only what a real UAV would (its own flight controller's telemetry on
 report and heartbeat over the air every tick, runs the onboard estimators
 (`estimators.onboard`: own-state UKF, one UKF+MPCM and intention estimator per
 neighbour) and publishes their estimates on its ``onboard`` key as
-SWARM_ESTIMATE / SWARM_INTENTION. The `fixed` antenna controller leaves the
-plates where the scenario put them.
+SWARM_ESTIMATE / SWARM_INTENTION, points its antennas (`controllers.antenna`:
+mpcm_pi, gps_align or fixed) over the gimbal protocol and counts the ACKs, and
+runs sense-and-avoid when the scenario asks for it.
 """
 
 from __future__ import annotations
