@@ -1,15 +1,15 @@
 """Online intention estimation for a smooth-turn neighbour (MODELS.md section 5.3).
 
 Input, each step: the neighbour filter's estimate of the maneuver it flies
-(speed v and turn rate omega, with their variances). Per-step estimates from
-noisy positions inflate the variances (the seed's table: speed variance three
-times too large), so this works per maneuver *segment*:
+(speed v and turn rate omega, from its no-switch branch). Per-step estimates
+from noisy positions inflate the variances (the seed's table: speed variance
+three times too large), so this works per maneuver *segment*:
 
-* a switch is declared when the filtered turn rate or speed leaves the current
-  segment's mean by more than a threshold (``n_sigma`` filter standard
-  deviations, at least ``omega_floor`` / ``speed_floor``) for ``confirm``
-  consecutive steps; the interval since the previous switch is one holding
-  time sample;
+* a switch is declared when the mean of the last ``window`` samples leaves the
+  current segment's mean by more than a threshold (``n_sigma`` times the
+  measured noise of that difference, at least ``omega_floor`` /
+  ``speed_floor``) for ``confirm`` consecutive steps; the interval since the
+  previous switch is one holding time sample;
 * a segment's maneuver is the mean of the filtered (v, omega) over its settled
   part (after ``settle_s``, when the filter has caught up with the switch);
   kappa = omega / v;
@@ -20,10 +20,10 @@ times too large), so this works per maneuver *segment*:
       var[k] = (k-2)/(k-1) var[k-1] + (x[k] - mu[k-1])^2 / k     (exact; see RunningStats)
       lam[j] = j lam[j-1] / (j - 1 + lam[j-1] tau[j])
 
-* measurement noise is corrected for: each segment value carries the
-  filter's error variance (its posterior variance at the segment's end), and
-  the running mean of that error variance is subtracted from the sample
-  variance;
+* measurement noise is corrected for: each segment value carries an error
+  variance (the spread of its samples over their count, inflated for their
+  correlation over about ``window`` samples), and the running mean of that
+  error variance is subtracted from the sample variance;
 * switches to a maneuver too close to the previous one for the detector to
   see thin the switching process; a thinned Poisson process is Poisson with
   rate q lam, so the rate is divided by the detection probability q, computed
@@ -207,7 +207,8 @@ class IntentionEstimator:
     # ------------------------------------------------------------ estimates
     def detection_probability(self, est: IntentionEstimate) -> float:
         """Chance that a switch changes the maneuver by more than the detector can see."""
-        lo, hi = est.to_prior().speed_min_mps, est.to_prior().speed_max_mps
+        prior = est.to_prior()
+        lo, hi = prior.speed_min_mps, prior.speed_max_mps
         nodes, weights = np.polynomial.legendre.leggauss(24)
         v = 0.5 * (hi - lo) * nodes + 0.5 * (hi + lo)
         w = 0.5 * weights  # uniform density on [lo, hi], weights summing to 1
