@@ -106,19 +106,21 @@ def main() -> int:
     args = parser.parse_args()
     rows = []
     print(f"{'N':>4} {'links':>6} {'vector_ms':>10} {'loop_ms':>9} {'speed-up':>9} "
-          f"{'max_diff_db':>11} {'assembly_ms':>11}")
+          f"{'max_diff_db':>11} {'assembly_ms':>11} {'end_to_end':>10}")
     for n in (int(s) for s in args.sizes.split(",")):
         rng = np.random.default_rng(n)
         scn = scenario(n, rng)
         ch = Channel(scn)
         tr = truths(scn, rng)
 
-        geo, th_t, th_r, _active = ch.geometry(tr)
+        pos, heading, _active = ch.geometry(tr)
 
-        def vector(ch=ch, geo=geo, th_t=th_t, th_r=th_r):
-            return ch.evaluate(geo, th_t, th_r, np.random.default_rng(0))
+        rssi_v, _mean, _err, p_v = ch.evaluate(pos, heading, np.random.default_rng(0))
+        stream = np.random.default_rng(1)
 
-        rssi_v, _mean, _err, p_v = vector()
+        def vector(ch=ch, pos=pos, heading=heading, stream=stream):
+            return ch.evaluate(pos, heading, stream)
+
         t_geo = best_of(lambda ch=ch, tr=tr: ch.geometry(tr), args.repeat)
         noise = np.random.default_rng(0).standard_normal(ch.n) * scn.radio.noise_sigma_db
         rssi_l, p_l = loop_channel(scn, tr, noise)
@@ -129,10 +131,11 @@ def main() -> int:
                          max(3, args.repeat // 5))
         row = {"vehicles": n, "links": ch.n, "vector_ms": 1e3 * t_vec, "loop_ms": 1e3 * t_loop,
                "speedup": t_loop / t_vec, "max_abs_diff_db": diff,
-               "assembly_ms": 1e3 * t_geo}
+               "assembly_ms": 1e3 * t_geo, "end_to_end_speedup": t_loop / (t_vec + t_geo)}
         rows.append(row)
         print(f"{n:>4} {ch.n:>6} {row['vector_ms']:>10.3f} {row['loop_ms']:>9.2f} "
-              f"{row['speedup']:>9.1f} {diff:>11.1e} {row['assembly_ms']:>11.3f}")
+              f"{row['speedup']:>9.1f} {diff:>11.1e} {row['assembly_ms']:>11.3f} "
+              f"{row['end_to_end_speedup']:>10.1f}")
     out = ROOT / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_channel.json").write_text(json.dumps(rows, indent=2) + "\n")

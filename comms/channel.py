@@ -11,18 +11,20 @@ what gets through.
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
 
 from comms.radio import (
-    Geometry,
     LinkSide,
     Pattern,
     blockage_loss_db,
     delivery_probability,
-    mean_rssi_dbm,
+    line_of_sight,
     shadowing_step,
+    side_gain_dbi,
+    wrap_pi,
 )
 from comms.scenario import Scenario
 
@@ -90,31 +92,37 @@ class Channel:
             return any(m.peer == peer for m in scn.vehicle(own).antennas)
 
         self._env = {v.sysid: env(v.sysid) for v in scn.vehicles}
-        self._mounted = (np.array([mounted(int(a), int(b)) for a, b in zip(self.tx, self.rx,
-                                                                          strict=True)], bool),
-                         np.array([mounted(int(b), int(a)) for a, b in zip(self.tx, self.rx,
-                                                                          strict=True)], bool))
-        self._sides()
+        # Links come in both directions: link k = (a, b) is a's antenna towards b as
+        # transmitter, and ``rev[k]`` = (b, a) is the same antenna pair the other way, so
+        # every antenna side is evaluated once, as the transmitter side of its own link.
+        index = {link: k for k, link in enumerate(links)}
+        self.rev = np.array([index[(b, a)] for a, b in links], dtype=int)
+        self._mounted = np.array([mounted(a, b) for a, b in links], dtype=bool)
+        self._all_mounted = bool(self._mounted.all())
         pairs = sorted({(min(a, b), max(a, b)) for a, b in links})
         pair_index = {p: i for i, p in enumerate(pairs)}
         self.link_pair = np.array([pair_index[(min(a, b), max(a, b))] for a, b in links],
                                   dtype=int)
         self.n_pairs = len(pairs)
+        self.pair_a = np.array([self.vidx[a] for a, _ in pairs], dtype=int)
+        self.pair_b = np.array([self.vidx[b] for _, b in pairs], dtype=int)
+        # the bearing of link (a, b) is the pair's bearing, plus pi when a is the pair's second
+        self._flip = np.array([0.0 if a < b else math.pi for a, b in links])
+        self._sides()
+        # links are sorted by transmitter: each vehicle's antenna sides are one run of links
+        self._peers = [(s, tuple(b for a, b in links if a == s)) for s in self.sysids]
+        self._peers = [(s, peers, operator.itemgetter(*peers) if len(peers) > 1 else None)
+                       for s, peers in self._peers if peers]
         self.zones = tuple((np.array(z.polygon, dtype=float), z.loss_db) for z in radio.blockage)
         self.zone_on = [True] * len(self.zones)
         self.shadow_db: np.ndarray | None = None
         self.last_xyz: dict[int, np.ndarray] = {}
 
     def _sides(self) -> None:
-        """Per-link environment arrays of both sides, from the per-UAV environment."""
-        def side(own: np.ndarray, mounted: np.ndarray):
-            e = np.array([self._env[int(s)] for s in own]) if self.n else np.zeros((0, 3))
-            return e[:, 0], e[:, 1], e[:, 2], mounted
-
-        self._tx_env = side(self.tx, self._mounted[0])
-        self._rx_env = side(self.rx, self._mounted[1])
-        self._tx_trig = (np.cos(self._tx_env[2]), np.sin(self._tx_env[2]))
-        self._rx_trig = (np.cos(self._rx_env[2]), np.sin(self._rx_env[2]))
+        """Per-link environment arrays of the transmitter side, from the per-UAV environment."""
+        e = np.array([self._env[int(s)] for s in self.tx]) if self.n else np.zeros((0, 3))
+        self._gain_max, self._gain_min, self._shift = e[:, 0].copy(), e[:, 1].copy(), e[:, 2]
+        self._offset = self._flip + self._shift  # optimum = pair bearing + offset
 
     def set_environment(self, sysid: int, *, gain_max_dbi: float | None = None,
                         gain_min_dbi: float | None = None, shift_deg: float | None = None) -> None:
@@ -129,41 +137,57 @@ class Channel:
         self.zone_on[index] = on
 
     def geometry(self, truths: dict[int, VehicleTruth]):
-        """Arrays of both ends of every link; lost vehicles make their links inactive."""
-        pos = np.zeros((len(self.sysids), 3))
-        present = np.zeros(len(self.sysids), dtype=bool)
-        heading = np.zeros((len(self.sysids), len(self.sysids)))  # [own, peer] boresight
-        for s, t in truths.items():
-            i = self.vidx.get(s)
-            if i is None:
-                continue
-            pos[i] = t.xyz_m
-            present[i] = True
-            for peer, h in t.plate_heading_rad.items():
-                if peer in self.vidx:
-                    heading[i, self.vidx[peer]] = h
-        ti, ri = self.tx_i, self.rx_i
-        geo = Geometry(pos[ti], pos[ri])
-        return geo, heading[ti, ri], heading[ri, ti], present[ti] & present[ri]
+        """Vehicle positions, every antenna side's boresight, and which links are active.
 
-    def evaluate(self, geo: Geometry, tx_heading: np.ndarray, rx_heading: np.ndarray,
-                 rng: np.random.Generator, moved_m: np.ndarray | None = None):
-        """RSSI (noisy and mean), pointing error and delivery probability of every link."""
+        Positions are ``(n_vehicles, 3)`` in sysid order; headings are per link, the
+        transmitter's antenna towards the receiver. Lost vehicles make their links inactive.
+        """
+        here = [truths.get(s) for s in self.sysids]
+        present = np.array([t is not None for t in here], dtype=bool)
+        pos = np.array([(0.0, 0.0, 0.0) if t is None else t.xyz_m for t in here], dtype=float)
+        values: list[float] = []
+        for s, peers, getter in self._peers:  # in link order
+            t = truths.get(s)
+            plates = {} if t is None else t.plate_heading_rad
+            try:
+                values.extend(getter(plates) if getter is not None else (plates[peers[0]],))
+            except KeyError:  # a plate not reported: its link is evaluated at heading 0
+                values.extend(plates.get(p, 0.0) for p in peers)
+        heading = np.array(values, dtype=float)
+        return pos, heading, present[self.tx_i] & present[self.rx_i]
+
+    def evaluate(self, pos: np.ndarray, heading: np.ndarray, rng: np.random.Generator,
+                 moved_m: np.ndarray | None = None):
+        """RSSI (noisy and mean), receiver pointing error and delivery odds of every link.
+
+        Free space and bearings are computed once per unordered pair and each antenna
+        side's gain once (as its own link's transmitter side, reused for the reverse link).
+        """
         radio = self.scn.radio
-        tg, tm, ts, td = self._tx_env
-        rg, rm, rs, rd = self._rx_env
-        tx = LinkSide(tg, tm, ts, tx_heading, td, self._tx_trig)
-        rx = LinkSide(rg, rm, rs, rx_heading, rd, self._rx_trig)
+        x, y, z = np.ascontiguousarray(pos.T)
+        a, b = self.pair_a, self.pair_b
+        bearing, free = line_of_sight(x[b] - x[a], y[b] - y[a], z[b] - z[a],
+                                      radio.tx_power_dbm, radio.frequency_hz)
+        delta = bearing[self.link_pair]
+        delta += self._offset
+        np.subtract(heading, delta, out=delta)
+        delta = wrap_pi(delta)
+        side = LinkSide(self._gain_max, self._gain_min, self._shift, heading, self._mounted)
+        gain = side_gain_dbi(self.pattern, delta, side, self._all_mounted)
+        mean = free[self.link_pair]
+        mean += gain
+        mean += gain[self.rev]
         zones = tuple(z for z, on in zip(self.zones, self.zone_on, strict=True) if on)
-        loss = blockage_loss_db(geo.tx_xyz[:, :2], geo.rx_xyz[:, :2], zones) if zones else 0.0
-        mean, err = mean_rssi_dbm(self.pattern, radio.tx_power_dbm, radio.frequency_hz, geo,
-                                  tx, rx, loss)
-        noise = rng.standard_normal(self.n) * radio.noise_sigma_db
+        if zones:
+            mean -= blockage_loss_db(pos[self.tx_i, :2], pos[self.rx_i, :2], zones)
+        err = delta[self.rev]
+        noise = rng.standard_normal(self.n)
+        noise *= radio.noise_sigma_db
         if radio.shadowing_sigma_db > 0.0:
             moved = np.zeros(self.n_pairs) if moved_m is None else moved_m
             self.shadow_db = shadowing_step(self.shadow_db, moved, radio.shadowing_sigma_db,
                                             radio.shadowing_corr_m, rng)
-            mean = mean + self.shadow_db[self.link_pair]
+            mean += self.shadow_db[self.link_pair]
         rssi = mean + noise
         p = delivery_probability(rssi - radio.sensitivity_dbm, radio.per_midpoint_db,
                                  radio.per_slope_db)
@@ -188,9 +212,9 @@ class Channel:
 
         ``frames_from[sysid]`` is how many frames that UAV transmitted this tick.
         """
-        geo, tx_head, rx_head, active = self.geometry(truths)
+        pos, heading, active = self.geometry(truths)
         moved = self._moved(truths) if self.scn.radio.shadowing_sigma_db > 0 else None
-        rssi, mean, err, p = self.evaluate(geo, tx_head, rx_head, rng, moved)
+        rssi, mean, err, p = self.evaluate(pos, heading, rng, moved)
         p = np.where(active, p, 0.0)
         masks = []
         delivered = np.zeros(self.n, dtype=int)

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -51,22 +52,33 @@ class Pattern:
     elements: int
     spacing_wavelengths: float
 
-    def array_factor_from_cos(self, cos_delta: np.ndarray) -> np.ndarray:
+    def array_factor_from_cos(self, cos_delta) -> np.ndarray:
         n = self.elements
-        half_psi = (math.pi * self.spacing_wavelengths * (np.asarray(cos_delta) - 1.0)
-                    - math.pi / (2 * n))
-        c = np.cos(half_psi)
-        u_prev, u = np.ones_like(c), 2.0 * c
+        c = np.asarray(cos_delta, dtype=float) - 1.0
+        c *= math.pi * self.spacing_wavelengths
+        c -= math.pi / (2 * n)
+        np.cos(c, out=c)  # cos(psi / 2)
         if n == 1:
-            return u_prev
-        for _ in range(n - 2):
-            u_prev, u = u, 2.0 * c * u - u_prev
-        return u / n
+            return np.ones_like(c)
+        c2 = c + c
+        u_prev, u, scratch = np.ones_like(c), c2.copy(), c  # c is not needed any more
+        for _ in range(n - 2):  # U_{k+1} = 2 c U_k - U_{k-1}, without allocations
+            np.multiply(c2, u, out=scratch)
+            scratch -= u_prev
+            u_prev, u, scratch = u, scratch, u_prev
+        u /= n
+        return u
+
+    @cached_property
+    def boresight_factor(self) -> float:
+        """|AF(0)|, the normalisation that makes G(0) = G_max."""
+        return abs(float(self.array_factor_from_cos(np.ones(1))[0]))
 
     def gain_from_cos(self, cos_delta, gain_max_dbi, gain_min_dbi):
-        af0 = abs(float(self.array_factor_from_cos(np.ones(1))[0]))
-        ratio = np.abs(self.array_factor_from_cos(cos_delta)) / af0
-        return gain_min_dbi + (np.asarray(gain_max_dbi) - gain_min_dbi) * ratio
+        ratio = np.abs(self.array_factor_from_cos(cos_delta))
+        ratio *= (np.asarray(gain_max_dbi) - gain_min_dbi) / self.boresight_factor
+        ratio += gain_min_dbi
+        return ratio
 
     def gain_dbi(self, delta_rad, gain_max_dbi, gain_min_dbi):
         """G(delta): gain_max at boresight, falling towards gain_min off it."""
@@ -85,21 +97,25 @@ def free_space_dbm(tx_power_dbm: float, frequency_hz: float, distance_m) -> np.n
             - 20.0 * math.log10(4.0 * math.pi) - 20.0 * np.log10(d))
 
 
+def wrap_pi(angle_rad) -> np.ndarray:
+    """Angles in [-pi, pi]: minus the nearest whole turn (faster than a floating remainder)."""
+    a = np.asarray(angle_rad, dtype=float)
+    turns = a * (1.0 / (2.0 * math.pi))
+    np.rint(turns, out=turns)
+    turns *= -2.0 * math.pi
+    turns += a
+    return turns
+
+
 @dataclass(frozen=True)
 class LinkSide:
-    """Per-vehicle arrays the channel needs for one side of every link."""
+    """Per-link arrays of one side (transmitter or receiver) of every link."""
 
     gain_max_dbi: np.ndarray  # (n_links,)
     gain_min_dbi: np.ndarray
     shift_rad: np.ndarray  # environment angle theta_env, counter-clockwise
     heading_rad: np.ndarray  # antenna boresight, world frame
     directional: np.ndarray  # False: no antenna for this peer, isotropic 0 dBi
-    shift_cos_sin: tuple[np.ndarray, np.ndarray] | None = None  # cached cos, sin of shift
-
-    def shift_trig(self) -> tuple[np.ndarray, np.ndarray]:
-        if self.shift_cos_sin is not None:
-            return self.shift_cos_sin
-        return np.cos(self.shift_rad), np.sin(self.shift_rad)
 
 
 @dataclass(frozen=True)
@@ -110,42 +126,60 @@ class Geometry:
     rx_xyz: np.ndarray
 
 
-def _cos_error(los_x, los_y, side: LinkSide):
-    """cos and sin of (boresight - optimum), the optimum being the LOS turned by the shift."""
-    cs, sn = side.shift_trig()
-    heading_rad = side.heading_rad
-    ox, oy = los_x * cs - los_y * sn, los_x * sn + los_y * cs
-    bx, by = np.cos(heading_rad), np.sin(heading_rad)
-    return ox * bx + oy * by, ox * by - oy * bx
+def line_of_sight(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, tx_power_dbm: float,
+                  frequency_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal bearing along (dx, dy, dz) (counter-clockwise from x) and free-space power.
+
+    Free space is reciprocal, and the reverse bearing is this one plus pi, so
+    the channel evaluates both once per unordered pair.
+    """
+    bearing = np.arctan2(dy, dx)
+    d2 = dx * dx
+    d2 += dy * dy
+    d2 += dz * dz
+    np.maximum(d2, 1e-4, out=d2)  # at least 1 cm
+    np.log(d2, out=d2)
+    d2 *= -10.0 / math.log(10.0)  # -20 log10(d)
+    d2 += tx_power_dbm + 20.0 * math.log10(wavelength_m(frequency_hz) / (4.0 * math.pi))
+    return bearing, d2
+
+
+def side_gain_dbi(pattern: Pattern, delta_rad: np.ndarray, side: LinkSide,
+                  all_directional: bool = False) -> np.ndarray:
+    """Gain of each side's antenna ``delta_rad`` off its optimum; 0 dBi where it has none.
+
+    numpy's cosine is about 20 % faster on [-pi, pi] than on wider arguments, so
+    callers pass wrapped angles.
+    """
+    gain = pattern.gain_from_cos(np.cos(delta_rad), side.gain_max_dbi, side.gain_min_dbi)
+    return gain if all_directional else np.where(side.directional, gain, 0.0)
 
 
 def mean_rssi_dbm(pattern: Pattern, tx_power_dbm: float, frequency_hz: float, geo: Geometry,
                   tx: LinkSide, rx: LinkSide, extra_loss_db=0.0):
     """Noise-free RSSI of every directed link, and the receivers' pointing errors.
 
-    Angles are handled as unit vectors: cos(delta) is a dot product of the
-    boresight with the line of sight turned by the environment shift.
+    Each side's pointing error is its boresight minus its optimum, the line of
+    sight to the other end turned by the environment shift.
     """
     d = geo.rx_xyz - geo.tx_xyz
-    horizontal = np.maximum(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]), 1e-9)
-    ux, uy = d[:, 0] / horizontal, d[:, 1] / horizontal  # line of sight, tx -> rx
-    cos_t, _ = _cos_error(ux, uy, tx)
-    cos_r, sin_r = _cos_error(-ux, -uy, rx)
-    g_t = np.where(tx.directional, pattern.gain_from_cos(cos_t, tx.gain_max_dbi,
-                                                         tx.gain_min_dbi), 0.0)
-    g_r = np.where(rx.directional, pattern.gain_from_cos(cos_r, rx.gain_max_dbi,
-                                                         rx.gain_min_dbi), 0.0)
-    d2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-4)  # at least 1 cm
-    free = (tx_power_dbm + 20.0 * math.log10(wavelength_m(frequency_hz) / (4.0 * math.pi))
-            - 10.0 * np.log10(d2))
-    return free + g_t + g_r - extra_loss_db, np.arctan2(sin_r, cos_r)
+    bearing, free = line_of_sight(d[:, 0], d[:, 1], d[:, 2], tx_power_dbm, frequency_hz)
+    delta_t = wrap_pi(tx.heading_rad - (bearing + tx.shift_rad))
+    delta_r = wrap_pi(rx.heading_rad - (bearing + math.pi + rx.shift_rad))
+    rssi = free + side_gain_dbi(pattern, delta_t, tx) + side_gain_dbi(pattern, delta_r, rx)
+    return rssi - extra_loss_db, delta_r
 
 
 def delivery_probability(margin_db, midpoint_db: float, slope_db: float) -> np.ndarray:
     """Logistic packet-success curve in the margin over sensitivity; zero below it."""
     m = np.asarray(margin_db, dtype=float)
-    p = 1.0 / (1.0 + np.exp(-(m - midpoint_db) / slope_db))
-    return np.where(m < 0.0, 0.0, p)
+    p = np.array(m - midpoint_db, dtype=float)  # a new array (0-d for a scalar margin)
+    p *= -1.0 / slope_db
+    np.exp(p, out=p)
+    p += 1.0
+    np.reciprocal(p, out=p)
+    p[m < 0.0] = 0.0
+    return p
 
 
 def segment_crosses_polygon(a: np.ndarray, b: np.ndarray, polygon: np.ndarray) -> np.ndarray:
