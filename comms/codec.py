@@ -7,6 +7,7 @@ next and never raises: bad bytes are counted and skipped.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -16,8 +17,40 @@ MAV_COMP_ID_AUTOPILOT1 = mavlink.MAV_COMP_ID_AUTOPILOT1
 MAV_COMP_ID_ONBOARD_COMPUTER = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 
 
+STX_V2 = 0xFD
+_HEADER_LEN = 10
+_CRC_LEN = 2
+_SIGNATURE_LEN = 13
+_SIGNED = 0x01
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_mcrf4xx = mavlink.mcrf4xx  # fastcrc's C implementation when installed (pymavlink uses it too)
+
+
+def _payload(msg: mavlink.MAVLink_message) -> tuple[int, bytes]:
+    """(CRC extra, payload bytes) exactly as the message's generated ``pack`` builds them.
+
+    The generated ``pack`` serialises the fields and hands them to the
+    instance's ``_pack`` for framing; an instance attribute of that name takes
+    the bytes instead, so the fields are never serialised by code of ours.
+    """
+    got: list[tuple[int, bytes]] = []
+    msg._pack = lambda _mav, crc_extra, payload, force_mavlink1=False: got.append(
+        (crc_extra, payload))
+    try:
+        msg.pack(None)
+    finally:
+        del msg._pack
+    return got[0]
+
+
 class Encoder:
-    """Packs messages as one MAVLink v2 source (system id, component id, sequence)."""
+    """Packs messages as one MAVLink v2 source (system id, component id, sequence).
+
+    Framing is done here rather than by pymavlink's ``MAVLink_message._pack``:
+    the same bytes (a test checks every message type the simulator sends) at a
+    third of the cost, which matters since every vehicle frames several
+    messages per tick. Outgoing signing is not supported by this encoder.
+    """
 
     def __init__(self, sysid: int, compid: int) -> None:
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
@@ -28,8 +61,13 @@ class Encoder:
         return self.mav.srcSystem
 
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
-        frame = bytes(msg.pack(self.mav))
-        self.mav.seq = (self.mav.seq + 1) % 256
+        crc_extra, payload = _payload(msg)
+        body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 trims trailing zeros
+        mav, msgid = self.mav, type(msg).id  # not msg.id: some messages have an "id" field
+        frame = _HEADER_V2.pack(STX_V2, len(body), 0, 0, mav.seq, mav.srcSystem,
+                                mav.srcComponent, msgid & 0xFFFF, msgid >> 16) + body
+        frame += _crc(frame, len(frame), crc_extra).to_bytes(2, "little")
+        mav.seq = (mav.seq + 1) % 256
         return frame
 
     def pack_all(self, msgs: Iterable[mavlink.MAVLink_message]) -> bytes:
@@ -44,34 +82,36 @@ class DecodeStats:
     errors: list[str] = field(default_factory=list)
 
 
-STX_V2 = 0xFD
-_HEADER_LEN = 10
-_CRC_LEN = 2
-_SIGNATURE_LEN = 13
-_SIGNED = 0x01
-
 
 def decode(payload: bytes, stats: DecodeStats | None = None) -> list[mavlink.MAVLink_message]:
     """Decode every valid MAVLink v2 frame in ``payload``; never raises on bad input."""
     return [msg for msg, _raw in frames(payload, stats)]
 
 
-def frames(payload: bytes, stats: DecodeStats | None = None
-           ) -> list[tuple[mavlink.MAVLink_message, bytes]]:
-    """Every valid MAVLink v2 frame in ``payload`` with its raw bytes; never raises.
+def _crc(frame: bytes, end: int, crc_extra: int) -> int:
+    """X.25 (CRC-16/MCRF4XX) of frame[1:end] (after the magic byte), then the CRC extra."""
+    if _mcrf4xx is not None:
+        return _mcrf4xx(bytes((crc_extra,)), _mcrf4xx(frame[1:end], 0xFFFF))
+    acc = mavlink.x25crc(frame[1:end])
+    acc.accumulate(bytes((crc_extra,)))
+    return acc.crc
 
-    Resynchronises byte by byte: a bogus start byte inside garbage costs one
-    byte, not the real frames behind it (pymavlink's parser skips a whole
-    claimed frame length when a CRC fails).
+
+def scan(payload: bytes, stats: DecodeStats | None = None) -> list[tuple[int, bytes]]:
+    """(message id, raw bytes) of every valid MAVLink v2 frame in ``payload``; never raises.
+
+    Valid means what pymavlink's parser accepts: a known message id, a length
+    that fits, and a good checksum (signatures are not checked, as pymavlink's
+    parser does not without a key). It costs a fraction of a full decode, for
+    readers that only count or route frames. Resynchronises byte by byte: a
+    bogus start byte inside garbage costs one byte, not the real frames behind
+    it (pymavlink's parser skips a whole claimed frame length when a CRC fails).
     """
     stats = stats if stats is not None else DecodeStats()
-    out: list[tuple[mavlink.MAVLink_message, bytes]] = []
-    if not payload:
-        return out
-    parser = mavlink.MAVLink(None)
-    parser.robust_parsing = True
+    out: list[tuple[int, bytes]] = []
     n = len(payload)
     i = 0
+    known = mavlink.mavlink_map
     while i < n:
         j = payload.find(STX_V2, i)
         if j < 0:
@@ -81,24 +121,48 @@ def frames(payload: bytes, stats: DecodeStats | None = None
         if j + _HEADER_LEN > n:
             stats.bad_bytes += n - j
             break
-        length = _HEADER_LEN + payload[j + 1] + _CRC_LEN
-        if payload[j + 2] & _SIGNED:
-            length += _SIGNATURE_LEN
-        try:
-            if j + length > n:
-                raise ValueError("truncated frame")
+        end = _HEADER_LEN + payload[j + 1]  # offset of the CRC within the frame
+        length = end + _CRC_LEN + (_SIGNATURE_LEN if payload[j + 2] & _SIGNED else 0)
+        msgid = payload[j + 7] | (payload[j + 8] << 8) | (payload[j + 9] << 16)
+        problem = None
+        if j + length > n:
+            problem = "truncated frame"
+        elif msgid not in known:
+            problem = f"unknown message id {msgid}: CRC not checkable"
+        else:
             raw = payload[j:j + length]
-            msg = parser.decode(bytearray(raw))
-            if isinstance(msg, mavlink.MAVLink_unknown):
-                raise ValueError(f"unknown message id {msg.get_msgId()}: CRC not checkable")
-        except Exception as exc:  # bad CRC, unknown id, truncated: resync on the next byte
+            if _crc(raw, end, known[msgid].crc_extra) != raw[end] | (raw[end + 1] << 8):
+                problem = f"invalid MAVLink CRC in msgID {msgid}"
+        if problem is not None:  # resync on the next byte
             stats.bad_frames += 1
             stats.bad_bytes += 1
             if len(stats.errors) < 20:
-                stats.errors.append(f"{type(exc).__name__}: {exc}")
+                stats.errors.append(problem)
             i = j + 1
             continue
-        out.append((msg, bytes(raw)))
+        out.append((msgid, raw))
         stats.frames += 1
         i = j + length
+    return out
+
+
+def frames(payload: bytes, stats: DecodeStats | None = None
+           ) -> list[tuple[mavlink.MAVLink_message, bytes]]:
+    """Every valid MAVLink v2 frame in ``payload``, decoded, with its raw bytes; never raises."""
+    stats = stats if stats is not None else DecodeStats()
+    out: list[tuple[mavlink.MAVLink_message, bytes]] = []
+    if not payload:
+        return out
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    for _msgid, raw in scan(payload, stats):
+        try:
+            msg = parser.decode(bytearray(raw))
+        except Exception as exc:  # a checksummed frame pymavlink still refuses
+            stats.frames -= 1
+            stats.bad_frames += 1
+            if len(stats.errors) < 20:
+                stats.errors.append(f"{type(exc).__name__}: {exc}")
+            continue
+        out.append((msg, raw))
     return out

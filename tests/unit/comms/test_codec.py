@@ -6,7 +6,7 @@ import filecmp
 
 import numpy as np
 
-from comms.codec import DecodeStats, Encoder, decode
+from comms.codec import DecodeStats, Encoder, decode, scan
 from comms.dialect import generate
 from comms.dialect import swarmlink as mav
 
@@ -56,6 +56,94 @@ def test_corrupted_bytes_never_raise_and_valid_frames_still_decode():
     stats = DecodeStats()
     decode(b"\x00garbage" + good, stats)
     assert stats.frames == 4 and stats.bad_bytes == len(b"\x00garbage")
+
+
+def pymavlink_reference(payload: bytes) -> list[bytes]:
+    """Frames pymavlink itself accepts, trying every start byte in turn."""
+    parser = mav.MAVLink(None)
+    parser.robust_parsing = True
+    out, i = [], 0
+    while (j := payload.find(0xFD, i)) >= 0:
+        if j + 10 > len(payload):
+            break
+        length = 12 + payload[j + 1] + (13 if payload[j + 2] & 1 else 0)
+        raw = payload[j:j + length]
+        try:
+            ok = len(raw) == length and not isinstance(parser.decode(bytearray(raw)),
+                                                       mav.MAVLink_unknown)
+        except Exception:
+            ok = False
+        if ok:
+            out.append(raw)
+            i = j + length
+        else:
+            i = j + 1
+    return out
+
+
+def test_scan_accepts_exactly_the_frames_pymavlink_accepts():
+    enc = Encoder(1, 1)
+    good = enc.pack_all(sample_frames(enc))
+    unknown = bytearray(Encoder(1, 1).pack(sample_frames(enc)[1]))
+    unknown[7:10] = (9999).to_bytes(3, "little")  # an id nobody knows, CRC left as is
+    rng = np.random.default_rng(5)
+    accepted = 0
+    for trial in range(3000):
+        buf = bytearray(good)
+        for i in rng.integers(0, len(buf), size=int(rng.integers(0, 4))):
+            buf[i] ^= 1 << int(rng.integers(0, 8))
+        if trial % 3 == 0:
+            buf = bytes(unknown) + bytes(rng.integers(0, 256, size=20, dtype=np.uint8)) + buf
+        buf = bytes(buf[: len(buf) - int(rng.integers(0, 3)) * 7])
+        got = scan(buf)
+        assert [raw for _id, raw in got] == pymavlink_reference(buf)
+        assert all(mid == raw[7] | raw[8] << 8 | raw[9] << 16 for mid, raw in got)
+        accepted += len(got)
+    assert accepted > 3000  # most trials keep some good frames
+
+
+INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-2**15, 2**15 - 1),
+              "uint16_t": (0, 2**16 - 1), "int32_t": (-2**31, 2**31 - 1),
+              "uint32_t": (0, 2**32 - 1), "int64_t": (-2**63, 2**63 - 1),
+              "uint64_t": (0, 2**64 - 1)}
+
+
+def random_message(cls, rng, zero: bool):
+    """An instance of ``cls`` with random (or all-zero) values of the right types."""
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+
+    def value(kind: str):
+        if zero:
+            return 0.0 if kind in ("float", "double") else 0
+        if kind in ("float", "double"):
+            return float(np.float32(rng.normal(0, 100)))
+        lo, hi = INT_RANGES[kind]
+        return int(rng.integers(lo, hi, endpoint=True, dtype=np.uint64 if lo == 0 else np.int64))
+
+    args = []
+    for name, kind in zip(cls.fieldnames, cls.fieldtypes, strict=True):
+        n = lengths[name]
+        if kind == "char":
+            size = int(rng.integers(0, max(n, 1) + 1)) if not zero else 0
+            args.append(bytes(rng.integers(65, 91, size=size, dtype=np.uint8)))
+        elif n:
+            args.append([value(kind) for _ in range(n)])
+        else:
+            args.append(value(kind))
+    return cls(*args)
+
+
+def test_encoder_frames_every_dialect_message_exactly_as_pymavlink():
+    rng = np.random.default_rng(11)
+    enc = Encoder(42, 191)
+    reference = mav.MAVLink(None, srcSystem=42, srcComponent=191)
+    for cls in sorted(mav.mavlink_map.values(), key=lambda c: c.id):
+        for zero in (False, True):
+            msg = random_message(cls, rng, zero)
+            reference.seq = enc.mav.seq
+            expected = bytes(msg.pack(reference))
+            assert enc.pack(msg) == expected, cls.msgname
+            assert decode(expected)[0].get_type() == cls.msgname
 
 
 def test_empty_payload_decodes_to_nothing():
