@@ -86,9 +86,10 @@ class VehicleNode:
         for name, rate in res.intervals.items():
             self.intervals[name] = interval_ticks(rate, self.scn.run.dt_s)
         out = list(res.replies)
-        names = [p.name for p in params.SPECS]
-        out += [wire.param_value(n, self.params[n], names.index(n), len(names))
-                for n in res.param_reads]
+        if res.param_reads:
+            names = [p.name for p in params.SPECS]
+            out += [wire.param_value(n, self.params[n], names.index(n), len(names))
+                    for n in res.param_reads]
         for name in res.requested:
             out += wire.telemetry(self.sim_scn, self.state, name)
         for name, every in self.intervals.items():

@@ -10,7 +10,8 @@ commanded motion while GPS is denied: the companion never sees truth.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -46,8 +47,10 @@ class NavSolution:
     gps_ok: bool
 
 
-@dataclass(frozen=True)
-class VehicleState:
+class VehicleState(NamedTuple):
+    """Everything of one vehicle that evolves (a NamedTuple: `_replace` runs several times
+    per tick and costs a tenth of `dataclasses.replace`)."""
+
     sysid: int
     tick: int
     t_s: float
@@ -94,8 +97,8 @@ def refresh(state: VehicleState) -> VehicleState:
     """Re-evaluate the flown maneuver after commands applied at this tick."""
     velocity = _unexpired(state)
     maneuver = _flown(state.hold, velocity, state.intent)
-    return replace(state, velocity=velocity, maneuver=maneuver,
-                   pose=apply_heading(state.pose, maneuver))
+    return state._replace(velocity=velocity, maneuver=maneuver,
+                          pose=apply_heading(state.pose, maneuver))
 
 
 def _sense(scn: Scenario, state: VehicleState, streams: Streams) -> VehicleState:
@@ -118,8 +121,8 @@ def _sense(scn: Scenario, state: VehicleState, streams: Streams) -> VehicleState
         dt = scn.run.dt_s if state.tick > 0 else 0.0
         nav = NavSolution(nav.x_m + nav.vx_mps * dt, nav.y_m + nav.vy_mps * dt, nav.z_m,
                           vx, vy, nav.gps_ok and not denied)
-    return replace(state, mobility=mob_state, intent=intent, velocity=velocity,
-                   maneuver=maneuver, pose=pose, fix=fix, nav=nav)
+    return state._replace(mobility=mob_state, intent=intent, velocity=velocity,
+                          maneuver=maneuver, pose=pose, fix=fix, nav=nav)
 
 
 def vehicle_cfg(scn: Scenario, sysid: int) -> VehicleConfig:
@@ -151,7 +154,7 @@ def advance(scn: Scenario, state: VehicleState, streams: Streams) -> VehicleStat
                                  rate_max) for p in state.plates)
     pose = integrate(state.pose, state.maneuver, dt, scn.world.airspace)
     tick = state.tick + 1
-    nxt = replace(state, tick=tick, t_s=tick * dt, pose=pose, plates=moved)
+    nxt = state._replace(tick=tick, t_s=tick * dt, pose=pose, plates=moved)
     return _sense(scn, nxt, streams)
 
 
@@ -160,7 +163,7 @@ def advance(scn: Scenario, state: VehicleState, streams: Streams) -> VehicleStat
 
 def command_hold(state: VehicleState, hold: bool) -> VehicleState:
     """Hold (hover) or resume: either way any velocity override ends."""
-    return replace(state, hold=hold, velocity=None)
+    return state._replace(hold=hold, velocity=None)
 
 
 def command_velocity(state: VehicleState, vx_east_mps: float, vy_north_mps: float,
@@ -168,10 +171,10 @@ def command_velocity(state: VehicleState, vx_east_mps: float, vy_north_mps: floa
     """Fly a velocity for ``duration_s`` of sim time (refreshed by each new setpoint)."""
     speed = math.hypot(vx_east_mps, vy_north_mps)
     heading = math.atan2(vy_north_mps, vx_east_mps) if speed > 0 else state.pose.heading_rad
-    return replace(state, hold=False,
-                   velocity=VelocityOverride(speed, heading, state.t_s + duration_s))
+    return state._replace(hold=False,
+                          velocity=VelocityOverride(speed, heading, state.t_s + duration_s))
 
 
 def command_plate(state: VehicleState, plate_id: int, new: Plate) -> VehicleState:
-    return replace(state, plates=tuple(new if p.plate_id == plate_id else p
+    return state._replace(plates=tuple(new if p.plate_id == plate_id else p
                                        for p in state.plates))

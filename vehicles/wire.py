@@ -63,7 +63,6 @@ def vehicle_type(scn: Scenario, sysid: int) -> int:
 
 def telemetry(scn: Scenario, s: VehicleState, name: str) -> list[mav.MAVLink_message]:
     """The messages of one telemetry stream for the state at this tick (may be empty)."""
-    home = home_of(scn)
     if name == "HEARTBEAT":
         base = (mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_SAFETY_ARMED
                 | mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_AUTO_ENABLED)
@@ -82,7 +81,7 @@ def telemetry(scn: Scenario, s: VehicleState, name: str) -> list[mav.MAVLink_mes
             return [mav.MAVLink_gps_raw_int_message(_us(s.t_s), mav.GPS_FIX_TYPE_NO_GPS, 0, 0,
                                                     0, UINT16_MAX, UINT16_MAX, UINT16_MAX,
                                                     UINT16_MAX, 0)]
-        lat, lon, alt = home.to_geodetic(s.fix.x_m, s.fix.y_m, s.fix.z_m)
+        lat, lon, alt = home_of(scn).to_geodetic(s.fix.x_m, s.fix.y_m, s.fix.z_m)
         sigma_mm = int(round(scn.gps.sigma_m * 1000.0))
         return [mav.MAVLink_gps_raw_int_message(
             _us(s.t_s), mav.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)), int(round(lon * 1e7)),
@@ -90,7 +89,7 @@ def telemetry(scn: Scenario, s: VehicleState, name: str) -> list[mav.MAVLink_mes
             h_acc=sigma_mm, v_acc=sigma_mm)]
     if name == "GLOBAL_POSITION_INT":
         n = s.nav
-        lat, lon, alt = home.to_geodetic(n.x_m, n.y_m, n.z_m)
+        lat, lon, alt = home_of(scn).to_geodetic(n.x_m, n.y_m, n.z_m)
         hdg = int(round(enu_rad_to_compass_deg(s.pose.heading_rad) * 100.0)) % 36000
         return [mav.MAVLink_global_position_int_message(
             _ms(s.t_s), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
@@ -119,6 +118,7 @@ def telemetry(scn: Scenario, s: VehicleState, name: str) -> list[mav.MAVLink_mes
                                                       [0] * 8, [0] * 8, [0] * 8, 0, 0,
                                                       s.sysid)]
     if name == "HOME_POSITION":
+        home = home_of(scn)
         return [mav.MAVLink_home_position_message(
             int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)),
             int(round(home.alt_m * 1000.0)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import pytest
 
 from comms.codec import Encoder, decode, frames
@@ -42,7 +40,7 @@ def test_unsigned_wrong_key_and_replayed_commands_are_all_refused():
     bad = Signer(bytes(32), link_id=0)
     replayed = good.sign(hold_command(enc))
     assert acks(node, 0, replayed)[0].result == mav.MAV_RESULT_ACCEPTED  # the original
-    node.state = replace(node.state, hold=False)  # undo it, then try to replay it
+    node.state = node.state._replace(hold=False)  # undo it, then try to replay it
     for tick in range(1, 1001):
         rx = hold_command(enc) + bad.sign(hold_command(enc)) + replayed
         assert acks(node, tick, rx) == []
