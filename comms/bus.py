@@ -87,6 +87,26 @@ class Publisher:
         self._put(payload, attachment)
 
 
+class SampleQueue:
+    """The samples a queued subscription holds, taken in arrival order with `drain`.
+
+    Zenoh's network thread fills the queue in the order it receives samples,
+    so a consumer that drains after it saw a later message from the same
+    sender (an ack) is sure to find everything sent before it.
+    """
+
+    def __init__(self, subscriber) -> None:
+        self._sub = subscriber
+
+    def drain(self) -> list[tuple[str, bytes, bytes | None]]:
+        out = []
+        while (sample := self._sub.try_recv()) is not None:
+            att = sample.attachment
+            out.append((str(sample.key_expr), sample.payload.to_bytes(),
+                        None if att is None else att.to_bytes()))
+        return out
+
+
 class ZenohBus:
     """One Zenoh session; publishers are reliable with congestion control BLOCK."""
 
@@ -135,6 +155,14 @@ class ZenohBus:
 
         self._keep.append(self.session.declare_subscriber(key_expr, on_sample))
 
+    def subscribe_queue(self, key_expr: str, capacity: int = 1 << 20) -> SampleQueue:
+        """Samples on ``key_expr`` buffered in Zenoh (no Python callback per sample),
+        for a consumer that drains them in batches; see `SampleQueue`. A full queue
+        holds up the network thread, so ``capacity`` is generous."""
+        sub = self.session.declare_subscriber(key_expr, zenoh.handlers.FifoChannel(capacity))
+        self._keep.append(sub)
+        return SampleQueue(sub)
+
     def declare_token(self, key: str) -> None:
         self._keep.append(self.session.liveliness().declare_token(key))
 
@@ -154,6 +182,17 @@ class ZenohBus:
             self._keep.clear()
             self._session.close()
             self._session = None
+
+
+@dataclass
+class MemoryQueue:
+    """`SampleQueue` of the `MemoryBus`."""
+
+    items: list[tuple[str, bytes, bytes | None]] = field(default_factory=list)
+
+    def drain(self) -> list[tuple[str, bytes, bytes | None]]:
+        out, self.items = self.items, []
+        return out
 
 
 def key_matches(expr: str, key: str) -> bool:
@@ -201,6 +240,11 @@ class MemoryBus:
     def subscribe(self, key_expr: str, callback: Callback) -> None:
         with self._lock:
             self.subscribers.append((key_expr, callback))
+
+    def subscribe_queue(self, key_expr: str, capacity: int = 1 << 20) -> MemoryQueue:
+        queue = MemoryQueue()
+        self.subscribe(key_expr, lambda k, p, a: queue.items.append((k, p, a)))
+        return queue
 
     def declare_token(self, key: str) -> None:
         with self._lock:

@@ -201,9 +201,11 @@ class LiveRun:
         write_text_atomic(self.out_dir / "bus.json", json.dumps(
             {"prefix": keys.prefix, "router": endpoint(router_port),
              "sysids": list(scn.sysids)}) + "\n")
-        for leaf in ("truth", "fc/tx", "onboard"):
-            self.bus.subscribe(keys.uav_all(leaf), self._feed)
-        self.bus.subscribe(keys.links, self._feed)
+        # what the recorder reads is queued in Zenoh and drained by the recorder thread:
+        # no Python callback per sample competes with the master's acks for the GIL
+        self._queues = [self.bus.subscribe_queue(keys.uav_all(leaf))
+                        for leaf in ("truth", "fc/tx", "onboard")]
+        self._queues.append(self.bus.subscribe_queue(keys.links))
         self._closer = threading.Thread(target=self._close_ticks, name="recorder", daemon=True)
         self._closer.start()
         self.master = Master(self.bus, keys, {s.name: s.phases for s in self.specs},
@@ -259,8 +261,12 @@ class LiveRun:
                 listener(key, stamp[0], payload)
 
     def _close_ticks(self) -> None:
-        # the recorder decodes each closed tick on its own thread, off the barrier's path
+        # the recorder decodes each closed tick on its own thread, off the barrier's path;
+        # every payload of a closed tick is queued by then (it came before its sender's ack)
         while (tick := self._closing.get()) is not None:
+            for q in self._queues:
+                for key, payload, att in q.drain():
+                    self._feed(key, payload, att)
             self.recorder.close_tick(tick)
             self._publish_events()
             with self._closed:
@@ -328,7 +334,8 @@ class LiveRun:
             self._publishers[key].put(frames)
 
     def listen(self, callback: Callable[[str, int, bytes], None]) -> None:
-        """Also call ``callback(key, tick, payload)`` for every stamped telemetry payload."""
+        """Also call ``callback(key, tick, payload)`` for every stamped payload the recorder
+        reads; it runs on the recorder thread as each tick closes (`sync` waits for it)."""
         self._listeners.append(callback)
 
     def step(self) -> bool:

@@ -82,10 +82,12 @@ class Swarm:
 
     def telemetry(self, sysid: int) -> list:
         """Every decoded message vehicle ``sysid`` sent since the last call."""
+        self._synced()
         out, self._telemetry[sysid] = self._telemetry[sysid], []
         return out
 
     def latest(self, sysid: int, msg_type: str):
+        self._synced()
         return self._latest.get((sysid, msg_type))
 
     def _synced(self):

@@ -7,6 +7,7 @@ writes depends only on the payloads, never on their arrival order.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -20,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from comms.channel import LINK_DTYPE, table_from_bytes
-from comms.codec import DecodeStats, decode
+from comms.codec import DecodeStats, decode, scan
+from comms.dialect import swarmlink as mav
 from comms.scenario import Scenario
 from ground.expect import Outcome, check_all
 from ground.linkstats import LinkStats
@@ -194,7 +196,7 @@ class Recorder:
         colliding = set()
         if len(ids) >= 2:
             pos = np.array([xy[i] for i in ids])
-            iu = np.triu_indices(len(ids), 1)
+            iu = _pairs(len(ids))
             d = pos[iu[1]] - pos[iu[0]]
             if self.scn.world.airspace.kind == "torus":
                 b = self.scn.world.airspace.size_m
@@ -253,11 +255,14 @@ class Recorder:
             del self._truth_hist[old]
 
     def _telemetry(self, sysid: int, payload: bytes) -> None:
+        """Count the valid telemetry frames by type (checksums checked, not fully decoded)."""
         track = self.tracks[sysid]
-        for msg in decode(payload, track.decode):
-            track.telemetry[msg.get_type()] += 1
-            if msg.get_type() == "NAMED_VALUE_INT" and msg.name.rstrip("\x00") == "sig_rej":
-                track.signing_rejected = msg.value
+        for msgid, raw in scan(payload, track.decode):
+            track.telemetry[mav.mavlink_map[msgid].msgname] += 1
+            if msgid == mav.MAVLINK_MSG_ID_NAMED_VALUE_INT:
+                for msg in decode(raw):
+                    if msg.name.rstrip("\x00") == "sig_rej":
+                        track.signing_rejected = msg.value
 
     def _truth(self, tick: int, sysid: int, payload: bytes) -> None:
         track = self.tracks[sysid]
@@ -380,6 +385,12 @@ class Recorder:
         write_text_atomic(self.out_dir / "plates.csv", _csv(PLATE_COLUMNS, self.plate_rows))
         write_text_atomic(self.out_dir / "estimates.csv",
                           _csv(ESTIMATE_COLUMNS, self.estimate_rows))
+
+
+@functools.lru_cache(maxsize=8)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs i < j of n items (numpy builds them from an n x n mask every call)."""
+    return np.triu_indices(n, 1)
 
 
 def _csv(columns: tuple[str, ...], rows: list[tuple]) -> str:
