@@ -235,6 +235,8 @@ class NodeShell:
         self._ack = None
         self.missing_inputs = 0
         self.steps = 0
+        self.step_s = 0.0  # wall time inside the participant's step
+        self._cpu_joined = 0.0  # process CPU time when the first clock message came
 
     def _wanted(self, msg: ClockMessage) -> dict[str, tuple[int, Phase] | None]:
         """The stamp awaited per input key; None: take only what came unstamped."""
@@ -292,9 +294,13 @@ class NodeShell:
             self.missing_inputs += len(absent)
             log.error("tick %d %s: inputs never arrived: %s", msg.tick, msg.phase.name,
                       ", ".join(absent))
+        if self.steps == 0:
+            self._cpu_joined = time.process_time()
         started = time.perf_counter()
         outputs = self.p.step(msg.tick, msg.phase, msg.t_s, inputs)
-        step_us = int(min(2**32 - 1, (time.perf_counter() - started) * 1e6))
+        took = time.perf_counter() - started
+        self.step_s += took
+        step_us = int(min(2**32 - 1, took * 1e6))
         stamp = encode_stamp(msg.tick, msg.phase)
         for key in self.p.outputs.get(msg.phase, ()):
             self._publishers[key].put(outputs.get(key, b""), stamp)
@@ -328,7 +334,10 @@ class NodeShell:
                 continue
             try:
                 if msg.stop:
-                    log.info("stop at tick %d after %d steps", msg.tick, self.steps)
+                    log.info("stop at tick %d after %d steps: %.3f s in steps, %.3f s of "
+                             "process CPU since the first (%.3f s before it)", msg.tick,
+                             self.steps, self.step_s, time.process_time() - self._cpu_joined,
+                             self._cpu_joined)
                     self.stop.set()
                     break
                 self._handle(msg)
