@@ -1,12 +1,16 @@
 """MAVLink v2 codec on the project dialect (common.xml plus swarmlink messages).
 
-One Zenoh payload holds whole MAVLink frames concatenated. Decoding uses a
-fresh robust parser per payload, so garbage in one payload never corrupts the
-next and never raises: bad bytes are counted and skipped.
+One Zenoh payload holds whole MAVLink frames concatenated. Decoding keeps no
+state between payloads, so garbage in one payload never corrupts the next,
+and never raises: bad bytes are counted and skipped. Framing and decoding
+follow pymavlink's generated dialect exactly (the message classes, their
+struct layouts and CRC extras) without its per-message bookkeeping; tests
+check the bytes and objects against pymavlink's own for every message.
 """
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -146,19 +150,51 @@ def scan(payload: bytes, stats: DecodeStats | None = None) -> list[tuple[int, by
     return out
 
 
+@functools.cache
+def _layout(cls: type) -> tuple[tuple[int, int], ...]:
+    """Per constructor argument: (index of its first value in the unpacked wire tuple, count),
+    the bookkeeping pymavlink's ``MAVLink.decode`` redoes for every message it decodes."""
+    lengths = cls.lengths
+    return tuple((sum(lengths[:order]), lengths[order]) for order in cls.orders)
+
+
+def _decode_frame(msgid: int, raw: bytes) -> mavlink.MAVLink_message:
+    """pymavlink's ``MAVLink.decode`` for a frame `scan` already validated (the CRC is not
+    checked again); the same message object, attribute for attribute (a test checks
+    every dialect message), at under half the cost."""
+    cls = mavlink.mavlink_map[msgid]
+    end = _HEADER_LEN + raw[1]
+    sig_len = _SIGNATURE_LEN if raw[2] & _SIGNED else 0
+    size = cls.unpacker.size
+    body = raw[_HEADER_LEN:end]
+    body = body + bytes(size - len(body)) if len(body) < size else body[:size]
+    t = cls.unpacker.unpack(body)
+    args = []
+    for tip, count in _layout(cls):
+        field = t[tip]
+        if count == 1 or isinstance(field, bytes):
+            args.append(field.rstrip(b"\x00") if isinstance(field, bytes) else field)
+        else:
+            args.append(list(t[tip:tip + count]))
+    msg = cls(*args)
+    msg._signed = False  # as pymavlink without a key: signatures are checked by comms.signing
+    buf = bytearray(raw)
+    msg._msgbuf = buf
+    msg._payload = buf[6:len(buf) - 2 - sig_len]
+    msg._crc = raw[end] | (raw[end + 1] << 8)
+    msg._header = mavlink.MAVLink_header(msgid, raw[2], raw[3], raw[1], raw[4], raw[5], raw[6])
+    return msg
+
+
 def frames(payload: bytes, stats: DecodeStats | None = None
            ) -> list[tuple[mavlink.MAVLink_message, bytes]]:
     """Every valid MAVLink v2 frame in ``payload``, decoded, with its raw bytes; never raises."""
     stats = stats if stats is not None else DecodeStats()
     out: list[tuple[mavlink.MAVLink_message, bytes]] = []
-    if not payload:
-        return out
-    parser = mavlink.MAVLink(None)
-    parser.robust_parsing = True
-    for _msgid, raw in scan(payload, stats):
+    for msgid, raw in scan(payload, stats):
         try:
-            msg = parser.decode(bytearray(raw))
-        except Exception as exc:  # a checksummed frame pymavlink still refuses
+            msg = _decode_frame(msgid, raw)
+        except Exception as exc:  # a checksummed frame whose fields still do not decode
             stats.frames -= 1
             stats.bad_frames += 1
             if len(stats.errors) < 20:

@@ -9,6 +9,7 @@ import numpy as np
 from comms.codec import DecodeStats, Encoder, decode, scan
 from comms.dialect import generate
 from comms.dialect import swarmlink as mav
+from comms.signing import Signer
 
 
 def sample_frames(enc: Encoder) -> list:
@@ -144,6 +145,28 @@ def test_encoder_frames_every_dialect_message_exactly_as_pymavlink():
             expected = bytes(msg.pack(reference))
             assert enc.pack(msg) == expected, cls.msgname
             assert decode(expected)[0].get_type() == cls.msgname
+
+
+def test_decode_gives_pymavlink_s_own_objects_for_every_dialect_message():
+    rng = np.random.default_rng(12)
+    enc = Encoder(7, 1)
+    signer = Signer(bytes(range(32)))
+    for cls in sorted(mav.mavlink_map.values(), key=lambda c: c.id):
+        for zero, signed in ((False, False), (True, False), (False, True)):
+            frame = enc.pack(random_message(cls, rng, zero))
+            if signed:
+                frame = signer.sign(frame)
+            parser = mav.MAVLink(None)
+            parser.robust_parsing = True
+            expected = parser.decode(bytearray(frame))
+            (got,) = decode(frame)
+            assert type(got) is type(expected)
+            assert repr(got.to_dict()) == repr(expected.to_dict()), cls.msgname
+            for attr in ("_msgbuf", "_payload", "_crc", "_signed", "_fieldnames"):
+                assert getattr(got, attr) == getattr(expected, attr), (cls.msgname, attr)
+            assert vars(got.get_header()) == vars(expected.get_header()), cls.msgname
+            assert (got.get_seq(), got.get_srcSystem(), got.get_srcComponent()) == (
+                expected.get_seq(), 7, 1)
 
 
 def test_empty_payload_decodes_to_nothing():
