@@ -46,6 +46,7 @@ class Master:
         mode: Mode,
         ack_timeout_s: float,
         on_tick: Callable[[int], None] = lambda tick: None,
+        on_started: Callable[[int], None] = lambda tick: None,
         before_tick: Callable[[int], dict[str, int] | None] = lambda tick: None,
         on_lost: Callable[[str, int, str], None] = lambda name, tick, reason: None,
         is_dead: Callable[[str], bool] = lambda name: False,
@@ -59,6 +60,7 @@ class Master:
         self.mode = mode
         self.ack_timeout_s = ack_timeout_s
         self.on_tick = on_tick
+        self.on_started = on_started
         self.before_tick = before_tick
         self._t0: float | None = None
         self.on_lost = on_lost
@@ -175,6 +177,8 @@ class Master:
                 return False
             self._publish(ClockMessage(tick, phase, tick * self.dt_s, self.mode,
                                        lost=tuple(self.lost), loose=loose))
+            if i == 0:
+                self.on_started(tick)
             if lockstep:
                 deadline = time.monotonic() + self.ack_timeout_s
             else:

@@ -212,7 +212,7 @@ class LiveRun:
                              dt_s=scn.run.dt_s, ticks=scn.run.ticks,
                              mode=Mode.REALTIME if scn.run.mode == "realtime" else Mode.LOCKSTEP,
                              ack_timeout_s=scn.run.ack_timeout_s, on_tick=self._ticked,
-                             before_tick=self._act, on_lost=self._on_lost,
+                             on_started=self._started, before_tick=self._act, on_lost=self._on_lost,
                              is_dead=self.children.is_dead, stop=self.stop)
         self._publishers: dict[str, Any] = {}
         self._events = self.bus.publisher(keys.events)
@@ -281,12 +281,19 @@ class LiveRun:
 
     def sync(self, timeout_s: float = 30.0) -> None:
         """Wait until the recorder has processed every tick run so far."""
+        if self.master.stats.ticks:
+            self._closing.put(self.master.stats.ticks - 1)
         with self._closed:
             self._closed.wait_for(lambda: self.recorder.ticks_closed >= self.master.stats.ticks,
                                   timeout_s)
 
+    def _started(self, tick: int) -> None:
+        # tick k-1 goes to the recorder once tick k's clock is out: recording then runs
+        # while the nodes step, not when the master needs the GIL to start the next tick
+        if tick > 0:
+            self._closing.put(tick - 1)
+
     def _ticked(self, tick: int) -> None:
-        self._closing.put(tick)
         self.progress.update(tick + 1)
         if self.on_tick is not None:
             self.on_tick(tick, self.children)
