@@ -5,11 +5,15 @@ processes over Zenoh on loopback; vehicles only, or with ``--companions`` one
 companion per vehicle and the channel as well) and reports wall time,
 real-time factor and vehicle-ticks per second. Then, in the same run, it measures
 
-* a Zenoh round trip (ping-pong between this process and one child), and
+* a Zenoh round trip (ping-pong between this process and one child),
 * the bare barrier: the same `Master` and `NodeShell` with participants that
-  do nothing, so the time per phase is the protocol's own overhead,
+  do nothing, so the time per phase is the protocol's own overhead, and
+* a raw Zenoh barrier for scale: the same number of worker processes, each
+  answering every clock put with a 200-byte put, counted by a minimal loop
+  (no stamps, no liveness, no loss detection): the floor any barrier over
+  Zenoh with that many Python processes has on this machine,
 
-and prints the barrier cost per phase in round trips. Results also go to
+and prints the barrier cost per phase in round trips and against the raw barrier. Results also go to
 ``benchmarks/results/bench_lockstep.json``.
 
     python benchmarks/bench_lockstep.py [--sizes 1,4,16,32] [--duration-s 30]
@@ -69,6 +73,15 @@ def worker(argv: list[str]) -> int:
     cfg = BusConfig.from_json(bus_json)
     keys = Keys(cfg.prefix)
     with ZenohBus(cfg) as bus:
+        if kind == "raw":  # the issue's reference barrier worker
+            pub = bus.publisher(f"{cfg.prefix}/raw/{name}")
+            done = threading.Event()
+            answer = bytes(200)
+            bus.subscribe(f"{cfg.prefix}/rawclock",
+                          lambda k, p, a: done.set() if p == b"end" else pub.put(answer))
+            bus.declare_token(keys.alive(name))
+            done.wait(300)
+            return 0
         if kind == "echo":
             pub = bus.publisher(f"{cfg.prefix}/pong")
             done = threading.Event()
@@ -138,6 +151,49 @@ def bare_barrier(n: int, ticks: int) -> dict:
             "round_trips_per_phase": phase_ms / rtt_ms}
 
 
+def raw_barrier(n: int, ticks: int) -> dict:
+    """The floor: n workers that answer each clock put with one 200-byte put."""
+    prefix = f"bench/raw{n}"
+    port = free_port()
+    keys = Keys(prefix)
+    with ZenohBus(BusConfig(prefix, mode="router", listen=(endpoint(port),))) as bus:
+        cv = threading.Condition()
+        answers = [0]
+        alive: set[str] = set()
+
+        def on_answer(_k, _p, _a):
+            with cv:
+                answers[0] += 1
+                if answers[0] >= n:
+                    cv.notify_all()
+
+        def on_alive(key, up):
+            with cv:
+                (alive.add if up else alive.discard)(key)
+                cv.notify_all()
+
+        bus.subscribe(f"{prefix}/raw/*", on_answer)
+        bus.subscribe_liveliness(keys.alive_all, on_alive)
+        clock = bus.publisher(f"{prefix}/rawclock")
+        procs = [spawn("raw", f"raw{i}", prefix, port) for i in range(n)]
+        with cv:
+            if not cv.wait_for(lambda: len(alive) >= n, 60):
+                raise RuntimeError(f"raw workers did not join: {len(alive)} of {n}")
+        t0 = time.perf_counter()
+        for tick in range(ticks):
+            with cv:
+                answers[0] = 0
+                clock.put(tick.to_bytes(4, "little"))
+                if not cv.wait_for(lambda: answers[0] >= n, 10):
+                    raise RuntimeError(f"raw barrier: tick {tick} incomplete")
+        elapsed = time.perf_counter() - t0
+        clock.put(b"end")
+        for p in procs:
+            p.wait(10)
+    return {"participants": n, "ticks": ticks, "ticks_per_s": ticks / elapsed,
+            "phase_ms": 1e3 * elapsed / ticks}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="1,4,16,32")
@@ -169,10 +225,17 @@ def main() -> int:
               f"{row['vehicle_ticks_per_s']:>12.0f} {row['startup_s']:>9.2f} "
               f"{row['phase_ms']:>8.2f}")
     barrier = bare_barrier(args.barrier_n or max(sizes), args.barrier_ticks)
+    raw = raw_barrier(barrier["participants"], args.barrier_ticks)
+    barrier["raw_zenoh_barrier"] = raw
+    barrier["raw_barrier_round_trips"] = raw["phase_ms"] / barrier["zenoh_rtt_ms_median"]
+    barrier["vs_raw_barrier"] = barrier["phase_ms"] / raw["phase_ms"]
     print(f"bare barrier, {barrier['participants']} idle participants: "
           f"{barrier['ticks_per_s']:.0f} ticks/s, {barrier['phase_ms']:.3f} ms per phase; "
           f"Zenoh round trip (median) {barrier['zenoh_rtt_ms_median']:.3f} ms; "
           f"barrier = {barrier['round_trips_per_phase']:.2f} round trips per phase")
+    print(f"raw Zenoh barrier, {raw['participants']} workers: {raw['ticks_per_s']:.0f} ticks/s, "
+          f"{raw['phase_ms']:.3f} ms per phase = {barrier['raw_barrier_round_trips']:.2f} "
+          f"round trips; the lockstep barrier costs {barrier['vs_raw_barrier']:.2f} x that")
     out = ROOT / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_lockstep.json").write_text(json.dumps(

@@ -49,6 +49,10 @@ class Mode(enum.IntEnum):
     REALTIME = 1
 
 
+#: by value: indexing is ten times cheaper than calling the enum, and it runs per message
+_PHASES = tuple(Phase)
+_MODES = tuple(Mode)
+
 _CLOCK = struct.Struct("<IBBBd")  # tick, phase, mode, stop, t_s
 _STAMP = struct.Struct("<IB")
 
@@ -80,7 +84,7 @@ class ClockMessage(NamedTuple):
         tick, phase, mode, stop, t_s = _CLOCK.unpack_from(payload)
         rest = payload[_CLOCK.size:]
         lost, loose = json.loads(rest) if rest else ([], [])
-        return ClockMessage(tick, Phase(phase), t_s, Mode(mode), bool(stop), tuple(lost),
+        return ClockMessage(tick, _PHASES[phase], t_s, _MODES[mode], bool(stop), tuple(lost),
                             tuple((k, int(n)) for k, n in loose))
 
 
@@ -99,7 +103,7 @@ def decode_ack(payload: bytes) -> tuple[int, Phase, int] | None:
     """(tick, phase, step_us) of an ack; a bare stamp (no step time) gives step_us 0."""
     if len(payload) == _ACK.size:
         tick, phase, step_us = _ACK.unpack(payload)
-        return tick, Phase(phase), step_us
+        return tick, _PHASES[phase], step_us
     stamp = decode_stamp(payload)
     return None if stamp is None else (stamp[0], stamp[1], 0)
 
@@ -108,7 +112,7 @@ def decode_stamp(attachment: bytes | None) -> tuple[int, Phase] | None:
     if attachment is None or len(attachment) != _STAMP.size:
         return None
     tick, phase = _STAMP.unpack(attachment)
-    return tick, Phase(phase)
+    return tick, _PHASES[phase]
 
 
 def expected_stamp(tick: int, phase: Phase, producer_phase: Phase) -> tuple[int, Phase] | None:
@@ -253,17 +257,17 @@ class NodeShell:
         msg = ClockMessage.decode(payload)
         if not msg.stop and msg.phase not in self.p.phases:
             return
+        wanted, loose = self._wanted(msg), self._loose(msg)
         with self._cv:
             fast = (not self._queue and not self._busy and not msg.stop
-                    and (msg.mode == Mode.REALTIME
-                         or self.inbox.has(self._wanted(msg), self._loose(msg))))
+                    and (msg.mode == Mode.REALTIME or self.inbox.has(wanted, loose)))
             if not fast:
                 self._queue.append(msg)
                 self._cv.notify_all()
                 return
             self._busy = True
         try:
-            self._handle(msg)
+            self._handle(msg, wanted, loose)
         finally:
             with self._cv:
                 self._busy = False
@@ -286,10 +290,12 @@ class NodeShell:
             self._busy = True
             return self._queue.pop(0)
 
-    def _handle(self, msg: ClockMessage) -> None:
+    def _handle(self, msg: ClockMessage, wanted: dict[str, tuple[int, Phase] | None] | None = None,
+                loose: dict[str, int] | None = None) -> None:
         lockstep = msg.mode == Mode.LOCKSTEP
-        inputs, absent = self.inbox.take(self._wanted(msg), self.input_timeout_s, lockstep,
-                                         self.stop, self._loose(msg))
+        inputs, absent = self.inbox.take(self._wanted(msg) if wanted is None else wanted,
+                                         self.input_timeout_s, lockstep, self.stop,
+                                         self._loose(msg) if loose is None else loose)
         if absent:
             self.missing_inputs += len(absent)
             log.error("tick %d %s: inputs never arrived: %s", msg.tick, msg.phase.name,
