@@ -7,6 +7,7 @@ produced, from the vehicle's own GPS stream.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,7 @@ def is_denied(cfg: GpsConfig, t_s: float, sysid: int) -> bool:
     return any(w.covers(t_s, sysid) for w in cfg.denied)
 
 
+@functools.lru_cache(maxsize=64)
 def interval_ticks(rate_hz: float, dt_s: float) -> int:
     """Ticks between samples of a stream at ``rate_hz`` (at least one); 0 when disabled."""
     if rate_hz <= 0.0:

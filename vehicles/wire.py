@@ -6,6 +6,7 @@ NED, degrees * 1e7, millimetres and centidegrees outside).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -41,7 +42,13 @@ _SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACC
 
 
 def home_of(scn: Scenario) -> Home:
-    return Home(scn.world.home_lat_deg, scn.world.home_lon_deg, scn.world.home_alt_m)
+    w = scn.world
+    return _home(w.home_lat_deg, w.home_lon_deg, w.home_alt_m)
+
+
+@functools.lru_cache(maxsize=16)
+def _home(lat_deg: float, lon_deg: float, alt_m: float) -> Home:  # telemetry asks every tick
+    return Home(lat_deg, lon_deg, alt_m)
 
 
 def _yaw_quaternion(yaw_ned_rad: float) -> list[float]:
