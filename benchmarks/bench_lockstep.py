@@ -22,6 +22,7 @@ and prints the barrier cost per phase in round trips and against the raw barrier
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -102,11 +103,17 @@ def spawn(kind: str, name: str, prefix: str, router_port: int) -> subprocess.Pop
                              cfg.to_args()[1]], stdin=subprocess.DEVNULL)
 
 
+@contextlib.contextmanager
+def router(prefix: str):
+    """This process as the router on a free loopback port: (bus, port, keys)."""
+    port = free_port()
+    with ZenohBus(BusConfig(prefix, mode="router", listen=(endpoint(port),))) as bus:
+        yield bus, port, Keys(prefix)
+
+
 def bare_barrier(n: int, ticks: int) -> dict:
     prefix = f"bench/barrier{n}"
-    port = free_port()
-    keys = Keys(prefix)
-    with ZenohBus(BusConfig(prefix, mode="router", listen=(endpoint(port),))) as bus:
+    with router(prefix) as (bus, port, keys):
         # round trip first, with one echo child
         got = threading.Condition()
         pongs: list[bytes] = []
@@ -154,9 +161,7 @@ def bare_barrier(n: int, ticks: int) -> dict:
 def raw_barrier(n: int, ticks: int) -> dict:
     """The floor: n workers that answer each clock put with one 200-byte put."""
     prefix = f"bench/raw{n}"
-    port = free_port()
-    keys = Keys(prefix)
-    with ZenohBus(BusConfig(prefix, mode="router", listen=(endpoint(port),))) as bus:
+    with router(prefix) as (bus, port, keys):
         cv = threading.Condition()
         answers = [0]
         alive: set[str] = set()

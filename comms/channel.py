@@ -110,9 +110,9 @@ class Channel:
         self._flip = np.array([0.0 if a < b else math.pi for a, b in links])
         self._sides()
         # links are sorted by transmitter: each vehicle's antenna sides are one run of links
-        self._peers = [(s, tuple(b for a, b in links if a == s)) for s in self.sysids]
-        self._peers = [(s, peers, operator.itemgetter(*peers) if len(peers) > 1 else None)
-                       for s, peers in self._peers if peers]
+        peers_of = {s: tuple(b for a, b in links if a == s) for s in self.sysids}
+        self._peers = [(s, peers, operator.itemgetter(*peers))
+                       for s, peers in peers_of.items() if peers]
         self.zones = tuple((np.array(z.polygon, dtype=float), z.loss_db) for z in radio.blockage)
         self.zone_on = [True] * len(self.zones)
         self.shadow_db: np.ndarray | None = None
@@ -150,7 +150,8 @@ class Channel:
             t = truths.get(s)
             plates = {} if t is None else t.plate_heading_rad
             try:
-                values.extend(getter(plates) if getter is not None else (plates[peers[0]],))
+                got = getter(plates)  # a tuple, or the value itself for a single peer
+                values.extend(got if len(peers) > 1 else (got,))
             except KeyError:  # a plate not reported: its link is evaluated at heading 0
                 values.extend(plates.get(p, 0.0) for p in peers)
         heading = np.array(values, dtype=float)

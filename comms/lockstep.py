@@ -290,12 +290,11 @@ class NodeShell:
             self._busy = True
             return self._queue.pop(0)
 
-    def _handle(self, msg: ClockMessage, wanted: dict[str, tuple[int, Phase] | None] | None = None,
-                loose: dict[str, int] | None = None) -> None:
+    def _handle(self, msg: ClockMessage, wanted: dict[str, tuple[int, Phase] | None],
+                loose: dict[str, int]) -> None:
         lockstep = msg.mode == Mode.LOCKSTEP
-        inputs, absent = self.inbox.take(self._wanted(msg) if wanted is None else wanted,
-                                         self.input_timeout_s, lockstep, self.stop,
-                                         self._loose(msg) if loose is None else loose)
+        inputs, absent = self.inbox.take(wanted, self.input_timeout_s, lockstep, self.stop,
+                                         loose)
         if absent:
             self.missing_inputs += len(absent)
             log.error("tick %d %s: inputs never arrived: %s", msg.tick, msg.phase.name,
@@ -346,7 +345,7 @@ class NodeShell:
                              self._cpu_joined)
                     self.stop.set()
                     break
-                self._handle(msg)
+                self._handle(msg, self._wanted(msg), self._loose(msg))
             finally:
                 with self._cv:
                     self._busy = False
