@@ -11,8 +11,9 @@ check the bytes and objects against pymavlink's own for every message.
 from __future__ import annotations
 
 import functools
+import operator
 import struct
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from comms.dialect import swarmlink as mavlink
@@ -66,8 +67,21 @@ class Encoder:
 
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
         crc_extra, payload = _payload(msg)
+        return self._frame(type(msg).id, crc_extra, payload)  # type(msg): RAW_IMU has an "id"
+
+    def frame(self, cls: type[mavlink.MAVLink_message], *values) -> bytes:
+        """``pack(cls(*values))`` without building the message object: the same bytes (a
+        test checks every dialect message) for a third of the cost, for the messages a
+        vehicle sends every tick. ``values`` come in the constructor's order."""
+        crc_extra, msgid, struct_, wire_values = _packing(cls)
+        if len(values) != len(cls.fieldnames):
+            raise TypeError(f"{cls.msgname}: expected {len(cls.fieldnames)} values "
+                            f"({', '.join(cls.fieldnames)}), found {len(values)}")
+        return self._frame(msgid, crc_extra, struct_.pack(*wire_values(values)))
+
+    def _frame(self, msgid: int, crc_extra: int, payload: bytes) -> bytes:
         body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 trims trailing zeros
-        mav, msgid = self.mav, type(msg).id  # not msg.id: some messages have an "id" field
+        mav = self.mav
         frame = _HEADER_V2.pack(STX_V2, len(body), 0, 0, mav.seq, mav.srcSystem,
                                 mav.srcComponent, msgid & 0xFFFF, msgid >> 16) + body
         frame += _crc(frame, len(frame), crc_extra).to_bytes(2, "little")
@@ -76,6 +90,32 @@ class Encoder:
 
     def pack_all(self, msgs: Iterable[mavlink.MAVLink_message]) -> bytes:
         return b"".join(self.pack(msg) for msg in msgs)
+
+
+@functools.cache
+def _packing(cls: type) -> tuple[int, int, struct.Struct, Callable[[tuple], tuple]]:
+    """(CRC extra, message id, wire struct, constructor values -> wire values) of ``cls``.
+
+    The wire order is pymavlink's ``ordered_fieldnames`` (largest types first);
+    numeric arrays are spread element by element, as the generated ``pack``
+    does, while char arrays stay one bytes value.
+    """
+    order = [cls.fieldnames.index(name) for name in cls.ordered_fieldnames]
+    wire = (lambda values: (values[order[0]],)) if len(order) == 1 else \
+        operator.itemgetter(*order)
+    arrays = [(pos, n) for pos, (n, kind) in enumerate(zip(cls.array_lengths,
+                                                           cls.native_format[1:], strict=True))
+              if n and kind != ord("c")][::-1]  # from the end: positions stay valid
+    if not arrays:
+        return cls.crc_extra, cls.id, cls.unpacker, wire
+
+    def wire_values(values: tuple) -> list:
+        out = list(wire(values))
+        for pos, n in arrays:
+            out[pos:pos + 1] = out[pos][:n]
+        return out
+
+    return cls.crc_extra, cls.id, cls.unpacker, wire_values
 
 
 @dataclass

@@ -36,7 +36,9 @@ class VehicleNode:
         # commands: stamped from the companion, or unstamped only (ground stations, scripts)
         self.inputs = {keys.fc_rx(sysid): (companion_node(sysid),
                                            Phase.DECIDE if has_companion else None)}
-        self.outputs = {Phase.SENSE: (keys.fc_tx(sysid), keys.truth(sysid))}
+        self.rx_key, self.tx_key, self.truth_key = keys.fc_rx(sysid), keys.fc_tx(sysid), \
+            keys.truth(sysid)
+        self.outputs = {Phase.SENSE: (self.tx_key, self.truth_key)}
         self.encoder = Encoder(sysid, MAV_COMP_ID_AUTOPILOT1)
         self.truth_encoder = Encoder(sysid, MAV_COMP_ID_AUTOPILOT1)
         self.rx_stats = DecodeStats()
@@ -71,7 +73,7 @@ class VehicleNode:
 
     def step(self, tick: int, phase: Phase, t_s: float,
              inputs: Mapping[str, bytes]) -> dict[str, bytes]:
-        received = frames(inputs.get(self.keys.fc_rx(self.sysid), b""), self.rx_stats)
+        received = frames(inputs.get(self.rx_key, b""), self.rx_stats)
         msgs = [m for m, raw in received if self.verifier is None or self.verifier.accept(m, raw)]
         first = self.state is None
         if first:
@@ -85,23 +87,22 @@ class VehicleNode:
             sim.advance(self.sim_scn, sim.refresh(res.state), self.streams)
         for name, rate in res.intervals.items():
             self.intervals[name] = interval_ticks(rate, self.scn.run.dt_s)
-        out = list(res.replies)
+        enc = self.encoder
+        out = [enc.pack(msg) for msg in res.replies]
         if res.param_reads:
             names = [p.name for p in params.SPECS]
-            out += [wire.param_value(n, self.params[n], names.index(n), len(names))
+            out += [enc.pack(wire.param_value(n, self.params[n], names.index(n), len(names)))
                     for n in res.param_reads]
         for name in res.requested:
-            out += wire.telemetry(self.sim_scn, self.state, name)
+            out.append(wire.telemetry(self.sim_scn, self.state, name, enc))
         for name, every in self.intervals.items():
             if every and tick % every == 0:
-                out += wire.telemetry(self.sim_scn, self.state, name)
+                out.append(wire.telemetry(self.sim_scn, self.state, name, enc))
         if self.verifier is not None and tick % self.intervals.get("HEARTBEAT", 10) == 0:
-            out.append(wire.mav.MAVLink_named_value_int_message(
-                int(round(t_s * 1000)) & 0xFFFFFFFF, b"sig_rej", self.verifier.total_rejected))
-        return {
-            self.keys.fc_tx(self.sysid): self.encoder.pack_all(out),
-            self.keys.truth(self.sysid): self.truth_encoder.pack_all(wire.truth(self.state)),
-        }
+            out.append(enc.pack(wire.mav.MAVLink_named_value_int_message(
+                int(round(t_s * 1000)) & 0xFFFFFFFF, b"sig_rej", self.verifier.total_rejected)))
+        return {self.tx_key: b"".join(out),
+                self.truth_key: wire.truth(self.state, self.truth_encoder)}
 
 
 def main(argv: list[str] | None = None) -> int:

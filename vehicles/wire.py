@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 from comms.angles import enu_rad_to_compass_deg, enu_to_ned_yaw_rad, wrap_angle
+from comms.codec import Encoder
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from comms.scenario import Scenario
@@ -39,6 +40,10 @@ MSG_NAMES = {v: k for k, v in MSG_IDS.items()}
 
 _SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
             | mav.MAV_SYS_STATUS_SENSOR_GPS)
+_BASE_MODE = (mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_SAFETY_ARMED
+              | mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_AUTO_ENABLED)
+_GIMBAL_FLAGS = (mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME | mav.GIMBAL_DEVICE_FLAGS_ROLL_LOCK
+                 | mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK)
 
 
 def home_of(scn: Scenario) -> Home:
@@ -68,89 +73,129 @@ def vehicle_type(scn: Scenario, sysid: int) -> int:
     return mav.MAV_TYPE_FIXED_WING if model == "smooth_turn" else mav.MAV_TYPE_QUADROTOR
 
 
-def telemetry(scn: Scenario, s: VehicleState, name: str) -> list[mav.MAVLink_message]:
-    """The messages of one telemetry stream for the state at this tick (may be empty)."""
-    if name == "HEARTBEAT":
-        base = (mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_SAFETY_ARMED
-                | mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_AUTO_ENABLED)
-        return [mav.MAVLink_heartbeat_message(vehicle_type(scn, s.sysid),
-                                              mav.MAV_AUTOPILOT_GENERIC, base, s.control_mode,
-                                              mav.MAV_STATE_ACTIVE, 3)]
-    if name == "SYS_STATUS":
-        health = _SENSORS if s.nav.gps_ok else _SENSORS & ~mav.MAV_SYS_STATUS_SENSOR_GPS
-        # battery and load are not simulated: MAVLink's "unknown" values
-        return [mav.MAVLink_sys_status_message(_SENSORS, _SENSORS, health, 0, UINT16_MAX, -1,
-                                               -1, 0, 0, 0, 0, 0, 0)]
-    if name == "GPS_RAW_INT":
-        if s.fix is None:
-            if s.nav.gps_ok:
-                return []  # between samples of a slower GPS: nothing new to report
-            return [mav.MAVLink_gps_raw_int_message(_us(s.t_s), mav.GPS_FIX_TYPE_NO_GPS, 0, 0,
-                                                    0, UINT16_MAX, UINT16_MAX, UINT16_MAX,
-                                                    UINT16_MAX, 0)]
-        lat, lon, alt = home_of(scn).to_geodetic(s.fix.x_m, s.fix.y_m, s.fix.z_m)
-        sigma_mm = int(round(scn.gps.sigma_m * 1000.0))
-        return [mav.MAVLink_gps_raw_int_message(
-            _us(s.t_s), mav.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)), int(round(lon * 1e7)),
-            int(round(alt * 1000.0)), 100, 100, UINT16_MAX, UINT16_MAX, 12,
-            h_acc=sigma_mm, v_acc=sigma_mm)]
-    if name == "GLOBAL_POSITION_INT":
-        n = s.nav
-        lat, lon, alt = home_of(scn).to_geodetic(n.x_m, n.y_m, n.z_m)
-        hdg = int(round(enu_rad_to_compass_deg(s.pose.heading_rad) * 100.0)) % 36000
-        return [mav.MAVLink_global_position_int_message(
-            _ms(s.t_s), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
-            int(round(n.z_m * 1000.0)), int(round(n.vy_mps * 100.0)),
-            int(round(n.vx_mps * 100.0)), 0, hdg)]
-    if name == "LOCAL_POSITION_NED":
-        n = s.nav
-        return [mav.MAVLink_local_position_ned_message(_ms(s.t_s), n.y_m, n.x_m, -n.z_m,
-                                                       n.vy_mps, n.vx_mps, 0.0)]
-    if name == "ATTITUDE":
-        m = s.maneuver
-        roll = -math.atan2(m.speed_mps * m.turn_rate_rps, GRAVITY_MPS2)  # coordinated turn
-        return [mav.MAVLink_attitude_message(_ms(s.t_s), roll, 0.0,
-                                             enu_to_ned_yaw_rad(s.pose.heading_rad), 0.0, 0.0,
-                                             -m.turn_rate_rps)]
-    if name == "GIMBAL_DEVICE_ATTITUDE_STATUS":
-        flags = (mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
-                 | mav.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK)
-        return [mav.MAVLink_gimbal_device_attitude_status_message(
-            0, 0, _ms(s.t_s), flags, _yaw_quaternion(-p.yaw_body_rad), math.nan, math.nan,
-            -p.last_rate_rps, 0, 0.0, 0.0, p.plate_id) for p in s.plates]
-    if name == "AUTOPILOT_VERSION":
-        caps = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
-        return [mav.MAVLink_autopilot_version_message(caps, SWARMLINK_VERSION, 0, 0, 0,
-                                                      [0] * 8, [0] * 8, [0] * 8, 0, 0,
-                                                      s.sysid)]
-    if name == "HOME_POSITION":
-        home = home_of(scn)
-        return [mav.MAVLink_home_position_message(
-            int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)),
-            int(round(home.alt_m * 1000.0)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-            _us(s.t_s))]
-    if name == "GIMBAL_MANAGER_INFORMATION":  # the FC manages every plate: yaw only
-        caps = (mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_AXIS
-                | mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_FOLLOW
-                | mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_LOCK)
-        return [mav.MAVLink_gimbal_manager_information_message(
-            _ms(s.t_s), caps, p.plate_id, 0.0, 0.0, 0.0, 0.0, -math.pi, math.pi)
-            for p in s.plates]
-    raise KeyError(f"unknown telemetry stream {name!r}")
+def _heartbeat(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
+    return enc.frame(mav.MAVLink_heartbeat_message, vehicle_type(scn, s.sysid),
+                     mav.MAV_AUTOPILOT_GENERIC, _BASE_MODE, s.control_mode,
+                     mav.MAV_STATE_ACTIVE, 3)
 
 
-def truth(s: VehicleState) -> list[mav.MAVLink_message]:
-    """SWARM_TRUTH and one SWARM_PLATE_TRUTH per plate: for the truth key only."""
+def _sys_status(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
+    health = _SENSORS if s.nav.gps_ok else _SENSORS & ~mav.MAV_SYS_STATUS_SENSOR_GPS
+    # battery and load are not simulated: MAVLink's "unknown" values
+    return enc.frame(mav.MAVLink_sys_status_message, _SENSORS, _SENSORS, health, 0, UINT16_MAX,
+                     -1, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0)  # the last three: extended sensors
+
+
+def _gps_raw_int(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
+    if s.fix is None:
+        if s.nav.gps_ok:
+            return b""  # between samples of a slower GPS: nothing new to report
+        return enc.frame(mav.MAVLink_gps_raw_int_message, _us(s.t_s), mav.GPS_FIX_TYPE_NO_GPS,
+                         0, 0, 0, UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, 0,
+                         0, 0, 0, 0, 0, 0)
+    lat, lon, alt = home_of(scn).to_geodetic(s.fix.x_m, s.fix.y_m, s.fix.z_m)
+    sigma_mm = int(round(scn.gps.sigma_m * 1000.0))
+    return enc.frame(mav.MAVLink_gps_raw_int_message, _us(s.t_s), mav.GPS_FIX_TYPE_3D_FIX,
+                     int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
+                     100, 100, UINT16_MAX, UINT16_MAX, 12,
+                     0, sigma_mm, sigma_mm, 0, 0, 0)  # alt_ellipsoid, h/v_acc, vel/hdg_acc, yaw
+
+
+def _global_position_int(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
+    n = s.nav
+    lat, lon, alt = home_of(scn).to_geodetic(n.x_m, n.y_m, n.z_m)
+    hdg = int(round(enu_rad_to_compass_deg(s.pose.heading_rad) * 100.0)) % 36000
+    return enc.frame(mav.MAVLink_global_position_int_message, _ms(s.t_s), int(round(lat * 1e7)),
+                     int(round(lon * 1e7)), int(round(alt * 1000.0)), int(round(n.z_m * 1000.0)),
+                     int(round(n.vy_mps * 100.0)), int(round(n.vx_mps * 100.0)), 0, hdg)
+
+
+def _local_position_ned(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
+    n = s.nav
+    return enc.frame(mav.MAVLink_local_position_ned_message, _ms(s.t_s), n.y_m, n.x_m, -n.z_m,
+                     n.vy_mps, n.vx_mps, 0.0)
+
+
+def _attitude(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
+    m = s.maneuver
+    roll = -math.atan2(m.speed_mps * m.turn_rate_rps, GRAVITY_MPS2)  # coordinated turn
+    return enc.frame(mav.MAVLink_attitude_message, _ms(s.t_s), roll, 0.0,
+                     enu_to_ned_yaw_rad(s.pose.heading_rad), 0.0, 0.0, -m.turn_rate_rps)
+
+
+def _gimbal_device_attitude_status(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
+    ms = _ms(s.t_s)
+    return b"".join(enc.frame(
+        mav.MAVLink_gimbal_device_attitude_status_message, 0, 0, ms, _GIMBAL_FLAGS,
+        _yaw_quaternion(-p.yaw_body_rad), math.nan, math.nan, -p.last_rate_rps, 0, 0.0, 0.0,
+        p.plate_id) for p in s.plates)
+
+
+def _autopilot_version(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
+    caps = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+    return enc.frame(mav.MAVLink_autopilot_version_message, caps, SWARMLINK_VERSION, 0, 0, 0,
+                     [0] * 8, [0] * 8, [0] * 8, 0, 0, s.sysid, [0] * 18)
+
+
+def _home_position(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
+    home = home_of(scn)
+    return enc.frame(mav.MAVLink_home_position_message, int(round(home.lat_deg * 1e7)),
+                     int(round(home.lon_deg * 1e7)), int(round(home.alt_m * 1000.0)),
+                     0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, _us(s.t_s))
+
+
+def _gimbal_manager_information(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
+    # the FC manages every plate: yaw only
+    caps = (mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_AXIS | mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_FOLLOW
+            | mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_LOCK)
+    ms = _ms(s.t_s)
+    return b"".join(enc.frame(mav.MAVLink_gimbal_manager_information_message, ms, caps,
+                              p.plate_id, 0.0, 0.0, 0.0, 0.0, -math.pi, math.pi)
+                    for p in s.plates)
+
+
+#: stream name -> the frames it sends for the state at a tick (b"" for none)
+STREAMS = {
+    "HEARTBEAT": _heartbeat,
+    "SYS_STATUS": _sys_status,
+    "GPS_RAW_INT": _gps_raw_int,
+    "GLOBAL_POSITION_INT": _global_position_int,
+    "LOCAL_POSITION_NED": _local_position_ned,
+    "ATTITUDE": _attitude,
+    "GIMBAL_DEVICE_ATTITUDE_STATUS": _gimbal_device_attitude_status,
+    "AUTOPILOT_VERSION": _autopilot_version,
+    "HOME_POSITION": _home_position,
+    "GIMBAL_MANAGER_INFORMATION": _gimbal_manager_information,
+}
+assert STREAMS.keys() == MSG_IDS.keys()
+
+
+def telemetry(scn: Scenario, s: VehicleState, name: str, enc: Encoder) -> bytes:
+    """The frames of one telemetry stream for the state at this tick (b"" when none).
+
+    The messages are framed straight from their values (`Encoder.frame`): a
+    vehicle sends several every tick, and no one reads them back as objects.
+    """
+    try:
+        stream = STREAMS[name]
+    except KeyError:
+        raise KeyError(f"unknown telemetry stream {name!r}") from None
+    return stream(scn, s, enc)
+
+
+def truth(s: VehicleState, enc: Encoder) -> bytes:
+    """SWARM_TRUTH and one SWARM_PLATE_TRUTH per plate, framed: for the truth key only."""
     us = _us(s.t_s)
-    out: list[mav.MAVLink_message] = [mav.MAVLink_swarm_truth_message(
-        us, s.pose.x_m, s.pose.y_m, s.pose.z_m, s.pose.heading_rad, s.maneuver.speed_mps,
-        s.maneuver.turn_rate_rps, s.sysid, s.control_mode, len(s.plates),
-        int(s.fix is not None or s.nav.gps_ok))]
+    pose = s.pose
+    out = [enc.frame(mav.MAVLink_swarm_truth_message, us, pose.x_m, pose.y_m, pose.z_m,
+                     pose.heading_rad, s.maneuver.speed_mps, s.maneuver.turn_rate_rps, s.sysid,
+                     s.control_mode, len(s.plates), int(s.fix is not None or s.nav.gps_ok))]
     for p in s.plates:
-        out.append(mav.MAVLink_swarm_plate_truth_message(
-            us, p.heading_world(s.pose.heading_rad), p.last_rate_rps, s.sysid, p.plate_id, p.peer))
-    return out
+        out.append(enc.frame(mav.MAVLink_swarm_plate_truth_message, us,
+                             p.heading_world(pose.heading_rad), p.last_rate_rps, s.sysid,
+                             p.plate_id, p.peer))
+    return b"".join(out)
 
 
 # --------------------------------------------------------------------------- commands

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import filecmp
+import struct
 
 import numpy as np
+import pytest
 
 from comms.codec import DecodeStats, Encoder, decode, scan
 from comms.dialect import generate
@@ -111,6 +113,11 @@ INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-2**15, 2*
 
 def random_message(cls, rng, zero: bool):
     """An instance of ``cls`` with random (or all-zero) values of the right types."""
+    return cls(*random_values(cls, rng, zero))
+
+
+def random_values(cls, rng, zero: bool) -> list:
+    """Constructor arguments of ``cls``: random (or all-zero) values of the right types."""
     lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
 
     def value(kind: str):
@@ -131,7 +138,7 @@ def random_message(cls, rng, zero: bool):
             args.append([value(kind) for _ in range(n)])
         else:
             args.append(value(kind))
-    return cls(*args)
+    return args
 
 
 def test_encoder_frames_every_dialect_message_exactly_as_pymavlink():
@@ -145,6 +152,25 @@ def test_encoder_frames_every_dialect_message_exactly_as_pymavlink():
             expected = bytes(msg.pack(reference))
             assert enc.pack(msg) == expected, cls.msgname
             assert decode(expected)[0].get_type() == cls.msgname
+
+
+def test_frame_packs_every_dialect_message_as_pack_does_from_its_object():
+    rng = np.random.default_rng(13)
+    direct, via_object = Encoder(42, 191), Encoder(42, 191)
+    for cls in sorted(mav.mavlink_map.values(), key=lambda c: c.id):
+        for zero in (False, True):
+            values = random_values(cls, rng, zero)
+            assert direct.frame(cls, *values) == via_object.pack(cls(*values)), cls.msgname
+    assert direct.mav.seq == via_object.mav.seq
+
+
+def test_frame_rejects_values_of_the_wrong_shape():
+    enc = Encoder(1, 1)
+    with pytest.raises(TypeError, match="LOCAL_POSITION_NED: expected 7 values"):
+        enc.frame(mav.MAVLink_local_position_ned_message, 0, 1.0, 2.0, 3.0, 4.0, 5.0)
+    with pytest.raises(struct.error):  # a quaternion of three
+        enc.frame(mav.MAVLink_gimbal_device_attitude_status_message, 0, 0, 0, 0,
+                  [1.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0, 0.0, 0.0, 1)
 
 
 def test_decode_gives_pymavlink_s_own_objects_for_every_dialect_message():
