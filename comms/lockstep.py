@@ -82,9 +82,10 @@ class ClockMessage(NamedTuple):
     @staticmethod
     def decode(payload: bytes) -> ClockMessage:
         tick, phase, mode, stop, t_s = _CLOCK.unpack_from(payload)
-        rest = payload[_CLOCK.size:]
-        lost, loose = json.loads(rest) if rest else ([], [])
-        return ClockMessage(tick, _PHASES[phase], t_s, _MODES[mode], bool(stop), tuple(lost),
+        if len(payload) == _CLOCK.size:  # the usual case: nobody lost, no loose payloads
+            return ClockMessage(tick, _PHASES[phase], t_s, _MODES[mode], stop != 0)
+        lost, loose = json.loads(payload[_CLOCK.size:])
+        return ClockMessage(tick, _PHASES[phase], t_s, _MODES[mode], stop != 0, tuple(lost),
                             tuple((k, int(n)) for k, n in loose))
 
 
@@ -123,6 +124,9 @@ def expected_stamp(tick: int, phase: Phase, producer_phase: Phase) -> tuple[int,
     return source_tick, producer_phase
 
 
+_NOTHING: Mapping[str, int] = {}  # shared, never written: no loose payloads awaited
+
+
 class Participant(Protocol):
     """The logic of one node, free of any bus: what a `NodeShell` or the in-process runner drive.
 
@@ -145,7 +149,12 @@ class Participant(Protocol):
 
 
 class Inbox:
-    """Thread-safe store of stamped inputs, fed by subscriber callbacks."""
+    """Thread-safe store of stamped inputs, fed by subscriber callbacks.
+
+    ``wanted`` maps each input key to the stamp awaited, or None for a key
+    whose payloads are only taken as they come (unstamped); ``loose`` maps a
+    key to the number of unstamped payloads that must have arrived.
+    """
 
     def __init__(self) -> None:
         self._cv = threading.Condition()
@@ -158,20 +167,25 @@ class Inbox:
             if stamp is None:
                 self._loose.setdefault(key, []).append(payload)
             else:
-                self._stamped[(key, stamp[0], int(stamp[1]))] = payload
+                self._stamped[(key, stamp[0], stamp[1])] = payload
             self._cv.notify_all()
 
+    def _absent(self, wanted: Mapping[str, tuple[int, Phase] | None],
+                loose: Mapping[str, int]) -> list[str]:
+        """The keys still awaited (the caller holds the lock)."""
+        stamped, have = self._stamped, self._loose
+        return [k for k, s in wanted.items() if s is not None and (k, *s) not in stamped] + \
+            [k for k, n in loose.items() if len(have.get(k, ())) < n]
+
     def has(self, wanted: Mapping[str, tuple[int, Phase] | None],
-            loose: Mapping[str, int] | None = None) -> bool:
-        if not wanted:
+            loose: Mapping[str, int] = _NOTHING) -> bool:
+        if not loose and not any(wanted.values()):  # nothing is awaited
             return True
         with self._cv:
-            return all(s is None or (k, s[0], int(s[1])) in self._stamped
-                       for k, s in wanted.items()) and \
-                all(len(self._loose.get(k, ())) >= n for k, n in (loose or {}).items())
+            return not self._absent(wanted, loose)
 
     def take(self, wanted: Mapping[str, tuple[int, Phase] | None], timeout_s: float | None,
-             wait: bool, stop: threading.Event, loose: Mapping[str, int] | None = None
+             wait: bool, stop: threading.Event, loose: Mapping[str, int] = _NOTHING
              ) -> tuple[dict[str, bytes], list[str]]:
         """Collect one payload per wanted key; loose (unstamped) payloads are appended.
 
@@ -180,38 +194,33 @@ class Inbox:
         """
         if not wanted:
             return {}, []
-        deadline = None if timeout_s is None else time.monotonic() + timeout_s
-
-        def missing() -> list[str]:
-            return [k for k, s in wanted.items()
-                    if s is not None and (k, s[0], int(s[1])) not in self._stamped] + \
-                [k for k, n in (loose or {}).items() if len(self._loose.get(k, ())) < n]
-
+        awaited = [s for s in wanted.values() if s is not None]
         with self._cv:
-            while wait and missing() and not stop.is_set():
-                remaining = None if deadline is None else deadline - time.monotonic()
-                if remaining is not None and remaining <= 0:
-                    break
-                self._cv.wait(0.2 if remaining is None else min(0.2, remaining))
-            absent = missing() if wait else []
+            absent = self._absent(wanted, loose) if wait and (awaited or loose) else []
+            if absent:
+                deadline = None if timeout_s is None else time.monotonic() + timeout_s
+                while absent and not stop.is_set():
+                    remaining = None if deadline is None else deadline - time.monotonic()
+                    if remaining is not None and remaining <= 0:
+                        break
+                    self._cv.wait(0.2 if remaining is None else min(0.2, remaining))
+                    absent = self._absent(wanted, loose)
             out: dict[str, bytes] = {}
             for key in sorted(wanted):
                 stamp = wanted[key]
                 parts = []
                 if stamp is not None:
                     if wait:
-                        parts.append(self._stamped.pop((key, stamp[0], int(stamp[1])), b""))
+                        parts.append(self._stamped.pop((key, *stamp), b""))
                     else:  # realtime: everything that arrived, in stamp order
                         mine = sorted(s for s in self._stamped if s[0] == key)
                         parts.extend(self._stamped.pop(s) for s in mine)
-                parts.extend(self._loose.pop(key, []))
+                parts.extend(self._loose.pop(key, ()))
                 out[key] = b"".join(parts)
-            # forget stale stamped inputs (from ticks already handled)
-            if wanted and wait:
-                oldest = min((s[0] for s in wanted.values() if s is not None), default=None)
-                if oldest is not None:
-                    for k in [k for k in self._stamped if k[1] < oldest]:
-                        del self._stamped[k]
+            if awaited and wait:  # forget stale stamped inputs (from ticks already handled)
+                oldest = min(s[0] for s in awaited)
+                for k in [k for k in self._stamped if k[1] < oldest]:
+                    del self._stamped[k]
         return out, absent
 
 
@@ -241,16 +250,26 @@ class NodeShell:
         self.steps = 0
         self.step_s = 0.0  # wall time inside the participant's step
         self._cpu_joined = 0.0  # process CPU time when the first clock message came
+        self._unawaited: dict[str, None] | None = None  # inputs taken as they come
+        self._awaited: list[tuple[str, str, Phase]] = []  # (key, producer, its phase)
 
     def _wanted(self, msg: ClockMessage) -> dict[str, tuple[int, Phase] | None]:
         """The stamp awaited per input key; None: take only what came unstamped."""
-        return {
-            key: (expected_stamp(msg.tick, msg.phase, phase)
-                  if phase is not None and producer not in msg.lost else None)
-            for key, (producer, phase) in self.p.inputs.items()
-        }
+        if self._unawaited is None:  # the first call: split the inputs once
+            self._unawaited = {k: None for k, (_, ph) in self.p.inputs.items() if ph is None}
+            self._awaited = [(k, prod, ph) for k, (prod, ph) in self.p.inputs.items()
+                             if ph is not None]
+        if not self._awaited:
+            return self._unawaited  # shared: `Inbox.take` never writes to it
+        wanted = dict(self._unawaited)
+        for key, producer, phase in self._awaited:
+            wanted[key] = None if producer in msg.lost else \
+                expected_stamp(msg.tick, msg.phase, phase)
+        return wanted
 
-    def _loose(self, msg: ClockMessage) -> dict[str, int]:
+    def _loose(self, msg: ClockMessage) -> Mapping[str, int]:
+        if not msg.loose:
+            return _NOTHING
         return {k: n for k, n in msg.loose if k in self.p.inputs}
 
     def _on_clock(self, _key: str, payload: bytes, _att: bytes | None) -> None:
@@ -290,8 +309,8 @@ class NodeShell:
             self._busy = True
             return self._queue.pop(0)
 
-    def _handle(self, msg: ClockMessage, wanted: dict[str, tuple[int, Phase] | None],
-                loose: dict[str, int]) -> None:
+    def _handle(self, msg: ClockMessage, wanted: Mapping[str, tuple[int, Phase] | None],
+                loose: Mapping[str, int]) -> None:
         lockstep = msg.mode == Mode.LOCKSTEP
         inputs, absent = self.inbox.take(wanted, self.input_timeout_s, lockstep, self.stop,
                                          loose)
@@ -306,10 +325,10 @@ class NodeShell:
         took = time.perf_counter() - started
         self.step_s += took
         step_us = int(min(2**32 - 1, took * 1e6))
-        stamp = encode_stamp(msg.tick, msg.phase)
+        stamp = _STAMP.pack(msg.tick, msg.phase)
         for key in self.p.outputs.get(msg.phase, ()):
             self._publishers[key].put(outputs.get(key, b""), stamp)
-        self._ack.put(encode_ack(msg.tick, msg.phase, step_us))
+        self._ack.put(_ACK.pack(msg.tick, msg.phase, step_us))
         self.steps += 1
 
     def install_signal_handlers(self) -> None:
