@@ -7,6 +7,7 @@ simulation needs (SI metres inside, degrees only on the MAVLink wire).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -19,12 +20,15 @@ class Home:
     lon_deg: float
     alt_m: float
 
+    @functools.cached_property
+    def _east_m(self) -> float:
+        """Metres per radian of longitude at home (every vehicle converts every tick)."""
+        return EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg))
+
     def to_geodetic(self, x_m: float, y_m: float, up_m: float) -> tuple[float, float, float]:
         """ENU metres (x east, y north, up) to (lat_deg, lon_deg, alt_m above MSL)."""
         lat = self.lat_deg + math.degrees(y_m / EARTH_RADIUS_M)
-        lon = self.lon_deg + math.degrees(
-            x_m / (EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg)))
-        )
+        lon = self.lon_deg + math.degrees(x_m / self._east_m)
         return lat, lon, self.alt_m + up_m
 
     def to_enu(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:

@@ -11,6 +11,7 @@ converted to model radians by the packages that use them.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 import tomllib
@@ -281,11 +282,15 @@ class Scenario:
     def sysids(self) -> tuple[int, ...]:
         return tuple(v.sysid for v in self.vehicles)
 
+    @functools.cached_property
+    def _by_sysid(self) -> dict[int, VehicleConfig]:  # vehicles look themselves up every tick
+        return {v.sysid: v for v in self.vehicles}
+
     def vehicle(self, sysid: int) -> VehicleConfig:
-        for v in self.vehicles:
-            if v.sysid == sysid:
-                return v
-        raise KeyError(f"no vehicle with sysid {sysid} in {self.source}")
+        try:
+            return self._by_sysid[sysid]
+        except KeyError:
+            raise KeyError(f"no vehicle with sysid {sysid} in {self.source}") from None
 
     def links(self) -> tuple[tuple[int, int], ...]:
         """Directed links (transmitter, receiver) of the radio topology, sorted."""

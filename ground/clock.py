@@ -137,6 +137,7 @@ class Master:
     def _wait_phase(self, tick: int, phase: Phase, deadline: float, lockstep: bool) -> None:
         key = (tick, int(phase))
         started = time.monotonic()
+        first = True
         with self._cv:
             while True:
                 self._waiting_for, self._expected = key, set(self._live(phase))
@@ -144,8 +145,11 @@ class Master:
                 if not waiting:
                     break
                 for name in waiting:
-                    if name in self._gone or self.is_dead(name):
+                    # a process's exit is polled only once a wait has passed: every
+                    # participant is still at work when the phase starts
+                    if name in self._gone or (not first and self.is_dead(name)):
                         self._drop(name, tick, "process ended")
+                first = False
                 if self.stop.is_set():
                     break
                 now = time.monotonic()

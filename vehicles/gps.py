@@ -8,7 +8,7 @@ produced, from the vehicle's own GPS stream.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -16,8 +16,7 @@ from comms.scenario import GpsConfig
 from vehicles.kinematics import Pose
 
 
-@dataclass(frozen=True)
-class GpsFix:
+class GpsFix(NamedTuple):
     t_s: float
     x_m: float
     y_m: float
@@ -38,8 +37,9 @@ def interval_ticks(rate_hz: float, dt_s: float) -> int:
 
 def sample(cfg: GpsConfig, pose: Pose, t_s: float, sysid: int,
            rng: np.random.Generator) -> GpsFix | None:
-    if is_denied(cfg, t_s, sysid):
+    if cfg.denied and is_denied(cfg, t_s, sysid):
         return None
-    noise = rng.normal(0.0, cfg.sigma_m, size=3) if cfg.sigma_m > 0 else np.zeros(3)
-    return GpsFix(t_s, pose.x_m + float(noise[0]), pose.y_m + float(noise[1]),
-                  pose.z_m + float(noise[2]))
+    if cfg.sigma_m <= 0:
+        return GpsFix(t_s, pose.x_m, pose.y_m, pose.z_m)
+    nx, ny, nz = rng.normal(0.0, cfg.sigma_m, size=3).tolist()
+    return GpsFix(t_s, pose.x_m + nx, pose.y_m + ny, pose.z_m + nz)

@@ -11,15 +11,14 @@ velocity overrides). In a torus airspace positions wrap into ``[0, B)``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from comms.angles import wrap_angle
 from comms.scenario import Airspace
 from vehicles.mobility import Maneuver
 
 
-@dataclass(frozen=True)
-class Pose:
+class Pose(NamedTuple):  # NamedTuples here: several are built per vehicle per tick
     x_m: float
     y_m: float
     z_m: float

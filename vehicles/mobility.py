@@ -16,15 +16,14 @@ so that the same stream always yields the same path.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from comms.scenario import Mobility
 
 
-@dataclass(frozen=True)
-class Maneuver:
+class Maneuver(NamedTuple):
     """What to fly during the next step: speed, turn rate, and an optional new heading."""
 
     speed_mps: float
@@ -32,21 +31,18 @@ class Maneuver:
     heading_rad: float | None = None  # set: fly this heading (random direction, overrides)
 
 
-@dataclass(frozen=True)
-class SmoothTurnState:
+class SmoothTurnState(NamedTuple):
     speed_mps: float
     curvature_per_m: float
     switches: int = 0
 
 
-@dataclass(frozen=True)
-class RandomDirectionState:
+class RandomDirectionState(NamedTuple):
     heading_rad: float
     steps_left: int
 
 
-@dataclass(frozen=True)
-class HoldState:
+class HoldState(NamedTuple):
     pass
 
 

@@ -73,8 +73,9 @@ class VehicleNode:
 
     def step(self, tick: int, phase: Phase, t_s: float,
              inputs: Mapping[str, bytes]) -> dict[str, bytes]:
-        received = frames(inputs.get(self.rx_key, b""), self.rx_stats)
-        msgs = [m for m, raw in received if self.verifier is None or self.verifier.accept(m, raw)]
+        received = inputs.get(self.rx_key, b"")
+        msgs = [m for m, raw in frames(received, self.rx_stats)
+                if self.verifier is None or self.verifier.accept(m, raw)] if received else []
         first = self.state is None
         if first:
             self.state = sim.initial_state(self.sim_scn, self.sysid, self.streams)
@@ -83,8 +84,9 @@ class VehicleNode:
         if res.params:
             self.params.update(res.params)
             self.sim_scn = params.effective(self.scn, self.sysid, self.params)
-        self.state = sim.refresh(res.state) if first else \
-            sim.advance(self.sim_scn, sim.refresh(res.state), self.streams)
+        # refresh only what commands changed: an unchanged state is already its own refresh
+        state = sim.refresh(res.state) if first or res.state is not self.state else res.state
+        self.state = state if first else sim.advance(self.sim_scn, state, self.streams)
         for name, rate in res.intervals.items():
             self.intervals[name] = interval_ticks(rate, self.scn.run.dt_s)
         enc = self.encoder

@@ -13,13 +13,12 @@ at up to the maximum rate without overshooting.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 from comms.angles import wrap_angle
 
 
-@dataclass(frozen=True)
-class Plate:
+class Plate(NamedTuple):
     plate_id: int  # 1-based gimbal device id
     peer: int
     yaw_body_rad: float  # counter-clockwise, relative to the body
@@ -33,14 +32,14 @@ class Plate:
 
 
 def command_rate(plate: Plate, rate_rps: float) -> Plate:
-    return replace(plate, rate_cmd_rps=rate_rps, target_body_rad=None, target_world_rad=None)
+    return plate._replace(rate_cmd_rps=rate_rps, target_body_rad=None, target_world_rad=None)
 
 
 def command_yaw(plate: Plate, yaw_rad: float, world_frame: bool) -> Plate:
     if world_frame:
-        return replace(plate, target_world_rad=wrap_angle(yaw_rad), target_body_rad=None,
+        return plate._replace(target_world_rad=wrap_angle(yaw_rad), target_body_rad=None,
                        rate_cmd_rps=0.0)
-    return replace(plate, target_body_rad=wrap_angle(yaw_rad), target_world_rad=None,
+    return plate._replace(target_body_rad=wrap_angle(yaw_rad), target_world_rad=None,
                    rate_cmd_rps=0.0)
 
 
@@ -59,5 +58,5 @@ def advance(plate: Plate, body_heading_rad: float, body_turn_rate_rps: float, dt
     rate = max(-rate_max_rps, min(rate_max_rps, rate))
     if not math.isfinite(rate):
         rate = 0.0
-    return replace(plate, yaw_body_rad=wrap_angle(plate.yaw_body_rad + rate * dt_s),
+    return plate._replace(yaw_body_rad=wrap_angle(plate.yaw_body_rad + rate * dt_s),
                    last_rate_rps=rate)

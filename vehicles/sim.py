@@ -28,15 +28,13 @@ MODE_HOLD = 1
 MODE_VELOCITY = 2
 
 
-@dataclass(frozen=True)
-class VelocityOverride:
+class VelocityOverride(NamedTuple):
     speed_mps: float
     heading_rad: float
     until_s: float
 
 
-@dataclass(frozen=True)
-class NavSolution:
+class NavSolution(NamedTuple):
     """What the flight controller believes: position, velocity, and whether GPS backs it."""
 
     x_m: float
