@@ -10,6 +10,7 @@ check the bytes and objects against pymavlink's own for every message.
 
 from __future__ import annotations
 
+import collections
 import functools
 import operator
 import struct
@@ -29,18 +30,19 @@ _SIGNATURE_LEN = 13
 _SIGNED = 0x01
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")
 _mcrf4xx = mavlink.mcrf4xx  # fastcrc's C implementation when installed (pymavlink uses it too)
+#: message id -> its CRC extra byte, for every message of the dialect
+_CRC_EXTRA = {msgid: bytes((cls.crc_extra,)) for msgid, cls in mavlink.mavlink_map.items()}
 
 
-def _payload(msg: mavlink.MAVLink_message) -> tuple[int, bytes]:
-    """(CRC extra, payload bytes) exactly as the message's generated ``pack`` builds them.
+def _payload(msg: mavlink.MAVLink_message) -> bytes:
+    """The payload bytes exactly as the message's generated ``pack`` builds them.
 
     The generated ``pack`` serialises the fields and hands them to the
     instance's ``_pack`` for framing; an instance attribute of that name takes
     the bytes instead, so the fields are never serialised by code of ours.
     """
-    got: list[tuple[int, bytes]] = []
-    msg._pack = lambda _mav, crc_extra, payload, force_mavlink1=False: got.append(
-        (crc_extra, payload))
+    got: list[bytes] = []
+    msg._pack = lambda _mav, _crc_extra, payload, force_mavlink1=False: got.append(payload)
     try:
         msg.pack(None)
     finally:
@@ -66,25 +68,24 @@ class Encoder:
         return self.mav.srcSystem
 
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
-        crc_extra, payload = _payload(msg)
-        return self._frame(type(msg).id, crc_extra, payload)  # type(msg): RAW_IMU has an "id"
+        return self._frame(type(msg).id, _payload(msg))  # type(msg): RAW_IMU has an "id"
 
     def frame(self, cls: type[mavlink.MAVLink_message], *values) -> bytes:
         """``pack(cls(*values))`` without building the message object: the same bytes (a
         test checks every dialect message) for a third of the cost, for the messages a
         vehicle sends every tick. ``values`` come in the constructor's order."""
-        crc_extra, msgid, struct_, wire_values = _packing(cls)
+        msgid, struct_, wire_values = _packing(cls)
         if len(values) != len(cls.fieldnames):
             raise TypeError(f"{cls.msgname}: expected {len(cls.fieldnames)} values "
                             f"({', '.join(cls.fieldnames)}), found {len(values)}")
-        return self._frame(msgid, crc_extra, struct_.pack(*wire_values(values)))
+        return self._frame(msgid, struct_.pack(*wire_values(values)))
 
-    def _frame(self, msgid: int, crc_extra: int, payload: bytes) -> bytes:
+    def _frame(self, msgid: int, payload: bytes) -> bytes:
         body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 trims trailing zeros
         mav = self.mav
         frame = _HEADER_V2.pack(STX_V2, len(body), 0, 0, mav.seq, mav.srcSystem,
                                 mav.srcComponent, msgid & 0xFFFF, msgid >> 16) + body
-        frame += _crc(frame, len(frame), crc_extra).to_bytes(2, "little")
+        frame += _crc(frame, len(frame), _CRC_EXTRA[msgid]).to_bytes(2, "little")
         mav.seq = (mav.seq + 1) % 256
         return frame
 
@@ -93,8 +94,8 @@ class Encoder:
 
 
 @functools.cache
-def _packing(cls: type) -> tuple[int, int, struct.Struct, Callable[[tuple], tuple]]:
-    """(CRC extra, message id, wire struct, constructor values -> wire values) of ``cls``.
+def _packing(cls: type) -> tuple[int, struct.Struct, Callable[[tuple], tuple]]:
+    """(message id, wire struct, constructor values -> wire values) of ``cls``.
 
     The wire order is pymavlink's ``ordered_fieldnames`` (largest types first);
     numeric arrays are spread element by element, as the generated ``pack``
@@ -107,7 +108,7 @@ def _packing(cls: type) -> tuple[int, int, struct.Struct, Callable[[tuple], tupl
                                                            cls.native_format[1:], strict=True))
               if n and kind != ord("c")][::-1]  # from the end: positions stay valid
     if not arrays:
-        return cls.crc_extra, cls.id, cls.unpacker, wire
+        return cls.id, cls.unpacker, wire
 
     def wire_values(values: tuple) -> list:
         out = list(wire(values))
@@ -115,7 +116,7 @@ def _packing(cls: type) -> tuple[int, int, struct.Struct, Callable[[tuple], tupl
             out[pos:pos + 1] = out[pos][:n]
         return out
 
-    return cls.crc_extra, cls.id, cls.unpacker, wire_values
+    return cls.id, cls.unpacker, wire_values
 
 
 @dataclass
@@ -132,12 +133,13 @@ def decode(payload: bytes, stats: DecodeStats | None = None) -> list[mavlink.MAV
     return [msg for msg, _raw in frames(payload, stats)]
 
 
-def _crc(frame: bytes, end: int, crc_extra: int) -> int:
-    """X.25 (CRC-16/MCRF4XX) of frame[1:end] (after the magic byte), then the CRC extra."""
+def _crc(frame: bytes, end: int, crc_extra: bytes, start: int = 0) -> int:
+    """X.25 (CRC-16/MCRF4XX) of frame[start + 1:end] (after the magic byte), then the CRC
+    extra byte."""
     if _mcrf4xx is not None:
-        return _mcrf4xx(bytes((crc_extra,)), _mcrf4xx(frame[1:end], 0xFFFF))
-    acc = mavlink.x25crc(frame[1:end])
-    acc.accumulate(bytes((crc_extra,)))
+        return _mcrf4xx(crc_extra, _mcrf4xx(frame[start + 1:end], 0xFFFF))
+    acc = mavlink.x25crc(frame[start + 1:end])
+    acc.accumulate(crc_extra)
     return acc.crc
 
 
@@ -155,28 +157,28 @@ def scan(payload: bytes, stats: DecodeStats | None = None) -> list[tuple[int, by
     out: list[tuple[int, bytes]] = []
     n = len(payload)
     i = 0
-    known = mavlink.mavlink_map
+    extras = _CRC_EXTRA
     while i < n:
-        j = payload.find(STX_V2, i)
+        j = payload.find(STX_V2, i) if payload[i] != STX_V2 else i
         if j < 0:
             stats.bad_bytes += n - i
             break
-        stats.bad_bytes += j - i
+        if j != i:
+            stats.bad_bytes += j - i
         if j + _HEADER_LEN > n:
             stats.bad_bytes += n - j
             break
         end = _HEADER_LEN + payload[j + 1]  # offset of the CRC within the frame
         length = end + _CRC_LEN + (_SIGNATURE_LEN if payload[j + 2] & _SIGNED else 0)
         msgid = payload[j + 7] | (payload[j + 8] << 8) | (payload[j + 9] << 16)
+        extra = extras.get(msgid)
         problem = None
         if j + length > n:
             problem = "truncated frame"
-        elif msgid not in known:
+        elif extra is None:
             problem = f"unknown message id {msgid}: CRC not checkable"
-        else:
-            raw = payload[j:j + length]
-            if _crc(raw, end, known[msgid].crc_extra) != raw[end] | (raw[end + 1] << 8):
-                problem = f"invalid MAVLink CRC in msgID {msgid}"
+        elif _crc(payload, j + end, extra, j) != payload[j + end] | (payload[j + end + 1] << 8):
+            problem = f"invalid MAVLink CRC in msgID {msgid}"
         if problem is not None:  # resync on the next byte
             stats.bad_frames += 1
             stats.bad_bytes += 1
@@ -184,9 +186,9 @@ def scan(payload: bytes, stats: DecodeStats | None = None) -> list[tuple[int, by
                 stats.errors.append(problem)
             i = j + 1
             continue
-        out.append((msgid, raw))
-        stats.frames += 1
+        out.append((msgid, payload[j:j + length]))
         i = j + length
+    stats.frames += len(out)
     return out
 
 
@@ -198,13 +200,17 @@ def _layout(cls: type) -> tuple[tuple[int, int], ...]:
     return tuple((sum(lengths[:order]), lengths[order]) for order in cls.orders)
 
 
-def _decode_frame(msgid: int, raw: bytes) -> mavlink.MAVLink_message:
-    """pymavlink's ``MAVLink.decode`` for a frame `scan` already validated (the CRC is not
-    checked again); the same message object, attribute for attribute (a test checks
-    every dialect message), at under half the cost."""
+@functools.cache
+def _fields_type(cls: type) -> type:
+    return collections.namedtuple(cls.msgname.title().replace("_", ""), cls.fieldnames)
+
+
+def unpack(msgid: int, raw: bytes) -> tuple:
+    """The field values of a frame `scan` validated, as a named tuple in the constructor's
+    order (numeric arrays as lists, char arrays as bytes without trailing NULs): what
+    `decode` passes to the message class, for readers that want values, not objects."""
     cls = mavlink.mavlink_map[msgid]
     end = _HEADER_LEN + raw[1]
-    sig_len = _SIGNATURE_LEN if raw[2] & _SIGNED else 0
     size = cls.unpacker.size
     body = raw[_HEADER_LEN:end]
     body = body + bytes(size - len(body)) if len(body) < size else body[:size]
@@ -216,6 +222,17 @@ def _decode_frame(msgid: int, raw: bytes) -> mavlink.MAVLink_message:
             args.append(field.rstrip(b"\x00") if isinstance(field, bytes) else field)
         else:
             args.append(list(t[tip:tip + count]))
+    return _fields_type(cls)._make(args)
+
+
+def _decode_frame(msgid: int, raw: bytes) -> mavlink.MAVLink_message:
+    """pymavlink's ``MAVLink.decode`` for a frame `scan` already validated (the CRC is not
+    checked again); the same message object, attribute for attribute (a test checks
+    every dialect message), at under half the cost."""
+    cls = mavlink.mavlink_map[msgid]
+    end = _HEADER_LEN + raw[1]
+    sig_len = _SIGNATURE_LEN if raw[2] & _SIGNED else 0
+    args = unpack(msgid, raw)
     msg = cls(*args)
     msg._signed = False  # as pymavlink without a key: signatures are checked by comms.signing
     buf = bytearray(raw)

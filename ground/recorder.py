@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from comms.channel import LINK_DTYPE, table_from_bytes
-from comms.codec import DecodeStats, decode, scan
+from comms.codec import DecodeStats, decode, scan, unpack
 from comms.dialect import swarmlink as mav
 from comms.scenario import Scenario
 from ground.expect import Outcome, check_all
@@ -29,6 +29,18 @@ from ground.linkstats import LinkStats
 
 _UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth|onboard)$")
 _LINKS_KEY = re.compile(r".*/links$")
+
+
+@functools.lru_cache(maxsize=4096)
+def _route(key: str) -> tuple[int, str] | None:
+    """(sysid, leaf) of a vehicle key the recorder reads, (0, "links") for the channel's
+    table, None for anything else; cached, since the same keys come every tick."""
+    if _LINKS_KEY.match(key):
+        return 0, "links"
+    m = _UAV_KEY.match(key)
+    return None if m is None else (int(m.group(1)), m.group(2))
+
+
 _LEARNED = re.compile(r"L(\d+)(gmax|gmin|shft|conv)")
 _LEARNED_FIELDS = {"gmax": "gain_max_dbi", "gmin": "gain_min_dbi", "shft": "shift_deg",
                    "conv": "converged"}
@@ -122,7 +134,7 @@ class Recorder:
 
     # ---------------------------------------------------------------- feeding
     def add(self, key: str, tick: int, payload: bytes) -> None:
-        if _UAV_KEY.match(key) is None and _LINKS_KEY.match(key) is None:
+        if _route(key) is None:
             return
         with self._lock:
             self._pending[tick].append((key, payload))
@@ -137,7 +149,8 @@ class Recorder:
             batches = [(t, self._pending.pop(t)) for t in ready]
         for t, batch in batches:
             for key, payload in sorted(batch, key=lambda kp: kp[0]):
-                if _LINKS_KEY.match(key):
+                sysid, leaf = _route(key)
+                if leaf == "links":
                     table = table_from_bytes(payload)
                     for e in self.link_stats.add(t, table):
                         self.events.append(e)
@@ -146,8 +159,6 @@ class Recorder:
                             self.series[path].append((t * self.scn.run.dt_s,
                                                       float(table[name][k])))
                     continue
-                m = _UAV_KEY.match(key)
-                sysid, leaf = int(m.group(1)), m.group(2)
                 if sysid not in self.tracks:
                     continue
                 if leaf == "truth":
@@ -267,9 +278,9 @@ class Recorder:
     def _truth(self, tick: int, sysid: int, payload: bytes) -> None:
         track = self.tracks[sysid]
         t_s = tick * self.scn.run.dt_s
-        for msg in decode(payload, track.decode):
-            kind = msg.get_type()
-            if kind == "SWARM_TRUTH":
+        for msgid, raw in scan(payload, track.decode):  # values only: no message objects
+            msg = unpack(msgid, raw)
+            if msgid == mav.MAVLINK_MSG_ID_SWARM_TRUTH:
                 row = (tick, t_s, sysid, msg.x_m, msg.y_m, msg.z_m, msg.heading_rad,
                        msg.speed_mps, msg.turn_rate_rps, msg.control_mode, msg.gps_fix)
                 self.truth_rows.append(row)
@@ -280,7 +291,7 @@ class Recorder:
                 self._truth_hist.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m,
                                                                 msg.heading_rad)
                 self._track(track, tick, t_s, sysid, msg)
-            elif kind == "SWARM_PLATE_TRUTH":
+            elif msgid == mav.MAVLINK_MSG_ID_SWARM_PLATE_TRUTH:
                 self.plate_rows.append((tick, t_s, sysid, msg.plate_id, msg.peer_sysid,
                                         msg.heading_rad, msg.plate_rate_rps))
 

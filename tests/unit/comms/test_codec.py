@@ -8,7 +8,7 @@ import struct
 import numpy as np
 import pytest
 
-from comms.codec import DecodeStats, Encoder, decode, scan
+from comms.codec import DecodeStats, Encoder, decode, scan, unpack
 from comms.dialect import generate
 from comms.dialect import swarmlink as mav
 from comms.signing import Signer
@@ -162,6 +162,21 @@ def test_frame_packs_every_dialect_message_as_pack_does_from_its_object():
             values = random_values(cls, rng, zero)
             assert direct.frame(cls, *values) == via_object.pack(cls(*values)), cls.msgname
     assert direct.mav.seq == via_object.mav.seq
+
+
+def test_unpack_gives_the_decoded_message_s_field_values_for_every_dialect_message():
+    rng = np.random.default_rng(14)
+    enc = Encoder(7, 1)
+    for cls in sorted(mav.mavlink_map.values(), key=lambda c: c.id):
+        for zero in (False, True):
+            frame = enc.pack(random_message(cls, rng, zero))
+            ((msgid, raw),) = scan(frame)
+            values = unpack(msgid, raw)
+            (msg,) = decode(frame)
+            assert values._fields == tuple(cls.fieldnames), cls.msgname
+            for name, value in zip(cls.fieldnames, values, strict=True):
+                expected = getattr(msg, "_" + name + "_raw", getattr(msg, name))
+                assert repr(value) == repr(expected), (cls.msgname, name)
 
 
 def test_frame_rejects_values_of_the_wrong_shape():
