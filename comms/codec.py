@@ -28,7 +28,7 @@ _HEADER_LEN = 10
 _CRC_LEN = 2
 _SIGNATURE_LEN = 13
 _SIGNED = 0x01
-_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_HEADER_START = struct.Struct("<BBBBB")  # magic, length, flags, sequence; then ids
 _mcrf4xx = mavlink.mcrf4xx  # fastcrc's C implementation when installed (pymavlink uses it too)
 #: message id -> its CRC extra byte, for every message of the dialect
 _CRC_EXTRA = {msgid: bytes((cls.crc_extra,)) for msgid, cls in mavlink.mavlink_map.items()}
@@ -62,40 +62,66 @@ class Encoder:
     def __init__(self, sysid: int, compid: int) -> None:
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
+        self._framers: dict[type, Callable[[tuple], bytes]] = {}
+        self._finishers: dict[int, Callable[[bytes], bytes]] = {}
 
     @property
     def sysid(self) -> int:
         return self.mav.srcSystem
 
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
-        return self._frame(type(msg).id, _payload(msg))  # type(msg): RAW_IMU has an "id"
+        return self._finisher(type(msg).id)(_payload(msg))  # type(msg): RAW_IMU has an "id"
 
     def frame(self, cls: type[mavlink.MAVLink_message], *values) -> bytes:
         """``pack(cls(*values))`` without building the message object: the same bytes (a
         test checks every dialect message) for a third of the cost, for the messages a
         vehicle sends every tick. ``values`` come in the constructor's order."""
-        msgid, struct_, wire_values = _packing(cls)
-        if len(values) != len(cls.fieldnames):
-            raise TypeError(f"{cls.msgname}: expected {len(cls.fieldnames)} values "
-                            f"({', '.join(cls.fieldnames)}), found {len(values)}")
-        return self._frame(msgid, struct_.pack(*wire_values(values)))
+        framer = self._framers.get(cls)
+        if framer is None:
+            framer = self._framers[cls] = self._framer(cls)
+        return framer(values)
 
-    def _frame(self, msgid: int, payload: bytes) -> bytes:
-        body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 trims trailing zeros
+    def _framer(self, cls: type[mavlink.MAVLink_message]) -> Callable[[tuple], bytes]:
+        """values -> frame for one message type (struct and field order bound once)."""
+        msgid, pack, wire_values = _packing(cls)
+        n = len(cls.fieldnames)
+        finish = self._finisher(msgid)
+
+        def framer(values: tuple) -> bytes:
+            if len(values) != n:
+                raise TypeError(f"{cls.msgname}: expected {n} values "
+                                f"({', '.join(cls.fieldnames)}), found {len(values)}")
+            return finish(pack(*wire_values(values)))
+
+        return framer
+
+    def _finisher(self, msgid: int) -> Callable[[bytes], bytes]:
+        """payload -> frame for one message id: the header's ids and the CRC extra are
+        fixed per encoder and message, so they are bound once."""
+        finish = self._finishers.get(msgid)
+        if finish is not None:
+            return finish
         mav = self.mav
-        frame = _HEADER_V2.pack(STX_V2, len(body), 0, 0, mav.seq, mav.srcSystem,
-                                mav.srcComponent, msgid & 0xFFFF, msgid >> 16) + body
-        frame += _crc(frame, len(frame), _CRC_EXTRA[msgid]).to_bytes(2, "little")
-        mav.seq = (mav.seq + 1) % 256
-        return frame
+        tail = bytes((mav.srcSystem, mav.srcComponent)) + msgid.to_bytes(3, "little")
+        extra = _CRC_EXTRA[msgid]
+
+        def finish(payload: bytes) -> bytes:
+            body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 trims trailing zeros
+            seq = mav.seq
+            frame = _HEADER_START.pack(STX_V2, len(body), 0, 0, seq) + tail + body
+            mav.seq = (seq + 1) & 0xFF
+            return frame + _crc(frame, len(frame), extra).to_bytes(2, "little")
+
+        self._finishers[msgid] = finish
+        return finish
 
     def pack_all(self, msgs: Iterable[mavlink.MAVLink_message]) -> bytes:
         return b"".join(self.pack(msg) for msg in msgs)
 
 
 @functools.cache
-def _packing(cls: type) -> tuple[int, struct.Struct, Callable[[tuple], tuple]]:
-    """(message id, wire struct, constructor values -> wire values) of ``cls``.
+def _packing(cls: type) -> tuple[int, Callable[..., bytes], Callable[[tuple], tuple]]:
+    """(message id, wire struct's pack, constructor values -> wire values) of ``cls``.
 
     The wire order is pymavlink's ``ordered_fieldnames`` (largest types first);
     numeric arrays are spread element by element, as the generated ``pack``
@@ -108,7 +134,7 @@ def _packing(cls: type) -> tuple[int, struct.Struct, Callable[[tuple], tuple]]:
                                                            cls.native_format[1:], strict=True))
               if n and kind != ord("c")][::-1]  # from the end: positions stay valid
     if not arrays:
-        return cls.id, cls.unpacker, wire
+        return cls.id, cls.unpacker.pack, wire
 
     def wire_values(values: tuple) -> list:
         out = list(wire(values))
@@ -116,7 +142,7 @@ def _packing(cls: type) -> tuple[int, struct.Struct, Callable[[tuple], tuple]]:
             out[pos:pos + 1] = out[pos][:n]
         return out
 
-    return cls.id, cls.unpacker, wire_values
+    return cls.id, cls.unpacker.pack, wire_values
 
 
 @dataclass
