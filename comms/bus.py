@@ -80,11 +80,11 @@ def zenoh_config(cfg: BusConfig) -> zenoh.Config:
 
 
 class Publisher:
-    def __init__(self, put: Callable[[bytes, bytes | None], None]) -> None:
-        self._put = put
+    """``put(payload, attachment=None)`` on one key. The bus's put function is the
+    attribute itself, not wrapped in a method: nodes put several times per tick."""
 
-    def put(self, payload: bytes, attachment: bytes | None = None) -> None:
-        self._put(payload, attachment)
+    def __init__(self, put: Callable[..., None]) -> None:
+        self.put = put
 
 
 class SampleQueue:
@@ -136,7 +136,7 @@ class ZenohBus:
         )
         self._keep.append(pub)
 
-        def put(payload: bytes, attachment: bytes | None) -> None:
+        def put(payload: bytes, attachment: bytes | None = None) -> None:
             if attachment is None:
                 pub.put(payload)
             else:
@@ -228,7 +228,7 @@ class MemoryBus:
         self.close()
 
     def publisher(self, key: str) -> Publisher:
-        return Publisher(lambda payload, attachment: self.put(key, payload, attachment))
+        return Publisher(lambda payload, attachment=None: self.put(key, payload, attachment))
 
     def put(self, key: str, payload: bytes, attachment: bytes | None = None) -> None:
         with self._lock:

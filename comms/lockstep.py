@@ -244,7 +244,7 @@ class NodeShell:
         self._cv = threading.Condition()
         self._queue: list[ClockMessage] = []
         self._busy = False
-        self._publishers: dict = {}
+        self._puts: dict[Phase, list] = {}  # per phase: (key, its publisher's put)
         self._ack = None
         self.missing_inputs = 0
         self.steps = 0
@@ -326,8 +326,8 @@ class NodeShell:
         self.step_s += took
         step_us = int(min(2**32 - 1, took * 1e6))
         stamp = _STAMP.pack(msg.tick, msg.phase)
-        for key in self.p.outputs.get(msg.phase, ()):
-            self._publishers[key].put(outputs.get(key, b""), stamp)
+        for key, put in self._puts[msg.phase]:
+            put(outputs.get(key, b""), stamp)
         self._ack.put(_ACK.pack(msg.tick, msg.phase, step_us))
         self.steps += 1
 
@@ -339,10 +339,10 @@ class NodeShell:
         signal.signal(signal.SIGTERM, handler)
         signal.signal(signal.SIGINT, handler)
 
-    def run(self) -> int:
-        """Serve clock messages until the stop message or a signal; returns an exit code."""
-        self._publishers = {key: self.bus.publisher(key)
-                            for keys in self.p.outputs.values() for key in keys}
+    def join(self) -> None:
+        """Declare the publishers and subscriptions, then the liveliness token."""
+        self._puts = {phase: [(key, self.bus.publisher(key).put)
+                              for key in self.p.outputs.get(phase, ())] for phase in Phase}
         self._ack = self.bus.publisher(self.keys.ack(self.p.name))
         for key in self.p.inputs:
             self.bus.subscribe(key, self.inbox.add)
@@ -351,6 +351,10 @@ class NodeShell:
         self.bus.subscribe_liveliness(self.keys.alive(MASTER_NODE), self._on_master)
         # the token goes last: once the master sees it, our subscriptions are known
         self.bus.declare_token(self.keys.alive(self.p.name))
+
+    def run(self) -> int:
+        """Serve clock messages until the stop message or a signal; returns an exit code."""
+        self.join()
         log.info("%s joined", self.p.name)
         while not self.stop.is_set():
             msg = self._next_queued()

@@ -58,6 +58,7 @@ class Master:
         self.dt_s = dt_s
         self.ticks = ticks
         self.mode = mode
+        self._realtime = mode == Mode.REALTIME
         self.ack_timeout_s = ack_timeout_s
         self.on_tick = on_tick
         self.on_started = on_started
@@ -90,7 +91,8 @@ class Master:
         with self._cv:
             acked = self._acks[key]
             acked.add(name)
-            self._last_ack[name] = time.monotonic()
+            if self._realtime:  # only realtime drops the silent ones by the clock
+                self._last_ack[name] = time.monotonic()
             # wake the master only when the phase it waits for is complete
             if key == self._waiting_for and self._expected <= acked:
                 self._cv.notify_all()

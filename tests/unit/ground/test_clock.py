@@ -49,13 +49,7 @@ def make_master(bus, participants, ticks, **kw):
 
 def serve(bus, participant):
     shell = NodeShell(bus, KEYS, participant, input_timeout_s=1.0)
-    # what NodeShell.run does before its loop, without blocking this thread
-    shell._publishers = {k: bus.publisher(k) for ks in participant.outputs.values() for k in ks}
-    shell._ack = bus.publisher(KEYS.ack(participant.name))
-    for key in participant.inputs:
-        bus.subscribe(key, shell.inbox.add)
-    bus.subscribe(KEYS.clock, shell._on_clock)
-    bus.declare_token(KEYS.alive(participant.name))
+    shell.join()  # what NodeShell.run does before its loop, without blocking this thread
     return shell
 
 
