@@ -157,13 +157,16 @@ class Inbox:
     """
 
     def __init__(self) -> None:
-        self._cv = threading.Condition()
+        # a plain lock: `with` on it runs no Python code (a Condition's does), and these
+        # run for every message; the condition shares it for the rare waits
+        self._lock = threading.Lock()
+        self._cv = threading.Condition(self._lock)
         self._stamped: dict[tuple[str, int, int], bytes] = {}
         self._loose: dict[str, list[bytes]] = {}
 
     def add(self, key: str, payload: bytes, attachment: bytes | None) -> None:
         stamp = decode_stamp(attachment)
-        with self._cv:
+        with self._lock:
             if stamp is None:
                 self._loose.setdefault(key, []).append(payload)
             else:
@@ -181,7 +184,7 @@ class Inbox:
             loose: Mapping[str, int] = _NOTHING) -> bool:
         if not loose and not any(wanted.values()):  # nothing is awaited
             return True
-        with self._cv:
+        with self._lock:
             return not self._absent(wanted, loose)
 
     def take(self, wanted: Mapping[str, tuple[int, Phase] | None], timeout_s: float | None,
@@ -195,7 +198,7 @@ class Inbox:
         if not wanted:
             return {}, []
         awaited = [s for s in wanted.values() if s is not None]
-        with self._cv:
+        with self._lock:
             absent = self._absent(wanted, loose) if wait and (awaited or loose) else []
             if absent:
                 deadline = None if timeout_s is None else time.monotonic() + timeout_s
@@ -241,7 +244,10 @@ class NodeShell:
         self.input_timeout_s = input_timeout_s
         self.inbox = Inbox()
         self.stop = threading.Event()
-        self._cv = threading.Condition()
+        # a plain lock: `with` on it runs no Python code (a Condition's does), and these
+        # run for every message; the condition shares it for the rare waits
+        self._lock = threading.Lock()
+        self._cv = threading.Condition(self._lock)
         self._queue: list[ClockMessage] = []
         self._busy = False
         self._puts: dict[Phase, list] = {}  # per phase: (key, its publisher's put)
@@ -277,7 +283,7 @@ class NodeShell:
         if not msg.stop and msg.phase not in self.p.phases:
             return
         wanted, loose = self._wanted(msg), self._loose(msg)
-        with self._cv:
+        with self._lock:
             fast = (not self._queue and not self._busy and not msg.stop
                     and (msg.mode == Mode.REALTIME or self.inbox.has(wanted, loose)))
             if not fast:
@@ -288,7 +294,7 @@ class NodeShell:
         try:
             self._handle(msg, wanted, loose)
         finally:
-            with self._cv:
+            with self._lock:
                 self._busy = False
                 if self._queue:  # wake the main thread only when it has work
                     self._cv.notify_all()
@@ -297,11 +303,11 @@ class NodeShell:
         if not alive:
             log.warning("the launcher is gone: stopping")
             self.stop.set()
-            with self._cv:
+            with self._lock:
                 self._cv.notify_all()
 
     def _next_queued(self) -> ClockMessage | None:
-        with self._cv:
+        with self._lock:
             while (not self._queue or self._busy) and not self.stop.is_set():
                 self._cv.wait(0.2)
             if self.stop.is_set() or not self._queue:
@@ -370,7 +376,7 @@ class NodeShell:
                     break
                 self._handle(msg, self._wanted(msg), self._loose(msg))
             finally:
-                with self._cv:
+                with self._lock:
                     self._busy = False
                     self._cv.notify_all()
         return 0
