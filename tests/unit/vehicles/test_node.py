@@ -105,6 +105,19 @@ def test_pause_holds_and_continue_resumes():
     assert fc.node.state.maneuver.speed_mps >= 10.0
 
 
+def test_a_command_governs_the_step_it_arrives_with():
+    # commands computed at tick k-1 act on the integration from k-1 to k, not a tick later
+    fc = Fc()
+    for _ in range(3):
+        fc.step()
+    before = fc.node.state.pose
+    fc.acks(command(mav.MAV_CMD_DO_PAUSE_CONTINUE, 0))
+    assert fc.node.state.pose[:3] == before[:3]  # held: no motion over this step
+    fc.acks(command(mav.MAV_CMD_DO_PAUSE_CONTINUE, 1))
+    moved = fc.node.state.pose
+    assert math.hypot(moved.x_m - before.x_m, moved.y_m - before.y_m) > 0.5
+
+
 def test_velocity_setpoint_flies_that_velocity():
     fc = Fc()
     fc.step()
