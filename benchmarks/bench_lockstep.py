@@ -25,6 +25,7 @@ import argparse
 import contextlib
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -53,6 +54,25 @@ def swarm(n: int, duration_s: float, companions: bool = False) -> dict:
     return {"run": {"name": f"bench{n}", "seed": 1, "dt_s": 0.1, "duration_s": duration_s,
                     "record": False},  # the barrier alone; bench_recorder.py times recording
             "onboard": {"companions": companions}, "vehicle": vehicles}
+
+
+_STOP_LINE = re.compile(r"after (\d+) steps: ([\d.]+) s in steps, ([\d.]+) s of process CPU")
+
+
+def node_cpu(log_dir: Path) -> dict:
+    """Steps, time in steps and process CPU since the first step, summed over the vehicles'
+    logs (each node logs them when it stops)."""
+    total = {"steps": 0, "step_s": 0.0, "cpu_s": 0.0}
+    for log in sorted(log_dir.glob("vehicle-*.log")):
+        m = _STOP_LINE.search(log.read_text(errors="replace"))
+        if m is None:
+            raise RuntimeError(f"{log}: no stop line with the step and CPU times")
+        total["steps"] += int(m.group(1))
+        total["step_s"] += float(m.group(2))
+        total["cpu_s"] += float(m.group(3))
+    if not total["steps"]:
+        raise RuntimeError(f"{log_dir}: no vehicle logs")
+    return total
 
 
 class Idle:
@@ -214,33 +234,43 @@ def main() -> int:
     sizes = [int(s) for s in args.sizes.split(",") if s]
     rows = []
     print(f"{'N':>3} {'sim_s':>6} {'wall_s':>7} {'RTF':>6} {'veh-ticks/s':>12} "
-          f"{'startup_s':>9} {'phase_ms':>8}")
+          f"{'startup_s':>9} {'phase_ms':>8} {'step_us':>8} {'cpu_us':>8}")
+    print("    (step_us: wall time in a vehicle's step; cpu_us: a vehicle process's CPU per "
+          "tick, all threads; both from the nodes' logs)")
     for n in sizes:
         scn = parse_scenario(swarm(n, args.duration_s, args.companions), f"<bench {n}>")
         with tempfile.TemporaryDirectory() as tmp:
             res = launch(scn, Path(tmp) / "run", show_progress=False)
+            cpu = node_cpu(Path(tmp) / "run" / "logs")
         m = res.metrics
         row = {"vehicles": n, "sim_s": m["sim_s"], "wall_s": m["wall_s"],
                "real_time_factor": m["real_time_factor"],
                "vehicle_ticks_per_s": n * m["ticks"] / m["wall_s"],
                "startup_s": m["startup_s"], "phase_ms": m["barrier"]["mean_phase_ms"],
+               "vehicle_step_us": 1e6 * cpu["step_s"] / cpu["steps"],
+               "vehicle_cpu_us_per_tick": 1e6 * cpu["cpu_s"] / cpu["steps"],
                "lost": res.lost}
         rows.append(row)
         print(f"{n:>3} {row['sim_s']:>6.1f} {row['wall_s']:>7.2f} {row['real_time_factor']:>6.1f} "
               f"{row['vehicle_ticks_per_s']:>12.0f} {row['startup_s']:>9.2f} "
-              f"{row['phase_ms']:>8.2f}")
+              f"{row['phase_ms']:>8.2f} {row['vehicle_step_us']:>8.0f} "
+              f"{row['vehicle_cpu_us_per_tick']:>8.0f}")
     barrier = bare_barrier(args.barrier_n or max(sizes), args.barrier_ticks)
     raw = raw_barrier(barrier["participants"], args.barrier_ticks)
     barrier["raw_zenoh_barrier"] = raw
     barrier["raw_barrier_round_trips"] = raw["phase_ms"] / barrier["zenoh_rtt_ms_median"]
     barrier["vs_raw_barrier"] = barrier["phase_ms"] / raw["phase_ms"]
+    # what the lockstep protocol adds to the raw barrier, in round trips
+    barrier["over_raw_round_trips"] = (barrier["phase_ms"] - raw["phase_ms"]) / \
+        barrier["zenoh_rtt_ms_median"]
     print(f"bare barrier, {barrier['participants']} idle participants: "
           f"{barrier['ticks_per_s']:.0f} ticks/s, {barrier['phase_ms']:.3f} ms per phase; "
           f"Zenoh round trip (median) {barrier['zenoh_rtt_ms_median']:.3f} ms; "
           f"barrier = {barrier['round_trips_per_phase']:.2f} round trips per phase")
     print(f"raw Zenoh barrier, {raw['participants']} workers: {raw['ticks_per_s']:.0f} ticks/s, "
           f"{raw['phase_ms']:.3f} ms per phase = {barrier['raw_barrier_round_trips']:.2f} "
-          f"round trips; the lockstep barrier costs {barrier['vs_raw_barrier']:.2f} x that")
+          f"round trips; the lockstep barrier costs {barrier['vs_raw_barrier']:.2f} x that, "
+          f"{barrier['over_raw_round_trips']:.1f} round trips more")
     out = ROOT / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_lockstep.json").write_text(json.dumps(
