@@ -9,6 +9,11 @@ for why they are clients rather than peers).
 
 `MemoryBus` delivers synchronously inside one process, for unit tests of node
 logic; it matches key expressions with the same ``*``/``**`` rules.
+
+Not used, on purpose: Zenoh's ``transport/unicast/lowlatency`` (measured here:
+a raw 32-worker barrier runs about 25 % faster, a 32-vehicle swarm 0-4 %) has
+no fragmentation, so any payload over 64 KB (the channel's link table of a
+large swarm) would fail.
 """
 
 from __future__ import annotations
