@@ -83,7 +83,9 @@ class ClockMessage(NamedTuple):
     def decode(payload: bytes) -> ClockMessage:
         tick, phase, mode, stop, t_s = _CLOCK.unpack_from(payload)
         if len(payload) == _CLOCK.size:  # the usual case: nobody lost, no loose payloads
-            return ClockMessage(tick, _PHASES[phase], t_s, _MODES[mode], stop != 0)
+            # tuple.__new__ is what the NamedTuple's own (Python-level) __new__ calls
+            return tuple.__new__(ClockMessage, (tick, _PHASES[phase], t_s, _MODES[mode],
+                                                stop != 0, (), ()))
         lost, loose = json.loads(payload[_CLOCK.size:])
         return ClockMessage(tick, _PHASES[phase], t_s, _MODES[mode], stop != 0, tuple(lost),
                             tuple((k, int(n)) for k, n in loose))
@@ -256,15 +258,13 @@ class NodeShell:
         self.steps = 0
         self.step_s = 0.0  # wall time inside the participant's step
         self._cpu_joined = 0.0  # process CPU time when the first clock message came
-        self._unawaited: dict[str, None] | None = None  # inputs taken as they come
-        self._awaited: list[tuple[str, str, Phase]] = []  # (key, producer, its phase)
+        # the inputs split once: taken as they come, and awaited (key, producer, its phase)
+        self._unawaited = {k: None for k, (_, ph) in participant.inputs.items() if ph is None}
+        self._awaited = [(k, prod, ph) for k, (prod, ph) in participant.inputs.items()
+                         if ph is not None]
 
     def _wanted(self, msg: ClockMessage) -> dict[str, tuple[int, Phase] | None]:
         """The stamp awaited per input key; None: take only what came unstamped."""
-        if self._unawaited is None:  # the first call: split the inputs once
-            self._unawaited = {k: None for k, (_, ph) in self.p.inputs.items() if ph is None}
-            self._awaited = [(k, prod, ph) for k, (prod, ph) in self.p.inputs.items()
-                             if ph is not None]
         if not self._awaited:
             return self._unawaited  # shared: `Inbox.take` never writes to it
         wanted = dict(self._unawaited)
@@ -282,10 +282,14 @@ class NodeShell:
         msg = ClockMessage.decode(payload)
         if not msg.stop and msg.phase not in self.p.phases:
             return
-        wanted, loose = self._wanted(msg), self._loose(msg)
+        # the usual vehicle tick awaits nothing: no stamped inputs, no loose payloads
+        awaits = bool(self._awaited or msg.loose)
+        wanted = self._wanted(msg) if self._awaited else self._unawaited
+        loose = self._loose(msg) if msg.loose else _NOTHING
         with self._lock:
             fast = (not self._queue and not self._busy and not msg.stop
-                    and (msg.mode == Mode.REALTIME or self.inbox.has(wanted, loose)))
+                    and (not awaits or msg.mode == Mode.REALTIME
+                         or self.inbox.has(wanted, loose)))
             if not fast:
                 self._queue.append(msg)
                 self._cv.notify_all()
