@@ -92,14 +92,14 @@ class ClockMessage(NamedTuple):
 
 
 def encode_stamp(tick: int, phase: Phase) -> bytes:
-    return _STAMP.pack(tick, int(phase))
+    return _STAMP.pack(tick, phase)  # an IntEnum packs as its value
 
 
 _ACK = struct.Struct("<IBI")  # tick, phase, step time (us): what a node acks
 
 
 def encode_ack(tick: int, phase: Phase, step_us: int) -> bytes:
-    return _ACK.pack(tick, int(phase), step_us)
+    return _ACK.pack(tick, phase, step_us)
 
 
 def decode_ack(payload: bytes) -> tuple[int, Phase, int] | None:
@@ -335,10 +335,10 @@ class NodeShell:
         took = time.perf_counter() - started
         self.step_s += took
         step_us = int(min(2**32 - 1, took * 1e6))
-        stamp = _STAMP.pack(msg.tick, msg.phase)
+        stamp = encode_stamp(msg.tick, msg.phase)
         for key, put in self._puts[msg.phase]:
             put(outputs.get(key, b""), stamp)
-        self._ack.put(_ACK.pack(msg.tick, msg.phase, step_us))
+        self._ack.put(encode_ack(msg.tick, msg.phase, step_us))
         self.steps += 1
 
     def install_signal_handlers(self) -> None:

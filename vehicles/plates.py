@@ -38,9 +38,9 @@ def command_rate(plate: Plate, rate_rps: float) -> Plate:
 def command_yaw(plate: Plate, yaw_rad: float, world_frame: bool) -> Plate:
     if world_frame:
         return plate._replace(target_world_rad=wrap_angle(yaw_rad), target_body_rad=None,
-                       rate_cmd_rps=0.0)
+                              rate_cmd_rps=0.0)
     return plate._replace(target_body_rad=wrap_angle(yaw_rad), target_world_rad=None,
-                   rate_cmd_rps=0.0)
+                          rate_cmd_rps=0.0)
 
 
 def advance(plate: Plate, body_heading_rad: float, body_turn_rate_rps: float, dt_s: float,
@@ -59,4 +59,4 @@ def advance(plate: Plate, body_heading_rad: float, body_turn_rate_rps: float, dt
     if not math.isfinite(rate):
         rate = 0.0
     return plate._replace(yaw_body_rad=wrap_angle(plate.yaw_body_rad + rate * dt_s),
-                   last_rate_rps=rate)
+                          last_rate_rps=rate)
