@@ -12,6 +12,8 @@ real-time factor and vehicle-ticks per second. Then, in the same run, it measure
   answering every clock put with a 200-byte put, counted by a minimal loop
   (no stamps, no liveness, no loss detection): the floor any barrier over
   Zenoh with that many Python processes has on this machine,
+* the lockstep `Master` with workers that ack bare (no `NodeShell`), which
+  splits the protocol's cost between the master and the participants,
 
 and prints the barrier cost per phase in round trips and against the raw barrier. Results also go to
 ``benchmarks/results/bench_lockstep.json``.
@@ -39,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 
 from comms.bus import BusConfig, ZenohBus  # noqa: E402
 from comms.keys import Keys  # noqa: E402
-from comms.lockstep import Mode, NodeShell, Phase  # noqa: E402
+from comms.lockstep import ClockMessage, Mode, NodeShell, Phase, encode_ack  # noqa: E402
 from comms.scenario import parse_scenario  # noqa: E402
 from ground.clock import Master  # noqa: E402
 from ground.launcher import NODE_MODE, endpoint, free_port, launch  # noqa: E402
@@ -100,6 +102,21 @@ def worker(argv: list[str]) -> int:
             answer = bytes(200)
             bus.subscribe(f"{cfg.prefix}/rawclock",
                           lambda k, p, a: done.set() if p == b"end" else pub.put(answer))
+            bus.declare_token(keys.alive(name))
+            done.wait(300)
+            return 0
+        if kind == "ack":  # acks the lockstep master's clock with no NodeShell around it
+            ack = bus.publisher(keys.ack(name))
+            done = threading.Event()
+
+            def on_clock(_k, payload, _a):
+                msg = ClockMessage.decode(payload)
+                if msg.stop:
+                    done.set()
+                else:
+                    ack.put(encode_ack(msg.tick, msg.phase, 0))
+
+            bus.subscribe(keys.clock, on_clock)
             bus.declare_token(keys.alive(name))
             done.wait(300)
             return 0
@@ -176,6 +193,28 @@ def bare_barrier(n: int, ticks: int) -> dict:
     return {"participants": n, "ticks": stats.ticks, "ticks_per_s": stats.ticks / elapsed,
             "phase_ms": phase_ms, "zenoh_rtt_ms_median": rtt_ms,
             "round_trips_per_phase": phase_ms / rtt_ms}
+
+
+def ack_barrier(n: int, ticks: int) -> dict:
+    """The lockstep `Master` with workers that ack each clock message bare (no `NodeShell`):
+    with `bare_barrier` and `raw_barrier`, it splits the protocol's cost between the
+    master's side and the participants' side."""
+    prefix = f"bench/ack{n}"
+    with router(prefix) as (bus, port, keys):
+        names = [f"ack{i}" for i in range(n)]
+        master = Master(bus, keys, {nm: frozenset({Phase.SENSE}) for nm in names},
+                        dt_s=0.1, ticks=ticks, mode=Mode.LOCKSTEP, ack_timeout_s=10.0)
+        procs = [spawn("ack", nm, prefix, port) for nm in names]
+        missing = master.wait_joined(60.0, lambda: None)
+        if missing:
+            raise RuntimeError(f"did not join: {missing}")
+        t0 = time.perf_counter()
+        stats = master.run()
+        elapsed = time.perf_counter() - t0
+        master.send_stop(stats.ticks)
+        for p in procs:
+            p.wait(10)
+    return {"participants": n, "ticks": stats.ticks, "phase_ms": 1e3 * elapsed / stats.phases}
 
 
 def raw_barrier(n: int, ticks: int) -> dict:
@@ -257,7 +296,9 @@ def main() -> int:
               f"{row['vehicle_cpu_us_per_tick']:>8.0f}")
     barrier = bare_barrier(args.barrier_n or max(sizes), args.barrier_ticks)
     raw = raw_barrier(barrier["participants"], args.barrier_ticks)
+    acks = ack_barrier(barrier["participants"], args.barrier_ticks)
     barrier["raw_zenoh_barrier"] = raw
+    barrier["master_with_bare_acks"] = acks
     barrier["raw_barrier_round_trips"] = raw["phase_ms"] / barrier["zenoh_rtt_ms_median"]
     barrier["vs_raw_barrier"] = barrier["phase_ms"] / raw["phase_ms"]
     # what the lockstep protocol adds to the raw barrier, in round trips
@@ -271,6 +312,8 @@ def main() -> int:
           f"{raw['phase_ms']:.3f} ms per phase = {barrier['raw_barrier_round_trips']:.2f} "
           f"round trips; the lockstep barrier costs {barrier['vs_raw_barrier']:.2f} x that, "
           f"{barrier['over_raw_round_trips']:.1f} round trips more")
+    print(f"lockstep master with bare-ack workers (no NodeShell): {acks['phase_ms']:.3f} ms "
+          f"per phase: the rest of the lockstep barrier's excess is the participants' shell")
     out = ROOT / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_lockstep.json").write_text(json.dumps(
