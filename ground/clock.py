@@ -68,7 +68,10 @@ class Master:
         self.is_dead = is_dead
         self.stop = stop or threading.Event()
         self.lost: list[str] = []
-        self._cv = threading.Condition()
+        # a plain lock: `with` on it runs no Python code (a Condition's does), and the ack
+        # callback takes it once per participant per phase; the condition shares it
+        self._lock = threading.Lock()
+        self._cv = threading.Condition(self._lock)
         self._acks: dict[tuple[int, int], set[str]] = defaultdict(set)
         self._alive: set[str] = set()
         self._gone: set[str] = set()
@@ -88,7 +91,7 @@ class Master:
             return
         name = key.rsplit("/", 1)[-1]
         key = (stamp[0], int(stamp[1]))
-        with self._cv:
+        with self._lock:
             acked = self._acks[key]
             acked.add(name)
             if self._realtime:  # only realtime drops the silent ones by the clock
@@ -99,7 +102,7 @@ class Master:
 
     def _on_alive(self, key: str, alive: bool) -> None:
         name = key.rsplit("/", 1)[-1]
-        with self._cv:
+        with self._lock:
             if alive:
                 self._alive.add(name)
             elif name in self._alive:
@@ -113,7 +116,7 @@ class Master:
         returns the names still missing."""
         deadline = time.monotonic() + timeout_s
         wanted = set(self.participants) | set(also)
-        with self._cv:
+        with self._lock:
             while not self.stop.is_set():
                 missing = sorted(wanted - self._alive)
                 if not missing or time.monotonic() > deadline or failed() is not None:
@@ -140,7 +143,7 @@ class Master:
         key = (tick, int(phase))
         started = time.monotonic()
         first = True
-        with self._cv:
+        with self._lock:
             while True:
                 self._waiting_for, self._expected = key, set(self._live(phase))
                 waiting = [n for n in self._expected if n not in self._acks[key]]
