@@ -282,14 +282,10 @@ class NodeShell:
         msg = ClockMessage.decode(payload)
         if not msg.stop and msg.phase not in self.p.phases:
             return
-        # the usual vehicle tick awaits nothing: no stamped inputs, no loose payloads
-        awaits = bool(self._awaited or msg.loose)
-        wanted = self._wanted(msg) if self._awaited else self._unawaited
-        loose = self._loose(msg) if msg.loose else _NOTHING
+        wanted, loose = self._wanted(msg), self._loose(msg)
         with self._lock:
             fast = (not self._queue and not self._busy and not msg.stop
-                    and (not awaits or msg.mode == Mode.REALTIME
-                         or self.inbox.has(wanted, loose)))
+                    and (msg.mode == Mode.REALTIME or self.inbox.has(wanted, loose)))
             if not fast:
                 self._queue.append(msg)
                 self._cv.notify_all()

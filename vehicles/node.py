@@ -55,7 +55,7 @@ class VehicleNode:
 
     def external_input_key(self) -> str:
         """Where ground stations and scripts send commands (unstamped frames are accepted)."""
-        return self.keys.fc_rx(self.sysid)
+        return self.rx_key
 
     def _gcs_failsafe(self, res, msgs, t_s: float):
         """Hold when a ground station that was there stops sending heartbeats (if so set)."""
