@@ -67,15 +67,8 @@ def test_random_and_mutated_frames_into_a_running_swarm(swarm, count):
         assert proc.poll() is None
 
 
-# measured here: 200 frames a tick (2,000 a second) into the ground-station port leave
-# the tick rate alone; 500 a tick gave 17 late acks in 15 s and 1,000 a tick 328, so the
-# flood is sized to what the bridge keeps up with
-@pytest.mark.parametrize("fuzz_ticks", [
-    100,  # 20,000 frames over 10 s
-    pytest.param(500, marks=pytest.mark.slow),  # 100,000 frames over 50 s
-])
-def test_fuzz_through_the_ground_station_port_in_realtime_keeps_the_tick_rate(tmp_path,
-                                                                            fuzz_ticks):
+def fuzz_through_the_ground_station_port(tmp_path, fuzz_ticks: int):
+    """A realtime swarm_small with 200 fuzzed frames a tick into the bridge's port."""
     import socket
 
     from comms.scenario import load_scenario
@@ -95,8 +88,25 @@ def test_fuzz_through_the_ground_station_port_in_realtime_keeps_the_tick_rate(tm
                     gcs.sendto(next(payloads), target)
         res = run.finish()
     gcs.close()
+    return res, run.bridge
+
+
+def test_fuzz_through_the_ground_station_port_in_realtime_loses_nothing(tmp_path):
+    res, bridge = fuzz_through_the_ground_station_port(tmp_path, 100)  # 20,000 frames, 10 s
     m = res.metrics
-    assert m["ticks"] == int(round(duration * 10)) and not res.lost
+    assert m["ticks"] == res.stats.ticks == round(m["duration_s"] / m["dt_s"]) and not res.lost
+    assert bridge.received > 60 * 100  # valid frames decoded and routed
+
+
+# measured here: 200 frames a tick (2,000 a second) into the ground-station port leave
+# the tick rate alone; 500 a tick gave 17 late acks in 15 s and 1,000 a tick 328, so the
+# flood is sized to what the bridge keeps up with. Timing claims: slow, idle machine only.
+@pytest.mark.slow
+@pytest.mark.parametrize("fuzz_ticks", [100, 500])  # 20,000 frames over 10 s; 100,000 over 50
+def test_fuzz_through_the_ground_station_port_in_realtime_keeps_the_tick_rate(tmp_path,
+                                                                            fuzz_ticks):
+    res, bridge = fuzz_through_the_ground_station_port(tmp_path, fuzz_ticks)
+    m = res.metrics
     assert sum(m.get("late_acks", {}).values()) == 0  # the tick rate held
     assert 0.95 <= m["real_time_factor"] <= 1.05
-    assert run.bridge.received > 60 * fuzz_ticks  # valid frames decoded and routed
+    assert bridge.received > 60 * fuzz_ticks

@@ -109,21 +109,36 @@ def test_mavsdk_sees_every_vehicle_as_an_autopilot_and_reads_position_and_attitu
         scn, tmp_path, show_progress=False, stop=stop, gcs=("127.0.0.1", port)), daemon=True)
     runner.start()
     try:
+        # MAVSDK calls back on each new system, and on each position and attitude: the test
+        # waits on those events (an autopilot is known once its component 1 has sent a
+        # HEARTBEAT, which may come after the system's first message: re-checked per call)
+        changed = threading.Event()
+        client.subscribe_on_new_system(lambda *_: changed.set())
         deadline = time.monotonic() + 40
-        autopilots = {}
-        while len(autopilots) < 4 and time.monotonic() < deadline:
-            for system in client.get_systems():
-                if system.has_autopilot():
-                    autopilots[system.get_system_id()] = system
-            time.sleep(0.2)  # polling: the C library offers no event for this
-        assert sorted(autopilots) == [1, 2, 3, 4]
-        tel = Telemetry(autopilots[1])
-        pos = att = None
-        while time.monotonic() < deadline:
-            pos, att = tel.position(), tel.attitude_euler()
-            if math.isfinite(pos.latitude_deg) and math.isfinite(att.yaw_deg):
-                break
-            time.sleep(0.2)  # polling: the getters return NaN until the first message
+
+        def autopilots() -> dict:
+            return {s.get_system_id(): s for s in client.get_systems() if s.has_autopilot()}
+
+        while len(autopilots()) < 4 and time.monotonic() < deadline:
+            changed.wait(1.0)  # woken by a new system; else re-check (no has_autopilot event)
+            changed.clear()
+        found = autopilots()
+        assert sorted(found) == [1, 2, 3, 4]
+        tel = Telemetry(found[1])
+        got = {"pos": threading.Event(), "att": threading.Event()}
+        seen = {}
+
+        def on(kind, test):
+            def callback(value, *_):
+                if test(value):
+                    seen[kind] = value
+                    got[kind].set()
+            return callback
+
+        tel.subscribe_position(on("pos", lambda p: math.isfinite(p.latitude_deg)))
+        tel.subscribe_attitude_euler(on("att", lambda a: math.isfinite(a.yaw_deg)))
+        assert got["pos"].wait(30) and got["att"].wait(30)
+        pos, att = seen["pos"], seen["att"]
         assert abs(pos.latitude_deg - scn.world.home_lat_deg) < 0.01
         assert abs(pos.longitude_deg - scn.world.home_lon_deg) < 0.01
         assert math.isfinite(att.yaw_deg)

@@ -142,11 +142,18 @@ def test_sigint_to_the_launcher_ends_every_child_within_5_s(tmp_path):
     assert metrics["interrupted"] is True and metrics["ticks"] > 0
 
 
-def test_realtime_mode_is_paced_by_the_wall_clock(tmp_path):
+def test_realtime_mode_runs_every_tick_and_records_late_payloads(tmp_path):
     scn = load_scenario("swarm_small", ("run.duration_s=3", "run.mode=realtime", "expect=[]"))
     res = launch(scn, tmp_path, show_progress=False)
     m = res.metrics
-    assert res.exit_code == 0 and m["mode"] == "realtime" and m["ticks"] == 30
-    # paced: 3 s of sim time take about 3 s of wall time (not the ~0.2 s of lockstep)
+    assert res.exit_code == 0 and m["mode"] == "realtime" and m["ticks"] == scn.run.ticks
+    assert m["vehicles"]["1"]["samples"] >= scn.run.ticks - 2  # late payloads still recorded
+
+
+@pytest.mark.slow
+def test_realtime_mode_is_paced_by_the_wall_clock(tmp_path):
+    """Timing claim (slow: it holds on an idle machine only): 3 s of sim take 3 s of wall time
+    (RTF 0.8-1.1), against ~0.2 s in lockstep."""
+    scn = load_scenario("swarm_small", ("run.duration_s=3", "run.mode=realtime", "expect=[]"))
+    m = launch(scn, tmp_path, show_progress=False).metrics
     assert 0.8 <= m["real_time_factor"] <= 1.1
-    assert m["vehicles"]["1"]["samples"] >= 28  # late payloads are still recorded
