@@ -47,7 +47,7 @@ def delv(path):
 # (mutation, key path named in the error, a word of what was expected)
 MALFORMED = [
     (delv(["run"]), "run", "required"),
-    (setv(["run", "dt_s"], 0.0), "run.dt_s", "> 0"),
+    (setv(["run", "dt_s"], 0.0), "run.dt_s", ">= 0.001"),
     (setv(["run", "dt_s"], "fast"), "run.dt_s", "number"),
     (setv(["run", "duration_s"], -5.0), "run.duration_s", "> 0"),
     (setv(["run", "mode"], "turbo"), "run.mode", "lockstep"),
@@ -108,6 +108,22 @@ MALFORMED = [
     (setv(["expect"], [{"series": "links.1->2.rssi_dbm", "op": ">", "value": 1}]),
      "expect[0].between_s", "window"),
     (setv(["expect"], [{"event": "collision"}]), "expect[0].between_s", "count"),
+    # physically sensible bounds (numbers that once crashed a process, or lost every node)
+    (setv(["vehicle", 0, "start"], {"x_m": 1e300}), "vehicle[0].start.x_m", "<= 100000"),
+    (setv(["vehicle", 0, "mobility"], {"model": "smooth_turn", "speed_max_mps": 1e300}),
+     "vehicle[0].mobility.speed_max_mps", "<= 100"),
+    (setv(["run", "ack_timeout_s"], 1e-9), "run.ack_timeout_s", ">= 0.5"),
+    (setv(["run", "dt_s"], 1e-9), "run.dt_s", ">= 0.001"),
+    (setv(["run", "duration_s"], 1e12), "run.duration_s", "<= 1e+07"),
+    (setv(["run", "duration_s"], 2e6), "run.duration_s", "at most 10000000 ticks"),
+    (setv(["run", "name"], "n" * 300), "run.name", "at most 64 characters"),
+    (setv(["bus"], {"zenoh_connect": ["foo/bar"]}), "bus.zenoh_connect[0]", "PROTOCOL/HOST:PORT"),
+    (setv(["bus"], {"zenoh_connect": ["tcp/127.0.0.1:99999"]}), "bus.zenoh_connect[0]",
+     "port 1-65535"),
+    (setv(["vehicle"], [{"sysid": 1 + i % 255} for i in range(300)]), "vehicle",
+     "at most 255 vehicles"),
+    (setv(["script"], [{"at_s": 1.0, "action": "command", "command": "param", "param": "X",
+                        "value": 1e300, "sysids": [1]}]), "script[0].value", "<= 1e+06"),
 ]
 
 

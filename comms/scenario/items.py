@@ -1,0 +1,147 @@
+"""Parsers of the scenario's arrays of tables: ``[[vehicle]]``, ``[[script]]``, ``[[expect]]``.
+
+Each takes a `Reader` made with its record, so defaults and bounds come from
+`comms.scenario.records` and `comms.scenario.actions`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from comms.scenario.actions import (
+    OPS,
+    SCRIPT_ACTIONS,
+    SCRIPT_COMMANDS,
+    SERIES_STATS,
+    SET_KEY,
+    Expect,
+    ScriptAction,
+)
+from comms.scenario.records import (
+    MOBILITY_KEYS,
+    MOBILITY_MODELS,
+    AntennaMount,
+    Environment,
+    Mobility,
+    Start,
+    VehicleConfig,
+)
+from comms.scenario.schema import Reader, describe, join, tables
+
+
+def sysid_list(r: Reader, key: str) -> tuple[int, ...]:
+    """An optional array of integer sysids; each bad item is reported with its index."""
+    items = r.array(key, [])
+    for i, s in enumerate(items):
+        if isinstance(s, bool) or not isinstance(s, int):
+            r.issues.add(join(join(r.path, key), i), "an integer sysid", describe(s))
+    return tuple(s for s in items if isinstance(s, int) and not isinstance(s, bool))
+
+
+def _mobility(r: Reader) -> Mobility:
+    model = r.string("model", choices=MOBILITY_MODELS)
+    values: dict[str, Any] = {"model": model}
+    for key in MOBILITY_KEYS.get(model, ()):
+        if key == "travel_steps":
+            values[key] = r.integer(key)
+        elif key == "switch":
+            values[key] = r.string(key, choices=("exact", "first_order"))
+        else:
+            values[key] = r.number(key)
+    m = replace(Mobility(), **values)
+    if model == "smooth_turn":
+        r.check(not m.speed_min_mps > m.speed_max_mps, "speed_max_mps",
+                f"a speed >= speed_min_mps = {m.speed_min_mps:g}", describe(m.speed_max_mps))
+    return m
+
+
+def _start(r: Reader) -> Start:
+    return Start(x_m=r.number("x_m"), y_m=r.number("y_m"), alt_m=r.number("alt_m"),
+                 heading_deg=r.number("heading_deg"))
+
+
+def _mount(r: Reader) -> AntennaMount:
+    return AntennaMount(peer=r.integer("peer"), yaw_deg=r.number("yaw_deg"))
+
+
+def _environment(r: Reader) -> Environment:
+    gmax, gmin = r.number("gain_max_dbi"), r.number("gain_min_dbi")
+    if gmax is not None and gmin is not None:
+        r.check(not gmin >= gmax, "gain_min_dbi", f"a gain below gain_max_dbi = {gmax:g}",
+                describe(gmin))
+    return Environment(gmax, gmin, r.number("shift_deg"))
+
+
+def vehicle(r: Reader) -> VehicleConfig:
+    sysid = r.integer("sysid")
+    start = r.table_of("start", record=Start)
+    mobility = r.table_of("mobility", record=Mobility)
+    environment = r.table_of("environment", record=Environment)
+    v = VehicleConfig(
+        sysid=sysid,
+        start=_start(start),
+        mobility=_mobility(mobility),
+        antennas=tuple(tables(r, "antennas", _mount, record=AntennaMount)),
+        environment=_environment(environment),
+    )
+    for sub in (start, mobility, environment):
+        sub.finish()
+    return v
+
+
+def script(r: Reader) -> ScriptAction:
+    action = r.string("action", choices=SCRIPT_ACTIONS)
+    a = ScriptAction(
+        at_s=r.number("at_s"), action=action, sysids=sysid_list(r, "sysids"),
+        node=r.string("node"),
+        command=r.string("command", choices=SCRIPT_COMMANDS if "command" in r.table else ()),
+        yaw_deg=r.number("yaw_deg"), plate=r.integer("plate"),
+        param=r.string("param"), key=r.string("key"),
+        value=r.number("value"), duration_s=r.number("duration_s"),
+    )
+    if action in ("gps_deny", "gps_restore", "command"):
+        r.check(bool(a.sysids), "sysids", f"the vehicles the {action} applies to", "none")
+    if action == "command":
+        r.check(bool(a.command), "command", "one of " + ", ".join(SCRIPT_COMMANDS), "nothing")
+        if a.command == "param":
+            r.check(bool(a.param), "param", "a parameter name", "nothing")
+    if action in ("kill", "freeze"):
+        r.check(bool(a.sysids) != bool(a.node), "node", "either node or sysids", "both or none")
+    if action == "set":
+        r.check(SET_KEY.fullmatch(a.key) is not None, "key",
+                "vehicle.<sysid>.environment.(shift_deg|gain_max_dbi|gain_min_dbi) or "
+                "radio.blockage.<i>.enabled", describe(a.key))
+    return a
+
+
+def expect(r: Reader) -> Expect:
+    kinds = [k for k in ("metric", "event", "series") if k in r.table]
+    r.check(len(kinds) == 1, "", "exactly one of metric, event or series",
+            f"{', '.join(kinds) or 'none'}")
+    between = r.raw("between_s", None)
+    window = None
+    if between is not None:
+        ok = (isinstance(between, list) and len(between) == 2
+              and all(isinstance(v, int | float) and not isinstance(v, bool) for v in between)
+              and between[0] <= between[1])
+        r.check(ok, "between_s", "[start_s, end_s] with start <= end", describe(between))
+        window = (float(between[0]), float(between[1])) if ok else None
+    value = r.raw("value", None)
+    e = Expect(
+        metric=r.string("metric"), event=r.string("event"), series=r.string("series"),
+        op=r.string("op", choices=OPS if "op" in r.table else ()), value=value,
+        sysid=r.integer("sysid", minimum=1, maximum=255) if "sysid" in r.table else None,
+        between_s=window, count=r.integer("count", minimum=0) if "count" in r.table else None,
+        stat=r.string("stat", choices=SERIES_STATS), name=r.string("name"),
+    )
+    if e.metric or e.series:
+        r.check(bool(e.op), "op", "one of " + " ".join(OPS), "nothing")
+        r.check(value is not None and not isinstance(value, dict | list), "value",
+                "a number, string or boolean to compare with", describe(value))
+    if e.series:
+        r.check(window is not None, "between_s", "the window [start_s, end_s]", "nothing")
+    if e.event:
+        r.check(window is not None or e.count is not None, "between_s",
+                "between_s, count, or both", "neither")
+    return e

@@ -1,0 +1,63 @@
+"""``--set key.path=value``: overrides applied to a decoded scenario before validation."""
+
+from __future__ import annotations
+
+import tomllib
+from typing import Any
+
+from comms.scenario.errors import ScenarioError
+from comms.scenario.schema import describe
+
+
+def parse_override_value(text: str) -> Any:
+    """A ``--set`` value: any TOML value (``20``, ``true``, ``[1, 2]``), else a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _vehicle_table(raw: dict[str, Any], path: str, sysid_text: str, source: str) -> dict:
+    try:
+        sysid = int(sysid_text)
+    except ValueError:
+        raise ScenarioError([f"{source}: {path}: expected a sysid after 'vehicle.', "
+                             f"found {sysid_text!r}"]) from None
+    vehicles = raw.get("vehicle", [])
+    if not isinstance(vehicles, list) or not all(isinstance(v, dict) for v in vehicles):
+        raise ScenarioError([f"{source}: {path}: expected the file's vehicle to be an array "
+                             f"of tables ([[vehicle]]), found {describe(vehicles)}"])
+    match = [v for v in vehicles if v.get("sysid") == sysid]
+    if not match:
+        raise ScenarioError([f"{source}: {path}: expected the sysid of a vehicle, "
+                             f"found {sysid}"])
+    return match[0]
+
+
+def apply_override(raw: dict[str, Any], assignment: str, source: str = "--set") -> None:
+    """Apply ``key.path=value`` to a decoded scenario in place.
+
+    In ``vehicle.N.…`` the segment N is the vehicle's sysid.
+    """
+    if "=" not in assignment:
+        raise ScenarioError([f"{source}: {assignment}: expected key.path=value, found no '='"])
+    path, value_text = assignment.split("=", 1)
+    parts = path.strip().split(".")
+    if not all(parts):
+        raise ScenarioError([f"{source}: {path}: expected a dotted key path, found empty parts"])
+    node: Any = raw
+    walk = parts[:-1]
+    if parts[0] == "vehicle":
+        if len(parts) < 3:
+            raise ScenarioError([f"{source}: {path}: expected vehicle.<sysid>.<key>, "
+                                 f"found {len(parts)} parts"])
+        node, walk = _vehicle_table(raw, path, parts[1], source), parts[2:-1]
+    done = len(parts) - 1 - len(walk)
+    for i, part in enumerate(walk):
+        nxt = node.setdefault(part, {})
+        if not isinstance(nxt, dict):
+            raise ScenarioError([f"{source}: {path}: expected "
+                                 f"{'.'.join(parts[:done + i + 1])} to be a table, "
+                                 f"found {describe(nxt)}"])
+        node = nxt
+    node[parts[-1]] = parse_override_value(value_text)

@@ -1,0 +1,285 @@
+"""A decoded TOML document into a `Scenario`, or a `ScenarioError` listing every problem.
+
+Section parsers read through a `Reader` made with the section's record, so no
+default or bound is written here; what is here are the checks that tie keys
+together (a window's end after its start, a torus position inside the box, a
+telemetry rate within the tick rate, sysids that exist).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Any
+
+from comms.scenario.actions import Expect, ScriptAction
+from comms.scenario.errors import ScenarioError
+from comms.scenario.items import expect, script, sysid_list, vehicle
+from comms.scenario.records import (
+    ANTENNA_CONTROLLERS,
+    AVOIDANCE,
+    DEFAULT_RATES_HZ,
+    ESTIMATORS,
+    MAX_TICKS,
+    MAX_VEHICLES,
+    MODES,
+    RATE_LIMIT_HZ,
+    Airspace,
+    AntennaConfig,
+    Blockage,
+    BusSection,
+    DenialWindow,
+    GcsConfig,
+    GpsConfig,
+    OnboardConfig,
+    RadioConfig,
+    RunConfig,
+    Scenario,
+    TelemetryConfig,
+    VehicleConfig,
+    WorldConfig,
+)
+from comms.scenario.schema import REQUIRED, Issues, Reader, describe, join, tables
+
+#: a Zenoh endpoint the launcher's router may connect to: protocol/host:port
+ENDPOINT = re.compile(r"(tcp|udp|tls|quic)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.-]*)"
+                      r":(\d{1,5})")
+
+
+def _run(r: Reader, default_name: str) -> RunConfig:
+    cfg = RunConfig(
+        name=r.string("name", default_name),
+        seed=r.integer("seed"),
+        dt_s=r.number("dt_s"),
+        duration_s=r.number("duration_s"),
+        mode=r.string("mode", choices=MODES),
+        ack_timeout_s=r.number("ack_timeout_s"),
+        join_timeout_s=r.number("join_timeout_s"),
+        record=r.boolean("record"),
+    )
+    if cfg.name and not all(c.isalnum() or c in "-_." for c in cfg.name):
+        r.check(False, "name", "letters, digits, '-', '_' or '.'", describe(cfg.name))
+    r.check(len(cfg.name) <= 64, "name", "a name of at most 64 characters",
+            f"{len(cfg.name)} characters")
+    if math.isfinite(cfg.dt_s) and math.isfinite(cfg.duration_s):
+        if cfg.duration_s < cfg.dt_s:
+            r.check(False, "duration_s", f"at least one step (>= dt_s = {cfg.dt_s:g})",
+                    describe(cfg.duration_s))
+        elif cfg.duration_s / cfg.dt_s > MAX_TICKS:
+            r.check(False, "duration_s", f"at most {MAX_TICKS} ticks (duration_s / dt_s = "
+                    f"{cfg.duration_s:g} / {cfg.dt_s:g})", f"{cfg.duration_s / cfg.dt_s:.3g} ticks")
+    return cfg
+
+
+def _world(r: Reader) -> WorldConfig:
+    a = r.table_of("airspace", record=Airspace)
+    kind = a.string("kind", choices=("open", "torus"))
+    if kind == "torus":
+        size = a.number("size_m", REQUIRED, minimum=0.0, exclusive_minimum=True, maximum=1e6)
+    else:
+        size = a.number("size_m")
+    a.finish()
+    return WorldConfig(home_lat_deg=r.number("home_lat_deg"),
+                       home_lon_deg=r.number("home_lon_deg"),
+                       home_alt_m=r.number("home_alt_m"), airspace=Airspace(kind, size))
+
+
+def _window(r: Reader) -> DenialWindow:
+    start, end = r.number("start_s"), r.number("end_s")
+    r.check(not (end <= start), "end_s", f"a time after start_s = {start:g}", describe(end))
+    return DenialWindow(start, end, sysid_list(r, "sysids"))
+
+
+def _gps(r: Reader) -> GpsConfig:
+    return GpsConfig(sigma_m=r.number("sigma_m"), rate_hz=r.number("rate_hz"),
+                     denied=tuple(tables(r, "denied", _window, record=DenialWindow)))
+
+
+def _topology(r: Reader) -> str | tuple[tuple[int, int], ...]:
+    topo = r.raw("topology", "all")
+    if isinstance(topo, list):
+        pairs = []
+        for i, pair in enumerate(topo):
+            ok = (isinstance(pair, list) and len(pair) == 2
+                  and all(isinstance(s, int) and not isinstance(s, bool) for s in pair)
+                  and pair[0] != pair[1])
+            if ok:
+                pairs.append((pair[0], pair[1]))
+            else:
+                r.issues.add(join(join(r.path, "topology"), i),
+                             "a pair [a, b] of two different sysids", describe(pair))
+        return tuple(pairs)
+    r.check(topo == "all", "topology", "'all' or an array of [a, b] pairs", describe(topo))
+    return "all"
+
+
+def _blockage(r: Reader) -> Blockage:
+    raw = r.array("polygon", REQUIRED)
+    points = []
+    for i, p in enumerate(raw):
+        ok = (isinstance(p, list) and len(p) == 2
+              and all(isinstance(c, int | float) and not isinstance(c, bool)
+                      and math.isfinite(c) and abs(c) <= 1e6 for c in p))
+        if ok:
+            points.append((float(p[0]), float(p[1])))
+        else:
+            r.issues.add(join(join(r.path, "polygon"), i),
+                         "a point [x_m, y_m] within +-1e6 m", describe(p))
+    r.check(len(raw) >= 3, "polygon", "at least 3 points", f"{len(raw)}")
+    return Blockage(tuple(points), r.number("loss_db"))
+
+
+def _radio(r: Reader) -> RadioConfig:
+    names = ("frequency_hz", "tx_power_dbm", "sensitivity_dbm", "noise_sigma_db",
+             "per_midpoint_db", "per_slope_db", "shadowing_sigma_db", "shadowing_corr_m",
+             "link_up_margin_db")
+    return RadioConfig(**{n: r.number(n) for n in names}, topology=_topology(r),
+                       blockage=tuple(tables(r, "blockage", _blockage, record=Blockage)),
+                       link_hold_ticks=r.integer("link_hold_ticks"))
+
+
+def _antenna(r: Reader) -> AntennaConfig:
+    cfg = AntennaConfig(
+        elements=r.integer("elements"), spacing_wavelengths=r.number("spacing_wavelengths"),
+        gain_max_dbi=r.number("gain_max_dbi"), gain_min_dbi=r.number("gain_min_dbi"),
+        plate_rate_max_dps=r.number("plate_rate_max_dps"))
+    r.check(not cfg.gain_min_dbi >= cfg.gain_max_dbi, "gain_min_dbi",
+            f"a gain below gain_max_dbi = {cfg.gain_max_dbi:g}", describe(cfg.gain_min_dbi))
+    return cfg
+
+
+def _onboard(r: Reader) -> OnboardConfig:
+    cfg = OnboardConfig(
+        companions=r.boolean("companions"),
+        estimator=r.string("estimator", choices=ESTIMATORS),
+        antenna_controller=r.string("antenna_controller", choices=ANTENNA_CONTROLLERS),
+        avoidance=r.string("avoidance", choices=AVOIDANCE),
+        sense_m=r.number("sense_m"), collide_m=r.number("collide_m"))
+    r.check(not cfg.collide_m >= cfg.sense_m, "collide_m",
+            f"a distance below sense_m = {cfg.sense_m:g}", describe(cfg.collide_m))
+    return cfg
+
+
+def _telemetry(r: Reader, dt_s: float) -> TelemetryConfig:
+    t = r.table_of("rates_hz")
+    rates = dict(DEFAULT_RATES_HZ)
+    for name in DEFAULT_RATES_HZ:
+        if name in t.table:
+            rates[name] = t.number(name, REQUIRED, minimum=0.0, maximum=RATE_LIMIT_HZ)
+    t.finish()
+    if math.isfinite(dt_s) and dt_s > 0:
+        for name, rate in rates.items():
+            if rate > 1.0 / dt_s + 1e-9:
+                r.issues.add(join(t.path, name), f"a rate <= the tick rate {1.0 / dt_s:g} Hz",
+                             describe(rate))
+    return TelemetryConfig(tuple(sorted(rates.items())))
+
+
+def _bus(r: Reader) -> BusSection:
+    endpoints = r.array("zenoh_connect")
+    for i, e in enumerate(endpoints):
+        m = ENDPOINT.fullmatch(e) if isinstance(e, str) else None
+        if m is None or not 1 <= int(m.group(3)) <= 65535:
+            r.issues.add(join(join(r.path, "zenoh_connect"), i),
+                         "a Zenoh endpoint PROTOCOL/HOST:PORT such as 'tcp/192.0.2.1:7447' "
+                         "(tcp, udp, tls or quic; port 1-65535)", describe(e))
+    return BusSection(zenoh_connect=tuple(e for e in endpoints if isinstance(e, str)),
+                      lease_s=r.number("lease_s"))
+
+
+def _gcs(r: Reader) -> GcsConfig:
+    key = r.string("signing_key")
+    ok = key == "" or (len(key) == 64 and all(c in "0123456789abcdefABCDEF" for c in key))
+    r.check(ok, "signing_key", "64 hex digits (a 32-byte key) or empty", f"{len(key)} characters")
+    return GcsConfig(failsafe=r.string("failsafe", choices=("continue", "hold")),
+                     heartbeat_timeout_s=r.number("heartbeat_timeout_s"),
+                     signing_key=key.lower() if ok else "")
+
+
+def _known(issues: Issues, path: str, sysids: tuple[int, ...], ids: set[int]) -> None:
+    for who in sysids:
+        if who not in ids:
+            issues.add(path, "sysids of vehicles in the scenario", f"unknown sysid {who}")
+
+
+def _cross_checks(s: Scenario, issues: Issues) -> None:
+    seen: dict[int, int] = {}
+    for i, v in enumerate(s.vehicles):
+        if v.sysid in seen:
+            issues.add(f"vehicle[{i}].sysid", "a sysid not used by another vehicle",
+                       f"{v.sysid}, already vehicle[{seen[v.sysid]}].sysid")
+        seen.setdefault(v.sysid, i)
+    ids = set(seen)
+    for i, v in enumerate(s.vehicles):
+        peers = [m.peer for m in v.antennas]
+        for j, peer in enumerate(peers):
+            if peer not in ids or peer == v.sysid:
+                issues.add(f"vehicle[{i}].antennas[{j}].peer", "the sysid of another vehicle",
+                           f"{peer}")
+            elif peers.index(peer) != j:
+                issues.add(f"vehicle[{i}].antennas[{j}].peer", "one antenna per peer",
+                           f"a second antenna for peer {peer}")
+        if s.world.airspace.kind == "torus":
+            b = s.world.airspace.size_m
+            for key, val in (("x_m", v.start.x_m), ("y_m", v.start.y_m)):
+                if not 0.0 <= val < b:
+                    issues.add(f"vehicle[{i}].start.{key}",
+                               f"a position in [0, {b:g}) inside the torus airspace", f"{val:g}")
+    for i, a in enumerate(s.script):
+        if a.at_s >= s.run.duration_s:
+            issues.add(f"script[{i}].at_s",
+                       f"a time within the run (< duration_s = {s.run.duration_s:g})",
+                       f"{a.at_s:g}")
+        _known(issues, f"script[{i}].sysids", a.sysids, ids)
+    for i, e in enumerate(s.expect):
+        if e.sysid is not None and e.sysid not in ids:
+            issues.add(f"expect[{i}].sysid", "the sysid of a vehicle in the scenario",
+                       f"{e.sysid}")
+    if s.radio.topology != "all":
+        for i, pair in enumerate(s.radio.topology):
+            _known(issues, f"radio.topology[{i}]", pair, ids)
+    for i, w in enumerate(s.gps.denied):
+        # a window after the run's end is allowed (it never applies): shortening a
+        # scenario with --set run.duration_s must not turn it invalid
+        _known(issues, f"gps.denied[{i}].sysids", w.sysids, ids)
+
+
+SECTIONS = {"world": WorldConfig, "gps": GpsConfig, "radio": RadioConfig,
+            "antenna": AntennaConfig, "onboard": OnboardConfig, "telemetry": TelemetryConfig,
+            "bus": BusSection, "gcs": GcsConfig}
+
+
+def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
+                   default_name: str = "scenario") -> Scenario:
+    """Validate a decoded TOML document; raises `ScenarioError` with every problem."""
+    issues = Issues()
+    top = Reader(raw, "", issues)
+    run_r = top.table_of("run", required=True, record=RunConfig)
+    run = _run(run_r, default_name)
+    sec = {name: top.table_of(name, record=record) for name, record in SECTIONS.items()}
+    raw_vehicles = raw.get("vehicle")
+    if isinstance(raw_vehicles, list) and len(raw_vehicles) > MAX_VEHICLES:
+        issues.add("vehicle", f"at most {MAX_VEHICLES} vehicles (MAVLink system ids 1-255)",
+                   f"{len(raw_vehicles)}")
+        vehicles: tuple = ()
+    else:
+        vehicles = tuple(tables(top, "vehicle", vehicle, required=True, record=VehicleConfig))
+        if isinstance(raw_vehicles, list) and not vehicles:
+            issues.add("vehicle", "at least one [[vehicle]]", "an empty array")
+    top.used.add("vehicle")
+    s = Scenario(
+        run=run, vehicles=vehicles, world=_world(sec["world"]), gps=_gps(sec["gps"]),
+        radio=_radio(sec["radio"]), antenna=_antenna(sec["antenna"]),
+        onboard=_onboard(sec["onboard"]), telemetry=_telemetry(sec["telemetry"], run.dt_s),
+        bus=_bus(sec["bus"]), gcs=_gcs(sec["gcs"]),
+        script=tuple(tables(top, "script", script, record=ScriptAction)),
+        expect=tuple(tables(top, "expect", expect, record=Expect)),
+        source=source,
+    )
+    for r in (run_r, *sec.values(), top):
+        r.finish()
+    if not issues:
+        _cross_checks(s, issues)
+    if issues:
+        raise ScenarioError([i.format(source) for i in issues.items])
+    return s

@@ -1,0 +1,244 @@
+"""The scenario's records: frozen dataclasses, each field's default and physical range in one place.
+
+A field written ``bounded(default, minimum, maximum)`` states the range a
+scenario may give it; `comms.scenario.schema.Reader` reads both, so the parsers
+never repeat a default or a bound. The ranges are physical sanity (a UAV, a
+local tangent plane, a radio), wide enough for any study this simulator is
+meant for and narrow enough that no process meets a number it cannot encode.
+Units: metres, seconds; angles in the file are compass/body degrees and are
+converted to model radians by the packages that use them.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+from comms.scenario.actions import Expect, ScriptAction
+from comms.scenario.schema import bounded
+
+MOBILITY_MODELS = ("smooth_turn", "random_direction", "hold")
+ESTIMATORS = ("gps", "rssi", "fusion")
+ANTENNA_CONTROLLERS = ("mpcm_pi", "gps_align", "fixed")
+AVOIDANCE = ("none", "stop", "turn", "reverse")
+MODES = ("lockstep", "realtime")
+MAX_TICKS = 10_000_000  # a run's tick count (10^6 s at 0.1 s steps): outputs stay plottable
+MAX_VEHICLES = 255  # MAVLink system ids 1-255
+POSITION_LIMIT_M = 100_000.0  # |x_m|, |y_m| in the local tangent plane (the plane's validity)
+SPEED_LIMIT_MPS = 100.0  # any small UAV
+
+#: telemetry every vehicle emits, with its default rate
+DEFAULT_RATES_HZ = {
+    "HEARTBEAT": 1.0,
+    "SYS_STATUS": 1.0,
+    "GPS_RAW_INT": 10.0,
+    "GLOBAL_POSITION_INT": 10.0,
+    "LOCAL_POSITION_NED": 10.0,
+    "ATTITUDE": 10.0,
+    "GIMBAL_DEVICE_ATTITUDE_STATUS": 10.0,
+}
+RATE_LIMIT_HZ = 1000.0
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    name: str
+    seed: int = bounded(1, 0, 2**63 - 1)
+    dt_s: float = bounded(0.1, 0.001, 10.0)
+    duration_s: float = bounded(60.0, 0.0, 1e7, exclusive_minimum=True)
+    mode: str = "lockstep"
+    ack_timeout_s: float = bounded(5.0, 0.5, 3600.0)  # a silent participant is lost after it
+    join_timeout_s: float = bounded(60.0, 1.0, 3600.0)
+    record: bool = True  # write run.rrd (the Rerun recorder process)
+
+    @property
+    def ticks(self) -> int:
+        return int(round(self.duration_s / self.dt_s))
+
+
+@dataclass(frozen=True)
+class Airspace:
+    kind: str = "open"
+    size_m: float = bounded(0.0, 0.0, 1e6)
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    home_lat_deg: float = bounded(32.7357, -90.0, 90.0)
+    home_lon_deg: float = bounded(-97.1081, -180.0, 180.0)
+    home_alt_m: float = bounded(180.0, -500.0, 10_000.0)
+    airspace: Airspace = Airspace()
+
+
+@dataclass(frozen=True)
+class DenialWindow:
+    start_s: float = bounded(minimum=0.0, maximum=1e7)
+    end_s: float = bounded(minimum=0.0, maximum=1e7)
+    sysids: tuple[int, ...] = ()  # empty: every vehicle
+
+    def covers(self, t_s: float, sysid: int) -> bool:
+        return self.start_s <= t_s < self.end_s and (not self.sysids or sysid in self.sysids)
+
+
+@dataclass(frozen=True)
+class GpsConfig:
+    sigma_m: float = bounded(1.0, 0.0, 1000.0)
+    rate_hz: float = bounded(10.0, 0.0, RATE_LIMIT_HZ, exclusive_minimum=True)
+    denied: tuple[DenialWindow, ...] = ()
+
+
+@dataclass(frozen=True)
+class Blockage:
+    polygon: tuple[tuple[float, float], ...]  # (x_m, y_m) vertices
+    loss_db: float = bounded(20.0, 0.0, 300.0)
+
+
+@dataclass(frozen=True)
+class RadioConfig:
+    frequency_hz: float = bounded(5.8e9, 1e6, 1e12)
+    tx_power_dbm: float = bounded(20.0, -50.0, 60.0)
+    sensitivity_dbm: float = bounded(-90.0, -200.0, 0.0)
+    noise_sigma_db: float = bounded(1.0, 0.0, 30.0)
+    topology: str | tuple[tuple[int, int], ...] = "all"
+    per_midpoint_db: float = bounded(3.0, 0.0, 60.0)  # margin at which half the frames pass
+    per_slope_db: float = bounded(1.0, 0.0, 30.0, exclusive_minimum=True)  # logistic scale
+    shadowing_sigma_db: float = bounded(0.0, 0.0, 30.0)  # log-normal shadowing (0: off)
+    shadowing_corr_m: float = bounded(50.0, 0.0, 1e5, exclusive_minimum=True)
+    blockage: tuple[Blockage, ...] = ()
+    link_up_margin_db: float = bounded(3.0, 0.0, 60.0)  # hysteresis: up at sensitivity + this
+    link_hold_ticks: int = bounded(5, 1, 100_000)  # ticks a new state persists before an event
+
+
+@dataclass(frozen=True)
+class AntennaConfig:
+    elements: int = bounded(8, 1, 64)
+    spacing_wavelengths: float = bounded(0.1, 0.0, 10.0, exclusive_minimum=True)
+    gain_max_dbi: float = bounded(13.0, -60.0, 60.0)
+    gain_min_dbi: float = bounded(-10.0, -60.0, 60.0)
+    plate_rate_max_dps: float = bounded(90.0, 0.0, 3600.0, exclusive_minimum=True)
+
+
+@dataclass(frozen=True)
+class OnboardConfig:
+    companions: bool = True  # one companion computer process per UAV (and the channel)
+    estimator: str = "fusion"
+    antenna_controller: str = "mpcm_pi"
+    avoidance: str = "none"
+    sense_m: float = bounded(10.0, 0.0, 1e5, exclusive_minimum=True)
+    collide_m: float = bounded(1.0, 0.0, 1e5)
+
+
+@dataclass(frozen=True)
+class TelemetryConfig:
+    rates_hz: tuple[tuple[str, float], ...] = tuple(sorted(DEFAULT_RATES_HZ.items()))
+
+    def rate_hz(self, name: str) -> float:
+        return dict(self.rates_hz)[name]
+
+
+@dataclass(frozen=True)
+class GcsConfig:
+    failsafe: str = "continue"  # on ground-station heartbeat loss: "continue" or "hold"
+    heartbeat_timeout_s: float = bounded(5.0, 0.0, 3600.0, exclusive_minimum=True)  # sim time
+    signing_key: str = ""  # 64 hex digits: vehicles then accept only signed commands
+
+
+@dataclass(frozen=True)
+class BusSection:
+    zenoh_connect: tuple[str, ...] = ()
+    lease_s: float = bounded(10.0, 0.5, 3600.0)
+
+
+@dataclass(frozen=True)
+class Start:
+    x_m: float = bounded(0.0, -POSITION_LIMIT_M, POSITION_LIMIT_M)
+    y_m: float = bounded(0.0, -POSITION_LIMIT_M, POSITION_LIMIT_M)
+    alt_m: float = bounded(100.0, -500.0, 20_000.0)
+    heading_deg: float = bounded(0.0, -360.0, 360.0)
+
+
+@dataclass(frozen=True)
+class Mobility:
+    model: str = "hold"
+    speed_min_mps: float = bounded(10.0, 0.0, SPEED_LIMIT_MPS)  # smooth_turn
+    speed_max_mps: float = bounded(15.0, 0.0, SPEED_LIMIT_MPS)  # smooth_turn
+    curvature_sigma_per_m: float = bounded(0.01, 0.0, 10.0)  # smooth_turn
+    mean_hold_s: float = bounded(20.0, 0.0, 1e6, exclusive_minimum=True)  # smooth_turn
+    switch: str = "exact"  # smooth_turn: "exact" 1 - exp(-dt/mean) or "first_order" dt/mean
+    speed_mps: float = bounded(1.0, 0.0, SPEED_LIMIT_MPS)  # random_direction
+    travel_steps: int = bounded(1, 1, 1_000_000)  # random_direction
+
+
+#: the keys each mobility model reads (the others keep their defaults)
+MOBILITY_KEYS = {
+    "smooth_turn": ("speed_min_mps", "speed_max_mps", "curvature_sigma_per_m", "mean_hold_s",
+                    "switch"),
+    "random_direction": ("speed_mps", "travel_steps"),
+    "hold": (),
+}
+
+
+@dataclass(frozen=True)
+class AntennaMount:
+    peer: int = bounded(minimum=1, maximum=MAX_VEHICLES)
+    yaw_deg: float = bounded(0.0, -360.0, 360.0)
+
+
+@dataclass(frozen=True)
+class Environment:
+    gain_max_dbi: float | None = bounded(None, -60.0, 60.0)  # None: the datasheet value
+    gain_min_dbi: float | None = bounded(None, -60.0, 60.0)
+    shift_deg: float = bounded(0.0, -90.0, 90.0)
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    sysid: int = bounded(minimum=1, maximum=MAX_VEHICLES)
+    start: Start = Start()
+    mobility: Mobility = Mobility()
+    antennas: tuple[AntennaMount, ...] = ()
+    environment: Environment = Environment()
+
+
+@dataclass(frozen=True)
+class Scenario:
+    run: RunConfig
+    vehicles: tuple[VehicleConfig, ...]
+    world: WorldConfig = WorldConfig()
+    gps: GpsConfig = GpsConfig()
+    radio: RadioConfig = RadioConfig()
+    antenna: AntennaConfig = AntennaConfig()
+    onboard: OnboardConfig = OnboardConfig()
+    telemetry: TelemetryConfig = TelemetryConfig()
+    bus: BusSection = BusSection()
+    gcs: GcsConfig = GcsConfig()
+    script: tuple[ScriptAction, ...] = ()
+    expect: tuple[Expect, ...] = ()
+    source: str = field(default="<scenario>", compare=False)
+
+    @property
+    def sysids(self) -> tuple[int, ...]:
+        return tuple(v.sysid for v in self.vehicles)
+
+    @functools.cached_property
+    def _by_sysid(self) -> dict[int, VehicleConfig]:  # vehicles look themselves up every tick
+        return {v.sysid: v for v in self.vehicles}
+
+    def vehicle(self, sysid: int) -> VehicleConfig:
+        try:
+            return self._by_sysid[sysid]
+        except KeyError:
+            raise KeyError(f"no vehicle with sysid {sysid} in {self.source}") from None
+
+    def links(self) -> tuple[tuple[int, int], ...]:
+        """Directed links (transmitter, receiver) of the radio topology, sorted."""
+        ids = self.sysids
+        if self.radio.topology == "all":
+            pairs = {(a, b) for a in ids for b in ids if a != b}
+        else:
+            pairs = {p for a, b in self.radio.topology for p in ((a, b), (b, a))}
+        return tuple(sorted(pairs))
+
+    def peers_of(self, sysid: int) -> tuple[int, ...]:
+        """The neighbours ``sysid`` hears over the radio topology, sorted."""
+        return tuple(t for t, r in self.links() if r == sysid)
