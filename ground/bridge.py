@@ -22,14 +22,6 @@ from comms.keys import Keys
 log = logging.getLogger(__name__)
 
 
-def parse_endpoint(text: str) -> tuple[str, int]:
-    """``udp:HOST:PORT`` -> (host, port); raises ValueError with what was expected."""
-    parts = text.split(":")
-    if len(parts) != 3 or parts[0] != "udp" or not parts[2].isdigit():
-        raise ValueError(f"--gcs: expected udp:HOST:PORT, found {text!r}")
-    return parts[1], int(parts[2])
-
-
 class Bridge:
     def __init__(self, keys: Keys, sysids: tuple[int, ...], gcs: tuple[str, int],
                  send: Callable[[str, bytes], None], *, per_vehicle: bool = False,

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
 import logging
 import signal
 import sys
@@ -21,8 +22,10 @@ from comms.scenario import (
     resolve_path,
 )
 from ground import GroundError
+from ground.inputs import BadInput, output_folder, router_reachable, udp_endpoint
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+MAX_ERRORS_SHOWN = 20  # a scenario with thousands of errors prints these, then "and N more"
 
 log = logging.getLogger("swarmlink")
 
@@ -37,10 +40,17 @@ def _load(args) -> object:
 
 
 def _out_dir(args, name: str) -> Path:
-    if args.out:
-        return Path(args.out)
+    """The checked, empty output folder: ``--out`` or ``runs/<name>-<UTC time>`` (made now)."""
+    overwrite = getattr(args, "overwrite", False)
+    if args.out is not None:
+        return output_folder(args.out, overwrite)
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
-    return Path("runs") / f"{name}-{stamp}"
+    base = Path("runs") / f"{name}-{stamp}"
+    path, n = base, 1
+    while path.exists():  # two runs in the same second
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return output_folder(str(path))
 
 
 def _point_latest(out_dir: Path) -> None:
@@ -68,16 +78,8 @@ def _summary(metrics: dict) -> str:
 
 
 def cmd_run(args) -> int:
-    from ground.bridge import parse_endpoint
     from ground.launcher import LaunchError, launch
 
-    scn = _load(args)
-    try:
-        gcs = parse_endpoint(args.gcs) if args.gcs else None
-    except ValueError as exc:
-        print(f"swarmlink run: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    out_dir = _out_dir(args, scn.run.name)
     stop = threading.Event()
 
     def on_signal(signum, _frame):
@@ -86,6 +88,10 @@ def cmd_run(args) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    scn = _load(args)
+    gcs = udp_endpoint(args.gcs) if args.gcs is not None else None
+    router_reachable(scn.bus.zenoh_connect)
+    out_dir = _out_dir(args, scn.run.name)
     try:
         result = launch(scn, out_dir, show_progress=not args.quiet, stop=stop,
                         viewer=args.viewer, gcs=gcs, gcs_per_vehicle=args.gcs_per_vehicle)
@@ -118,23 +124,33 @@ def cmd_scenarios(_args) -> int:
     return EXIT_OK
 
 
+def _at_least(option: str, value: int, minimum: int, maximum: int | None = None) -> None:
+    if value < minimum or (maximum is not None and value > maximum):
+        upper = f" and at most {maximum}" if maximum is not None else ""
+        raise BadInput(f"{option}: expected a whole number of at least {minimum}{upper}, "
+                       f"found {value}")
+
+
 def cmd_batch(args) -> int:
     from ground.batch import run_batch
 
+    _at_least("--runs", args.runs, 1, 100_000)
+    _at_least("--jobs", args.jobs, 1, 256)
     scn = _load(args)
-    out_dir = Path(args.out) if args.out else _out_dir(args, f"{scn.run.name}-batch")
+    out_dir = _out_dir(args, f"{scn.run.name}-batch")
     summary = run_batch(scn, args.runs, jobs=args.jobs, out_dir=out_dir)
     print(summary.table())
     print(f"output: {out_dir / 'batch.json'}")
     return EXIT_OK
 
 
-def _csv(kind, text: str) -> list:
+def _csv(option: str, kind, text: str) -> list:
     try:
         return [kind(v) for v in text.split(",") if v]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a comma-separated list, found {text!r}") \
-            from None
+        what = "whole numbers" if kind is int else "names"
+        raise BadInput(f"{option}: expected a comma-separated list of {what}, "
+                       f"found {text!r}") from None
 
 
 def cmd_airspace(args) -> int:
@@ -142,17 +158,28 @@ def cmd_airspace(args) -> int:
     from ground.airspace import AirspaceParams
     from ground.airspace_report import run_airspace, table, write
 
-    protocols = _csv(str, args.protocol)
+    protocols = _csv("--protocol", str, args.protocol)
     bad = [p for p in protocols if p not in PROTOCOLS]
-    fleet = _csv(int, args.vehicles)
+    fleet = _csv("--vehicles", int, args.vehicles)
     errors = []
+    if not protocols:
+        errors.append(f"--protocol: expected some of {', '.join(PROTOCOLS)}, found none")
+    if fleet and max(fleet) > 10_000:
+        errors.append(f"--vehicles: expected fleet sizes <= 10000, found {max(fleet)}")
+    for name, hi in (("steps", 100_000_000), ("travel_steps", 1_000_000)):
+        value = getattr(args, name)
+        if not 1 <= value <= hi:
+            errors.append(f"--{name.replace('_', '-')}: expected a whole number in 1-{hi}, "
+                          f"found {value}")
     if bad:
         errors.append(f"--protocol: expected some of {', '.join(PROTOCOLS)}, found {bad}")
     if not fleet or min(fleet) < 2:
         errors.append(f"--vehicles: expected fleet sizes >= 2, found {args.vehicles!r}")
     for name in ("box_m", "speed_mps", "sense_m", "collide_m"):
-        if not getattr(args, name) > 0:
-            errors.append(f"--{name.replace('_', '-')}: expected > 0, found {getattr(args, name)}")
+        value = getattr(args, name)
+        if not 0 < value <= 1e6:  # also false for nan
+            errors.append(f"--{name.replace('_', '-')}: expected a number in (0, 1e6], "
+                          f"found {value}")
     if not 0 < args.threshold < 1:
         errors.append(f"--threshold: expected a probability in (0, 1), found {args.threshold}")
     if args.collide_m >= args.sense_m:
@@ -167,31 +194,23 @@ def cmd_airspace(args) -> int:
                             travel_steps=args.travel_steps, seed=args.seed,
                             steps_per_replica=min(args.steps, 4000),
                             burn_in=min(1000, args.steps))
+    out = output_folder("runs/airspace", overwrite=True) if args.out is None \
+        else output_folder(args.out, args.overwrite)
     report, results = run_airspace(protocols, fleet, params, args.threshold)
     print(table(report))
-    out = Path(args.out) if args.out else Path("runs") / "airspace"
     for path in write(report, results, params, out):
         print(f"wrote {path}")
     return EXIT_OK
 
 
 def cmd_bridge(args) -> int:
-    import json
-
     from comms.bus import BusConfig, ZenohBus
     from comms.keys import Keys
-    from ground.bridge import Bridge, parse_endpoint
+    from ground.bridge import Bridge
 
-    try:
-        gcs = parse_endpoint(args.gcs)
-        info = json.loads((Path(args.run) / "bus.json").read_text())
-    except ValueError as exc:
-        print(f"swarmlink bridge: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except OSError as exc:
-        print(f"swarmlink bridge: expected a running run's folder with bus.json, found: {exc}",
-              file=sys.stderr)
-        return EXIT_BAD_INPUT
+    gcs = udp_endpoint(args.gcs)
+    info = _bus_info(Path(args.run))
+    router_reachable((info["router"],), f"{args.run}/bus.json: router")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -214,6 +233,26 @@ def cmd_bridge(args) -> int:
     return EXIT_OK
 
 
+def _bus_info(run: Path) -> dict:
+    """A running run's bus.json: its prefix, router endpoint and sysids."""
+    path = run / "bus.json"
+    try:
+        info = json.loads(path.read_text())
+    except OSError as exc:
+        raise BadInput(f"{path}: expected a running run's folder with bus.json, found "
+                       f"{exc.strerror}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BadInput(f"{path}: expected the JSON written by swarmlink run, found {exc}") \
+            from None
+    ok = (isinstance(info, dict) and isinstance(info.get("prefix"), str)
+          and isinstance(info.get("router"), str) and isinstance(info.get("sysids"), list)
+          and all(isinstance(s, int) for s in info["sysids"]))
+    if not ok:
+        raise BadInput(f"{path}: expected keys prefix (string), router (string) and sysids "
+                       f"(integers), found {json.dumps(info)[:80]}")
+    return info
+
+
 def cmd_test(args) -> int:
     from ground.scenario_tests import collect, junit, run_all, table
 
@@ -222,7 +261,8 @@ def cmd_test(args) -> int:
         print("swarmlink test: no scenario with [[expect]] found in "
               + ", ".join(args.targets), file=sys.stderr)
         return EXIT_BAD_INPUT
-    out = Path(args.out) if args.out else _out_dir(args, "test")
+    _at_least("--jobs", args.jobs, 1, 256)
+    out = _out_dir(args, "test")
     results = run_all(scenarios, out, inprocess=args.inprocess, jobs=args.jobs)
     print(table(results))
     if args.junit:
@@ -242,7 +282,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="override a scenario value (repeatable)")
         if run_options:
             sp.add_argument("--seed", type=int)
-            sp.add_argument("--out", help="output folder (default runs/<name>-<UTC time>)")
+            out_options(sp)
+
+    def out_options(sp, default: str = "runs/<name>-<UTC time>"):
+        sp.add_argument("--out", help=f"output folder (default {default}); must be new or empty")
+        sp.add_argument("--overwrite", action="store_true",
+                        help="clear --out first (only a previous swarmlink output)")
 
     run = sub.add_parser("run", help="launch the multi-process co-simulation")
     scenario_args(run)
@@ -276,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument("--jobs", type=int, default=1)
     test.add_argument("--junit", help="write JUnit XML here")
     test.add_argument("--inprocess", action="store_true", help="run without processes")
-    test.add_argument("--out", help="output folder (default runs/test-<UTC time>)")
+    out_options(test, "runs/test-<UTC time>")
     test.set_defaults(func=cmd_test)
 
     bridge = sub.add_parser("bridge", help="connect ground stations to a running swarm")
@@ -297,7 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
     air.add_argument("--travel-steps", type=int, default=1, dest="travel_steps")
     air.add_argument("--threshold", type=float, default=0.05)
     air.add_argument("--seed", type=int, default=1)
-    air.add_argument("--out", help="output folder (default runs/airspace)")
+    out_options(air, "runs/airspace, replaced each time")
     air.set_defaults(func=cmd_airspace)
     return p
 
@@ -313,8 +358,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except ScenarioError as exc:
-        for line in exc.errors:
+        for line in exc.errors[:MAX_ERRORS_SHOWN]:
             print(line, file=sys.stderr)
+        if len(exc.errors) > MAX_ERRORS_SHOWN:
+            print(f"and {len(exc.errors) - MAX_ERRORS_SHOWN} more", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BadInput as exc:
+        print(f"swarmlink {args.command}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except GroundError as exc:
         print(f"swarmlink: {exc}", file=sys.stderr)

@@ -47,6 +47,7 @@ log = logging.getLogger(__name__)
 NODE_MODE = "client"
 SHUTDOWN_GRACE_S = 1.5  # after the stop message, before SIGTERM
 TERM_GRACE_S = 2.5  # after SIGTERM, before SIGKILL (total stays under 5 s)
+RECORDER_DRAIN_S = 120.0  # the Rerun recorder may take this long to log its queue, then SIGTERM
 
 
 class LaunchError(GroundError):
@@ -107,8 +108,20 @@ class Children:
         except OSError:
             return ""
 
-    def shutdown(self, grace_s: float = SHUTDOWN_GRACE_S) -> dict[str, int]:
-        """Wait for a clean exit, then SIGTERM, then SIGKILL; returns the exit codes."""
+    def last_line(self, name: str) -> str:
+        """The last non-empty line of a node's log (a crashed node's exception)."""
+        lines = [ln for ln in self.log_tail(name, 40).splitlines() if ln.strip()]
+        return lines[-1].strip() if lines else "(empty log)"
+
+    def shutdown(self, grace_s: float = SHUTDOWN_GRACE_S,
+                 patient: dict[str, float] | None = None) -> dict[str, int]:
+        """Wait for a clean exit, then SIGTERM, then SIGKILL; returns the exit codes.
+
+        A child named in ``patient`` is given that many seconds to exit by itself first.
+        """
+        for name, wait_s in (patient or {}).items():
+            if name in self.procs:
+                _wait(self.procs[name], time.monotonic() + wait_s)
         deadline = time.monotonic() + grace_s
         for proc in self.procs.values():
             _wait(proc, deadline)
@@ -125,6 +138,7 @@ class Children:
                 proc.wait()
         for f in self._files:
             f.close()
+        self._files.clear()
         return {name: p.returncode for name, p in self.procs.items()}
 
 
@@ -183,6 +197,7 @@ class LiveRun:
         self._closing: queue.SimpleQueue[int | None] = queue.SimpleQueue()
         self._closed = threading.Condition()
         self._listeners: list[Callable[[str, int, bytes], None]] = []
+        self.crashed: list[str] = []  # nodes (or the recorder thread) that died of an error
 
     # ------------------------------------------------------------------ start
     def __enter__(self) -> LiveRun:
@@ -233,7 +248,9 @@ class LiveRun:
         missing = self.master.wait_joined(scn.run.join_timeout_s, self.children.first_failure,
                                           also)
         failed = self.children.first_failure()
-        if missing or failed:
+        if self.stop.is_set():  # interrupted while starting: finish() writes what there is
+            log.warning("interrupted during start-up")
+        elif missing or failed:
             self.master.send_stop(0)
             self.children.shutdown(grace_s=0.5)
             self._closing.put(None)
@@ -263,14 +280,26 @@ class LiveRun:
     def _close_ticks(self) -> None:
         # the recorder decodes each closed tick on its own thread, off the barrier's path;
         # every payload of a closed tick is queued by then (it came before its sender's ack)
-        while (tick := self._closing.get()) is not None:
-            for q in self._queues:
-                for key, payload, att in q.drain():
-                    self._feed(key, payload, att)
-            self.recorder.close_tick(tick)
-            self._publish_events()
+        try:
+            while (tick := self._closing.get()) is not None:
+                for q in self._queues:
+                    for key, payload, att in q.drain():
+                        self._feed(key, payload, att)
+                self.recorder.close_tick(tick)
+                self._publish_events()
+                with self._closed:
+                    self._closed.notify_all()
+        except Exception as exc:  # outputs would stop silently: stop the run, fail it
+            log.exception("the recorder thread died")
+            self._crash("recorder-thread", f"{type(exc).__name__}: {exc}")
+            self.stop.set()
             with self._closed:
                 self._closed.notify_all()
+
+    def _crash(self, name: str, line: str) -> None:
+        self.crashed.append(name)
+        self.recorder.event(self.master.stats.ticks * self.scn.run.dt_s, "node_crashed",
+                            node=name, error=line)
 
     def _publish_events(self) -> None:
         """New events to the bus, for the Rerun recorder (and any listener)."""
@@ -300,6 +329,9 @@ class LiveRun:
 
     def _on_lost(self, name: str, tick: int, reason: str) -> None:
         t_s = tick * self.scn.run.dt_s
+        code = self.children.procs[name].poll() if name in self.children.procs else None
+        if code is not None and code > 0:  # died of an error (a signal gives code < 0)
+            self._crash(name, self.children.last_line(name))
         if name.startswith("vehicle-"):
             self.recorder.vehicle_lost(int(name.split("-")[1]), t_s, reason)
         else:
@@ -375,26 +407,50 @@ class LiveRun:
         for proc in self.children.procs.values():  # frozen nodes must run to die cleanly
             if proc.poll() is None:
                 proc.send_signal(signal.SIGCONT)
-        codes = self.children.shutdown()
+        t_stop = time.monotonic()
+        codes = self.children.shutdown(patient={RECORDER_NODE: RECORDER_DRAIN_S})
         if self.bridge is not None:
             self.bridge.close()
         self.bus.close()
         rec = self.recorder
         rec.late = dict(stats.late)
+        t_end = stats.ticks * self.scn.run.dt_s
+        self._judge_recorder(codes, time.monotonic() - t_stop, t_end)
         for name, code in sorted(codes.items()):
-            if code not in (0, -signal.SIGTERM, -signal.SIGKILL) and name not in self.master.lost:
-                rec.node_lost(name, stats.ticks * self.scn.run.dt_s, f"exit code {code}")
+            if name in self.master.lost or name in self.crashed:
+                continue
+            if code is not None and code > 0:
+                self._crash(name, self.children.last_line(name))
+            elif code not in (0, -signal.SIGTERM, -signal.SIGKILL):
+                rec.node_lost(name, t_end, f"exit code {code}")
         interrupted = stats.stopped_early or self.stop.is_set() and stats.ticks < self.scn.run.ticks
         metrics = rec.metrics(mode=self.scn.run.mode, wall_s=wall_s, interrupted=interrupted)
         metrics["startup_s"] = self.t_run - self.t_wall
         metrics["barrier"] = {"phases": stats.phases,
                               "mean_phase_ms": 1e3 * stats.barrier_wait_s / max(1, stats.phases)}
+        every_vehicle_lost = all(f"vehicle-{s}" in self.master.lost for s in self.scn.sysids)
+        metrics["crashed"] = sorted(self.crashed)
         outcomes = rec.evaluate(metrics)
         rec.write(metrics)
-        failed = interrupted or not all(o.passed for o in outcomes)
+        failed = (interrupted or bool(self.crashed) or every_vehicle_lost
+                  or not all(o.passed for o in outcomes))
         self.result = RunResult(self.out_dir, metrics, 1 if failed else 0, list(self.master.lost),
                                 stats)
         return self.result
+
+
+    def _judge_recorder(self, codes: dict[str, int], drain_s: float, t_end: float) -> None:
+        """The Rerun recorder exits by itself once its queue is logged; say if it could not."""
+        if RECORDER_NODE not in codes or RECORDER_NODE in self.master.lost:
+            return
+        code = codes[RECORDER_NODE]
+        if code != 0 and drain_s >= RECORDER_DRAIN_S:
+            self.crashed.append(RECORDER_NODE)
+            self.recorder.event(t_end, "recorder_incomplete", node=RECORDER_NODE,
+                                reason=f"still logging {RECORDER_DRAIN_S:g} s after the stop")
+        elif drain_s > SHUTDOWN_GRACE_S:
+            self.recorder.event(t_end, "recorder_behind", node=RECORDER_NODE,
+                                drain_s=round(drain_s, 3))
 
 
 def launch(scn: Scenario, out_dir: Path, *, show_progress: bool = True,

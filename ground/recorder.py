@@ -24,6 +24,7 @@ from comms.channel import LINK_DTYPE, table_from_bytes
 from comms.codec import DecodeStats, decode, scan, unpack
 from comms.dialect import swarmlink as mav
 from comms.scenario import Scenario
+from ground.csvstream import CsvStream
 from ground.expect import Outcome, check_all
 from ground.linkstats import LinkStats
 
@@ -103,8 +104,13 @@ class Recorder:
         self.tracks = {s: VehicleTrack() for s in scn.sysids}
         self.events: list[dict[str, Any]] = []
         self.ticks_closed = 0
-        self.truth_rows: list[tuple] = []
-        self.plate_rows: list[tuple] = []
+        if out_dir is not None:
+            out_dir.mkdir(parents=True, exist_ok=True)
+        csv = (lambda name: out_dir / name) if out_dir is not None else (lambda name: None)
+        self.truth_csv = CsvStream(csv("truth.csv"), TRUTH_COLUMNS)
+        self.plate_csv = CsvStream(csv("plates.csv"), PLATE_COLUMNS)
+        self.estimate_csv = CsvStream(csv("estimates.csv"), ESTIMATE_COLUMNS,
+                                      window=TRUTH_HISTORY_TICKS)
         self.late: dict[str, int] = {}
         self.link_stats = LinkStats(scn)
         self._tick_xy: dict[int, dict[int, tuple[float, float]]] = {}
@@ -115,7 +121,6 @@ class Recorder:
         self._truth_hist: dict[int, dict[int, tuple[float, float, float]]] = {}
         self._estimates: list[tuple[int, int, Any]] = []  # (tick received, observer, msg)
         self.estimation: dict[tuple[int, int], EstimationTrack] = {}
-        self.estimate_rows: list[tuple] = []
         self.intention: dict[tuple[int, int], dict[str, Any]] = {}
         self.learning: dict[tuple[int, int], dict[str, Any]] = {}
         # time series that expectations ask for: path -> [(t_s, value)]
@@ -169,6 +174,8 @@ class Recorder:
                     self._telemetry(sysid, payload)
             self._collisions(t)
             self._judge_estimates(t)
+        for stream in (self.truth_csv, self.plate_csv, self.estimate_csv):
+            stream.closed_tick(tick)
         self.ticks_closed = max(self.ticks_closed, tick + 1)
 
     def _onboard(self, tick: int, sysid: int, payload: bytes) -> None:
@@ -257,7 +264,7 @@ class Recorder:
             if math.isfinite(gps_err):
                 track.gps_samples += 1
                 track.gps_error_sum += gps_err
-            self.estimate_rows.append((at, at * dt, observer, msg.target_sysid,
+            self.estimate_csv.add((at, at * dt, observer, msg.target_sysid,
                                        track.estimator, msg.x_m, msg.y_m, msg.heading_rad,
                                        tx, ty, th, pos_err, gps_err, nees,
                                        msg.switch_probability))
@@ -283,7 +290,7 @@ class Recorder:
             if msgid == mav.MAVLINK_MSG_ID_SWARM_TRUTH:
                 row = (tick, t_s, sysid, msg.x_m, msg.y_m, msg.z_m, msg.heading_rad,
                        msg.speed_mps, msg.turn_rate_rps, msg.control_mode, msg.gps_fix)
-                self.truth_rows.append(row)
+                self.truth_csv.add(row)
                 for path, who, col in self._vehicle_series:
                     if who == sysid:
                         self.series[path].append((t_s, float(row[col])))
@@ -292,7 +299,7 @@ class Recorder:
                                                                 msg.heading_rad)
                 self._track(track, tick, t_s, sysid, msg)
             elif msgid == mav.MAVLINK_MSG_ID_SWARM_PLATE_TRUTH:
-                self.plate_rows.append((tick, t_s, sysid, msg.plate_id, msg.peer_sysid,
+                self.plate_csv.add((tick, t_s, sysid, msg.plate_id, msg.peer_sysid,
                                         msg.heading_rad, msg.plate_rate_rps))
 
     def _track(self, track: VehicleTrack, tick: int, t_s: float, sysid: int, msg) -> None:
@@ -392,22 +399,14 @@ class Recorder:
         events = sorted(self.events, key=lambda e: e["t_s"])  # stable: same-time order kept
         write_text_atomic(self.out_dir / "events.jsonl",
                           "".join(json.dumps(e, sort_keys=True) + "\n" for e in events))
-        write_text_atomic(self.out_dir / "truth.csv", _csv(TRUTH_COLUMNS, self.truth_rows))
-        write_text_atomic(self.out_dir / "plates.csv", _csv(PLATE_COLUMNS, self.plate_rows))
-        write_text_atomic(self.out_dir / "estimates.csv",
-                          _csv(ESTIMATE_COLUMNS, self.estimate_rows))
+        for stream in (self.truth_csv, self.plate_csv, self.estimate_csv):
+            stream.close()
 
 
 @functools.lru_cache(maxsize=8)
 def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs i < j of n items (numpy builds them from an n x n mask every call)."""
     return np.triu_indices(n, 1)
-
-
-def _csv(columns: tuple[str, ...], rows: list[tuple]) -> str:
-    lines = [",".join(columns)]
-    lines += [",".join(repr(v) for v in row) for row in sorted(rows, key=lambda r: r[:4])]
-    return "\n".join(lines) + "\n"
 
 
 def write_text_atomic(path: Path, text: str) -> None:

@@ -6,6 +6,13 @@ and logs each on the ``sim_time`` (duration) and ``tick`` (sequence) timelines
 of the payload's stamp, into ``run.rrd``. The stop message, SIGTERM or SIGINT
 make it flush and close the file with its footer.
 
+Zenoh's callbacks only append to a queue; one worker thread does the logging.
+So a recorder that falls behind never holds up Zenoh's receive path, whose
+back-pressure (congestion control BLOCK) would stall the launcher's router and
+with it the clock and the acks. It drains its whole queue before it closes the
+file, says in its log when it runs behind (``backlog``), and exits 1 if the
+worker dies, which fails the run.
+
 Entity paths (see the README): ``world/uav/<sysid>`` (position, label; red
 while GPS is denied), ``world/uav/<sysid>/trail``, ``world/uav/<sysid>/antenna``
 (boresight arrows), ``world/uav/<sysid>/beam`` (main-lobe fans),
@@ -47,6 +54,7 @@ FAN_RANGE_M = 40.0  # drawn length of an antenna's beam fan
 GPS_OK, GPS_DENIED = (40, 120, 255), (255, 60, 60)
 TRAIL_TICKS = 300  # trail length (30 s at 10 Hz), re-logged every TRAIL_EVERY ticks
 TRAIL_EVERY = 10
+BACKLOG_WARN = 10_000  # queued samples before the first "backlog" warning (then doubling)
 
 
 def rssi_colours(rssi_dbm: np.ndarray, sensitivity_dbm: float) -> np.ndarray:
@@ -241,6 +249,9 @@ def main(argv: list[str] | None = None) -> int:
         rec.save(args.rrd, default_blueprint=blueprint(rrb))
     recorder = RerunRecorder(rr, rec, scn)
     stop = threading.Event()
+    queue: deque = deque()  # (handler, key, payload, attachment); appends are atomic
+    work = threading.Event()
+    failure: list[BaseException] = []
 
     def on_truth(key: str, payload: bytes, att: bytes | None) -> None:
         stamp = decode_stamp(att)
@@ -262,6 +273,35 @@ def main(argv: list[str] | None = None) -> int:
 
     def on_event(_key: str, payload: bytes, _att: bytes | None) -> None:
         recorder.event(json.loads(payload))
+
+    def queued(handler):
+        def callback(key: str, payload: bytes, att: bytes | None) -> None:
+            queue.append((handler, key, payload, att))
+            work.set()
+        return callback
+
+    def worker() -> None:
+        warned_at = BACKLOG_WARN
+        try:
+            while not (done.is_set() and not queue):
+                if not queue:
+                    work.wait(0.2)
+                    work.clear()
+                    continue
+                if len(queue) >= warned_at:
+                    log.warning("backlog: %d samples waiting (recording behind the run)",
+                                len(queue))
+                    warned_at *= 2
+                handler, key, payload, att = queue.popleft()
+                handler(key, payload, att)
+        except BaseException as exc:  # the run must fail loudly, not lose the rest silently
+            log.exception("recorder worker died")
+            failure.append(exc)
+            stop.set()
+
+    done = threading.Event()
+    thread = threading.Thread(target=worker, name="rerun-worker", daemon=True)
+    thread.start()
 
     final: dict[str, object] = {}
 
@@ -286,21 +326,31 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     with ZenohBus(cfg) as bus:
-        bus.subscribe(keys.uav_all("truth"), on_truth)
-        bus.subscribe(keys.links, on_links)
-        bus.subscribe(keys.uav_all("onboard"), on_onboard)
-        bus.subscribe(keys.events, on_event)
+        bus.subscribe(keys.uav_all("truth"), queued(on_truth))
+        bus.subscribe(keys.links, queued(on_links))
+        bus.subscribe(keys.uav_all("onboard"), queued(on_onboard))
+        bus.subscribe(keys.events, queued(on_event))
         bus.subscribe(keys.clock, on_clock)
-        bus.subscribe(keys.ack_all, on_ack)
+        bus.subscribe(keys.ack_all, queued(on_ack))
         bus.subscribe_liveliness(keys.alive(MASTER_NODE),
                                  lambda _k, alive: None if alive else stop.set())
         bus.declare_token(keys.alive(RECORDER_NODE))
         while not stop.wait(0.2):
             pass
-        # the stop message can overtake the last samples' callbacks: drain them (<= 2 s)
+        # the stop message can overtake the last samples' callbacks: wait for the last
+        # tick's truth to arrive (<= 2 s), then log the whole queue
         deadline = time.monotonic() + 2.0
-        while not complete() and time.monotonic() < deadline:
+        while not failure and (queue or not complete()) and time.monotonic() < deadline:
             stop.wait(0.01)
+        done.set()
+        work.set()
+        thread.join()
+    if failure:
+        log.error("recorder failed: %s", failure[0])
+        with recorder.lock:
+            rec.flush()
+            rec.disconnect()
+        return 1
     with recorder.lock:
         rec.flush()
         rec.disconnect()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+
 import numpy as np
 
 from controllers.sense_avoid import SenseAndAvoid
@@ -32,7 +34,7 @@ def test_reverse_sends_a_velocity_away_from_the_intruder_every_tick():
     assert np.allclose([cmd.vx_east_mps, cmd.vy_north_mps], [-5.0, 0.0])
 
 
-def test_the_left_vehicle_holds_through_its_flight_controller_and_then_resumes():
+def test_the_left_vehicle_holds_through_its_flight_controller_and_then_resumes(tmp_path):
     # two UAVs flying at each other along the x axis; UAV 1 is on the left and must yield
     scn = make_scenario(
         run={"duration_s": 25.0},
@@ -46,9 +48,11 @@ def test_the_left_vehicle_holds_through_its_flight_controller_and_then_resumes()
              "mobility": {"model": "smooth_turn", "speed_min_mps": 2.0, "speed_max_mps": 2.0,
                           "curvature_sigma_per_m": 0.0, "mean_hold_s": 1e6}},
         ])
-    run = InProcessRun(scn)
+    run = InProcessRun(scn, tmp_path)
     run.run()
-    modes = {s: [r[9] for r in run.recorder.truth_rows if r[2] == s] for s in (1, 2)}
+    with (tmp_path / "truth.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    modes = {s: [int(r["control_mode"]) for r in rows if int(r["sysid"]) == s] for s in (1, 2)}
     first_hold = {s: modes[s].index(1) for s in (1, 2)}
     # UAV 1 yields first (UAV 2 closes in on its right) while UAV 2 keeps flying; once UAV 2
     # has passed, it is the one on the left and yields in turn

@@ -1,0 +1,62 @@
+"""CSV outputs written as the run goes, in the order a sort at the end would give.
+
+Each file has a window: the number of ticks after tick t during which a row
+of tick t may still come (0 for truth and plates in lockstep, where a tick's
+rows all come as it closes; the recorder's truth history for estimates, which
+are judged up to that many ticks back). A `CsvStream` holds the rows inside
+the window and, as each tick closes, writes the rows that are final, sorted by
+their first four columns. The file is therefore byte-identical to sorting
+every row at the end, memory stays bounded by the window, and a launcher
+killed mid-run leaves every final row on disk (each flush reaches the OS; the
+close fsyncs). A row that comes after its window (a realtime straggler) is
+written when it comes, out of order, never dropped.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def format_row(row: tuple) -> str:
+    return ",".join(repr(v) for v in row)
+
+
+class CsvStream:
+    """One CSV file (or none, with ``path=None``: rows are counted and discarded)."""
+
+    def __init__(self, path: Path | None, columns: tuple[str, ...], window: int = 0) -> None:
+        self.window = window
+        self.rows = 0
+        self._held: list[tuple] = []
+        self._file = None
+        if path is not None:
+            self._file = path.open("w")
+            self._file.write(",".join(columns) + "\n")
+
+    def add(self, row: tuple) -> None:
+        self._held.append(row)
+        self.rows += 1
+
+    def closed_tick(self, tick: int) -> None:
+        """Write the rows of ticks up to ``tick - window``: no row can come before them now."""
+        final = tick - self.window
+        if self._held and min(r[0] for r in self._held) <= final:
+            ready = [r for r in self._held if r[0] <= final]
+            self._held = [r for r in self._held if r[0] > final]
+            self._write(ready)
+
+    def _write(self, rows: list[tuple]) -> None:
+        if self._file is not None and rows:
+            rows.sort(key=lambda r: r[:4])
+            self._file.write("\n".join(map(format_row, rows)) + "\n")
+            self._file.flush()
+
+    def close(self) -> None:
+        """Write every held row and close the file (idempotent)."""
+        held, self._held = self._held, []
+        self._write(held)
+        if self._file is not None:
+            os.fsync(self._file.fileno())
+            self._file.close()
+            self._file = None
