@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow bench lint dialect clean
+.PHONY: demo test test-slow soak bench lint dialect clean
 
 $(STAMP): pyproject.toml comms/dialect/swarmlink.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -21,6 +21,10 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
+
+# long runs with recording on: every tick kept, memory flat (about 15 min on 2 cores)
+soak: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow tests/integration/test_soak.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_channel.py

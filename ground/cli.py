@@ -80,7 +80,11 @@ def _summary(metrics: dict) -> str:
 def cmd_run(args) -> int:
     from ground.launcher import LaunchError, launch
 
-    stop = threading.Event()
+    scn = _load(args)
+    gcs = udp_endpoint(args.gcs) if args.gcs is not None else None
+    router_reachable(scn.bus.zenoh_connect)
+    out_dir = _out_dir(args, scn.run.name)
+    stop = threading.Event()  # from here on, a signal ends the run with a complete folder
 
     def on_signal(signum, _frame):
         log.warning("signal %d: stopping the run", signum)
@@ -88,10 +92,6 @@ def cmd_run(args) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    scn = _load(args)
-    gcs = udp_endpoint(args.gcs) if args.gcs is not None else None
-    router_reachable(scn.bus.zenoh_connect)
-    out_dir = _out_dir(args, scn.run.name)
     try:
         result = launch(scn, out_dir, show_progress=not args.quiet, stop=stop,
                         viewer=args.viewer, gcs=gcs, gcs_per_vehicle=args.gcs_per_vehicle)

@@ -46,6 +46,7 @@ from comms.codec import decode
 from comms.keys import Keys
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
 from comms.scenario import Scenario, load_scenario
+from ground.rerun_columns import ColumnBatcher
 
 log = logging.getLogger(__name__)
 
@@ -85,6 +86,7 @@ class RerunRecorder:
 
     def __init__(self, rr, rec, scn: Scenario) -> None:
         self.rr, self.rec, self.scn = rr, rec, scn
+        self.columns = ColumnBatcher(rr, rec, scn.run.dt_s)
         self.lock = threading.Lock()
         self.dt = scn.run.dt_s
         self.links = scn.links()
@@ -99,6 +101,9 @@ class RerunRecorder:
         n, d = scn.antenna.elements, scn.antenna.spacing_wavelengths
         cos_null = 1.0 - 1.0 / (2.0 * n * d)
         self.half_beam_rad = math.acos(cos_null) if -1.0 <= cos_null <= 1.0 else math.pi / 2
+        self.fan_offsets = np.linspace(-self.half_beam_rad, self.half_beam_rad, 9)
+        ellipse = np.linspace(0.0, 2.0 * math.pi, 33)
+        self.unit_circle = np.stack([np.cos(ellipse), np.sin(ellipse)])  # (2, 33)
         ring = np.linspace(0, 2 * math.pi, 49)
         self.circle = np.stack([np.cos(ring), np.sin(ring), np.zeros_like(ring)], 1) \
             * scn.onboard.sense_m if scn.onboard.avoidance != "none" else None
@@ -122,53 +127,56 @@ class RerunRecorder:
             return
         plates = [m for m in msgs if m.get_type() == "SWARM_PLATE_TRUTH"]
         p = (body.x_m, body.y_m, body.z_m)
+        add = self.columns.add
         with self.lock:
             self.truth_samples += 1
             self.last_tick[sysid] = max(tick, self.last_tick.get(sysid, -1))
             self.positions[tick][sysid] = p
             self.latest[sysid] = p
-            self._time(tick)
             colour = GPS_OK if body.gps_fix else GPS_DENIED  # red while GPS is denied
-            self.rec.log(f"world/uav/{sysid}", rr.Points3D([p], radii=[3.0], colors=[colour],
-                                                           labels=[f"UAV {sysid}"]))
+            add(f"world/uav/{sysid}", rr.Points3D, tick, "positions", positions=[p],
+                radii=[3.0], colors=[colour], labels=[f"UAV {sysid}"])
             if plates:
                 vec = [(30 * math.cos(m.heading_rad), 30 * math.sin(m.heading_rad), 0.0)
                        for m in plates]
-                self.rec.log(f"world/uav/{sysid}/antenna",
-                             rr.Arrows3D(vectors=vec, origins=[p] * len(vec),
-                                         labels=[f"to {m.peer_sysid}" for m in plates]))
-                self.rec.log(f"world/uav/{sysid}/beam", rr.LineStrips3D(
-                    [self._fan(p, m.heading_rad) for m in plates], colors=[(255, 200, 0, 120)]))
+                add(f"world/uav/{sysid}/antenna", rr.Arrows3D, tick, "vectors", vectors=vec,
+                    origins=[p], labels=[f"to {m.peer_sysid}" for m in plates])
+                add(f"world/uav/{sysid}/beam", rr.LineStrips3D, tick, "strips",
+                    strips=[self._fan(p, m.heading_rad) for m in plates],
+                    colors=[(255, 200, 0, 120)])
             if self.circle is not None:
-                self.rec.log(f"world/uav/{sysid}/sensing",
-                             rr.LineStrips3D([self.circle + np.array(p)],
-                                             colors=[(160, 160, 160)]))
+                add(f"world/uav/{sysid}/sensing", rr.LineStrips3D, tick, "strips",
+                    strips=[self.circle + np.array(p)], colors=[(160, 160, 160)])
             trail = self.trails[sysid]
             trail.append(p)
             if tick % TRAIL_EVERY == 0 and len(trail) > 1:
-                self.rec.log(f"world/uav/{sysid}/trail", rr.LineStrips3D([list(trail)]))
+                add(f"world/uav/{sysid}/trail", rr.LineStrips3D, tick, "strips",
+                    strips=[np.array(trail)])
 
-    def _fan(self, p: tuple, heading: float) -> list[tuple]:
+    def _fan(self, p: tuple, heading: float) -> np.ndarray:
         """The beam's outline: apex, the arc between the first nulls, back to the apex."""
-        arc = np.linspace(heading - self.half_beam_rad, heading + self.half_beam_rad, 9)
-        edge = [(p[0] + FAN_RANGE_M * math.cos(a), p[1] + FAN_RANGE_M * math.sin(a), p[2])
-                for a in arc]
-        return [p, *edge, p]
+        arc = heading + self.fan_offsets
+        fan = np.empty((len(arc) + 2, 3))
+        fan[:] = p
+        fan[1:-1, 0] += FAN_RANGE_M * np.cos(arc)
+        fan[1:-1, 1] += FAN_RANGE_M * np.sin(arc)
+        return fan
 
     def link_table(self, tick: int, payload: bytes) -> None:
         rr = self.rr
         table = table_from_bytes(payload)
         active = table["active"].astype(bool)
+        add = self.columns.add
         with self.lock:
             truth_xyz = self.positions.pop(tick, {})
             for old in [t for t in self.positions if t < tick - 5]:
                 del self.positions[old]
-            self._time(tick)
             rssi = np.where(active, table["rssi_dbm"], np.nan)
-            self.rec.log("plots/links/rssi_dbm", rr.Scalars(rssi))
-            self.rec.log("plots/links/delivered", rr.Scalars(table["delivered"].astype(float)))
-            self.rec.log("plots/links/pointing_error_rad",
-                         rr.Scalars(np.where(active, table["pointing_error_rad"], np.nan)))
+            add("plots/links/rssi_dbm", rr.Scalars, tick, "scalars", scalars=rssi)
+            add("plots/links/delivered", rr.Scalars, tick, "scalars",
+                scalars=table["delivered"].astype(float))
+            add("plots/links/pointing_error_rad", rr.Scalars, tick, "scalars",
+                scalars=np.where(active, table["pointing_error_rad"], np.nan))
             strips, colours = [], []
             for k in np.flatnonzero(active & (table["delivered"] > 0)):
                 a, b = int(table["tx"][k]), int(table["rx"][k])
@@ -176,11 +184,13 @@ class RerunRecorder:
                     strips.append([truth_xyz[a], truth_xyz[b]])
                     colours.append(rssi_colours(np.array([rssi[k]]),
                                                 self.scn.radio.sensitivity_dbm)[0])
-            self.rec.log("world/links", rr.LineStrips3D(strips, colors=colours or None))
+            add("world/links", rr.LineStrips3D, tick, "strips", strips=strips, colors=colours)
             wall = time.monotonic() - self.t0
             if wall > 0:
-                self.rec.log("plots/run/real_time_factor", rr.Scalars(tick * self.dt / wall))
+                add("plots/run/real_time_factor", rr.Scalars, tick, "scalars",
+                    scalars=[tick * self.dt / wall])
             self.logged_ticks = max(self.logged_ticks, tick + 1)
+            self.columns.tick_done(tick)
 
     def onboard(self, observer: int, payload: bytes) -> None:
         """Estimates, at the tick each refers to: a point and its 2-sigma ellipse."""
@@ -194,23 +204,23 @@ class RerunRecorder:
             values, vectors = np.linalg.eigh(cov)
             axes = vectors * (2.0 * np.sqrt(np.maximum(values, 0.0)))
             z = self.latest.get(m.target_sysid, (0.0, 0.0, 0.0))[2]
-            ring = [(m.x_m + axes[0, 0] * math.cos(a) + axes[0, 1] * math.sin(a),
-                     m.y_m + axes[1, 0] * math.cos(a) + axes[1, 1] * math.sin(a), z)
-                    for a in np.linspace(0.0, 2.0 * math.pi, 33)]
+            ring = np.empty((self.unit_circle.shape[1], 3))
+            ring[:, :2] = (axes @ self.unit_circle).T + (m.x_m, m.y_m)
+            ring[:, 2] = z
             path = f"world/uav/{observer}/estimate/{m.target_sysid}"
+            add = self.columns.add
             with self.lock:
-                self._time(tick)
-                self.rec.log(path, rr.Points3D([(m.x_m, m.y_m, z)], radii=[1.5],
-                                               colors=[(60, 200, 120)]))
-                self.rec.log(f"{path}/ellipse", rr.LineStrips3D([ring],
-                                                                colors=[(60, 200, 120)]))
-                self.rec.log(f"plots/estimation/{observer}/{m.target_sysid}/position_sd_m",
-                             rr.Scalars(math.sqrt(max(c[0] + c[3], 0.0))))
+                add(path, rr.Points3D, tick, "positions", positions=[(m.x_m, m.y_m, z)],
+                    radii=[1.5], colors=[(60, 200, 120)])
+                add(f"{path}/ellipse", rr.LineStrips3D, tick, "strips", strips=[ring],
+                    colors=[(60, 200, 120)])
+                add(f"plots/estimation/{observer}/{m.target_sysid}/position_sd_m", rr.Scalars,
+                    tick, "scalars", scalars=[math.sqrt(max(c[0] + c[3], 0.0))])
 
     def step_time(self, node: str, tick: int, step_us: int) -> None:
         with self.lock:
-            self._time(tick)
-            self.rec.log(f"plots/nodes/{node}/step_ms", self.rr.Scalars(step_us / 1000.0))
+            self.columns.add(f"plots/nodes/{node}/step_ms", self.rr.Scalars, tick, "scalars",
+                             scalars=[step_us / 1000.0])
 
     def event(self, event: dict) -> None:
         rr = self.rr
@@ -348,10 +358,12 @@ def main(argv: list[str] | None = None) -> int:
     if failure:
         log.error("recorder failed: %s", failure[0])
         with recorder.lock:
+            recorder.columns.flush()
             rec.flush()
             rec.disconnect()
         return 1
     with recorder.lock:
+        recorder.columns.flush()
         rec.flush()
         rec.disconnect()
     log.info("wrote %s: %d truth samples, %d ticks with link tables", args.rrd,

@@ -1,0 +1,68 @@
+"""Per-tick Rerun rows, buffered per entity and sent as columns.
+
+Rerun charges a fixed cost per ``log`` call (0.1-0.3 ms measured here, most of
+it in the bindings' ``log_arrow_msg``), and a tick of a four-UAV swarm made
+about 70 of them: the recorder fell behind the run. `ColumnBatcher` keeps each
+entity's rows with their ``tick`` and ``sim_time`` and sends them with
+``send_columns`` once every ``flush_ticks`` ticks: one call per entity per
+batch, and bigger chunks in the file. What the file holds is the same rows at
+the same times; a live viewer sees them up to ``flush_ticks`` ticks late.
+
+A row is one tick's batch of instances of one archetype (``Points3D``,
+``Scalars``, ...). Components given with one value for several instances (a
+colour for every strip) are repeated per instance, since a column partition
+applies to every component alike.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any
+
+FLUSH_TICKS = 20
+
+
+def _length(value: Any) -> int:
+    return len(value)
+
+
+class ColumnBatcher:
+    def __init__(self, rr, rec, dt_s: float, flush_ticks: int = FLUSH_TICKS) -> None:
+        self.rr, self.rec, self.dt_s, self.flush_ticks = rr, rec, dt_s, flush_ticks
+        # (entity, archetype) -> rows of (tick, {component: instances})
+        self._rows: dict[tuple[str, type], list[tuple[int, dict[str, Any]]]] = defaultdict(list)
+        self._last_flush_tick = 0
+        self.calls = 0  # send_columns calls made (for benchmarks)
+
+    def add(self, entity: str, archetype: type, tick: int, primary: str, **components) -> None:
+        """One row: ``components[primary]`` has the row's instances, the others as many or one."""
+        self._rows[(entity, archetype)].append((tick, {"_primary": primary, **components}))
+
+    def tick_done(self, tick: int) -> None:
+        """Flush once ``flush_ticks`` ticks have passed since the last flush."""
+        if tick - self._last_flush_tick >= self.flush_ticks:
+            self.flush()
+            self._last_flush_tick = tick
+
+    def flush(self) -> None:
+        rr = self.rr
+        for (entity, archetype), rows in self._rows.items():
+            if not rows:
+                continue
+            ticks = [t for t, _ in rows]
+            primary = rows[0][1]["_primary"]
+            names = [n for n in rows[0][1] if n != "_primary"]
+            lengths = [_length(c[primary]) for _, c in rows]
+            columns: dict[str, list] = {n: [] for n in names}
+            for (_, comps), n in zip(rows, lengths, strict=True):
+                for name in names:
+                    value = comps[name]
+                    if name != primary and _length(value) == 1 and n != 1:
+                        value = list(value) * n  # one value for every instance
+                    columns[name].extend(value)
+            indexes = [rr.TimeColumn("tick", sequence=ticks),
+                       rr.TimeColumn("sim_time", duration=[t * self.dt_s for t in ticks])]
+            self.rec.send_columns(entity, indexes,
+                                  archetype.columns(**columns).partition(lengths))
+            self.calls += 1
+        self._rows.clear()
