@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from comms.angles import wrap_angle
 from comms.radio import (
     LinkSide,
     Pattern,
@@ -24,7 +25,6 @@ from comms.radio import (
     line_of_sight,
     shadowing_step,
     side_gain_dbi,
-    wrap_pi,
 )
 from comms.scenario import Scenario
 
@@ -172,7 +172,7 @@ class Channel:
         delta = bearing[self.link_pair]
         delta += self._offset
         np.subtract(heading, delta, out=delta)
-        delta = wrap_pi(delta)
+        delta = wrap_angle(delta)
         side = LinkSide(self._gain_max, self._gain_min, self._shift, heading, self._mounted)
         gain = side_gain_dbi(self.pattern, delta, side, self._all_mounted)
         mean = free[self.link_pair]

@@ -23,9 +23,11 @@ from comms.channel import Channel, VehicleTruth
 from comms.codec import DecodeStats, Encoder, decode, frames
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
+from comms.geometry import torus_delta
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
 from comms.lockstep import MASTER_NODE, Phase, serve
 from comms.scenario import Scenario
+from comms.truth import decode_truth
 
 log = logging.getLogger(__name__)
 
@@ -36,15 +38,12 @@ CHANNEL_SYSID = 250
 def truths_from(payloads: Mapping[int, bytes], stats: DecodeStats) -> dict[int, VehicleTruth]:
     out: dict[int, VehicleTruth] = {}
     for sysid, payload in sorted(payloads.items()):
-        body, plates = None, {}
-        for msg in decode(payload, stats):
-            if msg.get_type() == "SWARM_TRUTH":
-                body = msg
-            elif msg.get_type() == "SWARM_PLATE_TRUTH":
-                plates[msg.peer_sysid] = msg.heading_rad
-        if body is not None:
-            out[sysid] = VehicleTruth(sysid, (body.x_m, body.y_m, body.z_m), body.heading_rad,
-                                      plates, body.speed_mps)
+        truth = decode_truth(payload, stats)
+        if truth is not None:
+            b = truth.body
+            out[sysid] = VehicleTruth(sysid, (b.x_m, b.y_m, b.z_m), b.heading_rad,
+                                      {p.peer_sysid: p.heading_rad for p in truth.plates},
+                                      b.speed_mps)
     return out
 
 
@@ -132,8 +131,7 @@ class CommsNode:
                 if s == r:
                     continue
                 dx, dy = ts.xyz_m[0] - tr.xyz_m[0], ts.xyz_m[1] - tr.xyz_m[1]
-                if box is not None:  # wrap-around airspace: the cyclic distance
-                    dx, dy = (dx + box / 2) % box - box / 2, (dy + box / 2) % box - box / 2
+                dx, dy = torus_delta(dx, box), torus_delta(dy, box)  # cyclic in a torus
                 if math.hypot(dx, dy) > sense:
                     continue
                 lat, lon, alt = self.home.to_geodetic(*ts.xyz_m)

@@ -36,6 +36,8 @@ from functools import cached_property
 
 import numpy as np
 
+from comms.angles import wrap_angle
+
 SPEED_OF_LIGHT_MPS = 299_792_458.0
 
 
@@ -90,21 +92,26 @@ def wavelength_m(frequency_hz: float) -> float:
     return SPEED_OF_LIGHT_MPS / frequency_hz
 
 
+def free_space_db(tx_power_dbm: float, frequency_hz: float, distance_sq_m2,
+                  out: np.ndarray | None = None) -> np.ndarray:
+    """Received power in free space from squared distances (no square root needed):
+
+        P_t + 20 log10(lambda / (4 pi)) - 10 log10(max(d^2, 1e-4))   (d at least 1 cm)
+
+    The one home of the formula. ``out`` (a float array of the same shape) is
+    written in place, as the channel does with its own scratch array.
+    """
+    d2 = np.asarray(distance_sq_m2, dtype=float)
+    out = np.maximum(d2, 1e-4, out=out)
+    np.log(out, out=out)
+    out *= -10.0 / math.log(10.0)  # -10 log10(d^2) = -20 log10(d)
+    out += tx_power_dbm + 20.0 * math.log10(wavelength_m(frequency_hz) / (4.0 * math.pi))
+    return out
+
+
 def free_space_dbm(tx_power_dbm: float, frequency_hz: float, distance_m) -> np.ndarray:
-    """P_t + 20 log10(lambda) - 20 log10(4 pi) - 20 log10(d), with d at least 1 cm."""
-    d = np.maximum(np.asarray(distance_m, dtype=float), 0.01)
-    return (tx_power_dbm + 20.0 * math.log10(wavelength_m(frequency_hz))
-            - 20.0 * math.log10(4.0 * math.pi) - 20.0 * np.log10(d))
-
-
-def wrap_pi(angle_rad) -> np.ndarray:
-    """Angles in [-pi, pi]: minus the nearest whole turn (faster than a floating remainder)."""
-    a = np.asarray(angle_rad, dtype=float)
-    turns = a * (1.0 / (2.0 * math.pi))
-    np.rint(turns, out=turns)
-    turns *= -2.0 * math.pi
-    turns += a
-    return turns
+    """`free_space_db` at distances (not squared)."""
+    return free_space_db(tx_power_dbm, frequency_hz, np.square(np.asarray(distance_m, float)))
 
 
 @dataclass(frozen=True)
@@ -137,11 +144,7 @@ def line_of_sight(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, tx_power_dbm: 
     d2 = dx * dx
     d2 += dy * dy
     d2 += dz * dz
-    np.maximum(d2, 1e-4, out=d2)  # at least 1 cm
-    np.log(d2, out=d2)
-    d2 *= -10.0 / math.log(10.0)  # -20 log10(d)
-    d2 += tx_power_dbm + 20.0 * math.log10(wavelength_m(frequency_hz) / (4.0 * math.pi))
-    return bearing, d2
+    return bearing, free_space_db(tx_power_dbm, frequency_hz, d2, out=d2)
 
 
 def side_gain_dbi(pattern: Pattern, delta_rad: np.ndarray, side: LinkSide,
@@ -164,8 +167,8 @@ def mean_rssi_dbm(pattern: Pattern, tx_power_dbm: float, frequency_hz: float, ge
     """
     d = geo.rx_xyz - geo.tx_xyz
     bearing, free = line_of_sight(d[:, 0], d[:, 1], d[:, 2], tx_power_dbm, frequency_hz)
-    delta_t = wrap_pi(tx.heading_rad - (bearing + tx.shift_rad))
-    delta_r = wrap_pi(rx.heading_rad - (bearing + math.pi + rx.shift_rad))
+    delta_t = wrap_angle(tx.heading_rad - (bearing + tx.shift_rad))
+    delta_r = wrap_angle(rx.heading_rad - (bearing + math.pi + rx.shift_rad))
     rssi = free + side_gain_dbi(pattern, delta_t, tx) + side_gain_dbi(pattern, delta_r, rx)
     return rssi - extra_loss_db, delta_r
 

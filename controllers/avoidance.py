@@ -25,6 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from comms.angles import wrap_angle
+from comms.geometry import torus_delta
+
 PROTOCOLS = ("none", "stop", "turn", "reverse")
 FOLLOW, STOP, STEER = 0, 1, 2
 TIE_JITTER_M = 1e-9
@@ -37,21 +40,11 @@ class Decision:
     intruder: np.ndarray  # (R, N): index of the intruder reacted to, -1 if none
 
 
-def wrapped_delta(a: np.ndarray, b: np.ndarray, box_m: float | None) -> np.ndarray:
-    """b - a, wrapped to (-B/2, B/2] on a torus of side B (plain difference if open)."""
-    d = b - a
-    if box_m is None:
-        return d
-    d -= box_m * np.round(d / box_m)  # round is vectorised; np.mod costs ~5x more here
-    d[d <= -box_m / 2.0] += box_m
-    return d
-
-
 def pairwise(pos_m: np.ndarray, box_m: float | None) -> tuple[np.ndarray, np.ndarray]:
     """dx, dy shaped (R, N, N): [r, i, j] = position of j minus position of i (wrapped)."""
     x, y = pos_m[..., 0], pos_m[..., 1]
-    return (wrapped_delta(x[:, :, None], x[:, None, :], box_m),
-            wrapped_delta(y[:, :, None], y[:, None, :], box_m))
+    return (torus_delta(x[:, None, :] - x[:, :, None], box_m),
+            torus_delta(y[:, None, :] - y[:, :, None], box_m))
 
 
 @functools.cache
@@ -63,8 +56,8 @@ def pairs_of(n: int) -> tuple[np.ndarray, np.ndarray]:
 def pair_deltas(pos_m: np.ndarray, box_m: float | None) -> tuple[np.ndarray, np.ndarray]:
     """dx, dy shaped (R, n (n - 1) / 2) for the pairs i < j of `pairs_of`: j - i."""
     i, j = pairs_of(pos_m.shape[1])
-    return (wrapped_delta(pos_m[:, i, 0], pos_m[:, j, 0], box_m),
-            wrapped_delta(pos_m[:, i, 1], pos_m[:, j, 1], box_m))
+    return (torus_delta(pos_m[:, j, 0] - pos_m[:, i, 0], box_m),
+            torus_delta(pos_m[:, j, 1] - pos_m[:, i, 1], box_m))
 
 
 def stop_actions(pairs: tuple[np.ndarray, np.ndarray], n: int, sense_m: float,
@@ -126,6 +119,6 @@ def decide(protocol: str, pos_m: np.ndarray, sense_m: float, box_m: float | None
     bearing = np.arctan2(np.take_along_axis(dy, jj, axis=2)[..., 0],
                          np.take_along_axis(dx, jj, axis=2)[..., 0])
     offset = math.pi / 2.0 if protocol == "turn" else math.pi
-    heading = np.mod(bearing + offset + math.pi, 2.0 * math.pi) - math.pi
+    heading = wrap_angle(bearing + offset)
     return Decision(np.where(acts, STEER, FOLLOW), np.where(acts, heading, 0.0),
                     np.where(acts, j, -1))

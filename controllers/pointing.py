@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from comms.angles import wrap_angle
+from comms.geometry import unicycle_step
 from estimators.neighbour import ManeuverPrior, maneuver_grid
 from estimators.rssi_model import RssiModel
 
@@ -60,9 +61,7 @@ def _fly(x, y, phi, v, w, steps: int, dt: float) -> np.ndarray:
     v, w = np.asarray(v, dtype=float), np.asarray(w, dtype=float)
     out = np.empty(np.broadcast(x, v).shape + (steps, 2))
     for k in range(steps):
-        x = x + v * np.cos(phi) * dt
-        y = y + v * np.sin(phi) * dt
-        phi = phi + w * dt
+        x, y, phi = unicycle_step(x, y, phi, v, w, dt)
         out[..., k, 0] = x
         out[..., k, 1] = y
     return out

@@ -234,7 +234,7 @@ class NeighbourUkf:
             weights /= weights.sum()
             x, cov = _moment_match(np.stack([means[0], x1]), np.stack([covs[0], p1]), weights)
             p_post = float(weights[1])
-        x[PHI] = math.remainder(x[PHI], 2.0 * math.pi)
+        x[PHI] = wrap_angle(float(x[PHI]))
         self.x, self.P = x, 0.5 * (cov + cov.T)
         self.last = StepResult(self.x.copy(), self.P.copy(), p_post, means[0].copy(), use_gps,
                                use_rssi)

@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 
 from comms.angles import compass_deg_to_enu_rad, wrap_angle
+from comms.geometry import torus_delta
 from comms.scenario import Scenario
 from estimators.intention import IntentionEstimate, IntentionEstimator
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement, StepResult
@@ -164,8 +165,8 @@ class OnboardEstimators:
         if xy is None or self.torus_m is None:
             return xy
         b = self.torus_m
-        return tuple(float(e + math.remainder(z - e, b)) for z, e in zip(xy, estimate[:2],
-                                                                          strict=False))
+        return tuple(float(e + torus_delta(float(z - e), b)) for z, e in zip(xy, estimate[:2],
+                                                                             strict=False))
 
     def _wrap_into_torus(self, x) -> None:
         if self.torus_m is not None:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from comms.radio import Pattern, wavelength_m
+from comms.radio import Pattern, free_space_dbm
 from comms.scenario import Scenario
 
 
@@ -57,10 +57,7 @@ class RssiModel:
                        shift_rad=shift_rad, sigma_db=sigma_db, source="learned")
 
     def free_space_db(self, distance_m) -> np.ndarray:
-        d2 = np.maximum(np.asarray(distance_m, dtype=float) ** 2, 1e-4)
-        return (self.tx_power_dbm + 20.0 * math.log10(wavelength_m(self.frequency_hz)
-                                                      / (4.0 * math.pi))
-                - 10.0 * np.log10(d2))
+        return free_space_dbm(self.tx_power_dbm, self.frequency_hz, distance_m)
 
     def gain_dbi(self, pointing_error_rad) -> np.ndarray:
         """Own-side gain at a pointing error from the (shifted) optimum."""

@@ -19,7 +19,8 @@ import math
 import numpy as np
 from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
 
-from comms.angles import TWO_PI, wrap_angle
+from comms.angles import wrap_angle
+from comms.geometry import unicycle_step
 
 PHI = 2  # index of the heading in every state vector here
 
@@ -45,11 +46,11 @@ def state_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """filterpy ``residual_x``: a - b with the heading difference wrapped.
 
     filterpy calls it once per sigma point, so the one-state case takes the
-    scalar path (``math.remainder``: the same (-pi, pi] up to the sign at pi).
+    scalar path of `wrap_angle`.
     """
     d = np.subtract(a, b, dtype=float)
     if d.ndim == 1:
-        d[PHI] = math.remainder(d[PHI], TWO_PI)
+        d[PHI] = wrap_angle(float(d[PHI]))
     else:
         d[..., PHI] = wrap_angle(d[..., PHI])
     return d
@@ -58,10 +59,8 @@ def state_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def unicycle(states: np.ndarray, speed, turn_rate, dt_s: float) -> np.ndarray:
     """The discrete dynamics of MODELS.md 1.1 for states (..., >= 3); heading wrapped."""
     out = np.array(states, dtype=float, copy=True)
-    phi = out[..., PHI]
-    out[..., 0] += speed * np.cos(phi) * dt_s
-    out[..., 1] += speed * np.sin(phi) * dt_s
-    out[..., PHI] = wrap_angle(phi + turn_rate * dt_s)
+    out[..., 0], out[..., 1], out[..., PHI] = unicycle_step(
+        out[..., 0], out[..., 1], out[..., PHI], speed, turn_rate, dt_s)
     return out
 
 
@@ -101,7 +100,7 @@ def angle_aware_z(angle_index: int | None):
 
     def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         d = np.subtract(a, b, dtype=float)
-        d[angle_index] = math.remainder(d[angle_index], TWO_PI)
+        d[angle_index] = wrap_angle(float(d[angle_index]))
         return d
 
     return mean, residual
@@ -152,7 +151,7 @@ class OwnStateUkf:
         maneuver, so the heading is set to it rather than filtered towards it.
         """
         if heading_rad is not None:
-            jump = math.remainder(heading_rad - self.ukf.x[PHI], TWO_PI)
+            jump = wrap_angle(float(heading_rad - self.ukf.x[PHI]))
             if abs(jump) > 5.0 * math.sqrt(self.r_compass + self.ukf.P[PHI, PHI]):
                 self.ukf.x[PHI] = heading_rad
                 self.ukf.P[PHI, :] = 0.0

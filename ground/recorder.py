@@ -20,10 +20,13 @@ from typing import Any
 
 import numpy as np
 
+from comms.angles import wrap_angle
 from comms.channel import LINK_DTYPE, table_from_bytes
-from comms.codec import DecodeStats, decode, scan, unpack
+from comms.codec import DecodeStats, decode, scan
 from comms.dialect import swarmlink as mav
+from comms.geometry import torus_delta
 from comms.scenario import Scenario
+from comms.truth import decode_truth
 from ground.csvstream import CsvStream
 from ground.expect import Outcome, check_all
 from ground.linkstats import LinkStats
@@ -217,8 +220,7 @@ class Recorder:
             iu = _pairs(len(ids))
             d = pos[iu[1]] - pos[iu[0]]
             if self.scn.world.airspace.kind == "torus":
-                b = self.scn.world.airspace.size_m
-                d -= b * np.round(d / b)
+                d = torus_delta(d, self.scn.world.airspace.size_m)
             dist = np.hypot(d[:, 0], d[:, 1])
             for k in np.flatnonzero(dist <= self.scn.onboard.collide_m):
                 pair = (ids[iu[0][k]], ids[iu[1][k]])
@@ -242,10 +244,10 @@ class Recorder:
             gx, gy = msg.gps_x_m - tx, msg.gps_y_m - ty
             if self.scn.world.airspace.kind == "torus":  # the cyclic difference
                 b = self.scn.world.airspace.size_m
-                ex, ey = math.remainder(ex, b), math.remainder(ey, b)
+                ex, ey = torus_delta(ex, b), torus_delta(ey, b)
                 if math.isfinite(gx):
-                    gx, gy = math.remainder(gx, b), math.remainder(gy, b)
-            eh = math.remainder(msg.heading_rad - th, 2.0 * math.pi)
+                    gx, gy = torus_delta(gx, b), torus_delta(gy, b)
+            eh = wrap_angle(msg.heading_rad - th)
             c = msg.covariance
             cov = np.array([[c[0], c[1], c[2]], [c[1], c[3], c[4]], [c[2], c[4], c[5]]])
             err = np.array([ex, ey, eh])
@@ -285,22 +287,22 @@ class Recorder:
     def _truth(self, tick: int, sysid: int, payload: bytes) -> None:
         track = self.tracks[sysid]
         t_s = tick * self.scn.run.dt_s
-        for msgid, raw in scan(payload, track.decode):  # values only: no message objects
-            msg = unpack(msgid, raw)
-            if msgid == mav.MAVLINK_MSG_ID_SWARM_TRUTH:
-                row = (tick, t_s, sysid, msg.x_m, msg.y_m, msg.z_m, msg.heading_rad,
-                       msg.speed_mps, msg.turn_rate_rps, msg.control_mode, msg.gps_fix)
-                self.truth_csv.add(row)
-                for path, who, col in self._vehicle_series:
-                    if who == sysid:
-                        self.series[path].append((t_s, float(row[col])))
-                self._tick_xy.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m)
-                self._truth_hist.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m,
-                                                                msg.heading_rad)
-                self._track(track, tick, t_s, sysid, msg)
-            elif msgid == mav.MAVLINK_MSG_ID_SWARM_PLATE_TRUTH:
-                self.plate_csv.add((tick, t_s, sysid, msg.plate_id, msg.peer_sysid,
-                                        msg.heading_rad, msg.plate_rate_rps))
+        truth = decode_truth(payload, track.decode)
+        if truth is None:
+            return
+        msg = truth.body
+        row = (tick, t_s, sysid, msg.x_m, msg.y_m, msg.z_m, msg.heading_rad,
+               msg.speed_mps, msg.turn_rate_rps, msg.control_mode, msg.gps_fix)
+        self.truth_csv.add(row)
+        for path, who, col in self._vehicle_series:
+            if who == sysid:
+                self.series[path].append((t_s, float(row[col])))
+        self._tick_xy.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m)
+        self._truth_hist.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m, msg.heading_rad)
+        self._track(track, tick, t_s, sysid, msg)
+        for p in truth.plates:
+            self.plate_csv.add((tick, t_s, sysid, p.plate_id, p.peer_sysid, p.heading_rad,
+                                p.plate_rate_rps))
 
     def _track(self, track: VehicleTrack, tick: int, t_s: float, sysid: int, msg) -> None:
         xy = (msg.x_m, msg.y_m)

@@ -46,6 +46,7 @@ from comms.codec import decode
 from comms.keys import Keys
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
 from comms.scenario import Scenario, load_scenario
+from comms.truth import decode_truth
 from ground.rerun_columns import ColumnBatcher
 
 log = logging.getLogger(__name__)
@@ -121,11 +122,10 @@ class RerunRecorder:
 
     def truth(self, sysid: int, tick: int, payload: bytes) -> None:
         rr = self.rr
-        msgs = decode(payload)
-        body = next((m for m in msgs if m.get_type() == "SWARM_TRUTH"), None)
-        if body is None:
+        truth = decode_truth(payload)
+        if truth is None:
             return
-        plates = [m for m in msgs if m.get_type() == "SWARM_PLATE_TRUTH"]
+        body, plates = truth
         p = (body.x_m, body.y_m, body.z_m)
         add = self.columns.add
         with self.lock:

@@ -10,10 +10,10 @@ velocity overrides). In a torus airspace positions wrap into ``[0, B)``.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 from comms.angles import wrap_angle
+from comms.geometry import unicycle_step
 from comms.scenario import Airspace
 from vehicles.mobility import Maneuver
 
@@ -34,10 +34,9 @@ def apply_heading(pose: Pose, maneuver: Maneuver) -> Pose:
 
 def integrate(pose: Pose, maneuver: Maneuver, dt_s: float, airspace: Airspace) -> Pose:
     """One step of the discrete dynamics from ``pose`` flying ``maneuver``."""
-    x = pose.x_m + maneuver.speed_mps * math.cos(pose.heading_rad) * dt_s
-    y = pose.y_m + maneuver.speed_mps * math.sin(pose.heading_rad) * dt_s
+    x, y, heading = unicycle_step(pose.x_m, pose.y_m, pose.heading_rad, maneuver.speed_mps,
+                                  maneuver.turn_rate_rps, dt_s)
     if airspace.kind == "torus":
         x %= airspace.size_m
         y %= airspace.size_m
-    heading = wrap_angle(pose.heading_rad + maneuver.turn_rate_rps * dt_s)
     return Pose(x, y, pose.z_m, heading)

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from controllers.avoidance import FOLLOW, STEER, STOP, decide, wrapped_delta
+from comms.geometry import torus_delta
+from controllers.avoidance import FOLLOW, STEER, STOP, decide
 
 RNG = np.random.default_rng(0)
 
@@ -40,7 +41,7 @@ def test_pairs_across_the_wrap_around_edge():
     # on a 100 m torus, x = 99 is 2 m to the LEFT of x = 1: the vehicle at 99 gives way
     d = decide("stop", fleet((1.0, 50.0), (99.0, 50.0)), 3.0, 100.0, RNG)
     assert d.action[0].tolist() == [FOLLOW, STOP]
-    assert wrapped_delta(np.array([99.0]), np.array([1.0]), 100.0)[0] == pytest.approx(2.0)
+    assert torus_delta(np.array([1.0]) - np.array([99.0]), 100.0)[0] == pytest.approx(2.0)
     # open airspace: the same positions are 98 m apart
     assert decide("stop", fleet((1.0, 50.0), (99.0, 50.0)), 3.0, None, RNG).action.sum() == 0
 

@@ -1,0 +1,63 @@
+"""One home per piece of maths (the house-in-order issue): a second helper fails this test.
+
+Angle wrapping lives in `comms.angles.wrap_angle`; torus differences and the
+unicycle step in `comms.geometry`; free-space loss in `comms.radio`; truth
+decoding in `comms.truth`. The patterns below are the shapes the copies that
+were removed had; a new module that writes one of them again fails here.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+PACKAGES = ("comms", "vehicles", "estimators", "controllers", "ground")
+
+RULES = {
+    "angle wrap": (re.compile(r"math\.remainder\([^)]*(2\.0 \* math\.pi|TWO_PI|2 \* math\.pi)"
+                              r"|np\.(mod|remainder|fmod)\([^)]*math\.pi"
+                              r"|math\.fmod\([^)]*(math\.pi|TWO_PI)"
+                              r"|def wrap(_pi|_to_pi|_angle)\b"), "comms/angles.py"),
+    "torus difference": (re.compile(r"\b(\w+) \* np\.(round|rint)\([^)]*/ \1\)"
+                                    r"|% (box|size)\w* - (box|size)\w* / 2"
+                                    r"|math\.remainder\([^,]+, (b|box\w*|size\w*)\)"),
+                         "comms/geometry.py"),
+    "free-space loss": (re.compile(r"log10\(4\.0 \* math\.pi\)|/ \(4\.0 \* math\.pi\)"),
+                        "comms/radio.py"),
+    "truth decoding": (re.compile(r"MAVLINK_MSG_ID_SWARM_TRUTH\b|== \"SWARM_TRUTH\""),
+                       "comms/truth.py"),
+}
+
+
+def sources():
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            if "dialect" not in path.parts:
+                yield path
+
+
+@pytest.mark.parametrize("what", sorted(RULES))
+def test_each_piece_of_maths_has_one_home(what):
+    pattern, home = RULES[what]
+    offenders = [f"{path.relative_to(ROOT)}:{n}: {line.strip()}"
+                 for path in sources() if path.relative_to(ROOT).as_posix() != home
+                 for n, line in enumerate(path.read_text().splitlines(), 1)
+                 if pattern.search(line)]
+    assert offenders == [], f"{what} belongs in {home}:\n" + "\n".join(offenders)
+
+
+def test_the_rules_catch_the_copies_that_were_removed():
+    removed = {"angle wrap": ["x = math.remainder(x, 2.0 * math.pi)",
+                              "h = np.mod(b + math.pi, 2.0 * math.pi) - math.pi",
+                              "def wrap_pi(angle_rad):"],
+               "torus difference": ["d -= b * np.round(d / b)",
+                                    "dx = (dx + box / 2) % box - box / 2",
+                                    "ex = math.remainder(ex, b)"],
+               "free-space loss": ["p = tx - 20.0 * math.log10(4.0 * math.pi)"],
+               "truth decoding": ['if msg.get_type() == "SWARM_TRUTH":']}
+    for what, lines in removed.items():
+        for line in lines:
+            assert RULES[what][0].search(line), (what, line)
