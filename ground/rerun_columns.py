@@ -4,9 +4,16 @@ Rerun charges a fixed cost per ``log`` call (0.1-0.3 ms measured here, most of
 it in the bindings' ``log_arrow_msg``), and a tick of a four-UAV swarm made
 about 70 of them: the recorder fell behind the run. `ColumnBatcher` keeps each
 entity's rows with their ``tick`` and ``sim_time`` and sends them with
-``send_columns`` once every ``flush_ticks`` ticks: one call per entity per
+``send_columns`` once every ``flush_s`` of sim time: one call per entity per
 batch, and bigger chunks in the file. What the file holds is the same rows at
-the same times; a live viewer sees them up to ``flush_ticks`` ticks late.
+the same times; a live viewer sees them up to ``flush_s`` late.
+
+Why 20 s: rerun-sdk 0.41 keeps about 840 bytes per ``send_columns`` call for the
+life of the recording (measured here: Python's heap stays flat while the
+process grows, in proportion to the calls, not to the rows). Flushing every 2 s
+grew a four-UAV recorder by 2.5 MB per 1,000 ticks, every 10 s by 0.67 MB; at
+20 s an hour of swarm_small costs about 12 MB, and the file is a third smaller
+than with 2 s batches. With a live viewer (``--viewer``) batches are 1 s.
 
 A row is one tick's batch of instances of one archetype (``Points3D``,
 ``Scalars``, ...). Components given with one value for several instances (a
@@ -19,7 +26,8 @@ from __future__ import annotations
 from collections import defaultdict
 from typing import Any
 
-FLUSH_TICKS = 20
+FLUSH_S = 20.0  # sim seconds per batch when writing a file
+FLUSH_LIVE_S = 1.0  # ... when a viewer watches live
 
 
 def _length(value: Any) -> int:
@@ -27,8 +35,9 @@ def _length(value: Any) -> int:
 
 
 class ColumnBatcher:
-    def __init__(self, rr, rec, dt_s: float, flush_ticks: int = FLUSH_TICKS) -> None:
-        self.rr, self.rec, self.dt_s, self.flush_ticks = rr, rec, dt_s, flush_ticks
+    def __init__(self, rr, rec, dt_s: float, flush_s: float = FLUSH_S) -> None:
+        self.rr, self.rec, self.dt_s = rr, rec, dt_s
+        self.flush_ticks = max(1, round(flush_s / dt_s))
         # (entity, archetype) -> rows of (tick, {component: instances})
         self._rows: dict[tuple[str, type], list[tuple[int, dict[str, Any]]]] = defaultdict(list)
         self._last_flush_tick = 0

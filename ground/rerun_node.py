@@ -47,7 +47,7 @@ from comms.keys import Keys
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
 from comms.scenario import Scenario, load_scenario
 from comms.truth import decode_truth
-from ground.rerun_columns import ColumnBatcher
+from ground.rerun_columns import FLUSH_LIVE_S, FLUSH_S, ColumnBatcher
 
 log = logging.getLogger(__name__)
 
@@ -85,9 +85,9 @@ def blueprint(rrb):
 class RerunRecorder:
     """Turns stamped payloads into Rerun log calls (thread-safe, one lock)."""
 
-    def __init__(self, rr, rec, scn: Scenario) -> None:
+    def __init__(self, rr, rec, scn: Scenario, live: bool = False) -> None:
         self.rr, self.rec, self.scn = rr, rec, scn
-        self.columns = ColumnBatcher(rr, rec, scn.run.dt_s)
+        self.columns = ColumnBatcher(rr, rec, scn.run.dt_s, FLUSH_LIVE_S if live else FLUSH_S)
         self.lock = threading.Lock()
         self.dt = scn.run.dt_s
         self.links = scn.links()
@@ -257,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         rec.set_sinks(rr.FileSink(args.rrd), rr.GrpcSink())
     else:
         rec.save(args.rrd, default_blueprint=blueprint(rrb))
-    recorder = RerunRecorder(rr, rec, scn)
+    recorder = RerunRecorder(rr, rec, scn, live=args.viewer)
     stop = threading.Event()
     queue: deque = deque()  # (handler, key, payload, attachment); appends are atomic
     work = threading.Event()
