@@ -29,7 +29,7 @@ import signal
 import struct
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import NamedTuple, Protocol
 
 log = logging.getLogger(__name__)
@@ -127,6 +127,32 @@ def expected_stamp(tick: int, phase: Phase, producer_phase: Phase) -> tuple[int,
 
 
 _NOTHING: Mapping[str, int] = {}  # shared, never written: no loose payloads awaited
+
+
+class InputPlan:
+    """Which stamped payload a participant waits for on each input key, at a (tick, phase).
+
+    The one rule both runners follow (a `NodeShell` over the bus, the in-process
+    runner over a dictionary): an input produced in an earlier phase of the same
+    tick is that tick's; one from a later phase is the previous tick's; a lost
+    producer's, or an unstamped key's (phase None), is not awaited (None).
+    """
+
+    def __init__(self, inputs: Mapping[str, tuple[str, Phase | None]]) -> None:
+        # split once: taken as they come, and awaited (key, producer, its phase)
+        self._unawaited = {k: None for k, (_, ph) in inputs.items() if ph is None}
+        self._awaited = [(k, prod, ph) for k, (prod, ph) in inputs.items() if ph is not None]
+
+    def wanted(self, tick: int, phase: Phase,
+               lost: Iterable[str] = ()) -> dict[str, tuple[int, Phase] | None]:
+        """The stamp awaited per input key; None: take only what came unstamped."""
+        if not self._awaited:
+            return self._unawaited  # shared: readers never write to it
+        wanted = dict(self._unawaited)
+        for key, producer, producer_phase in self._awaited:
+            wanted[key] = None if producer in lost else \
+                expected_stamp(tick, phase, producer_phase)
+        return wanted
 
 
 class Participant(Protocol):
@@ -258,20 +284,10 @@ class NodeShell:
         self.steps = 0
         self.step_s = 0.0  # wall time inside the participant's step
         self._cpu_joined = 0.0  # process CPU time when the first clock message came
-        # the inputs split once: taken as they come, and awaited (key, producer, its phase)
-        self._unawaited = {k: None for k, (_, ph) in participant.inputs.items() if ph is None}
-        self._awaited = [(k, prod, ph) for k, (prod, ph) in participant.inputs.items()
-                         if ph is not None]
+        self.plan = InputPlan(participant.inputs)
 
     def _wanted(self, msg: ClockMessage) -> dict[str, tuple[int, Phase] | None]:
-        """The stamp awaited per input key; None: take only what came unstamped."""
-        if not self._awaited:
-            return self._unawaited  # shared: `Inbox.take` never writes to it
-        wanted = dict(self._unawaited)
-        for key, producer, phase in self._awaited:
-            wanted[key] = None if producer in msg.lost else \
-                expected_stamp(msg.tick, msg.phase, phase)
-        return wanted
+        return self.plan.wanted(msg.tick, msg.phase, msg.lost)
 
     def _loose(self, msg: ClockMessage) -> Mapping[str, int]:
         if not msg.loose:

@@ -1,9 +1,11 @@
 """The in-process runner: the same participants, in the same order, without Zenoh.
 
 It drives exactly the objects the node processes run (`ground.nodes`), passes
-their stamped payloads through a dictionary with the same expected-input rule
-(`comms.lockstep.expected_stamp`), and feeds the same `Recorder`. For the same
-scenario and seed it therefore reproduces a multi-process lockstep run.
+their stamped payloads through a dictionary with the inputs each node's
+`comms.lockstep.InputPlan` names (the rule a `NodeShell` follows over the bus),
+and feeds the same `Recorder`. For the same scenario and seed it therefore
+reproduces a multi-process lockstep run. A script's kill or freeze removes the
+node, as the launcher's supervisor would report it.
 """
 
 from __future__ import annotations
@@ -13,104 +15,83 @@ from pathlib import Path
 from typing import Any
 
 from comms.keys import Keys
-from comms.lockstep import Phase, expected_stamp
+from comms.lockstep import InputPlan, Phase
 from comms.scenario import Scenario, dump_scenario
 from ground.nodes import node_specs
-from ground.recorder import Recorder, write_text_atomic
-from ground.script import schedule
+from ground.recorder import write_text_atomic
+from ground.runner import Runner, RunResult
 
 PREFIX = "swarmlink/inprocess"
 
 
-class InProcessRun:
-    """A lockstep run you can step; `run_inprocess` runs it to the end."""
+class InProcessRun(Runner):
+    """A lockstep run in this process (`ground.runner.Runner`)."""
+
+    mode = "inprocess"
 
     def __init__(self, scn: Scenario, out_dir: Path | None = None) -> None:
-        self.scn = scn
-        self.keys = Keys(PREFIX)
+        super().__init__(scn, out_dir, Keys(PREFIX))
         self.nodes = sorted((s.build(self.keys) for s in node_specs(scn)), key=lambda p: p.name)
-        self.recorder = Recorder(scn, out_dir)
+        self.plans = {n.name: InputPlan(n.inputs) for n in self.nodes}
         self.store: dict[tuple[str, int, int], bytes] = {}
         self.loose: dict[str, list[bytes]] = {}  # unstamped frames, as a ground station sends
-        self.tick = 0
-        self.out_dir = out_dir
-        self.script = schedule(scn, self.keys)
-        self.lost: list[str] = []
         self.t0 = time.monotonic()
-        self.outcomes: list = []
-        self.listeners: list = []  # callback(key, tick, payload) for every output
 
-    def inject(self, key: str, frames: bytes) -> None:
+    def send(self, key: str, frames: bytes) -> None:
         """Unstamped frames for ``key``, delivered at the next step of its subscriber."""
         self.loose.setdefault(key, []).append(frames)
 
-    def _act(self, k: int, t_s: float) -> None:
+    def _act(self, k: int) -> None:
         """The script's actions for tick k: frames in, and nodes that die or freeze."""
         step = self.script.get(k)
         if step is None:
             return
         for key, frames in step.frames:
-            self.inject(key, frames)
+            self.send(key, frames)
         reasons = {**{n: "process ended" for n in step.kill},
                    **{n: f"no ack within {self.scn.run.ack_timeout_s:g} s" for n in step.freeze}}
         for name, reason in sorted(reasons.items()):
-            if name in self.lost or name not in {n.name for n in self.nodes}:
+            if name in self.lost or name not in self.plans:
                 continue
-            self.lost.append(name)
             self.nodes = [n for n in self.nodes if n.name != name]
-            if name.startswith("vehicle-"):
-                self.recorder.vehicle_lost(int(name.split("-")[1]), t_s, reason)
-            else:
-                self.recorder.node_lost(name, t_s, reason)
+            self.lose(name, k, reason)
 
-    def step(self) -> None:
+    def _inputs(self, node, k: int, phase: Phase) -> dict[str, bytes]:
+        inputs = {}
+        for key, stamp in sorted(self.plans[node.name].wanted(k, phase, self.lost).items()):
+            stamped = b"" if stamp is None else self.store.pop((key, stamp[0], int(stamp[1])), b"")
+            inputs[key] = stamped + b"".join(self.loose.pop(key, []))
+        return inputs
+
+    def step(self) -> bool:
+        if self.over:
+            return False
         k = self.tick
         t_s = k * self.scn.run.dt_s
-        self._act(k, t_s)
+        self._act(k)
         for phase in Phase:
             for node in self.nodes:
                 if phase not in node.phases:
                     continue
-                inputs = {}
-                for key, (_producer, producer_phase) in sorted(node.inputs.items()):
-                    stamp = None if producer_phase is None else \
-                        expected_stamp(k, phase, producer_phase)
-                    stamped = b"" if stamp is None else \
-                        self.store.pop((key, stamp[0], int(stamp[1])), b"")
-                    inputs[key] = stamped + b"".join(self.loose.pop(key, []))
-                outputs = node.step(k, phase, t_s, inputs)
+                outputs = node.step(k, phase, t_s, self._inputs(node, k, phase))
                 for key in node.outputs.get(phase, ()):
                     payload = outputs.get(key, b"")
                     self.store[(key, k, int(phase))] = payload
-                    self.recorder.add(key, k, payload)
-                    for listener in self.listeners:
-                        listener(key, k, payload)
+                    self._emit(key, k, payload)
         # payloads nobody consumed (e.g. fc/tx without a companion) are not kept
         for key in [key for key in self.store if key[1] < k]:
             del self.store[key]
         self.recorder.close_tick(k)
         self.tick += 1
+        return True
 
-    def finish(self) -> dict[str, Any]:
-        """Metrics so far, with the expectations checked; writes the output folder if any."""
-        metrics = self.recorder.metrics(mode="inprocess", wall_s=time.monotonic() - self.t0)
-        self.outcomes = self.recorder.evaluate(metrics)
+    def _teardown(self) -> RunResult:
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             write_text_atomic(self.out_dir / "scenario.toml", dump_scenario(self.scn))
-            self.recorder.write(metrics)
-        return metrics
-
-    @property
-    def passed(self) -> bool:
-        return all(o.passed for o in self.outcomes)
-
-    def run(self, ticks: int | None = None) -> dict[str, Any]:
-        self.t0 = time.monotonic()
-        for _ in range(self.scn.run.ticks if ticks is None else ticks):
-            self.step()
-        return self.finish()
+        return self._conclude(wall_s=time.monotonic() - self.t0)
 
 
 def run_inprocess(scn: Scenario, out_dir: Path | None = None) -> dict[str, Any]:
-    return InProcessRun(scn, out_dir).run()
+    """Run ``scn`` to the end in this process; its metrics."""
+    return InProcessRun(scn, out_dir).run_all().metrics

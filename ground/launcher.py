@@ -22,7 +22,6 @@ import threading
 import time
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,12 +31,12 @@ from comms.lockstep import Mode, decode_stamp
 from comms.scenario import Scenario, dump_scenario
 from ground import GroundError
 from ground.bridge import Bridge
-from ground.clock import Master, MasterStats
+from ground.clock import Master
 from ground.nodes import NodeSpec, node_specs
 from ground.progress import Progress
-from ground.recorder import Recorder, write_text_atomic
+from ground.recorder import write_text_atomic
 from ground.rerun_node import RECORDER_NODE
-from ground.script import schedule
+from ground.runner import Runner, RunResult
 
 log = logging.getLogger(__name__)
 
@@ -52,15 +51,6 @@ RECORDER_DRAIN_S = 120.0  # the Rerun recorder may take this long to log its que
 
 class LaunchError(GroundError):
     pass
-
-
-@dataclass
-class RunResult:
-    out_dir: Path
-    metrics: dict[str, Any]
-    exit_code: int
-    lost: list[str] = field(default_factory=list)
-    stats: MasterStats | None = None
 
 
 def free_port() -> int:
@@ -163,44 +153,39 @@ def _wait(proc: subprocess.Popen, deadline: float) -> None:
         pass
 
 
-class LiveRun:
-    """A multi-process run the caller can step: ``with LiveRun(...) as run: run.step()``.
+class LiveRun(Runner):
+    """A multi-process run (`ground.runner.Runner`): ``with LiveRun(...) as run: run.step()``.
 
-    Entering opens the launcher's router, spawns every node and waits until all
-    have joined; `step` runs one tick (script actions first); leaving (or
-    `finish`) sends the stop message, shuts the children down and writes the
+    Entering (`start`) opens the launcher's router, spawns every node and waits
+    until all have joined; `step` runs one tick (script actions first); leaving
+    (or `finish`) sends the stop message, shuts the children down and writes the
     output folder. `launch` is ``with LiveRun(...) as run: run.run_all()``.
     """
+
+    mode = "lockstep"  # metrics.json's mode is the scenario's (set per run below)
 
     def __init__(self, scn: Scenario, out_dir: Path, *, show_progress: bool = True,
                  stop: threading.Event | None = None,
                  on_tick: Callable[[int, Children], None] | None = None,
                  viewer: bool = False, gcs: tuple[str, int] | None = None,
                  gcs_per_vehicle: bool = False) -> None:
-        self.scn = scn
+        super().__init__(scn, out_dir, Keys(f"swarmlink/{scn.run.name}-{uuid.uuid4().hex[:8]}"),
+                         stop)
+        self.mode = scn.run.mode
         self.viewer = viewer
         self.gcs, self.gcs_per_vehicle = gcs, gcs_per_vehicle
         self.bridge: Bridge | None = None
         self._send_lock = threading.Lock()
         self._events_sent = 0
-        self.out_dir = out_dir
-        self.stop = stop or threading.Event()
         self.on_tick = on_tick
-        self.keys = Keys(f"swarmlink/{scn.run.name}-{uuid.uuid4().hex[:8]}")
         self.specs = node_specs(scn)
-        self.recorder = Recorder(scn, out_dir)
         self.children = Children(out_dir / "logs")
         self.progress = Progress(scn.run.ticks, scn.run.dt_s, enabled=show_progress)
-        self.script = schedule(scn, self.keys)
-        self.tick = 0
-        self.result: RunResult | None = None
         self._closing: queue.SimpleQueue[int | None] = queue.SimpleQueue()
         self._closed = threading.Condition()
-        self._listeners: list[Callable[[str, int, bytes], None]] = []
-        self.crashed: list[str] = []  # nodes (or the recorder thread) that died of an error
 
     # ------------------------------------------------------------------ start
-    def __enter__(self) -> LiveRun:
+    def start(self) -> None:
         scn, keys = self.scn, self.keys
         self.out_dir.mkdir(parents=True, exist_ok=True)
         (self.out_dir / "logs").mkdir(exist_ok=True)
@@ -263,19 +248,12 @@ class LiveRun:
                  time.monotonic() - self.t_wall)
         self.t_run = time.monotonic()
         self.progress.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.result is None:
-            self.finish()
 
     # ------------------------------------------------------------------ callbacks
     def _feed(self, key: str, payload: bytes, att: bytes | None) -> None:
         stamp = decode_stamp(att)
         if stamp is not None:
-            self.recorder.add(key, stamp[0], payload)
-            for listener in self._listeners:
-                listener(key, stamp[0], payload)
+            self._emit(key, stamp[0], payload)
 
     def _close_ticks(self) -> None:
         # the recorder decodes each closed tick on its own thread, off the barrier's path;
@@ -291,15 +269,10 @@ class LiveRun:
                     self._closed.notify_all()
         except Exception as exc:  # outputs would stop silently: stop the run, fail it
             log.exception("the recorder thread died")
-            self._crash("recorder-thread", f"{type(exc).__name__}: {exc}")
+            self.crash("recorder-thread", f"{type(exc).__name__}: {exc}", self.master.stats.ticks)
             self.stop.set()
             with self._closed:
                 self._closed.notify_all()
-
-    def _crash(self, name: str, line: str) -> None:
-        self.crashed.append(name)
-        self.recorder.event(self.master.stats.ticks * self.scn.run.dt_s, "node_crashed",
-                            node=name, error=line)
 
     def _publish_events(self) -> None:
         """New events to the bus, for the Rerun recorder (and any listener)."""
@@ -328,14 +301,10 @@ class LiveRun:
             self.on_tick(tick, self.children)
 
     def _on_lost(self, name: str, tick: int, reason: str) -> None:
-        t_s = tick * self.scn.run.dt_s
         code = self.children.procs[name].poll() if name in self.children.procs else None
         if code is not None and code > 0:  # died of an error (a signal gives code < 0)
-            self._crash(name, self.children.last_line(name))
-        if name.startswith("vehicle-"):
-            self.recorder.vehicle_lost(int(name.split("-")[1]), t_s, reason)
-        else:
-            self.recorder.node_lost(name, t_s, reason)
+            self.crash(name, self.children.last_line(name), tick)
+        self.lose(name, tick, reason)
 
     def _act(self, tick: int) -> dict[str, int]:
         """The script's actions for this tick, before its clock message goes out.
@@ -372,29 +341,16 @@ class LiveRun:
                 self._publishers[key] = self.bus.publisher(key)
             self._publishers[key].put(frames)
 
-    def listen(self, callback: Callable[[str, int, bytes], None]) -> None:
-        """Also call ``callback(key, tick, payload)`` for every stamped payload the recorder
-        reads; it runs on the recorder thread as each tick closes (`sync` waits for it)."""
-        self._listeners.append(callback)
-
     def step(self) -> bool:
-        """Run one tick; False once the run is over (all ticks done, or stopped)."""
-        if self.tick >= self.scn.run.ticks or self.stop.is_set():
-            return False
-        if not self.master.run_tick(self.tick):
+        """Run one tick; False once the run is over (all ticks done, or stopped).
+
+        Listeners run on the recorder thread as each tick closes (`sync` waits for it)."""
+        if self.over or not self.master.run_tick(self.tick):
             return False
         self.tick += 1
         return True
 
-    def run_all(self) -> RunResult:
-        while self.step():
-            pass
-        return self.finish()
-
-    def finish(self) -> RunResult:
-        """Stop every node, write the output folder; safe to call once."""
-        if self.result is not None:
-            return self.result
+    def _teardown(self) -> RunResult:
         stats = self.master.stats
         wall_s = time.monotonic() - self.t_run
         if stats.ticks:  # stragglers (realtime) of ticks already closed
@@ -417,35 +373,25 @@ class LiveRun:
         t_end = stats.ticks * self.scn.run.dt_s
         self._judge_recorder(codes, time.monotonic() - t_stop, t_end)
         for name, code in sorted(codes.items()):
-            if name in self.master.lost or name in self.crashed:
+            if name in self.lost or name in self.crashed:
                 continue
             if code is not None and code > 0:
-                self._crash(name, self.children.last_line(name))
+                self.crash(name, self.children.last_line(name), stats.ticks)
             elif code not in (0, -signal.SIGTERM, -signal.SIGKILL):
                 rec.node_lost(name, t_end, f"exit code {code}")
-        interrupted = stats.stopped_early or self.stop.is_set() and stats.ticks < self.scn.run.ticks
-        metrics = rec.metrics(mode=self.scn.run.mode, wall_s=wall_s, interrupted=interrupted)
-        metrics["startup_s"] = self.t_run - self.t_wall
-        metrics["barrier"] = {"phases": stats.phases,
-                              "mean_phase_ms": 1e3 * stats.barrier_wait_s / max(1, stats.phases)}
-        every_vehicle_lost = all(f"vehicle-{s}" in self.master.lost for s in self.scn.sysids)
-        metrics["crashed"] = sorted(self.crashed)
-        outcomes = rec.evaluate(metrics)
-        rec.write(metrics)
-        failed = (interrupted or bool(self.crashed) or every_vehicle_lost
-                  or not all(o.passed for o in outcomes))
-        self.result = RunResult(self.out_dir, metrics, 1 if failed else 0, list(self.master.lost),
-                                stats)
-        return self.result
+        return self._conclude(wall_s=wall_s, stats=stats, extra={
+            "startup_s": self.t_run - self.t_wall,
+            "barrier": {"phases": stats.phases,
+                        "mean_phase_ms": 1e3 * stats.barrier_wait_s / max(1, stats.phases)}})
 
 
     def _judge_recorder(self, codes: dict[str, int], drain_s: float, t_end: float) -> None:
         """The Rerun recorder exits by itself once its queue is logged; say if it could not."""
-        if RECORDER_NODE not in codes or RECORDER_NODE in self.master.lost:
+        if RECORDER_NODE not in codes or RECORDER_NODE in self.lost:
             return
         code = codes[RECORDER_NODE]
         if code != 0 and drain_s >= RECORDER_DRAIN_S:
-            self.crashed.append(RECORDER_NODE)
+            self.crashed.append(RECORDER_NODE)  # fails the run, as a crash does
             self.recorder.event(t_end, "recorder_incomplete", node=RECORDER_NODE,
                                 reason=f"still logging {RECORDER_DRAIN_S:g} s after the stop")
         elif drain_s > SHUTDOWN_GRACE_S:

@@ -33,10 +33,11 @@ class Swarm:
         from comms.codec import Encoder
         from comms.dialect import swarmlink as mav
         from comms.scenario import load_scenario
+        from ground.runner import MODES, open_run
         from ground.script import GCS_SYSID
 
-        if mode not in ("inprocess", "multiprocess"):
-            raise ValueError(f"mode: expected 'inprocess' or 'multiprocess', found {mode!r}")
+        if mode not in MODES:
+            raise ValueError(f"mode: expected one of {', '.join(MODES)}, found {mode!r}")
         self.scn = load_scenario(scenario, tuple(overrides) + ("run.mode=lockstep",), seed=seed)
         self.mode = mode
         self.encoder = Encoder(GCS_SYSID, mav.MAV_COMP_ID_MISSIONPLANNER)
@@ -47,17 +48,10 @@ class Swarm:
         self._telemetry: dict[int, list] = defaultdict(list)  # sysid -> messages since read
         self._latest: dict[tuple[int, str], Any] = {}
         self._tick = 0
-        if mode == "inprocess":
-            from ground.inprocess import InProcessRun
-
-            self._run = InProcessRun(self.scn, out_dir)
-            self._run.listeners.append(self._on_payload)
-        else:
-            from ground.launcher import LiveRun
-
-            self._run = LiveRun(self.scn, out_dir, show_progress=False)
-            self._run.listen(self._on_payload)
-            self._run.__enter__()
+        options = {"show_progress": False} if mode == "multiprocess" else {}
+        self._run = open_run(self.scn, out_dir, mode, **options)
+        self._run.listen(self._on_payload)
+        self._run.start()
         self.keys = self._run.keys
 
     # ------------------------------------------------------------------ reading
@@ -91,8 +85,7 @@ class Swarm:
         return self._latest.get((sysid, msg_type))
 
     def _synced(self):
-        if self.mode == "multiprocess":
-            self._run.sync()  # the recorder runs on its own thread there
+        self._run.sync()
         return self._run.recorder
 
     def metrics(self) -> dict[str, Any]:
@@ -107,9 +100,7 @@ class Swarm:
         for _ in range(ticks):
             if self._tick >= self.scn.run.ticks:
                 raise SwarmError(f"the scenario ends at tick {self.scn.run.ticks}")
-            if self.mode == "inprocess":
-                self._run.step()
-            elif not self._run.step():
+            if not self._run.step():
                 raise SwarmError("the run stopped")
             self._tick += 1
 
@@ -125,10 +116,7 @@ class Swarm:
 
     def send_raw(self, key: str, payload: bytes) -> None:
         """Any bytes, unstamped, onto any key (fuzzing, foreign tools)."""
-        if self.mode == "inprocess":
-            self._run.inject(key, payload)
-        else:
-            self._run.send(key, payload)
+        self._run.send(key, payload)
 
     def command(self, sysid: int, command: int, *params: float, timeout_s: float = 2.0):
         """Send COMMAND_LONG and step until its COMMAND_ACK; returns the ACK."""
@@ -152,8 +140,6 @@ class Swarm:
                                  f"within {timeout_s:g} s of sim time")
 
     def close(self) -> dict[str, Any]:
-        if self.mode == "inprocess":
-            return self._run.finish()
         return self._run.finish().metrics
 
 

@@ -55,17 +55,12 @@ def run_case(scn: Scenario, out_root: Path, inprocess: bool) -> CaseResult:
     t0 = time.monotonic()
     out = out_root / scn.run.name
     try:
-        if inprocess:
-            from ground.inprocess import InProcessRun
+        from ground.runner import open_run
 
-            run = InProcessRun(scn, out)
-            metrics = run.run()
-            passed = run.passed
-        else:
-            from ground.launcher import launch
-
-            res = launch(scn, out, show_progress=False)
-            metrics, passed = res.metrics, res.exit_code == 0
+        options = {} if inprocess else {"show_progress": False}
+        with open_run(scn, out, "inprocess" if inprocess else "multiprocess", **options) as run:
+            res = run.run_all()
+        metrics, passed = res.metrics, res.passed
     except Exception as exc:  # a crashed run is a failed case, reported, not ignored
         return CaseResult(scn.run.name, scn.source, False, time.monotonic() - t0,
                           error=f"{type(exc).__name__}: {exc}")

@@ -62,7 +62,7 @@ def test_sigint_during_start_up_writes_a_complete_folder(tmp_path):
     assert (out / "truth.csv").read_text().startswith("tick,")
 
 
-def test_a_recorder_thread_that_dies_fails_the_run_and_keeps_what_it_wrote(tmp_path):
+def test_a_listener_that_raises_fails_and_stops_the_run_and_the_outputs_keep_up(tmp_path):
     scn = load_scenario("swarm_small", ("run.duration_s=5", "expect=[]", "run.record=false"))
 
     def broken_listener(_key: str, tick: int, _payload: bytes) -> None:
@@ -72,7 +72,8 @@ def test_a_recorder_thread_that_dies_fails_the_run_and_keeps_what_it_wrote(tmp_p
     with LiveRun(scn, tmp_path, show_progress=False) as run:
         run.listen(broken_listener)
         res = run.run_all()
-    assert res.exit_code == 1 and res.metrics["crashed"] == ["recorder-thread"]
+    assert res.exit_code == 1 and res.metrics["crashed"] == ["listener"]
+    assert res.metrics["interrupted"] is True and res.metrics["ticks"] >= 20
     crashed = [json.loads(line) for line in (tmp_path / "events.jsonl").open()
                if '"node_crashed"' in line]
     assert crashed and crashed[0]["error"] == "ValueError: listener broke at tick 20"
@@ -121,3 +122,22 @@ def test_kill_9_of_the_launcher_leaves_every_completed_tick_on_disk(tmp_path):
     assert last >= 49  # the loop above saw 50 ticks' rows
     assert sorted(by_tick) == list(range(last + 1))  # every tick up to the last, no gap
     assert all(len(ids) == n_vehicles for ids in by_tick.values())  # each one complete
+
+
+def test_a_recorder_thread_that_dies_fails_and_stops_the_run(tmp_path):
+    scn = load_scenario("swarm_small", ("run.duration_s=5", "expect=[]", "run.record=false"))
+    with LiveRun(scn, tmp_path, show_progress=False) as run:
+        close = run.recorder.close_tick
+
+        def broken_close(tick: int) -> None:
+            if tick == 20:
+                raise RuntimeError("recorder broke at tick 20")
+            close(tick)
+
+        run.recorder.close_tick = broken_close
+        res = run.run_all()
+    assert res.exit_code == 1 and res.metrics["crashed"] == ["recorder-thread"]
+    assert res.metrics["interrupted"] is True  # the run stopped instead of recording nothing
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").open()]
+    assert {"node": "recorder-thread", "error": "RuntimeError: recorder broke at tick 20"}.items() \
+        <= next(e for e in events if e["kind"] == "node_crashed").items()

@@ -85,9 +85,8 @@ def test_scripted_environment_change_moves_the_rssi_in_process():
         "expect=[{series='links.1->2.rssi_dbm', between_s=[0.0, 9.9], stat='mean', op='>', "
         "value=-53.0}, {series='links.1->2.rssi_dbm', between_s=[10.0, 20.0], stat='mean', "
         "op='<', value=-60.0}]"))
-    run = InProcessRun(scn)
-    run.run()
-    assert run.passed, run.outcomes
+    res = InProcessRun(scn).run_all()
+    assert res.passed, res.outcomes
 
 
 def test_swarmlink_test_of_a_builtin_passes_and_writes_junit(tmp_path, capsys):
@@ -126,8 +125,7 @@ def test_freeze_and_pause_actions_in_both_runners(tmp_path):
     assert res.lost == ["vehicle-2"]
     assert res.metrics["wall_s"] >= 2.0  # 1 s waiting for the frozen node, 1 s of pause
     ip = InProcessRun(scn)
-    ip.run()
-    assert ip.passed
+    assert ip.run_all().passed
     lost = [e for e in ip.recorder.events if e["kind"] == "vehicle_lost"]
     mp = [json.loads(line) for line in (tmp_path / "mp" / "events.jsonl").read_text().splitlines()
           if '"vehicle_lost"' in line]

@@ -95,6 +95,7 @@ def test_with_a_key_every_sender_of_the_swarm_signs_scripts_and_companions_inclu
     from ground.inprocess import InProcessRun
 
     run = InProcessRun(load_scenario("scripted_swarm", (f"gcs.signing_key='{KEY_HEX}'",)))
-    metrics = run.run()
-    assert run.passed, run.outcomes  # the scripted hold, GPS denial and restore took effect
+    res = run.run_all()
+    metrics = res.metrics
+    assert res.passed, res.outcomes  # the scripted hold, GPS denial and restore took effect
     assert all(t["signing_rejected"] == 0 for t in metrics["telemetry"].values())

@@ -49,7 +49,7 @@ def test_the_left_vehicle_holds_through_its_flight_controller_and_then_resumes(t
                           "curvature_sigma_per_m": 0.0, "mean_hold_s": 1e6}},
         ])
     run = InProcessRun(scn, tmp_path)
-    run.run()
+    run.run_all()
     with (tmp_path / "truth.csv").open() as f:
         rows = list(csv.DictReader(f))
     modes = {s: [int(r["control_mode"]) for r in rows if int(r["sysid"]) == s] for s in (1, 2)}

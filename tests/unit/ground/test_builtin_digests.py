@@ -27,7 +27,7 @@ WALL_CLOCK = ("wall_s", "real_time_factor", "startup_s", "barrier", "late_acks")
 def digests(name: str, ticks: int) -> dict[str, str]:
     """sha256 of the output files and of the metrics (less wall-clock fields) after ``ticks``."""
     with tempfile.TemporaryDirectory() as d:
-        metrics = InProcessRun(load_scenario(name), Path(d)).run(ticks)
+        metrics = InProcessRun(load_scenario(name), Path(d)).run_all(ticks).metrics
         out = {f: hashlib.sha256((Path(d) / f).read_bytes()).hexdigest() for f in FILES}
     for key in WALL_CLOCK:
         metrics.pop(key, None)

@@ -41,7 +41,7 @@ def test_recorder_counts_telemetry_at_the_configured_rates():
 def test_gps_denial_window_shows_up_as_events_and_fix_ratio(tmp_path):
     scn = make_scenario(gps={"denied": [{"start_s": 2.0, "end_s": 4.0, "sysids": [2]}]})
     run = InProcessRun(scn, tmp_path)
-    m = run.run()
+    m = run.run_all().metrics
     events = [e for e in run.recorder.events if e["kind"].startswith("gps")]
     assert events == [{"t_s": 2.0, "kind": "gps_denied", "sysid": 2},
                       {"t_s": 4.0, "kind": "gps_restored", "sysid": 2}]
