@@ -398,9 +398,18 @@ class NodeShell:
         return 0
 
 
-def serve(scenario_path: str, bus_json: str, build, after=None) -> int:
-    """The body of every node process: log to stderr, read the resolved scenario, open
-    the bus, run ``build(scenario, keys)`` under a `NodeShell` until stopped.
+def serve(scn, keys, bus, participant: Participant, *, signals: bool = True) -> int:
+    """Run ``participant`` under a `NodeShell` on an open bus (Zenoh, or the in-memory one in
+    tests) until the stop message or a signal; returns the exit code."""
+    shell = NodeShell(bus, keys, participant, input_timeout_s=scn.run.ack_timeout_s)
+    if signals:
+        shell.install_signal_handlers()
+    return shell.run()
+
+
+def node_main(scenario_path: str, bus_json: str, build, after=None) -> int:
+    """The body of every node process: log to stderr, read the resolved scenario, open the
+    Zenoh bus, `serve` ``build(scenario, keys)`` on it until stopped.
 
     ``after(participant)``, if given, runs once the bus is closed (a last log line).
     """
@@ -417,9 +426,7 @@ def serve(scenario_path: str, bus_json: str, build, after=None) -> int:
     keys = Keys(cfg.prefix)
     participant = build(scn, keys)
     with ZenohBus(cfg) as bus:
-        shell = NodeShell(bus, keys, participant, input_timeout_s=scn.run.ack_timeout_s)
-        shell.install_signal_handlers()
-        code = shell.run()
+        code = serve(scn, keys, bus, participant)
     if after is not None:
         after(participant)
     return code

@@ -13,26 +13,24 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
-import re
 from collections.abc import Mapping
 
-from comms import streams
+import numpy as np
+
+from comms import params, streams
 from comms.angles import enu_rad_to_compass_deg
 from comms.channel import Channel, VehicleTruth
 from comms.codec import DecodeStats, Encoder, decode, frames
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
-from comms.geometry import torus_delta
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
-from comms.lockstep import MASTER_NODE, Phase, serve
+from comms.lockstep import MASTER_NODE, Phase, node_main
+from comms.params import CHANNEL_SYSID
 from comms.scenario import Scenario
+from comms.traffic import sensed_pairs
 from comms.truth import decode_truth
 
 log = logging.getLogger(__name__)
-
-#: the channel's own MAVLink identity (a radio modem component of system 0 is not allowed)
-CHANNEL_SYSID = 250
 
 
 def truths_from(payloads: Mapping[int, bytes], stats: DecodeStats) -> dict[int, VehicleTruth]:
@@ -96,51 +94,43 @@ class CommsNode:
         return out
 
     def _control(self, msg) -> None:
-        """PARAM_SET addressed to the channel: ENV<sysid>_SHIFT / _GMAX / _GMIN, BLOCK<i>_ON."""
+        """PARAM_SET addressed to the channel (`comms.params`)."""
         if msg.get_type() != "PARAM_SET" or msg.target_system not in (0, CHANNEL_SYSID):
             return
-        name = msg.param_id.split("\x00", 1)[0] if isinstance(msg.param_id, str) else \
-            msg.param_id.decode(errors="replace").split("\x00", 1)[0]
-        value = float(msg.param_value)
-        match = re.fullmatch(r"ENV(\d+)_(SHIFT|GMAX|GMIN)|BLOCK(\d+)_ON", name)
-        if match is None:
+        name = params.param_id(msg.param_id)
+        change = params.parse(name, msg.param_value)
+        if change is None:
             log.warning("channel: unknown parameter %r", name)
-            return
-        if match.group(3) is not None:
-            index = int(match.group(3))
-            if index < len(self.channel.zones):
-                self.channel.set_blockage(index, value >= 0.5)
-            return
-        sysid, what = int(match.group(1)), match.group(2)
-        if sysid not in self.scn.sysids:
-            log.warning("channel: no vehicle %d for %s", sysid, name)
-            return
-        field = {"SHIFT": "shift_deg", "GMAX": "gain_max_dbi", "GMIN": "gain_min_dbi"}[what]
-        self.channel.set_environment(sysid, **{field: value})
-        log.info("channel: %s = %g", name, value)
+        elif isinstance(change, params.BlockageSet):
+            if change.index < len(self.channel.zones):
+                self.channel.set_blockage(change.index, change.enabled)
+        elif change.sysid not in self.scn.sysids:
+            log.warning("channel: no vehicle %d for %s", change.sysid, name)
+        else:
+            self.channel.set_environment(change.sysid, **{change.field: change.value})
+            log.info("channel: %s = %g", name, change.value)
 
     def _traffic(self, truths: dict[int, VehicleTruth], per_rx: dict[int, list[bytes]],
                  us: int) -> None:
         """ADSB_VEHICLE reports of every vehicle within the sensing range of each receiver."""
-        sense = self.scn.onboard.sense_m
         box = self.scn.world.airspace.size_m if self.scn.world.airspace.kind == "torus" else None
         flags = (mav.ADSB_FLAGS_VALID_COORDS | mav.ADSB_FLAGS_VALID_ALTITUDE
                  | mav.ADSB_FLAGS_VALID_HEADING | mav.ADSB_FLAGS_SIMULATED)
-        for r, tr in truths.items():
-            for s, ts in truths.items():
-                if s == r:
-                    continue
-                dx, dy = ts.xyz_m[0] - tr.xyz_m[0], ts.xyz_m[1] - tr.xyz_m[1]
-                dx, dy = torus_delta(dx, box), torus_delta(dy, box)  # cyclic in a torus
-                if math.hypot(dx, dy) > sense:
-                    continue
+        ids = list(truths)
+        xy = np.array([truths[s].xyz_m[:2] for s in ids]).reshape(-1, 2)
+        adsb: dict[int, bytes] = {}  # one report per sensed vehicle, built once
+        for i, j in zip(*sensed_pairs(xy, self.scn.onboard.sense_m, box), strict=True):
+            s = ids[j]
+            if s not in adsb:
+                ts = truths[s]
                 lat, lon, alt = self.home.to_geodetic(*ts.xyz_m)
                 hdg = int(round(enu_rad_to_compass_deg(ts.heading_rad) * 100.0)) % 36000
-                per_rx[r].append(self.encoder.pack(mav.MAVLink_adsb_vehicle_message(
+                adsb[s] = self.encoder.pack(mav.MAVLink_adsb_vehicle_message(
                     s, int(round(lat * 1e7)), int(round(lon * 1e7)),
                     mav.ADSB_ALTITUDE_TYPE_GEOMETRIC, int(round(alt * 1000.0)), hdg,
                     min(65535, int(round(ts.speed_mps * 100.0))), 0,
-                    f"UAV{s}".encode(), mav.ADSB_EMITTER_TYPE_UAV, 1, flags, 0)))
+                    f"UAV{s}".encode(), mav.ADSB_EMITTER_TYPE_UAV, 1, flags, 0))
+            per_rx[ids[i]].append(adsb[s])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -148,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", required=True)
     parser.add_argument("--bus", required=True)
     args = parser.parse_args(argv)
-    return serve(args.scenario, args.bus, CommsNode)
+    return node_main(args.scenario, args.bus, CommsNode)
 
 
 if __name__ == "__main__":

@@ -45,9 +45,6 @@ def _route(key: str) -> tuple[int, str] | None:
     return None if m is None else (int(m.group(1)), m.group(2))
 
 
-_LEARNED = re.compile(r"L(\d+)(gmax|gmin|shft|conv)")
-_LEARNED_FIELDS = {"gmax": "gain_max_dbi", "gmin": "gain_min_dbi", "shft": "shift_deg",
-                   "conv": "converged"}
 
 TRUTH_COLUMNS = ("tick", "t_s", "sysid", "x_m", "y_m", "z_m", "heading_rad", "speed_mps",
                  "turn_rate_rps", "control_mode", "gps_fix")
@@ -187,12 +184,10 @@ class Recorder:
             if kind == "SWARM_ESTIMATE":
                 self._estimates.append((tick, sysid, msg))
                 continue
-            if kind == "NAMED_VALUE_FLOAT":
-                m = _LEARNED.fullmatch(msg.name.rstrip("\x00"))
-                if m is not None:  # the antenna controller's learned RSSI model, per peer
-                    entry = self.learning.setdefault((sysid, int(m.group(1))), {})
-                    field = _LEARNED_FIELDS[m.group(2)]
-                    entry[field] = bool(msg.value) if field == "converged" else msg.value
+            if kind == "SWARM_LEARNED_MODEL":  # the antenna controller's model, per peer
+                self.learning[(sysid, msg.peer_sysid)] = {
+                    "gain_max_dbi": msg.gain_max_dbi, "gain_min_dbi": msg.gain_min_dbi,
+                    "shift_deg": msg.shift_deg, "converged": bool(msg.converged)}
                 continue
             if kind == "SWARM_INTENTION":
                 self.intention[(sysid, msg.target_sysid)] = {

@@ -14,15 +14,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from comms import params
 from comms.codec import Encoder
 from comms.dialect import swarmlink as mav
 from comms.keys import Keys, vehicle_node
-from comms.node import CHANNEL_SYSID
+from comms.params import CHANNEL_SYSID
 from comms.scenario import SET_KEY, Scenario, ScriptAction
 from comms.signing import Signer, parse_key
+from vehicles.params import GPS_DISABLE
 
 GCS_SYSID = 255
-_ENV_PARAM = {"shift_deg": "SHIFT", "gain_max_dbi": "GMAX", "gain_min_dbi": "GMIN"}
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,7 @@ def messages(a: ScriptAction) -> list[tuple[int | None, mav.MAVLink_message]]:
     out: list[tuple[int | None, mav.MAVLink_message]] = []
     if a.action in ("gps_deny", "gps_restore"):
         value = 1.0 if a.action == "gps_deny" else 0.0
-        out += [(s, _param_set(s, mav.MAV_COMP_ID_AUTOPILOT1, "SIM_GPS_DISABLE", value))
+        out += [(s, _param_set(s, mav.MAV_COMP_ID_AUTOPILOT1, GPS_DISABLE, value))
                 for s in a.sysids]
     elif a.action == "command":
         for s in a.sysids:
@@ -70,8 +71,8 @@ def messages(a: ScriptAction) -> list[tuple[int | None, mav.MAVLink_message]]:
         m = SET_KEY.fullmatch(a.key)
         if m is None:
             raise ValueError(f"script set: unknown key {a.key!r}")
-        name = f"BLOCK{m.group(3)}_ON" if m.group(3) is not None else \
-            f"ENV{m.group(1)}_{_ENV_PARAM[m.group(2)]}"
+        name = params.blockage_param(int(m.group(3))) if m.group(3) is not None else \
+            params.environment_param(int(m.group(1)), m.group(2))
         out.append((None, _param_set(CHANNEL_SYSID, mav.MAV_COMP_ID_TELEMETRY_RADIO, name,
                                      a.value)))
     return out

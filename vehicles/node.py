@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from comms import streams
 from comms.codec import MAV_COMP_ID_AUTOPILOT1, DecodeStats, Encoder, frames
 from comms.keys import Keys, companion_node, vehicle_node
-from comms.lockstep import Phase, serve
+from comms.lockstep import Phase, node_main
 from comms.scenario import Scenario
 from comms.signing import Verifier, parse_key
 from vehicles import params, sim, wire
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bus", required=True, help="bus configuration (JSON)")
     parser.add_argument("--companion", action="store_true", help="a companion commands it")
     args = parser.parse_args(argv)
-    return serve(args.scenario, args.bus,
+    return node_main(args.scenario, args.bus,
                  lambda scn, keys: VehicleNode(scn, args.sysid, keys, args.companion))
 
 

@@ -21,17 +21,18 @@ class ParamSpec:
     doc: str
 
 
+GPS_DISABLE, GPS_SIGMA, PLATE_RATE_MAX = "SIM_GPS_DISABLE", "SIM_GPS_SIGMA", "PLATE_RATE_MAX"
 SPECS = (
-    ParamSpec("SIM_GPS_DISABLE", 0.0, 1.0, "1: the GPS produces no fix (fix_type 0)"),
-    ParamSpec("SIM_GPS_SIGMA", 0.0, 100.0, "GPS noise per axis, metres"),
-    ParamSpec("PLATE_RATE_MAX", 1.0, 720.0, "antenna plate rate limit, deg/s"),
+    ParamSpec(GPS_DISABLE, 0.0, 1.0, "1: the GPS produces no fix (fix_type 0)"),
+    ParamSpec(GPS_SIGMA, 0.0, 100.0, "GPS noise per axis, metres"),
+    ParamSpec(PLATE_RATE_MAX, 1.0, 720.0, "antenna plate rate limit, deg/s"),
 )
 BY_NAME = {p.name: p for p in SPECS}
 
 
 def defaults(scn: Scenario) -> dict[str, float]:
-    return {"SIM_GPS_DISABLE": 0.0, "SIM_GPS_SIGMA": scn.gps.sigma_m,
-            "PLATE_RATE_MAX": scn.antenna.plate_rate_max_dps}
+    return {GPS_DISABLE: 0.0, GPS_SIGMA: scn.gps.sigma_m,
+            PLATE_RATE_MAX: scn.antenna.plate_rate_max_dps}
 
 
 def check(name: str, value: float) -> str | None:
@@ -46,8 +47,8 @@ def check(name: str, value: float) -> str | None:
 
 def effective(scn: Scenario, sysid: int, values: dict[str, float]) -> Scenario:
     """The scenario as this vehicle's parameters make it."""
-    gps = replace(scn.gps, sigma_m=values["SIM_GPS_SIGMA"])
-    if values["SIM_GPS_DISABLE"] >= 0.5:
+    gps = replace(scn.gps, sigma_m=values[GPS_SIGMA])
+    if values[GPS_DISABLE] >= 0.5:
         gps = replace(gps, denied=(*gps.denied, DenialWindow(0.0, math.inf, (sysid,))))
-    antenna = replace(scn.antenna, plate_rate_max_dps=values["PLATE_RATE_MAX"])
+    antenna = replace(scn.antenna, plate_rate_max_dps=values[PLATE_RATE_MAX])
     return replace(scn, gps=gps, antenna=antenna)

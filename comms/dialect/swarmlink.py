@@ -6321,6 +6321,7 @@ MAVLINK_MSG_ID_SWARM_PLATE_TRUTH = 52501
 MAVLINK_MSG_ID_LINK_RSSI = 52502
 MAVLINK_MSG_ID_SWARM_ESTIMATE = 52503
 MAVLINK_MSG_ID_SWARM_INTENTION = 52504
+MAVLINK_MSG_ID_SWARM_LEARNED_MODEL = 52505
 MAVLINK_MSG_ID_SYS_STATUS = 1
 MAVLINK_MSG_ID_SYSTEM_TIME = 2
 MAVLINK_MSG_ID_PING = 4
@@ -6767,6 +6768,51 @@ class MAVLink_swarm_intention_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_swarm_intention_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_swarm_learned_model_message(MAVLink_message):
+    """
+    The RSSI model a companion has learned for its antenna towards one
+    neighbour (own side's environment: gains and the shift of the best
+    heading from the line of sight).
+    """
+
+    id = MAVLINK_MSG_ID_SWARM_LEARNED_MODEL
+    msgname = "SWARM_LEARNED_MODEL"
+    fieldnames = ["time_usec", "gain_max_dbi", "gain_min_dbi", "shift_deg", "peer_sysid", "converged"]
+    ordered_fieldnames = ["time_usec", "gain_max_dbi", "gain_min_dbi", "shift_deg", "peer_sysid", "converged"]
+    fieldtypes = ["uint64_t", "float", "float", "float", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "gain_max_dbi": "dBi", "gain_min_dbi": "dBi", "shift_deg": "deg"}
+    native_format = bytearray(b"<QfffBB")
+    orders = [0, 1, 2, 3, 4, 5]
+    lengths = [1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0]
+    crc_extra = 197
+    unpacker = struct.Struct("<QfffBB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_usec: int, gain_max_dbi: float, gain_min_dbi: float, shift_deg: float, peer_sysid: int, converged: int):
+        MAVLink_message.__init__(self, MAVLink_swarm_learned_model_message.id, MAVLink_swarm_learned_model_message.msgname)
+        self._fieldnames = MAVLink_swarm_learned_model_message.fieldnames
+        self._instance_field = MAVLink_swarm_learned_model_message.instance_field
+        self._instance_offset = MAVLink_swarm_learned_model_message.instance_offset
+        self.time_usec = time_usec
+        self.gain_max_dbi = gain_max_dbi
+        self.gain_min_dbi = gain_min_dbi
+        self.shift_deg = shift_deg
+        self.peer_sysid = peer_sysid
+        self.converged = converged
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.gain_max_dbi, self.gain_min_dbi, self.shift_deg, self.peer_sysid, self.converged), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_swarm_learned_model_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sys_status_message(MAVLink_message):
@@ -16847,6 +16893,7 @@ mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_LINK_RSSI: MAVLink_link_rssi_message,
     MAVLINK_MSG_ID_SWARM_ESTIMATE: MAVLink_swarm_estimate_message,
     MAVLINK_MSG_ID_SWARM_INTENTION: MAVLink_swarm_intention_message,
+    MAVLINK_MSG_ID_SWARM_LEARNED_MODEL: MAVLink_swarm_learned_model_message,
     MAVLINK_MSG_ID_SYS_STATUS: MAVLink_sys_status_message,
     MAVLINK_MSG_ID_SYSTEM_TIME: MAVLink_system_time_message,
     MAVLINK_MSG_ID_PING: MAVLink_ping_message,
@@ -17634,6 +17681,38 @@ class MAVLink(object):
 
         """
         self.send(self.swarm_intention_encode(time_usec, speed_mean_mps, speed_var, curvature_mean_per_m, curvature_var, mean_hold_s, segments, target_sysid), force_mavlink1=force_mavlink1)
+
+    def swarm_learned_model_encode(self, time_usec: int, gain_max_dbi: float, gain_min_dbi: float, shift_deg: float, peer_sysid: int, converged: int) -> MAVLink_swarm_learned_model_message:
+        """
+        The RSSI model a companion has learned for its antenna towards one
+        neighbour (own side's environment: gains and the shift of the
+        best heading from the line of sight).
+
+        time_usec                 : Simulation time. [us] (type:uint64_t)
+        gain_max_dbi              : Learned main-lobe gain. [dBi] (type:float)
+        gain_min_dbi              : Learned minimum gain. [dBi] (type:float)
+        shift_deg                 : Learned shift of the optimum, clockwise like the scenario's environment.shift_deg. [deg] (type:float)
+        peer_sysid                : The neighbour the antenna points at. (type:uint8_t)
+        converged                 : 1 once the fit has converged. (type:uint8_t)
+
+        """
+        return MAVLink_swarm_learned_model_message(time_usec, gain_max_dbi, gain_min_dbi, shift_deg, peer_sysid, converged)
+
+    def swarm_learned_model_send(self, time_usec: int, gain_max_dbi: float, gain_min_dbi: float, shift_deg: float, peer_sysid: int, converged: int, force_mavlink1: bool = False) -> None:
+        """
+        The RSSI model a companion has learned for its antenna towards one
+        neighbour (own side's environment: gains and the shift of the
+        best heading from the line of sight).
+
+        time_usec                 : Simulation time. [us] (type:uint64_t)
+        gain_max_dbi              : Learned main-lobe gain. [dBi] (type:float)
+        gain_min_dbi              : Learned minimum gain. [dBi] (type:float)
+        shift_deg                 : Learned shift of the optimum, clockwise like the scenario's environment.shift_deg. [deg] (type:float)
+        peer_sysid                : The neighbour the antenna points at. (type:uint8_t)
+        converged                 : 1 once the fit has converged. (type:uint8_t)
+
+        """
+        self.send(self.swarm_learned_model_encode(time_usec, gain_max_dbi, gain_min_dbi, shift_deg, peer_sysid, converged), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

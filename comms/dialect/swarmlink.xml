@@ -65,5 +65,14 @@
       <field type="uint16_t" name="segments">Completed maneuver segments behind the estimate.</field>
       <field type="uint8_t" name="target_sysid">The neighbour.</field>
     </message>
+    <message id="52505" name="SWARM_LEARNED_MODEL">
+      <description>The RSSI model a companion has learned for its antenna towards one neighbour (own side's environment: gains and the shift of the best heading from the line of sight).</description>
+      <field type="uint64_t" name="time_usec" units="us">Simulation time.</field>
+      <field type="float" name="gain_max_dbi" units="dBi">Learned main-lobe gain.</field>
+      <field type="float" name="gain_min_dbi" units="dBi">Learned minimum gain.</field>
+      <field type="float" name="shift_deg" units="deg">Learned shift of the optimum, clockwise like the scenario's environment.shift_deg.</field>
+      <field type="uint8_t" name="peer_sysid">The neighbour the antenna points at.</field>
+      <field type="uint8_t" name="converged">1 once the fit has converged.</field>
+    </message>
   </messages>
 </mavlink>
