@@ -41,8 +41,9 @@ sys.path.insert(0, str(ROOT))
 
 from comms.bus import BusConfig, ZenohBus  # noqa: E402
 from comms.keys import Keys  # noqa: E402
-from comms.lockstep import ClockMessage, Mode, NodeShell, Phase, encode_ack  # noqa: E402
+from comms.lockstep import ClockMessage, Mode, Phase, encode_ack  # noqa: E402
 from comms.scenario import parse_scenario  # noqa: E402
+from comms.shell import NodeShell  # noqa: E402
 from ground.clock import Master  # noqa: E402
 from ground.launcher import NODE_MODE, endpoint, free_port, launch  # noqa: E402
 

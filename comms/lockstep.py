@@ -1,4 +1,6 @@
-"""The lockstep protocol: phases, clock messages, stamps and the node shell.
+"""The lockstep protocol: phases, clock messages, stamps, and which inputs a step waits for.
+
+`comms.shell.NodeShell` runs a participant over a bus by these rules.
 
 Each tick k has up to three phases, run in order; only phases with
 participants are run:
@@ -25,7 +27,6 @@ from __future__ import annotations
 import enum
 import json
 import logging
-import signal
 import struct
 import threading
 import time
@@ -126,7 +127,7 @@ def expected_stamp(tick: int, phase: Phase, producer_phase: Phase) -> tuple[int,
     return source_tick, producer_phase
 
 
-_NOTHING: Mapping[str, int] = {}  # shared, never written: no loose payloads awaited
+NO_LOOSE: Mapping[str, int] = {}  # shared, never written: no loose payloads awaited
 
 
 class InputPlan:
@@ -209,14 +210,14 @@ class Inbox:
             [k for k, n in loose.items() if len(have.get(k, ())) < n]
 
     def has(self, wanted: Mapping[str, tuple[int, Phase] | None],
-            loose: Mapping[str, int] = _NOTHING) -> bool:
+            loose: Mapping[str, int] = NO_LOOSE) -> bool:
         if not loose and not any(wanted.values()):  # nothing is awaited
             return True
         with self._lock:
             return not self._absent(wanted, loose)
 
     def take(self, wanted: Mapping[str, tuple[int, Phase] | None], timeout_s: float | None,
-             wait: bool, stop: threading.Event, loose: Mapping[str, int] = _NOTHING
+             wait: bool, stop: threading.Event, loose: Mapping[str, int] = NO_LOOSE
              ) -> tuple[dict[str, bytes], list[str]]:
         """Collect one payload per wanted key; loose (unstamped) payloads are appended.
 
@@ -253,180 +254,3 @@ class Inbox:
                 for k in [k for k in self._stamped if k[1] < oldest]:
                     del self._stamped[k]
         return out, absent
-
-
-class NodeShell:
-    """Runs one `Participant` over a bus: clock in, inputs in, outputs and ack out.
-
-    Fast path: when a clock message arrives and every input it needs is
-    already in the inbox (the usual case, since inputs travel the same router
-    link ahead of the clock), the step runs right in the subscriber callback,
-    saving a thread hand-off per phase. Otherwise the message goes to the main
-    thread, which waits for the inputs. One step runs at a time, in clock order.
-    """
-
-    def __init__(self, bus, keys, participant: Participant, *, input_timeout_s: float = 10.0):
-        self.bus = bus
-        self.keys = keys
-        self.p = participant
-        self.input_timeout_s = input_timeout_s
-        self.inbox = Inbox()
-        self.stop = threading.Event()
-        # a plain lock: `with` on it runs no Python code (a Condition's does), and these
-        # run for every message; the condition shares it for the rare waits
-        self._lock = threading.Lock()
-        self._cv = threading.Condition(self._lock)
-        self._queue: list[ClockMessage] = []
-        self._busy = False
-        self._puts: dict[Phase, list] = {}  # per phase: (key, its publisher's put)
-        self._ack = None
-        self.missing_inputs = 0
-        self.steps = 0
-        self.step_s = 0.0  # wall time inside the participant's step
-        self._cpu_joined = 0.0  # process CPU time when the first clock message came
-        self.plan = InputPlan(participant.inputs)
-
-    def _wanted(self, msg: ClockMessage) -> dict[str, tuple[int, Phase] | None]:
-        return self.plan.wanted(msg.tick, msg.phase, msg.lost)
-
-    def _loose(self, msg: ClockMessage) -> Mapping[str, int]:
-        if not msg.loose:
-            return _NOTHING
-        return {k: n for k, n in msg.loose if k in self.p.inputs}
-
-    def _on_clock(self, _key: str, payload: bytes, _att: bytes | None) -> None:
-        msg = ClockMessage.decode(payload)
-        if not msg.stop and msg.phase not in self.p.phases:
-            return
-        wanted, loose = self._wanted(msg), self._loose(msg)
-        with self._lock:
-            fast = (not self._queue and not self._busy and not msg.stop
-                    and (msg.mode == Mode.REALTIME or self.inbox.has(wanted, loose)))
-            if not fast:
-                self._queue.append(msg)
-                self._cv.notify_all()
-                return
-            self._busy = True
-        try:
-            self._handle(msg, wanted, loose)
-        finally:
-            with self._lock:
-                self._busy = False
-                if self._queue:  # wake the main thread only when it has work
-                    self._cv.notify_all()
-
-    def _on_master(self, _key: str, alive: bool) -> None:
-        if not alive:
-            log.warning("the launcher is gone: stopping")
-            self.stop.set()
-            with self._lock:
-                self._cv.notify_all()
-
-    def _next_queued(self) -> ClockMessage | None:
-        with self._lock:
-            while (not self._queue or self._busy) and not self.stop.is_set():
-                self._cv.wait(0.2)
-            if self.stop.is_set() or not self._queue:
-                return None
-            self._busy = True
-            return self._queue.pop(0)
-
-    def _handle(self, msg: ClockMessage, wanted: Mapping[str, tuple[int, Phase] | None],
-                loose: Mapping[str, int]) -> None:
-        lockstep = msg.mode == Mode.LOCKSTEP
-        inputs, absent = self.inbox.take(wanted, self.input_timeout_s, lockstep, self.stop,
-                                         loose)
-        if absent:
-            self.missing_inputs += len(absent)
-            log.error("tick %d %s: inputs never arrived: %s", msg.tick, msg.phase.name,
-                      ", ".join(absent))
-        if self.steps == 0:
-            self._cpu_joined = time.process_time()
-        started = time.perf_counter()
-        outputs = self.p.step(msg.tick, msg.phase, msg.t_s, inputs)
-        took = time.perf_counter() - started
-        self.step_s += took
-        step_us = int(min(2**32 - 1, took * 1e6))
-        stamp = encode_stamp(msg.tick, msg.phase)
-        for key, put in self._puts[msg.phase]:
-            put(outputs.get(key, b""), stamp)
-        self._ack.put(encode_ack(msg.tick, msg.phase, step_us))
-        self.steps += 1
-
-    def install_signal_handlers(self) -> None:
-        def handler(signum, _frame):
-            log.info("signal %d: stopping", signum)
-            self.stop.set()
-
-        signal.signal(signal.SIGTERM, handler)
-        signal.signal(signal.SIGINT, handler)
-
-    def join(self) -> None:
-        """Declare the publishers and subscriptions, then the liveliness token."""
-        self._puts = {phase: [(key, self.bus.publisher(key).put)
-                              for key in self.p.outputs.get(phase, ())] for phase in Phase}
-        self._ack = self.bus.publisher(self.keys.ack(self.p.name))
-        for key in self.p.inputs:
-            self.bus.subscribe(key, self.inbox.add)
-        self.bus.subscribe(self.keys.clock, self._on_clock)
-        # no orphans: when the launcher's token goes, so do we
-        self.bus.subscribe_liveliness(self.keys.alive(MASTER_NODE), self._on_master)
-        # the token goes last: once the master sees it, our subscriptions are known
-        self.bus.declare_token(self.keys.alive(self.p.name))
-
-    def run(self) -> int:
-        """Serve clock messages until the stop message or a signal; returns an exit code."""
-        self.join()
-        log.info("%s joined", self.p.name)
-        while not self.stop.is_set():
-            msg = self._next_queued()
-            if msg is None:
-                continue
-            try:
-                if msg.stop:
-                    log.info("stop at tick %d after %d steps: %.3f s in steps, %.3f s of "
-                             "process CPU since the first (%.3f s before it)", msg.tick,
-                             self.steps, self.step_s, time.process_time() - self._cpu_joined,
-                             self._cpu_joined)
-                    self.stop.set()
-                    break
-                self._handle(msg, self._wanted(msg), self._loose(msg))
-            finally:
-                with self._lock:
-                    self._busy = False
-                    self._cv.notify_all()
-        return 0
-
-
-def serve(scn, keys, bus, participant: Participant, *, signals: bool = True) -> int:
-    """Run ``participant`` under a `NodeShell` on an open bus (Zenoh, or the in-memory one in
-    tests) until the stop message or a signal; returns the exit code."""
-    shell = NodeShell(bus, keys, participant, input_timeout_s=scn.run.ack_timeout_s)
-    if signals:
-        shell.install_signal_handlers()
-    return shell.run()
-
-
-def node_main(scenario_path: str, bus_json: str, build, after=None) -> int:
-    """The body of every node process: log to stderr, read the resolved scenario, open the
-    Zenoh bus, `serve` ``build(scenario, keys)`` on it until stopped.
-
-    ``after(participant)``, if given, runs once the bus is closed (a last log line).
-    """
-    import sys
-
-    from comms.bus import BusConfig, ZenohBus
-    from comms.keys import Keys
-    from comms.scenario import load_scenario
-
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    scn = load_scenario(scenario_path)
-    cfg = BusConfig.from_json(bus_json)
-    keys = Keys(cfg.prefix)
-    participant = build(scn, keys)
-    with ZenohBus(cfg) as bus:
-        code = serve(scn, keys, bus, participant)
-    if after is not None:
-        after(participant)
-    return code

@@ -24,9 +24,10 @@ from comms.codec import DecodeStats, Encoder, decode, frames
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
-from comms.lockstep import MASTER_NODE, Phase, node_main
+from comms.lockstep import MASTER_NODE, Phase
 from comms.params import CHANNEL_SYSID
 from comms.scenario import Scenario
+from comms.shell import node_main
 from comms.traffic import sensed_pairs
 from comms.truth import decode_truth
 

@@ -102,11 +102,11 @@ def free_space_db(tx_power_dbm: float, frequency_hz: float, distance_sq_m2,
     written in place, as the channel does with its own scratch array.
     """
     d2 = np.asarray(distance_sq_m2, dtype=float)
-    out = np.maximum(d2, 1e-4, out=out)
+    out = np.maximum(d2, 1e-4, out=out) if out is not None else np.array(np.maximum(d2, 1e-4))
     np.log(out, out=out)
     out *= -10.0 / math.log(10.0)  # -10 log10(d^2) = -20 log10(d)
     out += tx_power_dbm + 20.0 * math.log10(wavelength_m(frequency_hz) / (4.0 * math.pi))
-    return out
+    return out if out.ndim else out[()]  # a scalar distance gives a scalar
 
 
 def free_space_dbm(tx_power_dbm: float, frequency_hz: float, distance_m) -> np.ndarray:

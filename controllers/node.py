@@ -20,8 +20,9 @@ from comms import streams
 from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, DecodeStats, Encoder, frames
 from comms.geo import Home
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
-from comms.lockstep import Phase, node_main
+from comms.lockstep import Phase
 from comms.scenario import Scenario
+from comms.shell import node_main
 from comms.signing import Signer, parse_key
 from controllers import wire
 from controllers.antenna import AntennaControl

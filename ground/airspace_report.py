@@ -17,7 +17,7 @@ import numpy as np
 
 from ground import airspace_theory as th
 from ground.airspace import AirspaceParams, AirspaceResult, simulate
-from ground.recorder import write_json_atomic
+from ground.outputs import write_json_atomic
 
 
 def run_airspace(protocols: list[str], fleet: list[int], p: AirspaceParams,

@@ -18,7 +18,8 @@ from scipy import stats
 
 from comms.scenario import Scenario
 from ground.inprocess import run_inprocess
-from ground.recorder import wall_clock_fields, write_json_atomic
+from ground.outputs import write_json_atomic
+from ground.recorder import wall_clock_fields
 
 
 def numeric_leaves(tree: Any, prefix: str = "") -> dict[str, float]:

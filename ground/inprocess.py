@@ -18,7 +18,7 @@ from comms.keys import Keys
 from comms.lockstep import InputPlan, Phase
 from comms.scenario import Scenario, dump_scenario
 from ground.nodes import node_specs
-from ground.recorder import write_text_atomic
+from ground.outputs import write_text_atomic
 from ground.runner import Runner, RunResult
 
 PREFIX = "swarmlink/inprocess"

@@ -10,11 +10,9 @@ from __future__ import annotations
 import functools
 import json
 import math
-import os
 import re
 import threading
 from collections import defaultdict
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,14 +20,15 @@ import numpy as np
 
 from comms.angles import wrap_angle
 from comms.channel import LINK_DTYPE, table_from_bytes
-from comms.codec import DecodeStats, decode, scan
+from comms.codec import decode, scan
 from comms.dialect import swarmlink as mav
 from comms.geometry import torus_delta
 from comms.scenario import Scenario
 from comms.truth import decode_truth
-from ground.csvstream import CsvStream
 from ground.expect import Outcome, check_all
 from ground.linkstats import LinkStats
+from ground.outputs import CsvStream, write_json_atomic, write_text_atomic
+from ground.tracks import EstimationTrack, VehicleTrack
 
 _UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth|onboard)$")
 _LINKS_KEY = re.compile(r".*/links$")
@@ -55,42 +54,6 @@ ESTIMATE_COLUMNS = ("tick", "t_s", "observer", "target", "estimator", "x_m", "y_
                     "position_error_m", "gps_error_m", "nees", "switch_probability")
 ESTIMATOR_NAMES = {0: "own", 1: "gps", 2: "rssi", 3: "fusion"}
 TRUTH_HISTORY_TICKS = 8  # estimates may refer to a few ticks back (relayed measurements)
-
-
-@dataclass
-class EstimationTrack:
-    """UAV i's estimates of UAV j, judged against truth at the estimate's own time."""
-
-    estimator: str = ""
-    samples: int = 0
-    position_error_sum: float = 0.0
-    heading_error_sum: float = 0.0
-    nees_sum: float = 0.0
-    gps_samples: int = 0
-    gps_error_sum: float = 0.0
-
-    def metrics(self) -> dict[str, Any]:
-        out = {"estimator": self.estimator, "samples": self.samples,
-               "mean_position_error_m": self.position_error_sum / self.samples,
-               "mean_abs_heading_error_rad": self.heading_error_sum / self.samples,
-               "mean_nees": self.nees_sum / self.samples, "gps_samples": self.gps_samples}
-        if self.gps_samples:
-            out["raw_gps_mean_error_m"] = self.gps_error_sum / self.gps_samples
-        return out
-
-
-@dataclass
-class VehicleTrack:
-    samples: int = 0
-    distance_m: float = 0.0
-    speed_sum_mps: float = 0.0
-    gps_fix_ticks: int = 0
-    last_xy: tuple[float, float] | None = None
-    gps_fix: bool | None = None
-    lost_at_s: float | None = None
-    signing_rejected: int | None = None  # frames the vehicle refused (signing on)
-    telemetry: dict[str, int] = field(default_factory=lambda: defaultdict(int))
-    decode: DecodeStats = field(default_factory=DecodeStats)
 
 
 class Recorder:
@@ -404,19 +367,6 @@ class Recorder:
 def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs i < j of n items (numpy builds them from an n x n mask every call)."""
     return np.triu_indices(n, 1)
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
 def wall_clock_fields() -> tuple[str, ...]:

@@ -16,8 +16,9 @@ from collections.abc import Mapping
 from comms import streams
 from comms.codec import MAV_COMP_ID_AUTOPILOT1, DecodeStats, Encoder, frames
 from comms.keys import Keys, companion_node, vehicle_node
-from comms.lockstep import Phase, node_main
+from comms.lockstep import Phase
 from comms.scenario import Scenario
+from comms.shell import node_main
 from comms.signing import Verifier, parse_key
 from vehicles import params, sim, wire
 from vehicles.gps import interval_ticks

@@ -5,7 +5,8 @@ from __future__ import annotations
 import threading
 
 from comms.keys import Keys
-from comms.lockstep import ClockMessage, Inbox, Mode, NodeShell, Phase, encode_stamp
+from comms.lockstep import ClockMessage, Inbox, Mode, Phase, encode_stamp
+from comms.shell import NodeShell
 
 NEVER = threading.Event()
 

@@ -134,3 +134,9 @@ def test_shadowing_is_stationary_with_sigma_and_correlated_over_distance():
     assert arr[-1].std() == pytest.approx(4.0, rel=0.05)
     lag1 = np.mean(arr[1:] * arr[:-1]) / np.mean(arr**2)
     assert lag1 == pytest.approx(math.exp(-5.0 / 50.0), abs=0.02)
+
+
+def test_free_space_takes_scalars_and_arrays_alike():
+    scalar = free_space_dbm(20.0, 5.8e9, 300.0)
+    array = free_space_dbm(20.0, 5.8e9, np.array([300.0]))
+    assert np.ndim(scalar) == 0 and float(scalar) == array[0]

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from comms.bus import MemoryBus
 from comms.keys import Keys
-from comms.lockstep import Mode, NodeShell, Phase
+from comms.lockstep import Mode, Phase
+from comms.shell import NodeShell
 
 KEYS = Keys("t")
 

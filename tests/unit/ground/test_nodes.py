@@ -8,8 +8,9 @@ import pytest
 
 from comms.bus import MemoryBus
 from comms.keys import Keys
-from comms.lockstep import Mode, NodeShell, decode_stamp
+from comms.lockstep import Mode, decode_stamp
 from comms.scenario import load_scenario
+from comms.shell import NodeShell
 from ground.clock import Master
 from ground.inprocess import PREFIX, InProcessRun
 from ground.nodes import node_specs

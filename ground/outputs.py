@@ -1,4 +1,5 @@
-"""CSV outputs written as the run goes, in the order a sort at the end would give.
+"""Output files: CSVs written as the run goes (in the order a sort at the end would give),
+and whole files written atomically (temp file, fsync, rename).
 
 Each file has a window: the number of ticks after tick t during which a row
 of tick t may still come (0 for truth and plates in lockstep, where a tick's
@@ -14,8 +15,10 @@ written when it comes, out of order, never dropped.
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
+from typing import Any
 
 
 def format_row(row: tuple) -> str:
@@ -60,3 +63,16 @@ class CsvStream:
             os.fsync(self._file.fileno())
             self._file.close()
             self._file = None
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")

@@ -1,0 +1,45 @@
+"""What the recorder accumulates per vehicle and per estimate track, to judge a run."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+from comms.codec import DecodeStats
+
+
+@dataclass
+class EstimationTrack:
+    """UAV i's estimates of UAV j, judged against truth at the estimate's own time."""
+
+    estimator: str = ""
+    samples: int = 0
+    position_error_sum: float = 0.0
+    heading_error_sum: float = 0.0
+    nees_sum: float = 0.0
+    gps_samples: int = 0
+    gps_error_sum: float = 0.0
+
+    def metrics(self) -> dict[str, Any]:
+        out = {"estimator": self.estimator, "samples": self.samples,
+               "mean_position_error_m": self.position_error_sum / self.samples,
+               "mean_abs_heading_error_rad": self.heading_error_sum / self.samples,
+               "mean_nees": self.nees_sum / self.samples, "gps_samples": self.gps_samples}
+        if self.gps_samples:
+            out["raw_gps_mean_error_m"] = self.gps_error_sum / self.gps_samples
+        return out
+
+
+@dataclass
+class VehicleTrack:
+    samples: int = 0
+    distance_m: float = 0.0
+    speed_sum_mps: float = 0.0
+    gps_fix_ticks: int = 0
+    last_xy: tuple[float, float] | None = None
+    gps_fix: bool | None = None
+    lost_at_s: float | None = None
+    signing_rejected: int | None = None  # frames the vehicle refused (signing on)
+    telemetry: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    decode: DecodeStats = field(default_factory=DecodeStats)
