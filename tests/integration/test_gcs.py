@@ -36,11 +36,11 @@ def test_mavutil_sees_every_vehicle_lists_and_sets_parameters_and_gets_acks(tmp_
     runner.start()
     try:
         seen, deadline = set(), time.monotonic() + 40
-        while seen != {1, 2, 3, 4} and time.monotonic() < deadline:
+        while seen != set(scn.sysids) and time.monotonic() < deadline:
             msg = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
             if msg is not None:
                 seen.add(msg.get_srcSystem())
-        assert seen == {1, 2, 3, 4}
+        assert seen == set(scn.sysids)
 
         def wait(kind, sysid, pred=lambda m: True, timeout=10):
             end = time.monotonic() + timeout
@@ -119,11 +119,11 @@ def test_mavsdk_sees_every_vehicle_as_an_autopilot_and_reads_position_and_attitu
         def autopilots() -> dict:
             return {s.get_system_id(): s for s in client.get_systems() if s.has_autopilot()}
 
-        while len(autopilots()) < 4 and time.monotonic() < deadline:
+        while len(autopilots()) < len(scn.sysids) and time.monotonic() < deadline:
             changed.wait(1.0)  # woken by a new system; else re-check (no has_autopilot event)
             changed.clear()
         found = autopilots()
-        assert sorted(found) == [1, 2, 3, 4]
+        assert sorted(found) == list(scn.sysids)
         tel = Telemetry(found[1])
         got = {"pos": threading.Event(), "att": threading.Event()}
         seen = {}

@@ -132,7 +132,10 @@ def test_sigint_to_the_launcher_ends_every_child_within_5_s(tmp_path):
     threading.Thread(target=watch, daemon=True).start()
     assert started.wait(60), "the run never started"
     children = psutil.Process(proc.pid).children(recursive=True)
-    assert len(children) == 10  # 4 vehicles, 4 companions, the channel, the recorder
+    from ground.nodes import node_specs
+
+    nodes = node_specs(load_scenario("swarm_small"))  # vehicles, companions, the channel
+    assert len(children) == len(nodes) + 1  # and the Rerun recorder
     proc.send_signal(signal.SIGINT)
     code = proc.wait(timeout=5)
     gone, alive = psutil.wait_procs(children, timeout=0.5)
