@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from comms.scenario import Expect
+from comms.scenario.actions import EventExpect, MetricExpect
 
 OPS = {"<": operator.lt, "<=": operator.le, "==": operator.eq, "!=": operator.ne,
        ">=": operator.ge, ">": operator.gt}
@@ -43,7 +44,7 @@ def _compare(op: str, found: Any, value: Any) -> bool:
         return False
 
 
-def _event_matches(e: dict[str, Any], x: Expect) -> bool:
+def _event_matches(e: dict[str, Any], x: EventExpect) -> bool:
     if e.get("kind") != x.event:
         return False
     if x.sysid is not None:
@@ -58,13 +59,13 @@ def _event_matches(e: dict[str, Any], x: Expect) -> bool:
 def check(x: Expect, metrics: dict[str, Any], events: list[dict[str, Any]],
           series: dict[str, list[tuple[float, float]]]) -> Outcome:
     label = x.describe()
-    if x.metric:
+    if isinstance(x, MetricExpect):
         try:
             found = metric_value(metrics, x.metric)
         except KeyError as exc:
             return Outcome(label, False, f"no metric {x.metric} (missing {exc.args[0]!r})")
         return Outcome(label, _compare(x.op, found, x.value), found)
-    if x.event:
+    if isinstance(x, EventExpect):
         hits = [e for e in events if _event_matches(e, x)]
         if x.count is not None:
             return Outcome(label, len(hits) == x.count, len(hits))

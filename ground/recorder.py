@@ -24,6 +24,7 @@ from comms.codec import decode, scan
 from comms.dialect import swarmlink as mav
 from comms.geometry import torus_delta
 from comms.scenario import Scenario
+from comms.scenario.actions import SeriesExpect
 from comms.truth import decode_truth
 from ground.expect import Outcome, check_all
 from ground.linkstats import LinkStats
@@ -88,7 +89,7 @@ class Recorder:
         self.learning: dict[tuple[int, int], dict[str, Any]] = {}
         # time series that expectations ask for: path -> [(t_s, value)]
         self.series: dict[str, list[tuple[float, float]]] = {
-            x.series: [] for x in scn.expect if x.series}
+            x.series: [] for x in scn.expect if isinstance(x, SeriesExpect)}
         self._link_series = []  # (path, link index, field)
         self._vehicle_series = []  # (path, sysid, column index)
         link_index = {f"{a}->{b}": k for k, (a, b) in enumerate(self.link_stats.links)}

@@ -20,6 +20,18 @@ from comms.dialect import swarmlink as mav
 from comms.keys import Keys, vehicle_node
 from comms.params import CHANNEL_SYSID
 from comms.scenario import SET_KEY, Scenario, ScriptAction
+from comms.scenario.actions import (
+    Freeze,
+    GpsDeny,
+    GpsRestore,
+    Hold,
+    Kill,
+    Pause,
+    PlateYaw,
+    Resume,
+    SetChannel,
+    SetParam,
+)
 from comms.signing import Signer, parse_key
 from vehicles.params import GPS_DISABLE
 
@@ -52,30 +64,29 @@ def _command(target: int, cmd: int, *params: float) -> mav.MAVLink_message:
 
 def messages(a: ScriptAction) -> list[tuple[int | None, mav.MAVLink_message]]:
     """(vehicle sysid, or None for the channel) and the MAVLink message, per target."""
-    out: list[tuple[int | None, mav.MAVLink_message]] = []
-    if a.action in ("gps_deny", "gps_restore"):
-        value = 1.0 if a.action == "gps_deny" else 0.0
-        out += [(s, _param_set(s, mav.MAV_COMP_ID_AUTOPILOT1, GPS_DISABLE, value))
-                for s in a.sysids]
-    elif a.action == "command":
-        for s in a.sysids:
-            if a.command in ("hold", "resume"):
-                msg = _command(s, mav.MAV_CMD_DO_PAUSE_CONTINUE, 0.0 if a.command == "hold" else 1)
-            elif a.command == "plate_yaw":
-                msg = _command(s, mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, 0.0, a.yaw_deg,
-                               math.nan, math.nan, 0.0, 0.0, float(a.plate))
-            else:
-                msg = _param_set(s, mav.MAV_COMP_ID_AUTOPILOT1, a.param, a.value)
-            out.append((s, msg))
-    elif a.action == "set":
-        m = SET_KEY.fullmatch(a.key)
-        if m is None:
-            raise ValueError(f"script set: unknown key {a.key!r}")
-        name = params.blockage_param(int(m.group(3))) if m.group(3) is not None else \
-            params.environment_param(int(m.group(1)), m.group(2))
-        out.append((None, _param_set(CHANNEL_SYSID, mav.MAV_COMP_ID_TELEMETRY_RADIO, name,
-                                     a.value)))
-    return out
+    ap = mav.MAV_COMP_ID_AUTOPILOT1
+    match a:
+        case GpsDeny() | GpsRestore():
+            value = 1.0 if isinstance(a, GpsDeny) else 0.0
+            return [(s, _param_set(s, ap, GPS_DISABLE, value)) for s in a.sysids]
+        case Hold() | Resume():
+            go = 0.0 if isinstance(a, Hold) else 1
+            return [(s, _command(s, mav.MAV_CMD_DO_PAUSE_CONTINUE, go)) for s in a.sysids]
+        case PlateYaw():
+            return [(s, _command(s, mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, 0.0, a.yaw_deg,
+                                 math.nan, math.nan, 0.0, 0.0, float(a.plate)))
+                    for s in a.sysids]
+        case SetParam():
+            return [(s, _param_set(s, ap, a.param, a.value)) for s in a.sysids]
+        case SetChannel():
+            m = SET_KEY.fullmatch(a.key)
+            if m is None:
+                raise ValueError(f"script set: unknown key {a.key!r}")
+            name = params.blockage_param(int(m.group(3))) if m.group(3) is not None else \
+                params.environment_param(int(m.group(1)), m.group(2))
+            return [(None, _param_set(CHANNEL_SYSID, mav.MAV_COMP_ID_TELEMETRY_RADIO, name,
+                                      a.value))]
+    return []  # process actions (kill, freeze) and pauses send no frames
 
 
 def schedule(scn: Scenario, keys: Keys) -> dict[int, Step]:
@@ -89,11 +100,12 @@ def schedule(scn: Scenario, keys: Keys) -> dict[int, Step]:
         frames = tuple((keys.fc_rx(s) if s is not None else keys.channel_rx,
                         signer.sign(enc.pack(msg)) if signer else enc.pack(msg))
                        for s, msg in messages(a))
-        nodes = (a.node,) if a.node else tuple(vehicle_node(s) for s in a.sysids)
+        nodes = () if not isinstance(a, Kill | Freeze) else (a.node,) if a.node else \
+            tuple(vehicle_node(s) for s in a.sysids)
         steps[k] = Step(
             frames=cur.frames + frames,
-            kill=cur.kill + (nodes if a.action == "kill" else ()),
-            freeze=cur.freeze + (nodes if a.action == "freeze" else ()),
-            pause_s=cur.pause_s + (a.duration_s if a.action == "pause" else 0.0),
+            kill=cur.kill + (nodes if isinstance(a, Kill) else ()),
+            freeze=cur.freeze + (nodes if isinstance(a, Freeze) else ()),
+            pause_s=cur.pause_s + (a.duration_s if isinstance(a, Pause) else 0.0),
         )
     return steps

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import asdict, fields
 from typing import Any
 
@@ -17,16 +16,6 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def _non_default(obj: Any) -> dict[str, Any]:
-    """The fields of a dataclass that differ from their defaults (required ones always)."""
-    out = {}
-    for f in fields(obj):
-        value = getattr(obj, f.name)
-        if f.default is dataclasses.MISSING or value != f.default:
-            out[f.name] = list(value) if isinstance(value, tuple) else value
-    return out
-
-
 def to_toml_dict(s: Scenario) -> dict[str, Any]:
     """The fully resolved scenario as a TOML-ready dict."""
     out: dict[str, Any] = {}
@@ -34,8 +23,8 @@ def to_toml_dict(s: Scenario) -> dict[str, Any]:
         if f.name in ("source", "vehicles", "telemetry", "script", "expect"):
             continue
         out[f.name] = _clean(asdict(getattr(s, f.name)))
-    out["script"] = [_non_default(a) for a in s.script]
-    out["expect"] = [_non_default(e) for e in s.expect]
+    out["script"] = [a.to_toml() for a in s.script]
+    out["expect"] = [e.to_toml() for e in s.expect]
     out["telemetry"] = {"rates_hz": dict(s.telemetry.rates_hz)}
     out["vehicle"] = []
     for v in s.vehicles:

@@ -15,8 +15,21 @@ from comms.scenario.actions import (
     SCRIPT_COMMANDS,
     SERIES_STATS,
     SET_KEY,
+    EventExpect,
     Expect,
+    Freeze,
+    GpsDeny,
+    GpsRestore,
+    Hold,
+    Kill,
+    MetricExpect,
+    Pause,
+    PlateYaw,
+    Resume,
     ScriptAction,
+    SeriesExpect,
+    SetChannel,
+    SetParam,
 )
 from comms.scenario.records import (
     MOBILITY_KEYS,
@@ -90,32 +103,67 @@ def vehicle(r: Reader) -> VehicleConfig:
     return v
 
 
-def script(r: Reader) -> ScriptAction:
+#: the keys each script action takes (besides ``action`` and ``at_s``)
+ACTION_KEYS = {"gps_deny": ("sysids",), "gps_restore": ("sysids",), "set": ("key", "value"),
+               "kill": ("sysids", "node"), "freeze": ("sysids", "node"), "pause": ("duration_s",),
+               "command": ("command", "sysids", "yaw_deg", "plate", "param", "value")}
+COMMAND_KEYS = {"hold": (), "resume": (), "plate_yaw": ("yaw_deg", "plate"),
+                "param": ("param", "value")}
+
+
+def script(r: Reader) -> ScriptAction | None:
+    """One ``[[script]]`` table as the record of its action (None when it has errors)."""
     action = r.string("action", choices=SCRIPT_ACTIONS)
-    a = ScriptAction(
-        at_s=r.number("at_s"), action=action, sysids=sysid_list(r, "sysids"),
-        node=r.string("node"),
-        command=r.string("command", choices=SCRIPT_COMMANDS if "command" in r.table else ()),
-        yaw_deg=r.number("yaw_deg"), plate=r.integer("plate"),
-        param=r.string("param"), key=r.string("key"),
-        value=r.number("value"), duration_s=r.number("duration_s"),
-    )
-    if action in ("gps_deny", "gps_restore", "command"):
-        r.check(bool(a.sysids), "sysids", f"the vehicles the {action} applies to", "none")
+    at_s = r.number("at_s")
+    command = r.string("command", choices=SCRIPT_COMMANDS if "command" in r.table else ())
+    taken = set(ACTION_KEYS.get(action, ())) | {"action", "at_s"}
     if action == "command":
-        r.check(bool(a.command), "command", "one of " + ", ".join(SCRIPT_COMMANDS), "nothing")
-        if a.command == "param":
-            r.check(bool(a.param), "param", "a parameter name", "nothing")
+        taken = (taken - {"yaw_deg", "plate", "param", "value"}) | set(COMMAND_KEYS.get(command,
+                                                                                     ()))
+    for key in sorted(set(r.table) - taken):
+        what = f"command {command!r}" if action == "command" else f"action {action!r}"
+        r.issues.add(join(r.path, key), f"a key {what} takes ({', '.join(sorted(taken))})",
+                     f"key {key!r}")
+        r.used.add(key)
+    sysids = sysid_list(r, "sysids")
+    node = r.string("node")
+    if action in ("gps_deny", "gps_restore", "command"):
+        r.check(bool(sysids), "sysids", f"the vehicles the {action} applies to", "none")
+    if action == "command":
+        r.check(bool(command), "command", "one of " + ", ".join(SCRIPT_COMMANDS), "nothing")
     if action in ("kill", "freeze"):
-        r.check(bool(a.sysids) != bool(a.node), "node", "either node or sysids", "both or none")
+        r.check(bool(sysids) != bool(node), "node", "either node or sysids", "both or none")
+    if action == "gps_deny":
+        return GpsDeny(at_s, sysids)
+    if action == "gps_restore":
+        return GpsRestore(at_s, sysids)
+    if action == "command":
+        if command == "hold":
+            return Hold(at_s, sysids)
+        if command == "resume":
+            return Resume(at_s, sysids)
+        if command == "plate_yaw":
+            return PlateYaw(at_s, sysids, r.number("yaw_deg"), r.integer("plate"))
+        if command == "param":
+            param = r.string("param")
+            r.check(bool(param), "param", "a parameter name", "nothing")
+            return SetParam(at_s, sysids, param, r.number("value"))
+        return None
     if action == "set":
-        r.check(SET_KEY.fullmatch(a.key) is not None, "key",
+        key = r.string("key")
+        r.check(SET_KEY.fullmatch(key) is not None, "key",
                 "vehicle.<sysid>.environment.(shift_deg|gain_max_dbi|gain_min_dbi) or "
-                "radio.blockage.<i>.enabled", describe(a.key))
-    return a
+                "radio.blockage.<i>.enabled", describe(key))
+        return SetChannel(at_s, key, r.number("value"))
+    if action in ("kill", "freeze"):
+        return (Kill if action == "kill" else Freeze)(at_s, sysids, node or None)
+    if action == "pause":
+        return Pause(at_s, r.number("duration_s"))
+    return None
 
 
-def expect(r: Reader) -> Expect:
+def expect(r: Reader) -> Expect | None:
+    """One ``[[expect]]`` table as a metric, event or series expectation."""
     kinds = [k for k in ("metric", "event", "series") if k in r.table]
     r.check(len(kinds) == 1, "", "exactly one of metric, event or series",
             f"{', '.join(kinds) or 'none'}")
@@ -128,20 +176,25 @@ def expect(r: Reader) -> Expect:
         r.check(ok, "between_s", "[start_s, end_s] with start <= end", describe(between))
         window = (float(between[0]), float(between[1])) if ok else None
     value = r.raw("value", None)
-    e = Expect(
-        metric=r.string("metric"), event=r.string("event"), series=r.string("series"),
-        op=r.string("op", choices=OPS if "op" in r.table else ()), value=value,
-        sysid=r.integer("sysid", minimum=1, maximum=255) if "sysid" in r.table else None,
-        between_s=window, count=r.integer("count", minimum=0) if "count" in r.table else None,
-        stat=r.string("stat", choices=SERIES_STATS), name=r.string("name"),
-    )
-    if e.metric or e.series:
-        r.check(bool(e.op), "op", "one of " + " ".join(OPS), "nothing")
+    name = r.string("name", "") or None
+    op = r.string("op", "", choices=OPS if "op" in r.table else ())
+    metric, event, series = r.string("metric", ""), r.string("event", ""), r.string("series", "")
+    sysid = r.integer("sysid", minimum=1, maximum=255) if "sysid" in r.table else None
+    count = r.integer("count", minimum=0) if "count" in r.table else None
+    stat = r.string("stat", "mean", choices=SERIES_STATS)
+    if metric or series:
+        r.check(bool(op), "op", "one of " + " ".join(OPS), "nothing")
         r.check(value is not None and not isinstance(value, dict | list), "value",
                 "a number, string or boolean to compare with", describe(value))
-    if e.series:
+    if series:
         r.check(window is not None, "between_s", "the window [start_s, end_s]", "nothing")
-    if e.event:
-        r.check(window is not None or e.count is not None, "between_s",
+    if event:
+        r.check(window is not None or count is not None, "between_s",
                 "between_s, count, or both", "neither")
-    return e
+    if len(kinds) != 1:
+        return None
+    if metric:
+        return MetricExpect(metric, op, value, name)
+    if event:
+        return EventExpect(event, sysid, window, count, name)
+    return SeriesExpect(series, window, op, value, stat, name) if window else None

@@ -12,7 +12,7 @@ import math
 import re
 from typing import Any
 
-from comms.scenario.actions import Expect, ScriptAction
+from comms.scenario.actions import EventExpect, ScriptFields
 from comms.scenario.errors import ScenarioError
 from comms.scenario.items import expect, script, sysid_list, vehicle
 from comms.scenario.records import (
@@ -230,9 +230,9 @@ def _cross_checks(s: Scenario, issues: Issues) -> None:
             issues.add(f"script[{i}].at_s",
                        f"a time within the run (< duration_s = {s.run.duration_s:g})",
                        f"{a.at_s:g}")
-        _known(issues, f"script[{i}].sysids", a.sysids, ids)
+        _known(issues, f"script[{i}].sysids", getattr(a, "sysids", ()), ids)
     for i, e in enumerate(s.expect):
-        if e.sysid is not None and e.sysid not in ids:
+        if isinstance(e, EventExpect) and e.sysid is not None and e.sysid not in ids:
             issues.add(f"expect[{i}].sysid", "the sysid of a vehicle in the scenario",
                        f"{e.sysid}")
     if s.radio.topology != "all":
@@ -272,8 +272,8 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
         radio=_radio(sec["radio"]), antenna=_antenna(sec["antenna"]),
         onboard=_onboard(sec["onboard"]), telemetry=_telemetry(sec["telemetry"], run.dt_s),
         bus=_bus(sec["bus"]), gcs=_gcs(sec["gcs"]),
-        script=tuple(tables(top, "script", script, record=ScriptAction)),
-        expect=tuple(tables(top, "expect", expect, record=Expect)),
+        script=tuple(a for a in tables(top, "script", script, record=ScriptFields) if a),
+        expect=tuple(e for e in tables(top, "expect", expect) if e),
         source=source,
     )
     for r in (run_r, *sec.values(), top):

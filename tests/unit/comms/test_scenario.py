@@ -200,3 +200,51 @@ def test_a_gps_denial_after_a_shortened_run_is_allowed():
     # acda_pair denies GPS from 35 s: a 10 s run of it is still a valid scenario
     scn = load_scenario("acda_pair", ("run.duration_s=10",))
     assert scn.gps.denied[0].start_s == 35.0 and scn.run.duration_s == 10.0
+
+
+@pytest.mark.parametrize("table,record", [
+    ({"action": "gps_deny", "sysids": [1]}, "GpsDeny"),
+    ({"action": "gps_restore", "sysids": [1]}, "GpsRestore"),
+    ({"action": "command", "command": "hold", "sysids": [1]}, "Hold"),
+    ({"action": "command", "command": "resume", "sysids": [1]}, "Resume"),
+    ({"action": "command", "command": "plate_yaw", "sysids": [1], "yaw_deg": 30.0, "plate": 1},
+     "PlateYaw"),
+    ({"action": "command", "command": "param", "sysids": [1], "param": "SIM_GPS_SIGMA",
+      "value": 3.0}, "SetParam"),
+    ({"action": "set", "key": "vehicle.1.environment.shift_deg", "value": 5.0}, "SetChannel"),
+    ({"action": "kill", "sysids": [2]}, "Kill"),
+    ({"action": "freeze", "node": "comms"}, "Freeze"),
+    ({"action": "pause", "duration_s": 1.0}, "Pause"),
+])
+def test_each_script_action_is_its_own_record_and_round_trips(table, record):
+    from comms.scenario import dump_scenario
+
+    scn = parse_scenario(broken(setv(["script"], [{"at_s": 1.0, **table}])), "s.toml")
+    (action,) = scn.script
+    assert type(action).__name__ == record and action.at_s == 1.0
+    again = parse_scenario(tomllib.loads(dump_scenario(scn)), "again.toml")
+    assert again.script == scn.script
+
+
+@pytest.mark.parametrize("table,key", [
+    ({"action": "gps_deny", "sysids": [1], "yaw_deg": 30.0}, "yaw_deg"),
+    ({"action": "command", "command": "hold", "sysids": [1], "value": 2.0}, "value"),
+    ({"action": "pause", "duration_s": 1.0, "sysids": [1]}, "sysids"),
+])
+def test_a_key_the_action_does_not_take_is_an_error(table, key):
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(broken(setv(["script"], [{"at_s": 1.0, **table}])), "s.toml")
+    assert any(f"script[0].{key}: expected a key" in e for e in err.value.errors), \
+        err.value.errors
+
+
+def test_expectations_are_tagged_by_what_they_check():
+    from comms.scenario.actions import EventExpect, MetricExpect, SeriesExpect
+
+    scn = parse_scenario(broken(setv(["expect"], [
+        {"metric": "links.1->2.delivered_ratio", "op": ">=", "value": 0.5},
+        {"event": "vehicle_lost", "count": 0},
+        {"series": "links.1->2.rssi_dbm", "between_s": [0.0, 1.0], "op": ">", "value": -90}])),
+        "e.toml")
+    assert [type(e) for e in scn.expect] == [MetricExpect, EventExpect, SeriesExpect]
+    assert scn.expect[1].describe() == "event vehicle_lost count 0"
