@@ -35,84 +35,76 @@ def _table(obj: Any, **tags: str) -> dict[str, Any]:
 # --------------------------------------------------------------------------- script
 
 
+class _Action:
+    """What every script record shares: its tag, and its table in a scenario file."""
+
+    kind: ClassVar[str]
+    is_command: ClassVar[bool] = False  # written as action = "command", command = kind
+
+    def to_toml(self) -> dict[str, Any]:
+        if self.is_command:
+            return _table(self, action="command", command=self.kind)
+        return _table(self, action=self.kind)
+
+
 @dataclass(frozen=True)
-class GpsDeny:
+class _ToVehicles(_Action):
+    at_s: float
+    sysids: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class GpsDeny(_ToVehicles):
     """PARAM_SET SIM_GPS_DISABLE=1 on each vehicle's fc/rx."""
 
     kind: ClassVar[str] = "gps_deny"
-    at_s: float
-    sysids: tuple[int, ...]
-
-    def to_toml(self) -> dict[str, Any]:
-        return _table(self, action=self.kind)
 
 
 @dataclass(frozen=True)
-class GpsRestore:
+class GpsRestore(_ToVehicles):
     """PARAM_SET SIM_GPS_DISABLE=0 on each vehicle's fc/rx."""
 
     kind: ClassVar[str] = "gps_restore"
-    at_s: float
-    sysids: tuple[int, ...]
-
-    def to_toml(self) -> dict[str, Any]:
-        return _table(self, action=self.kind)
 
 
 @dataclass(frozen=True)
-class Hold:
+class Hold(_ToVehicles):
     """MAV_CMD_DO_PAUSE_CONTINUE 0 (hover) to each vehicle."""
 
     kind: ClassVar[str] = "hold"
-    at_s: float
-    sysids: tuple[int, ...]
-
-    def to_toml(self) -> dict[str, Any]:
-        return _table(self, action="command", command=self.kind)
+    is_command: ClassVar[bool] = True
 
 
 @dataclass(frozen=True)
-class Resume:
+class Resume(_ToVehicles):
     """MAV_CMD_DO_PAUSE_CONTINUE 1 (the mobility intent resumes) to each vehicle."""
 
     kind: ClassVar[str] = "resume"
-    at_s: float
-    sysids: tuple[int, ...]
-
-    def to_toml(self) -> dict[str, Any]:
-        return _table(self, action="command", command=self.kind)
+    is_command: ClassVar[bool] = True
 
 
 @dataclass(frozen=True)
-class PlateYaw:
+class PlateYaw(_ToVehicles):
     """MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: body-relative yaw (clockwise), plate 0 for all."""
 
     kind: ClassVar[str] = "plate_yaw"
-    at_s: float
-    sysids: tuple[int, ...]
+    is_command: ClassVar[bool] = True
     yaw_deg: float = 0.0
     plate: int = 0
 
-    def to_toml(self) -> dict[str, Any]:
-        return _table(self, action="command", command=self.kind)
-
 
 @dataclass(frozen=True)
-class SetParam:
+class SetParam(_ToVehicles):
     """PARAM_SET ``param`` = ``value`` (float32) on each vehicle."""
 
     kind: ClassVar[str] = "param"
-    at_s: float
-    sysids: tuple[int, ...]
-    param: str
-    value: float
-
-    def to_toml(self) -> dict[str, Any]:
-        return _table(self, action="command", command=self.kind)
+    is_command: ClassVar[bool] = True
+    param: str = ""
+    value: float = 0.0
 
 
 @dataclass(frozen=True)
-class SetChannel:
+class SetChannel(_Action):
     """PARAM_SET to the channel (system 250): a vehicle's environment or a blockage zone."""
 
     kind: ClassVar[str] = "set"
@@ -120,46 +112,37 @@ class SetChannel:
     key: str  # matches SET_KEY
     value: float
 
-    def to_toml(self) -> dict[str, Any]:
-        return _table(self, action=self.kind)
+
+@dataclass(frozen=True)
+class _Signal(_Action):
+    """A signal to the vehicles of ``sysids`` or to the named node."""
+
+    at_s: float
+    sysids: tuple[int, ...] = ()
+    node: str | None = None
 
 
 @dataclass(frozen=True)
-class Kill:
-    """SIGKILL to the vehicles of ``sysids`` or to the named node."""
+class Kill(_Signal):
+    """SIGKILL: the process ends, and the run reports it lost."""
 
     kind: ClassVar[str] = "kill"
-    at_s: float
-    sysids: tuple[int, ...] = ()
-    node: str | None = None
-
-    def to_toml(self) -> dict[str, Any]:
-        return _table(self, action=self.kind)
 
 
 @dataclass(frozen=True)
-class Freeze:
-    """SIGSTOP to the vehicles of ``sysids`` or to the named node (lost after the timeout)."""
+class Freeze(_Signal):
+    """SIGSTOP: the process stops acking and is lost after ``run.ack_timeout_s``."""
 
     kind: ClassVar[str] = "freeze"
-    at_s: float
-    sysids: tuple[int, ...] = ()
-    node: str | None = None
-
-    def to_toml(self) -> dict[str, Any]:
-        return _table(self, action=self.kind)
 
 
 @dataclass(frozen=True)
-class Pause:
+class Pause(_Action):
     """Hold the clock for ``duration_s`` of wall time."""
 
     kind: ClassVar[str] = "pause"
     at_s: float
     duration_s: float
-
-    def to_toml(self) -> dict[str, Any]:
-        return _table(self, action=self.kind)
 
 
 ScriptAction = GpsDeny | GpsRestore | Hold | Resume | PlateYaw | SetParam | SetChannel | Kill \
