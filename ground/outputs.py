@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -76,3 +77,45 @@ def write_text_atomic(path: Path, text: str) -> None:
 
 def write_json_atomic(path: Path, data: Any) -> None:
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+class JsonlStream:
+    """``events.jsonl`` written as the run goes, in the order a stable sort by ``t_s`` at the
+    end gives: an event is final once it is ``window_s`` older than the last closed tick
+    (events come at most a tick behind it; a realtime straggler later than the window is
+    written when it comes, out of order, never dropped). Thread-safe: the clock master
+    reports losses while the recorder thread closes ticks."""
+
+    def __init__(self, path: Path | None, window_s: float) -> None:
+        self.window_s = window_s
+        self._held: list[dict[str, Any]] = []
+        self._lock = threading.Lock()
+        self._file = path.open("w") if path is not None else None
+
+    def add(self, event: dict[str, Any]) -> None:
+        with self._lock:
+            self._held.append(event)
+
+    def closed(self, t_s: float) -> None:
+        final = t_s - self.window_s
+        with self._lock:
+            if not any(e["t_s"] <= final for e in self._held):
+                return
+            ready = [e for e in self._held if e["t_s"] <= final]
+            self._held = [e for e in self._held if e["t_s"] > final]
+            self._write(ready)
+
+    def _write(self, events: list[dict[str, Any]]) -> None:
+        if self._file is not None and events:
+            events.sort(key=lambda e: e["t_s"])  # stable: same-time order kept
+            self._file.write("".join(json.dumps(e, sort_keys=True) + "\n" for e in events))
+            self._file.flush()
+
+    def close(self) -> None:
+        with self._lock:
+            held, self._held = self._held, []
+            self._write(held)
+            if self._file is not None:
+                os.fsync(self._file.fileno())
+                self._file.close()
+                self._file = None

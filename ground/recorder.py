@@ -8,7 +8,6 @@ writes depends only on the payloads, never on their arrival order.
 from __future__ import annotations
 
 import functools
-import json
 import math
 import re
 import threading
@@ -28,7 +27,7 @@ from comms.scenario.actions import SeriesExpect
 from comms.truth import decode_truth
 from ground.expect import Outcome, check_all
 from ground.linkstats import LinkStats
-from ground.outputs import CsvStream, write_json_atomic, write_text_atomic
+from ground.outputs import CsvStream, JsonlStream, write_json_atomic
 from ground.tracks import EstimationTrack, VehicleTrack
 
 _UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth|onboard)$")
@@ -75,6 +74,8 @@ class Recorder:
         self.plate_csv = CsvStream(csv("plates.csv"), PLATE_COLUMNS)
         self.estimate_csv = CsvStream(csv("estimates.csv"), ESTIMATE_COLUMNS,
                                       window=TRUTH_HISTORY_TICKS)
+        self.events_file = JsonlStream(csv("events.jsonl"),
+                                       (TRUTH_HISTORY_TICKS + 2) * scn.run.dt_s)
         self.late: dict[str, int] = {}
         self.link_stats = LinkStats(scn)
         self._tick_xy: dict[int, dict[int, tuple[float, float]]] = {}
@@ -109,7 +110,11 @@ class Recorder:
             self._pending[tick].append((key, payload))
 
     def event(self, t_s: float, kind: str, **fields: Any) -> None:
-        self.events.append({"t_s": round(t_s, 9), "kind": kind, **fields})
+        self._record({"t_s": round(t_s, 9), "kind": kind, **fields})
+
+    def _record(self, event: dict[str, Any]) -> None:
+        self.events.append(event)
+        self.events_file.add(event)
 
     def close_tick(self, tick: int) -> None:
         """Process every payload stamped up to ``tick``."""
@@ -122,7 +127,7 @@ class Recorder:
                 if leaf == "links":
                     table = table_from_bytes(payload)
                     for e in self.link_stats.add(t, table):
-                        self.events.append(e)
+                        self._record(e)
                     for path, k, name in self._link_series:
                         if table["active"][k]:
                             self.series[path].append((t * self.scn.run.dt_s,
@@ -140,6 +145,7 @@ class Recorder:
             self._judge_estimates(t)
         for stream in (self.truth_csv, self.plate_csv, self.estimate_csv):
             stream.closed_tick(tick)
+        self.events_file.closed(tick * self.scn.run.dt_s)
         self.ticks_closed = max(self.ticks_closed, tick + 1)
 
     def _onboard(self, tick: int, sysid: int, payload: bytes) -> None:
@@ -357,10 +363,7 @@ class Recorder:
             return
         self.out_dir.mkdir(parents=True, exist_ok=True)
         write_json_atomic(self.out_dir / "metrics.json", metrics)
-        events = sorted(self.events, key=lambda e: e["t_s"])  # stable: same-time order kept
-        write_text_atomic(self.out_dir / "events.jsonl",
-                          "".join(json.dumps(e, sort_keys=True) + "\n" for e in events))
-        for stream in (self.truth_csv, self.plate_csv, self.estimate_csv):
+        for stream in (self.truth_csv, self.plate_csv, self.estimate_csv, self.events_file):
             stream.close()
 
 

@@ -39,3 +39,23 @@ def test_final_rows_are_on_disk_before_the_close(tmp_path):
     assert (tmp_path / "t.csv").read_text().count("\n") == 4  # header and three ticks
     stream.close()
     stream.close()  # idempotent
+
+
+def test_events_streamed_in_the_order_a_stable_sort_by_time_gives(tmp_path):
+    import json
+
+    from ground.outputs import JsonlStream
+
+    rng = np.random.default_rng(9)
+    stream, events = JsonlStream(tmp_path / "events.jsonl", window_s=1.0), []
+    for tick in range(100):
+        t = tick * 0.1
+        for _ in range(int(rng.integers(0, 3))):  # up to a tick behind, ties kept in order
+            e = {"t_s": round(max(0.0, t - 0.1 * int(rng.integers(0, 2))), 9), "kind": "k",
+                 "n": len(events)}
+            events.append(e)
+            stream.add(e)
+        stream.closed(t)
+    stream.close()
+    lines = (tmp_path / "events.jsonl").read_text().splitlines()
+    assert [json.loads(line) for line in lines] == sorted(events, key=lambda e: e["t_s"])
