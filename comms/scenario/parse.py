@@ -90,8 +90,30 @@ def _window(r: Reader) -> DenialWindow:
     return DenialWindow(start, end, sysid_list(r, "sysids"))
 
 
-def _gps(r: Reader) -> GpsConfig:
-    return GpsConfig(sigma_m=r.number("sigma_m"), rate_hz=r.number("rate_hz"),
+def _tick_rate_hz(dt_s: float) -> float:
+    return 1.0 / dt_s if math.isfinite(dt_s) and dt_s > 0 else math.inf
+
+
+def _rate(r: Reader, key: str, nominal_hz: float, dt_s: float, **bounds) -> float:
+    """A stream rate: as written (checked against the tick rate), else min(nominal, tick rate).
+
+    Defaults follow the step size, so a scenario at 1 s steps needs no rates written.
+    """
+    tick_hz = _tick_rate_hz(dt_s)
+    if key not in r.table:
+        r.used.add(key)
+        return min(nominal_hz, tick_hz)
+    rate = r.number(key, REQUIRED, **bounds)
+    if math.isfinite(rate) and rate > tick_hz + 1e-9:
+        r.issues.add(join(r.path, key), f"a rate <= the tick rate {tick_hz:g} Hz (lower "
+                     f"{join(r.path, key)} or run.dt_s)", describe(rate))
+    return rate
+
+
+def _gps(r: Reader, dt_s: float) -> GpsConfig:
+    return GpsConfig(sigma_m=r.number("sigma_m"),
+                     rate_hz=_rate(r, "rate_hz", GpsConfig.rate_hz, dt_s, minimum=0.0,
+                                   exclusive_minimum=True, maximum=RATE_LIMIT_HZ),
                      denied=tuple(tables(r, "denied", _window, record=DenialWindow)))
 
 
@@ -162,16 +184,9 @@ def _onboard(r: Reader) -> OnboardConfig:
 
 def _telemetry(r: Reader, dt_s: float) -> TelemetryConfig:
     t = r.table_of("rates_hz")
-    rates = dict(DEFAULT_RATES_HZ)
-    for name in DEFAULT_RATES_HZ:
-        if name in t.table:
-            rates[name] = t.number(name, REQUIRED, minimum=0.0, maximum=RATE_LIMIT_HZ)
+    rates = {name: _rate(t, name, nominal, dt_s, minimum=0.0, maximum=RATE_LIMIT_HZ)
+             for name, nominal in DEFAULT_RATES_HZ.items()}
     t.finish()
-    if math.isfinite(dt_s) and dt_s > 0:
-        for name, rate in rates.items():
-            if rate > 1.0 / dt_s + 1e-9:
-                r.issues.add(join(t.path, name), f"a rate <= the tick rate {1.0 / dt_s:g} Hz",
-                             describe(rate))
     return TelemetryConfig(tuple(sorted(rates.items())))
 
 
@@ -268,7 +283,7 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
             issues.add("vehicle", "at least one [[vehicle]]", "an empty array")
     top.used.add("vehicle")
     s = Scenario(
-        run=run, vehicles=vehicles, world=_world(sec["world"]), gps=_gps(sec["gps"]),
+        run=run, vehicles=vehicles, world=_world(sec["world"]), gps=_gps(sec["gps"], run.dt_s),
         radio=_radio(sec["radio"]), antenna=_antenna(sec["antenna"]),
         onboard=_onboard(sec["onboard"]), telemetry=_telemetry(sec["telemetry"], run.dt_s),
         bus=_bus(sec["bus"]), gcs=_gcs(sec["gcs"]),

@@ -248,3 +248,24 @@ def test_expectations_are_tagged_by_what_they_check():
         "e.toml")
     assert [type(e) for e in scn.expect] == [MetricExpect, EventExpect, SeriesExpect]
     assert scn.expect[1].describe() == "event vehicle_lost count 0"
+
+
+@pytest.mark.parametrize("dt_s", [0.05, 0.1, 0.2, 0.5, 1.0])
+def test_rates_default_to_the_tick_rate_at_any_step_size(dt_s):
+    from comms.scenario import DEFAULT_RATES_HZ, builtin_names, load_scenario
+
+    for name in builtin_names():
+        scn = load_scenario(name, (f"run.dt_s={dt_s}",))
+        tick_hz = 1.0 / dt_s
+        assert scn.gps.rate_hz == min(10.0, tick_hz)
+        rates = dict(scn.telemetry.rates_hz)
+        for stream, nominal in DEFAULT_RATES_HZ.items():
+            assert rates[stream] == min(nominal, tick_hz)
+
+
+def test_a_written_rate_above_the_tick_rate_names_the_keys_to_change():
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(broken(setv(["gps"], {"rate_hz": 10.0})) | {"run": {"dt_s": 0.5}},
+                       "r.toml")
+    assert any("gps.rate_hz: expected a rate <= the tick rate 2 Hz (lower gps.rate_hz or "
+               "run.dt_s)" in e for e in err.value.errors), err.value.errors
