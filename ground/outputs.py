@@ -1,10 +1,10 @@
-"""Output files: CSVs written as the run goes (in the order a sort at the end would give),
-and whole files written atomically (temp file, fsync, rename).
+"""Output files: CSVs and events.jsonl written as the run goes (in the order a sort at the
+end would give), and whole files written atomically (temp file, fsync, rename).
 
 Each file has a window: the number of ticks after tick t during which a row
 of tick t may still come (0 for truth and plates in lockstep, where a tick's
 rows all come as it closes; the recorder's truth history for estimates, which
-are judged up to that many ticks back). A `CsvStream` holds the rows inside
+are judged up to that many ticks back). An `OrderedStream` holds the rows inside
 the window and, as each tick closes, writes the rows that are final, sorted by
 their first four columns. The file is therefore byte-identical to sorting
 every row at the end, memory stays bounded by the window, and a launcher
@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,44 +27,69 @@ def format_row(row: tuple) -> str:
     return ",".join(repr(v) for v in row)
 
 
-class CsvStream:
-    """One CSV file (or none, with ``path=None``: rows are counted and discarded)."""
+class OrderedStream:
+    """Items written as they become final, in the order a stable sort at the end gives.
 
-    def __init__(self, path: Path | None, columns: tuple[str, ...], window: int = 0) -> None:
-        self.window = window
-        self.rows = 0
-        self._held: list[tuple] = []
+    ``when(item)`` is an item's time (a tick, or seconds); an item is final once it is
+    ``window`` older than the last `closed` time. ``key`` orders items, ``line`` renders
+    one. With ``path=None`` items are counted and discarded. Thread-safe: the clock
+    master reports losses while the recorder thread closes ticks.
+    """
+
+    def __init__(self, path: Path | None, header: str, window: float,
+                 when: Callable[[Any], float], key: Callable[[Any], Any],
+                 line: Callable[[Any], str]) -> None:
+        self.window, self.when, self.key, self.line = window, when, key, line
+        self.items = 0
+        self._held: list = []
+        self._lock = threading.Lock()
         self._file = None
         if path is not None:
             self._file = path.open("w")
-            self._file.write(",".join(columns) + "\n")
+            self._file.write(header)
 
-    def add(self, row: tuple) -> None:
-        self._held.append(row)
-        self.rows += 1
+    def add(self, item) -> None:
+        with self._lock:
+            self._held.append(item)
+            self.items += 1
 
-    def closed_tick(self, tick: int) -> None:
-        """Write the rows of ticks up to ``tick - window``: no row can come before them now."""
-        final = tick - self.window
-        if self._held and min(r[0] for r in self._held) <= final:
-            ready = [r for r in self._held if r[0] <= final]
-            self._held = [r for r in self._held if r[0] > final]
+    def closed(self, now: float) -> None:
+        """Write the items of times up to ``now - window``: none can come before them now."""
+        final = now - self.window
+        with self._lock:
+            if not any(self.when(i) <= final for i in self._held):
+                return
+            ready = [i for i in self._held if self.when(i) <= final]
+            self._held = [i for i in self._held if self.when(i) > final]
             self._write(ready)
 
-    def _write(self, rows: list[tuple]) -> None:
-        if self._file is not None and rows:
-            rows.sort(key=lambda r: r[:4])
-            self._file.write("\n".join(map(format_row, rows)) + "\n")
+    def _write(self, items: list) -> None:
+        if self._file is not None and items:
+            items.sort(key=self.key)  # stable: equal keys keep their arrival order
+            self._file.write("".join(self.line(i) + "\n" for i in items))
             self._file.flush()
 
     def close(self) -> None:
-        """Write every held row and close the file (idempotent)."""
-        held, self._held = self._held, []
-        self._write(held)
-        if self._file is not None:
-            os.fsync(self._file.fileno())
-            self._file.close()
-            self._file = None
+        """Write every held item and close the file (idempotent)."""
+        with self._lock:
+            held, self._held = self._held, []
+            self._write(held)
+            if self._file is not None:
+                os.fsync(self._file.fileno())
+                self._file.close()
+                self._file = None
+
+
+def csv_stream(path: Path | None, columns: tuple[str, ...], window: int = 0) -> OrderedStream:
+    """A CSV of rows (tick, t_s, ...), sorted by their first four columns."""
+    return OrderedStream(path, ",".join(columns) + "\n", window, when=lambda r: r[0],
+                         key=lambda r: r[:4], line=format_row)
+
+
+def events_stream(path: Path | None, window_s: float) -> OrderedStream:
+    """``events.jsonl``: events sorted by ``t_s``, same-time events in their order."""
+    return OrderedStream(path, "", window_s, when=lambda e: e["t_s"], key=lambda e: e["t_s"],
+                         line=lambda e: json.dumps(e, sort_keys=True))
 
 
 def write_text_atomic(path: Path, text: str) -> None:
@@ -77,45 +103,3 @@ def write_text_atomic(path: Path, text: str) -> None:
 
 def write_json_atomic(path: Path, data: Any) -> None:
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
-
-
-class JsonlStream:
-    """``events.jsonl`` written as the run goes, in the order a stable sort by ``t_s`` at the
-    end gives: an event is final once it is ``window_s`` older than the last closed tick
-    (events come at most a tick behind it; a realtime straggler later than the window is
-    written when it comes, out of order, never dropped). Thread-safe: the clock master
-    reports losses while the recorder thread closes ticks."""
-
-    def __init__(self, path: Path | None, window_s: float) -> None:
-        self.window_s = window_s
-        self._held: list[dict[str, Any]] = []
-        self._lock = threading.Lock()
-        self._file = path.open("w") if path is not None else None
-
-    def add(self, event: dict[str, Any]) -> None:
-        with self._lock:
-            self._held.append(event)
-
-    def closed(self, t_s: float) -> None:
-        final = t_s - self.window_s
-        with self._lock:
-            if not any(e["t_s"] <= final for e in self._held):
-                return
-            ready = [e for e in self._held if e["t_s"] <= final]
-            self._held = [e for e in self._held if e["t_s"] > final]
-            self._write(ready)
-
-    def _write(self, events: list[dict[str, Any]]) -> None:
-        if self._file is not None and events:
-            events.sort(key=lambda e: e["t_s"])  # stable: same-time order kept
-            self._file.write("".join(json.dumps(e, sort_keys=True) + "\n" for e in events))
-            self._file.flush()
-
-    def close(self) -> None:
-        with self._lock:
-            held, self._held = self._held, []
-            self._write(held)
-            if self._file is not None:
-                os.fsync(self._file.fileno())
-                self._file.close()
-                self._file = None

@@ -27,7 +27,7 @@ from comms.scenario.actions import SeriesExpect
 from comms.truth import decode_truth
 from ground.expect import Outcome, check_all
 from ground.linkstats import LinkStats
-from ground.outputs import CsvStream, JsonlStream, write_json_atomic
+from ground.outputs import csv_stream, events_stream, write_json_atomic
 from ground.tracks import EstimationTrack, VehicleTrack
 
 _UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth|onboard)$")
@@ -70,12 +70,12 @@ class Recorder:
         if out_dir is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
         csv = (lambda name: out_dir / name) if out_dir is not None else (lambda name: None)
-        self.truth_csv = CsvStream(csv("truth.csv"), TRUTH_COLUMNS)
-        self.plate_csv = CsvStream(csv("plates.csv"), PLATE_COLUMNS)
-        self.estimate_csv = CsvStream(csv("estimates.csv"), ESTIMATE_COLUMNS,
-                                      window=TRUTH_HISTORY_TICKS)
-        self.events_file = JsonlStream(csv("events.jsonl"),
-                                       (TRUTH_HISTORY_TICKS + 2) * scn.run.dt_s)
+        self.truth_csv = csv_stream(csv("truth.csv"), TRUTH_COLUMNS)
+        self.plate_csv = csv_stream(csv("plates.csv"), PLATE_COLUMNS)
+        self.estimate_csv = csv_stream(csv("estimates.csv"), ESTIMATE_COLUMNS,
+                                       window=TRUTH_HISTORY_TICKS)
+        self.events_file = events_stream(csv("events.jsonl"),
+                                         (TRUTH_HISTORY_TICKS + 2) * scn.run.dt_s)
         self.late: dict[str, int] = {}
         self.link_stats = LinkStats(scn)
         self._tick_xy: dict[int, dict[int, tuple[float, float]]] = {}
@@ -144,7 +144,7 @@ class Recorder:
             self._collisions(t)
             self._judge_estimates(t)
         for stream in (self.truth_csv, self.plate_csv, self.estimate_csv):
-            stream.closed_tick(tick)
+            stream.closed(tick)
         self.events_file.closed(tick * self.scn.run.dt_s)
         self.ticks_closed = max(self.ticks_closed, tick + 1)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ground.outputs import CsvStream, format_row
+from ground.outputs import csv_stream, format_row
 
 
 def sorted_at_the_end(columns, rows) -> str:
@@ -15,7 +15,7 @@ def sorted_at_the_end(columns, rows) -> str:
 def test_rows_arriving_within_the_window_give_the_sorted_file(tmp_path):
     rng = np.random.default_rng(5)
     window, rows, held = 8, [], []
-    stream = CsvStream(tmp_path / "e.csv", ("tick", "t_s", "a", "b"), window=window)
+    stream = csv_stream(tmp_path / "e.csv", ("tick", "t_s", "a", "b"), window=window)
     for tick in range(200):
         # rows of this tick and of up to `window` ticks back, in a shuffled order
         for _ in range(3):
@@ -24,7 +24,7 @@ def test_rows_arriving_within_the_window_give_the_sorted_file(tmp_path):
                 row = (t, t * 0.1, int(rng.integers(1, 5)), float(rng.normal()))
                 rows.append(row)
                 stream.add(row)
-        stream.closed_tick(tick)
+        stream.closed(tick)
         held.append(len(stream._held))
     stream.close()
     assert (tmp_path / "e.csv").read_text() == sorted_at_the_end(("tick", "t_s", "a", "b"), rows)
@@ -32,10 +32,10 @@ def test_rows_arriving_within_the_window_give_the_sorted_file(tmp_path):
 
 
 def test_final_rows_are_on_disk_before_the_close(tmp_path):
-    stream = CsvStream(tmp_path / "t.csv", ("tick", "t_s", "sysid", "x"))
+    stream = csv_stream(tmp_path / "t.csv", ("tick", "t_s", "sysid", "x"))
     for tick in range(3):
         stream.add((tick, tick * 0.1, 1, 0.5))
-        stream.closed_tick(tick)
+        stream.closed(tick)
     assert (tmp_path / "t.csv").read_text().count("\n") == 4  # header and three ticks
     stream.close()
     stream.close()  # idempotent
@@ -44,10 +44,10 @@ def test_final_rows_are_on_disk_before_the_close(tmp_path):
 def test_events_streamed_in_the_order_a_stable_sort_by_time_gives(tmp_path):
     import json
 
-    from ground.outputs import JsonlStream
+    from ground.outputs import events_stream
 
     rng = np.random.default_rng(9)
-    stream, events = JsonlStream(tmp_path / "events.jsonl", window_s=1.0), []
+    stream, events = events_stream(tmp_path / "events.jsonl", window_s=1.0), []
     for tick in range(100):
         t = tick * 0.1
         for _ in range(int(rng.integers(0, 3))):  # up to a tick behind, ties kept in order
