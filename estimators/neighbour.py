@@ -28,7 +28,7 @@ batch: the propagation and the measurement functions are evaluated for every
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -90,10 +90,35 @@ class ManeuverPrior:
 
 @lru_cache(maxsize=64)
 def maneuver_grid(prior: ManeuverPrior, degrees: tuple[int, int] = (2, 3)) -> Grid:
-    """MPCM points of (v, kappa): 2 x 3 = 6 runs by default."""
-    return collocate([Uniform(prior.speed_min_mps, prior.speed_max_mps),
-                      Normal(prior.curvature_mean_per_m, math.sqrt(prior.curvature_var))],
-                     degrees)
+    """MPCM points of (v, kappa): 2 x 3 = 6 runs by default.
+
+    An input known exactly (``speed_min == speed_max``, or a curvature variance of 0:
+    a vehicle that flies straight) is a point mass: the grid is collocated over the
+    other input only and carries the known value in its column, so every expectation
+    over it is exact (MPCM itself takes no zero-width input). With both known the grid
+    is the one point, with weight 1.
+    """
+    speed_known = not prior.speed_max_mps > prior.speed_min_mps
+    curvature_known = not prior.curvature_var > 0.0
+    inputs, degs = [], []
+    if not speed_known:
+        inputs.append(Uniform(prior.speed_min_mps, prior.speed_max_mps))
+        degs.append(degrees[0])
+    if not curvature_known:
+        inputs.append(Normal(prior.curvature_mean_per_m, math.sqrt(prior.curvature_var)))
+        degs.append(degrees[1])
+    if not inputs:
+        one = np.ones((1, 1))
+        return Grid((), (), np.array([[prior.speed_min_mps, prior.curvature_mean_per_m]]),
+                    np.ones(1), one, np.zeros((1, 0), dtype=int))
+    grid = collocate(inputs, degs)
+    if len(inputs) == 2:
+        return grid
+    points = np.empty((len(grid.weights), 2))
+    known = 0 if speed_known else 1
+    points[:, known] = prior.speed_min_mps if speed_known else prior.curvature_mean_per_m
+    points[:, 1 - known] = grid.points[:, 0]
+    return replace(grid, points=points)
 
 
 @dataclass(frozen=True)

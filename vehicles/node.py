@@ -101,7 +101,9 @@ class VehicleNode:
         for name, every in self.intervals.items():
             if every and tick % every == 0:
                 out.append(wire.telemetry(self.sim_scn, self.state, name, enc))
-        if self.verifier is not None and tick % self.intervals.get("HEARTBEAT", 10) == 0:
+        # the refused-frame count goes out with the heartbeat, or once a second without one
+        report_every = self.intervals.get("HEARTBEAT") or max(1, round(1.0 / self.scn.run.dt_s))
+        if self.verifier is not None and tick % report_every == 0:
             out.append(enc.pack(wire.mav.MAVLink_named_value_int_message(
                 int(round(t_s * 1000)) & 0xFFFFFFFF, b"sig_rej", self.verifier.total_rejected)))
         return {self.tx_key: b"".join(out),
