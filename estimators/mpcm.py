@@ -133,32 +133,76 @@ class Exponential(Input):
         return x / self.rate, w / w.sum()
 
 
+def _adaptive_pieces(pdf, lo: float, hi: float, breakpoints: tuple[float, ...],
+                     n: int, rel: float = 1e-14, max_pieces: int = 20_000) -> np.ndarray:
+    """(k, 2) subintervals on which an ``n``-point Gauss-Legendre rule integrates ``pdf``
+    to ``rel`` of its mass: a piece is halved while its rule and the sum of its halves'
+    disagree. Where the pdf is smooth the first split agrees to rounding; around a kink
+    or a jump the pieces shrink geometrically (down to 1e-13 of the support, which
+    bounds a jump's error), so no one has to say where they are."""
+    x, w = special.roots_legendre(n)
+
+    def rule(a: float, b: float) -> float:
+        t = a + (b - a) * (x + 1.0) / 2.0
+        return (b - a) / 2.0 * float(w @ np.asarray(pdf(t), dtype=float))
+
+    edges = sorted({lo, hi, *breakpoints})
+    work = [(a, b, rule(a, b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    tol = rel * max(abs(sum(v for _, _, v in work)), np.finfo(float).tiny)
+    floor = 1e-13 * (hi - lo)
+    done: list[tuple[float, float]] = []
+    while work:
+        a, b, whole = work.pop()
+        m = 0.5 * (a + b)
+        left, right = rule(a, m), rule(m, b)
+        if abs(left + right - whole) <= tol or b - a <= floor \
+                or len(done) + len(work) >= max_pieces:
+            done += [(a, m), (m, b)]
+        else:
+            work += [(a, m, left), (m, b, right)]
+    return np.array(done)
+
+
 class Density(Input):
     """Any density on a finite interval (need not be normalised), or one given by moments.
 
-    The recurrence comes from the Stieltjes procedure with inner products by a
-    fine Gauss-Legendre rule on the support (``quadrature_points``).
+    The recurrence comes from the Stieltjes procedure, whose inner products are
+    sums over a composite Gauss-Legendre rule of ``points_per_piece`` points a
+    piece, exact for the pdf's polynomial moments wherever the pdf is smooth. The
+    pieces are found by adaptive bisection (`_adaptive_pieces`): it halves around
+    kinks and jumps (a triangular or trapezoidal pdf, a normal cut off inside the
+    support) until they no longer matter, so the pdf need not be smooth and
+    nobody has to say where it is not. (scipy's ``quad`` gets the pdf's integral
+    right with far fewer pieces, by extrapolation, but its pieces do not isolate
+    a kink, and the moments need the pieces.) ``breakpoints`` (optional) are
+    split at from the start, which saves the search.
     """
 
     def __init__(self, pdf: Callable[[np.ndarray], np.ndarray] | None,
-                 support: tuple[float, float] | None, *, quadrature_points: int = 400,
-                 _moments: Sequence[float] | None = None) -> None:
+                 support: tuple[float, float] | None, *, breakpoints: Sequence[float] = (),
+                 points_per_piece: int = 24, _moments: Sequence[float] | None = None) -> None:
         self._moments = None if _moments is None else np.asarray(_moments, dtype=float)
         if self._moments is not None:
             return
         lo, hi = support
         if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
             raise MpcmError(f"Density: expected a finite support (low < high), found {support}")
-        x, w = special.roots_legendre(quadrature_points)
-        self._x = lo + (hi - lo) * (x + 1.0) / 2.0
-        f = np.asarray(pdf(self._x), dtype=float) * w * (hi - lo) / 2.0
-        if np.any(f < 0) or not np.isfinite(f).all():
+        pieces = _adaptive_pieces(pdf, lo, hi, tuple(b for b in breakpoints if lo < b < hi),
+                                  points_per_piece)
+        x, w = special.roots_legendre(points_per_piece)
+        a, b = pieces[:, :1], pieces[:, 1:]
+        self._x = (a + (b - a) * (x + 1.0) / 2.0).ravel()
+        weights = ((b - a) / 2.0 * w).ravel()
+        values = np.asarray(pdf(self._x), dtype=float)
+        if np.any(values < 0) or not np.isfinite(values).all():
             raise MpcmError("Density: the pdf must be finite and non-negative on its support")
+        f = values * weights
         mass = f.sum()
         if not mass > 0:
             raise MpcmError("Density: the pdf has no mass on its support")
         self._w = f / mass
-        if self._w.max() > 1.0 - 1e-12:
+        mean = float(self._w @ self._x)
+        if not float(self._w @ (self._x - mean) ** 2) > 1e-24 * max(1.0, (hi - lo) ** 2):
             raise MpcmError("Density: all the mass sits at one point (zero variance)")
 
     @classmethod
