@@ -17,6 +17,7 @@ from pathlib import Path
 from comms.scenario.parse import ENDPOINT
 from ground import GroundError
 
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2  # the CLI's exit codes (INTERFACES.md)
 NAME_MAX = 255  # bytes in one path component (Linux)
 PATH_MAX = 4096
 #: files whose presence marks a folder as swarmlink output, which --overwrite may clear

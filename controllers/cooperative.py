@@ -1,0 +1,156 @@
+"""Cooperative tracking over a communication graph: local LQR gains and guaranteed margins.
+
+MODELS.md section 8. Agents i = 1..N with x_i' = A x_i + B u_i track a leader
+x_0' = A x_0 over a directed graph: ``a_ij > 0`` when i receives j's state (edge
+j -> i), ``g_i > 0`` when i receives the leader's. With the Laplacian
+L = D - A_adj and G = diag(g), the neighbourhood error is
+
+    eps_i = sum_j a_ij (x_j - x_i) + g_i (x_0 - x_i),
+
+and with u_i = K eps_i the global error obeys
+delta' = (I (x) A - (L + G) (x) B K) delta: stable iff A - s B K is Hurwitz
+for every eigenvalue s of L + G.
+
+Local LQR design (8.1): K = R^-1 B^T P with P > 0 solving the continuous
+algebraic Riccati equation. With lambda_R the smallest real part of the
+eigenvalues of L + G (positive iff a spanning tree is rooted at a pinned
+agent), the guaranteed margins are
+
+    phase  +- arccos(1 / (2 lambda_R))     (none when lambda_R < 1/2)
+    gain   [1 / (2 lambda_R), infinity)    (the loop gain may be scaled by any factor in it)
+
+A pure library: numpy and scipy, values in, values out; usable without the
+simulator, like `estimators.mpcm`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg
+
+
+class CooperativeError(ValueError):
+    """A graph or a design that is ill-posed; the message says what was expected."""
+
+
+def double_integrator(dims: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """A, B of a double integrator per axis: x = (p, v), u the acceleration."""
+    z, i = np.zeros((dims, dims)), np.eye(dims)
+    return np.block([[z, i], [z, z]]), np.vstack([z, i])
+
+
+def lqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray,
+             r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """K = R^-1 B^T P and P, from A^T P + P A + Q - P B R^-1 B^T P = 0."""
+    a, b, q, r = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (a, b, q, r))
+    n, m = b.shape
+    for name, mat, shape in (("A", a, (n, n)), ("Q", q, (n, n)), ("R", r, (m, m))):
+        if mat.shape != shape:
+            raise CooperativeError(f"lqr_gain: expected {name} of shape {shape} (B is {b.shape}), "
+                                   f"found {mat.shape}")
+    if np.any(np.linalg.eigvalsh(0.5 * (r + r.T)) <= 0):
+        raise CooperativeError("lqr_gain: expected R positive definite, found an eigenvalue <= 0")
+    if np.any(np.linalg.eigvalsh(0.5 * (q + q.T)) < -1e-12):
+        raise CooperativeError("lqr_gain: expected Q positive semi-definite, found a negative "
+                               "eigenvalue")
+    try:
+        p = linalg.solve_continuous_are(a, b, q, r)
+    except (linalg.LinAlgError, ValueError) as exc:
+        raise CooperativeError(f"lqr_gain: expected (A, B) stabilisable and (A, Q) detectable, "
+                               f"found no stabilising Riccati solution ({exc})") from None
+    return np.linalg.solve(r, b.T @ p), p
+
+
+@dataclass(frozen=True)
+class Graph:
+    """Agents ``labels``; ``adjacency[i, j] > 0``: agent i receives j's state; ``pinning[i] >
+    0``: agent i receives the leader's."""
+
+    labels: tuple[int, ...]
+    adjacency: np.ndarray
+    pinning: np.ndarray
+
+    @classmethod
+    def from_edges(cls, edges: Iterable[tuple[int, int]], pinned: Iterable[int],
+                   agents: Iterable[int] = ()) -> Graph:
+        """Unit weights; an edge (j, i) means i receives j's state."""
+        edges, pinned = list(edges), list(pinned)
+        labels = tuple(sorted({*agents, *pinned, *(x for e in edges for x in e)}))
+        if not labels:
+            raise CooperativeError("Graph: expected at least one agent, found none")
+        index = {a: k for k, a in enumerate(labels)}
+        adj = np.zeros((len(labels), len(labels)))
+        for j, i in edges:
+            if i == j:
+                raise CooperativeError(f"Graph: expected edges between two agents, found {j}-{i}")
+            adj[index[i], index[j]] = 1.0
+        pin = np.zeros(len(labels))
+        pin[[index[i] for i in pinned]] = 1.0
+        return cls(labels, adj, pin)
+
+    @property
+    def laplacian(self) -> np.ndarray:
+        return np.diag(self.adjacency.sum(axis=1)) - self.adjacency
+
+    @property
+    def lg(self) -> np.ndarray:
+        """L + G."""
+        return self.laplacian + np.diag(self.pinning)
+
+    def spanning_tree(self) -> bool:
+        """Every agent is reached from a pinned agent along edges j -> i."""
+        reached = set(np.flatnonzero(self.pinning > 0).tolist())
+        frontier = list(reached)
+        while frontier:
+            j = frontier.pop()
+            for i in np.flatnonzero(self.adjacency[:, j] > 0).tolist():
+                if i not in reached:
+                    reached.add(i)
+                    frontier.append(i)
+        return len(reached) == len(self.labels)
+
+
+@dataclass(frozen=True)
+class Margins:
+    """The guaranteed margins of a graph under local LQR feedback (None: no guarantee)."""
+
+    eigenvalues: np.ndarray  # of L + G
+    lambda_r: float  # smallest real part
+    spanning_tree: bool
+    phase_margin_deg: float | None  # +- this
+    gain_margin_low: float | None  # the loop gain may be scaled by [this, infinity)
+
+    def to_json(self) -> dict:
+        return {"lambda_r": self.lambda_r, "spanning_tree": self.spanning_tree,
+                "eigenvalues": [[float(z.real), float(z.imag)] for z in self.eigenvalues],
+                "phase_margin_deg": self.phase_margin_deg, "gain_margin_low": self.gain_margin_low}
+
+
+def margins(graph: Graph) -> Margins:
+    """lambda_R of L + G and the margins MODELS.md 8.1 guarantees (none without a tree)."""
+    eig = np.linalg.eigvals(graph.lg)
+    eig = eig[np.lexsort((eig.imag, eig.real))]
+    lam = float(eig.real.min())
+    tree = graph.spanning_tree()
+    if not tree or lam <= 0:
+        return Margins(eig, lam, tree, None, None)
+    phase = math.degrees(math.acos(1.0 / (2.0 * lam))) if lam >= 0.5 else None
+    return Margins(eig, lam, tree, phase, 1.0 / (2.0 * lam))
+
+
+def closed_loop(graph: Graph, a: np.ndarray, b: np.ndarray, k: np.ndarray,
+                perturbation: complex = 1.0) -> np.ndarray:
+    """I (x) A - (L + G) (x) B P K: the global error dynamics, the input perturbed by a
+    gain and phase ``perturbation`` (k e^{j phi}) on every channel."""
+    n = len(graph.labels)
+    return np.kron(np.eye(n), a) - perturbation * np.kron(graph.lg, b @ k)
+
+
+def converges(graph: Graph, a: np.ndarray, b: np.ndarray, k: np.ndarray,
+              perturbation: complex = 1.0) -> bool:
+    """Whether the perturbed network's synchronisation error decays (Hurwitz closed loop)."""
+    return bool(np.linalg.eigvals(closed_loop(graph, a, b, k, perturbation)).real.max() < 0)

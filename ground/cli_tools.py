@@ -1,0 +1,172 @@
+"""The ``swarmlink`` subcommands that are tools beside the run: airspace statistics,
+cooperative-tracking margins, and the ground-station bridge to a running swarm.
+
+Each takes the parsed arguments and returns an exit code; bad input raises
+`ground.inputs.BadInput` (exit 2, one line), as in `ground.cli`.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from ground.inputs import (
+    EXIT_BAD_INPUT,
+    EXIT_OK,
+    BadInput,
+    output_folder,
+    router_reachable,
+    udp_endpoint,
+)
+
+
+def _csv(option: str, kind, text: str) -> list:
+    try:
+        return [kind(v) for v in text.split(",") if v]
+    except ValueError:
+        what = "whole numbers" if kind is int else "names"
+        raise BadInput(f"{option}: expected a comma-separated list of {what}, "
+                       f"found {text!r}") from None
+
+
+def cmd_airspace(args) -> int:
+    from controllers.avoidance import PROTOCOLS
+    from ground.airspace import AirspaceParams
+    from ground.airspace_report import run_airspace, table, write
+
+    protocols = _csv("--protocol", str, args.protocol)
+    bad = [p for p in protocols if p not in PROTOCOLS]
+    fleet = _csv("--vehicles", int, args.vehicles)
+    errors = []
+    if not protocols:
+        errors.append(f"--protocol: expected some of {', '.join(PROTOCOLS)}, found none")
+    if fleet and max(fleet) > 10_000:
+        errors.append(f"--vehicles: expected fleet sizes <= 10000, found {max(fleet)}")
+    for name, hi in (("steps", 100_000_000), ("travel_steps", 1_000_000)):
+        value = getattr(args, name)
+        if not 1 <= value <= hi:
+            errors.append(f"--{name.replace('_', '-')}: expected a whole number in 1-{hi}, "
+                          f"found {value}")
+    if bad:
+        errors.append(f"--protocol: expected some of {', '.join(PROTOCOLS)}, found {bad}")
+    if not fleet or min(fleet) < 2:
+        errors.append(f"--vehicles: expected fleet sizes >= 2, found {args.vehicles!r}")
+    for name in ("box_m", "speed_mps", "sense_m", "collide_m"):
+        value = getattr(args, name)
+        if not 0 < value <= 1e6:  # also false for nan
+            errors.append(f"--{name.replace('_', '-')}: expected a number in (0, 1e6], "
+                          f"found {value}")
+    if not 0 < args.threshold < 1:
+        errors.append(f"--threshold: expected a probability in (0, 1), found {args.threshold}")
+    if args.collide_m >= args.sense_m:
+        errors.append(f"--collide-m: expected below --sense-m = {args.sense_m}, "
+                      f"found {args.collide_m}")
+    if errors:
+        for e in errors:
+            print(f"swarmlink airspace: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    params = AirspaceParams(box_m=args.box_m, speed_mps=args.speed_mps, sense_m=args.sense_m,
+                            collide_m=args.collide_m, steps=args.steps,
+                            travel_steps=args.travel_steps, seed=args.seed,
+                            steps_per_replica=min(args.steps, 4000),
+                            burn_in=min(1000, args.steps))
+    out = output_folder("runs/airspace", overwrite=True) if args.out is None \
+        else output_folder(args.out, args.overwrite)
+    report, results = run_airspace(protocols, fleet, params, args.threshold)
+    print(table(report))
+    for path in write(report, results, params, out):
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+def cmd_bridge(args) -> int:
+    from comms.bus import BusConfig, ZenohBus
+    from comms.keys import Keys
+    from ground.bridge import Bridge
+
+    gcs = udp_endpoint(args.gcs)
+    info = _bus_info(Path(args.run))
+    router_reachable((info["router"],), f"{args.run}/bus.json: router")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    keys = Keys(info["prefix"])
+    with ZenohBus(BusConfig(info["prefix"], mode="client", connect=(info["router"],))) as bus:
+        publishers: dict = {}
+
+        def send(key: str, frames: bytes) -> None:
+            if key not in publishers:
+                publishers[key] = bus.publisher(key)
+            publishers[key].put(frames)
+
+        bridge = Bridge(keys, tuple(info["sysids"]), gcs, send, per_vehicle=args.per_vehicle)
+        print(f"bridging {info['prefix']} to udp:{gcs[0]}:{gcs[1]} from 127.0.0.1 port(s) "
+              + ", ".join(map(str, bridge.ports)), flush=True)
+        try:
+            bridge.serve(bus, stop)
+        finally:
+            bridge.close()
+    return EXIT_OK
+
+
+def _bus_info(run: Path) -> dict:
+    """A running run's bus.json: its prefix, router endpoint and sysids."""
+    path = run / "bus.json"
+    try:
+        info = json.loads(path.read_text())
+    except OSError as exc:
+        raise BadInput(f"{path}: expected a running run's folder with bus.json, found "
+                       f"{exc.strerror}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BadInput(f"{path}: expected the JSON written by swarmlink run, found {exc}") \
+            from None
+    ok = (isinstance(info, dict) and isinstance(info.get("prefix"), str)
+          and isinstance(info.get("router"), str) and isinstance(info.get("sysids"), list)
+          and all(isinstance(s, int) for s in info["sysids"]))
+    if not ok:
+        raise BadInput(f"{path}: expected keys prefix (string), router (string) and sysids "
+                       f"(integers), found {json.dumps(info)[:80]}")
+    return info
+
+
+def _ids(option: str, text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise BadInput(f"{option}: expected a comma-separated list of agent ids, "
+                       f"found {text!r}") from None
+
+
+def cmd_margins(args) -> int:
+    from controllers.cooperative import CooperativeError, Graph, margins
+
+    edges = []
+    for item in (e.strip() for e in args.edges.split(",") if e.strip()):
+        parts = item.split("-")
+        if len(parts) != 2 or not all(x.strip().isdigit() for x in parts):
+            raise BadInput(f"--edges: expected J-I pairs (I receives J's state) such as 1-2, "
+                           f"found {item!r}")
+        edges.append((int(parts[0]), int(parts[1])))
+    pinned = _ids("--pinned", args.pinned)
+    if not pinned:
+        raise BadInput("--pinned: expected the agents that receive the leader's state, "
+                       "found none")
+    try:
+        m = margins(Graph.from_edges(edges, pinned))
+    except CooperativeError as exc:
+        raise BadInput(f"--edges: {exc}") from None
+    if args.json:
+        print(json.dumps(m.to_json(), sort_keys=True))
+        return EXIT_OK
+    eig = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" if abs(z.imag) > 1e-12 else f"{z.real:.4g}"
+                    for z in m.eigenvalues)
+    print(f"lambda_R {m.lambda_r:.6g}  spanning tree {'yes' if m.spanning_tree else 'no'}")
+    print("phase margin " + (f"+-{m.phase_margin_deg:.2f} deg" if m.phase_margin_deg is not None
+                             else "none guaranteed"))
+    print("gain margin " + (f"[{m.gain_margin_low:.4g}, inf)" if m.gain_margin_low is not None
+                            else "none guaranteed"))
+    print(f"eigenvalues of L + G: {eig}")
+    return EXIT_OK

@@ -1,0 +1,36 @@
+"""``swarmlink margins``: the graph from the command line, text or JSON, bad input exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from ground import cli
+
+
+def test_json_of_a_tree_pinned_at_its_root(capsys):
+    assert cli.main(["margins", "--edges", "1-2,1-3,3-4", "--pinned", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["lambda_r"] == pytest.approx(1.0) and out["spanning_tree"] is True
+    assert out["phase_margin_deg"] == pytest.approx(60.0)
+    assert out["gain_margin_low"] == pytest.approx(0.5)
+    assert out["eigenvalues"] == [[pytest.approx(1.0), 0.0]] * 4
+
+
+def test_no_spanning_tree_prints_no_guarantee(capsys):
+    assert cli.main(["margins", "--edges", "1-2", "--pinned", "3"]) == 0
+    text = capsys.readouterr().out
+    assert "spanning tree no" in text and "phase margin none guaranteed" in text
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--edges", "1x2", "--pinned", "1"], "--edges: expected J-I pairs"),
+    (["--edges", "1-1", "--pinned", "1"], "edges between two agents"),
+    (["--edges", "1-2", "--pinned", "a"], "--pinned: expected a comma-separated list"),
+    (["--edges", "1-2", "--pinned", ""], "--pinned: expected the agents"),
+])
+def test_bad_graphs_get_one_line_and_exit_2(capsys, argv, needle):
+    assert cli.main(["margins", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
