@@ -154,3 +154,55 @@ def converges(graph: Graph, a: np.ndarray, b: np.ndarray, k: np.ndarray,
               perturbation: complex = 1.0) -> bool:
     """Whether the perturbed network's synchronisation error decays (Hurwitz closed loop)."""
     return bool(np.linalg.eigvals(closed_loop(graph, a, b, k, perturbation)).real.max() < 0)
+
+
+@dataclass(frozen=True)
+class Synchronisation:
+    """A simulated run: times and each follower's error |x_i - x_0| (Euclidean, full state)."""
+
+    t_s: np.ndarray  # (T,)
+    errors: np.ndarray  # (T, N)
+
+    def converged(self, fraction: float = 1e-3) -> bool:
+        """Every follower's final error is below ``fraction`` of the largest initial one."""
+        return bool(np.all(self.errors[-1] <= fraction * max(self.errors[0].max(), 1e-300)))
+
+
+def simulate(graph: Graph, a: np.ndarray, b: np.ndarray, k: np.ndarray, x0: np.ndarray,
+             leader_x0: np.ndarray, *, t_end_s: float, dt_s: float = 0.01,
+             gain: float | np.ndarray = 1.0, delay_s: float = 0.0) -> Synchronisation:
+    """The network under u_i = K eps_i, each channel's input scaled by ``gain`` (a scalar or
+    one per agent) and delayed by ``delay_s`` (rounded to whole steps).
+
+    The controller is sampled every ``dt_s`` with a zero-order hold, and the plant is
+    discretised exactly (x+ = Phi x + Gamma u, from one matrix exponential), so the
+    only approximation is the sampling itself.
+    """
+    n = len(graph.labels)
+    a, b, k = (np.asarray(m, dtype=float) for m in (a, b, k))
+    x = np.array(x0, dtype=float).reshape(n, a.shape[0])
+    x_lead = np.array(leader_x0, dtype=float).reshape(a.shape[0])
+    if not (t_end_s > 0 and dt_s > 0 and delay_s >= 0):
+        raise CooperativeError(f"simulate: expected t_end_s > 0, dt_s > 0, delay_s >= 0, found "
+                               f"{t_end_s}, {dt_s}, {delay_s}")
+    nx, nu = b.shape
+    aug = np.zeros((nx + nu, nx + nu))
+    aug[:nx, :nx], aug[:nx, nx:] = a * dt_s, b * dt_s
+    e = linalg.expm(aug)
+    phi, gamma = e[:nx, :nx], e[:nx, nx:]
+    gains = np.broadcast_to(np.asarray(gain, dtype=float), (n,))
+    steps, lag = int(round(t_end_s / dt_s)), int(round(delay_s / dt_s))
+    pending = [np.zeros((n, nu)) for _ in range(lag)]  # inputs in flight (delay)
+    lg = graph.lg
+    errors = np.empty((steps + 1, n))
+    for step in range(steps + 1):
+        delta = x - x_lead  # each follower's error against the leader
+        errors[step] = np.linalg.norm(delta, axis=1)
+        if step == steps:
+            break
+        eps = -(lg @ delta)  # eps_i = sum_j a_ij (x_j - x_i) + g_i (x_0 - x_i)
+        pending.append(gains[:, None] * (eps @ k.T))
+        u = pending.pop(0)
+        x = x @ phi.T + u @ gamma.T
+        x_lead = phi @ x_lead
+    return Synchronisation(np.arange(steps + 1) * dt_s, errors)

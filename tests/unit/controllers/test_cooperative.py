@@ -14,6 +14,7 @@ from controllers.cooperative import (
     double_integrator,
     lqr_gain,
     margins,
+    simulate,
 )
 
 A, B = double_integrator(2)
@@ -88,3 +89,37 @@ def test_ill_posed_designs_say_what_was_expected():
         lqr_gain(A, B, np.eye(3), R)
     with pytest.raises(CooperativeError, match="two agents"):
         Graph.from_edges([(1, 1)], [1])
+
+
+def start(n: int, seed: int = 4):
+    rng = np.random.default_rng(seed)
+    return rng.normal(0.0, 10.0, (n, 4)), np.array([0.0, 0.0, 2.0, -1.0])
+
+
+def test_a_pinned_tree_synchronises_and_a_cut_off_agent_does_not():
+    tree = Graph.from_edges([(1, 2), (2, 3), (3, 4)], pinned=[1])
+    x0, lead = start(4)
+    assert simulate(tree, A, B, K, x0, lead, t_end_s=30.0).converged()
+    cut = Graph.from_edges([(1, 2), (2, 3)], pinned=[1], agents=[4])  # 4 hears nobody
+    run = simulate(cut, A, B, K, x0, lead, t_end_s=30.0)
+    assert not run.converged() and run.errors[-1, 3] > 1.0  # its error grows with time
+
+
+def test_simulation_agrees_with_the_closed_loop_inside_and_outside_the_guarantee():
+    rng = np.random.default_rng(8)
+    for _ in range(20):  # a sample of the theorem's graphs, now in the time domain
+        g = random_pinned_digraph(rng, int(rng.integers(2, 6)))
+        x0, lead = start(len(g.labels), int(rng.integers(0, 1000)))
+        k = margins(g).gain_margin_low * 1.01
+        assert converges(g, A, B, K, k)
+        assert simulate(g, A, B, K, x0, lead, t_end_s=60.0, gain=k).converged(1e-2)
+    tree = Graph.from_edges([(1, 2)], pinned=[1])
+    x0, lead = start(2)
+    assert not simulate(tree, A, B, K, x0, lead, t_end_s=60.0, gain=-0.5).converged()
+
+
+def test_an_input_delay_eats_the_phase_margin():
+    tree = Graph.from_edges([(1, 2), (2, 3)], pinned=[1])
+    x0, lead = start(3)
+    assert simulate(tree, A, B, K, x0, lead, t_end_s=40.0, delay_s=0.1).converged()
+    assert not simulate(tree, A, B, K, x0, lead, t_end_s=40.0, delay_s=1.5).converged()
