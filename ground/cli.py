@@ -235,6 +235,17 @@ def build_parser() -> argparse.ArgumentParser:
     marg.add_argument("--pinned", required=True, metavar="I,...",
                       help="the agents that receive the leader's state")
     marg.add_argument("--json", action="store_true", help="one JSON object instead of text")
+    marg.add_argument("--simulate", action="store_true",
+                      help="also simulate the double-integrator network (LQR) and write "
+                           "margins.json and sync_errors.png")
+    marg.add_argument("--gain", type=float, default=1.0, help="input gain on every channel")
+    marg.add_argument("--delay-s", type=float, default=0.0, dest="delay_s",
+                      help="input delay (s, 0-60)")
+    marg.add_argument("--t-end-s", type=float, default=30.0, dest="t_end_s")
+    marg.add_argument("--q", type=float, default=1.0, help="LQR state weight: Q = q I")
+    marg.add_argument("--r", type=float, default=1.0, help="LQR input weight: R = r I")
+    marg.add_argument("--seed", type=int, default=1, help="initial states")
+    out_options(marg, "runs/margins, replaced each time")
     marg.set_defaults(func=cmd_margins)
 
     air = sub.add_parser("airspace", help="airspace statistics: theory beside simulation")

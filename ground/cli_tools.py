@@ -21,6 +21,7 @@ from ground.inputs import (
     router_reachable,
     udp_endpoint,
 )
+from ground.outputs import write_json_atomic
 
 
 def _csv(option: str, kind, text: str) -> list:
@@ -155,9 +156,12 @@ def cmd_margins(args) -> int:
         raise BadInput("--pinned: expected the agents that receive the leader's state, "
                        "found none")
     try:
-        m = margins(Graph.from_edges(edges, pinned))
+        graph = Graph.from_edges(edges, pinned)
     except CooperativeError as exc:
         raise BadInput(f"--edges: {exc}") from None
+    m = margins(graph)
+    if args.simulate:
+        _simulate_margins(args, graph, m)
     if args.json:
         print(json.dumps(m.to_json(), sort_keys=True))
         return EXIT_OK
@@ -170,3 +174,51 @@ def cmd_margins(args) -> int:
                             else "none guaranteed"))
     print(f"eigenvalues of L + G: {eig}")
     return EXIT_OK
+
+
+def _simulate_margins(args, graph, m) -> None:
+    """Simulate the double-integrator network (LQR with Q = q I, R = r I) under the given
+    gain and delay; write margins.json and sync_errors.png into --out."""
+    import numpy as np
+
+    from controllers.cooperative import double_integrator, lqr_gain, simulate
+
+    for name, value, ok in (("--gain", args.gain, abs(args.gain) <= 1e3),
+                            ("--delay-s", args.delay_s, 0.0 <= args.delay_s <= 60.0),
+                            ("--t-end-s", args.t_end_s, 0.0 < args.t_end_s <= 3600.0),
+                            ("--q", args.q, 0.0 < args.q <= 1e6),
+                            ("--r", args.r, 0.0 < args.r <= 1e6)):
+        if not ok:  # also false for nan
+            raise BadInput(f"{name}: expected a value in its range (see --help), found {value}")
+    out = output_folder(args.out if args.out is not None else "runs/margins",
+                        overwrite=args.out is None or args.overwrite)
+    a, b = double_integrator(2)
+    k, _p = lqr_gain(a, b, args.q * np.eye(4), args.r * np.eye(2))
+    rng = np.random.default_rng(args.seed)
+    x0 = rng.normal(0.0, 10.0, (len(graph.labels), 4))
+    run = simulate(graph, a, b, k, x0, np.array([0.0, 0.0, 2.0, -1.0]), t_end_s=args.t_end_s,
+                   gain=args.gain, delay_s=args.delay_s)
+    report = {**m.to_json(), "simulation": {
+        "gain": args.gain, "delay_s": args.delay_s, "t_end_s": args.t_end_s, "seed": args.seed,
+        "q": args.q, "r": args.r, "converged": run.converged(),
+        "final_errors": {str(a_): float(e) for a_, e in zip(graph.labels, run.errors[-1],
+                                                             strict=True)}}}
+    write_json_atomic(out / "margins.json", report)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, label in enumerate(graph.labels):
+        ax.semilogy(run.t_s, np.maximum(run.errors[:, i], 1e-12), label=f"agent {label}")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("|x_i - x_0| (m, m/s)")
+    ax.set_title(f"synchronisation error: gain {args.gain:g}, delay {args.delay_s:g} s, "
+                 f"lambda_R {m.lambda_r:.3g}")
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out / "sync_errors.png", dpi=100)
+    plt.close(fig)
+    print(f"simulated {args.t_end_s:g} s: {'converged' if run.converged() else 'did not converge'}"
+          f"; wrote {out / 'margins.json'} and {out / 'sync_errors.png'}")

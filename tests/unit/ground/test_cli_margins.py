@@ -34,3 +34,21 @@ def test_bad_graphs_get_one_line_and_exit_2(capsys, argv, needle):
     assert cli.main(["margins", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
+
+
+def test_simulate_writes_the_report_and_the_plot(tmp_path, capsys):
+    out = tmp_path / "m"
+    assert cli.main(["margins", "--edges", "1-2,2-3", "--pinned", "1", "--simulate",
+                     "--out", str(out), "--t-end-s", "30"]) == 0
+    report = json.loads((out / "margins.json").read_text())
+    assert report["simulation"]["converged"] is True and report["lambda_r"] == pytest.approx(1.0)
+    assert set(report["simulation"]["final_errors"]) == {"1", "2", "3"}
+    assert (out / "sync_errors.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    late = tmp_path / "late"  # a delay far past the margin: reported, not hidden
+    assert cli.main(["margins", "--edges", "1-2", "--pinned", "1", "--simulate", "--out",
+                     str(late), "--delay-s", "1.5", "--t-end-s", "40"]) == 0
+    assert json.loads((late / "margins.json").read_text())["simulation"]["converged"] is False
+    capsys.readouterr()
+    assert cli.main(["margins", "--edges", "1-2", "--pinned", "1", "--simulate", "--out",
+                     str(tmp_path / "bad"), "--delay-s", "-1"]) == 2
+    assert "--delay-s: expected" in capsys.readouterr().err
