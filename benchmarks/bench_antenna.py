@@ -57,7 +57,7 @@ def controller_ms(steps: int) -> tuple[float, float]:
 
 
 def learner_ms(steps: int) -> tuple[float, float]:
-    learner = RssiLearner(DATASHEET)
+    learner = RssiLearner(DATASHEET, 0.1)
     rng = np.random.default_rng(1)
     fits, total = [], 0.0
     for k in range(steps):

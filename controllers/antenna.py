@@ -53,7 +53,7 @@ class AntennaControl:
         if self.kind == "mpcm_pi":
             slot = scn.sysids.index(sysid)  # dither slots: one UAV at a time (rssi_learning)
             for peer in self.plates:
-                self.learners[peer] = RssiLearner(estimators.rssi_model, slot=slot,
+                self.learners[peer] = RssiLearner(estimators.rssi_model, self.dt, slot=slot,
                                                   slots=len(scn.sysids))
                 self.controllers[peer] = PointingController(self.dt, rate)
         self.last_gps: dict[int, tuple[float, float]] = {}

@@ -33,6 +33,7 @@ import numpy as np
 
 from comms.angles import wrap_angle
 from comms.geometry import unicycle_step
+from comms.timebase import per_step, ticks_in
 from estimators.neighbour import ManeuverPrior, maneuver_grid
 from estimators.rssi_model import RssiModel
 
@@ -68,14 +69,14 @@ def _fly(x, y, phi, v, w, steps: int, dt: float) -> np.ndarray:
 
 
 class PointingController:
-    def __init__(self, dt_s: float, rate_max_rps: float, *, horizon: int = 10,
-                 discount: float = 0.9, max_sweeps: int = 3) -> None:
+    def __init__(self, dt_s: float, rate_max_rps: float, *, horizon_s: float = 1.0,
+                 discount_per_100ms: float = 0.9, max_sweeps: int = 3) -> None:
         self.dt = dt_s
         self.rate_max = rate_max_rps
-        self.horizon = horizon
-        self.discount = discount
+        self.horizon = ticks_in(horizon_s, dt_s)  # steps of the pointing plan
+        self.discount = per_step(discount_per_100ms, 0.1, dt_s)  # per step
         self.max_sweeps = max_sweeps
-        self.policy = np.zeros(horizon)
+        self.policy = np.zeros(self.horizon)
         self.sweeps = 0  # of the last step
         self.value = math.nan
         self.dither = 0.0  # the dither offset applied at the last step

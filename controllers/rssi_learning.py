@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from comms.timebase import ticks_in
 from estimators.rssi_model import RssiModel
 
 SHIFT_BOUND_RAD = math.radians(20.0)
@@ -66,14 +67,16 @@ class Diagnostics:
 
 
 class RssiLearner:
-    def __init__(self, datasheet: RssiModel, *, window: int = 150, min_samples: int = 40,
-                 refit_every: int = 10, shift_sd_target_rad: float = math.radians(1.5),
+    def __init__(self, datasheet: RssiModel, dt_s: float, *, window_s: float = 15.0,
+                 min_samples_s: float = 4.0, refit_every_s: float = 1.0,
+                 shift_sd_target_rad: float = math.radians(1.5),
                  gain_sd_target_db: float = 0.5, dither_amplitude_rad: float = math.radians(25.0),
                  dither_period_s: float = 4.0, slot: int = 0, slots: int = 1) -> None:
         self.datasheet = datasheet
-        self.samples: deque[Sample] = deque(maxlen=window)
-        self.min_samples = min_samples
-        self.refit_every = refit_every
+        # a sample a tick: the window, the fit's minimum and the refit interval, in ticks
+        self.samples: deque[Sample] = deque(maxlen=ticks_in(window_s, dt_s))
+        self.min_samples = ticks_in(min_samples_s, dt_s, minimum=4)
+        self.refit_every = ticks_in(refit_every_s, dt_s)
         self.shift_sd_target = shift_sd_target_rad
         self.gain_sd_target = gain_sd_target_db
         self.dither_amplitude = dither_amplitude_rad

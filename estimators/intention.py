@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtr
 
+from comms.timebase import ticks_in
 from estimators.neighbour import ManeuverPrior
 
 MIN_SEGMENTS = 3  # below this the scenario's prior is used for the MPCM points
@@ -87,13 +88,13 @@ class IntentionEstimate:
 
 class IntentionEstimator:
     def __init__(self, prior: ManeuverPrior, dt_s: float, *, settle_s: float = 3.0,
-                 window: int = 20, confirm: int = 3, n_sigma: float = 4.0,
+                 window_s: float = 2.0, confirm_s: float = 0.3, n_sigma: float = 4.0,
                  omega_floor_rps: float = 0.02, speed_floor_mps: float = 0.3) -> None:
         self.prior = prior
         self.dt_s = dt_s
         self.settle_s = settle_s
-        self.window = window
-        self.confirm = confirm
+        self.window = ticks_in(window_s, dt_s, minimum=2)  # samples in the test window
+        self.confirm = ticks_in(confirm_s, dt_s)  # consecutive samples that confirm a switch
         self.n_sigma = n_sigma
         self.omega_floor = omega_floor_rps
         self.speed_floor = speed_floor_mps

@@ -108,7 +108,7 @@ def test_learning_recovers_the_true_parameters_from_dithered_samples():
     +-25 deg of the optimum the pattern is near its peak and G_min is weakly
     observable (the learner reports its standard deviation).
     """
-    learner = RssiLearner(DATASHEET)
+    learner = RssiLearner(DATASHEET, 0.1)
     rng = np.random.default_rng(2)
     own, peer = np.array([0.0, 0.0]), np.array([250.0, 80.0])
     for k in range(300):
@@ -129,7 +129,7 @@ def test_learning_recovers_the_true_parameters_from_dithered_samples():
 
 
 def test_learning_without_excitation_does_not_claim_convergence():
-    learner = RssiLearner(DATASHEET, dither_amplitude_rad=0.0)
+    learner = RssiLearner(DATASHEET, 0.1, dither_amplitude_rad=0.0)
     rng = np.random.default_rng(3)
     own, peer = (0.0, 0.0), (300.0, 0.0)
     for _ in range(200):  # the antenna never moves: shift and gains are not separable
