@@ -74,7 +74,7 @@ class CompanionNode:
         self.estimators.own_step(own.inputs(t_s))
         radio = wire.read_radio((m for m, _ in frames(inputs.get(self.keys.radio_rx(self.sysid),
                                                                  b""), self.stats)),
-                                self.sysid, self.home, tick, self.neighbours)
+                                self.sysid, self.home, self.neighbours)
         if tick % self.heartbeat_every == 0:
             relay.insert(0, self.encoder.pack(wire.heartbeat()))
         onboard = self._estimate(t_s, radio.heard)

@@ -75,7 +75,6 @@ class Neighbour:
     """What this UAV has heard of one neighbour over the air, counted since the start."""
 
     gps_reports: int = 0
-    last_gps_tick: int | None = None
     rssi_dbm: float | None = None
     rssi_reports: int = 0
     frames: int = 0
@@ -118,7 +117,7 @@ class RadioTick:
     traffic: dict[int, tuple[float, float]] = field(default_factory=dict)  # ICAO -> (x, y)
 
 
-def read_radio(messages, own_sysid: int, home: Home, tick: int,
+def read_radio(messages, own_sysid: int, home: Home,
                neighbours: dict[int, Neighbour]) -> RadioTick:
     """What the channel delivered (LINK_RSSI, relayed GPS, ADSB_VEHICLE), counted into
     ``neighbours`` (the one record this updates)."""
@@ -142,7 +141,6 @@ def read_radio(messages, own_sysid: int, home: Home, tick: int,
         nb.frames += 1
         if kind == "GPS_RAW_INT" and msg.fix_type >= mav.GPS_FIX_TYPE_2D_FIX:
             nb.gps_reports += 1
-            nb.last_gps_tick = tick
             x, y, z = enu_of(home, msg.lat, msg.lon, msg.alt)
             h = out.heard.setdefault(src, Heard())
             h.gps_xy, h.gps_time_s, h.altitude_m = (x, y), msg.time_usec * 1e-6, z

@@ -32,7 +32,7 @@ class OrderedStream:
 
     ``when(item)`` is an item's time (a tick, or seconds); an item is final once it is
     ``window`` older than the last `closed` time. ``key`` orders items, ``line`` renders
-    one. With ``path=None`` items are counted and discarded. Thread-safe: the clock
+    one. With ``path=None`` items are held to the window and discarded. Thread-safe: the clock
     master reports losses while the recorder thread closes ticks.
     """
 
@@ -40,7 +40,6 @@ class OrderedStream:
                  when: Callable[[Any], float], key: Callable[[Any], Any],
                  line: Callable[[Any], str]) -> None:
         self.window, self.when, self.key, self.line = window, when, key, line
-        self.items = 0
         self._held: list = []
         self._lock = threading.Lock()
         self._file = None
@@ -51,7 +50,6 @@ class OrderedStream:
     def add(self, item) -> None:
         with self._lock:
             self._held.append(item)
-            self.items += 1
 
     def closed(self, now: float) -> None:
         """Write the items of times up to ``now - window``: none can come before them now."""

@@ -30,10 +30,6 @@ FLUSH_S = 20.0  # sim seconds per batch when writing a file
 FLUSH_LIVE_S = 1.0  # ... when a viewer watches live
 
 
-def _length(value: Any) -> int:
-    return len(value)
-
-
 class ColumnBatcher:
     def __init__(self, rr, rec, dt_s: float, flush_s: float = FLUSH_S) -> None:
         self.rr, self.rec, self.dt_s = rr, rec, dt_s
@@ -41,7 +37,6 @@ class ColumnBatcher:
         # (entity, archetype) -> rows of (tick, {component: instances})
         self._rows: dict[tuple[str, type], list[tuple[int, dict[str, Any]]]] = defaultdict(list)
         self._last_flush_tick = 0
-        self.calls = 0  # send_columns calls made (for benchmarks)
 
     def add(self, entity: str, archetype: type, tick: int, primary: str, **components) -> None:
         """One row: ``components[primary]`` has the row's instances, the others as many or one."""
@@ -61,17 +56,16 @@ class ColumnBatcher:
             ticks = [t for t, _ in rows]
             primary = rows[0][1]["_primary"]
             names = [n for n in rows[0][1] if n != "_primary"]
-            lengths = [_length(c[primary]) for _, c in rows]
+            lengths = [len(c[primary]) for _, c in rows]
             columns: dict[str, list] = {n: [] for n in names}
             for (_, comps), n in zip(rows, lengths, strict=True):
                 for name in names:
                     value = comps[name]
-                    if name != primary and _length(value) == 1 and n != 1:
+                    if name != primary and len(value) == 1 and n != 1:
                         value = list(value) * n  # one value for every instance
                     columns[name].extend(value)
             indexes = [rr.TimeColumn("tick", sequence=ticks),
                        rr.TimeColumn("sim_time", duration=[t * self.dt_s for t in ticks])]
             self.rec.send_columns(entity, indexes,
                                   archetype.columns(**columns).partition(lengths))
-            self.calls += 1
         self._rows.clear()

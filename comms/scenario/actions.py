@@ -147,7 +147,6 @@ class Pause(_Action):
 
 ScriptAction = GpsDeny | GpsRestore | Hold | Resume | PlateYaw | SetParam | SetChannel | Kill \
     | Freeze | Pause
-VEHICLE_COMMANDS = (GpsDeny, GpsRestore, Hold, Resume, PlateYaw, SetParam)  # carry sysids
 
 
 @dataclass(frozen=True)

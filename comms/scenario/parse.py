@@ -101,7 +101,6 @@ def _rate(r: Reader, key: str, nominal_hz: float, dt_s: float, **bounds) -> floa
     """
     tick_hz = _tick_rate_hz(dt_s)
     if key not in r.table:
-        r.used.add(key)
         return min(nominal_hz, tick_hz)
     rate = r.number(key, REQUIRED, **bounds)
     if math.isfinite(rate) and rate > tick_hz + 1e-9:

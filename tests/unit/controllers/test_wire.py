@@ -73,13 +73,13 @@ def test_read_radio_splits_rssi_relayed_gps_and_traffic_and_counts_them():
             roundtrip(gps(0.0, 0.0, 100.0), 1),  # our own frame, echoed: not a neighbour
             roundtrip(adsb, 250)]
     neighbours: dict[int, wire.Neighbour] = {}
-    radio = wire.read_radio(msgs, 1, HOME, 42, neighbours)
+    radio = wire.read_radio(msgs, 1, HOME, neighbours)
     assert radio.heard[3].rssi_dbm == pytest.approx(-71.5)
     assert radio.heard[3].gps_xy == pytest.approx((5.0, 6.0), abs=0.02)
     assert radio.heard[3].gps_time_s == 2.5
     assert radio.traffic[9] == pytest.approx((50.0, 60.0), abs=0.02)
-    assert neighbours[3] == wire.Neighbour(gps_reports=1, last_gps_tick=42, rssi_dbm=-71.5,
-                                           rssi_reports=1, frames=1)
+    assert neighbours[3] == wire.Neighbour(gps_reports=1, rssi_dbm=-71.5, rssi_reports=1,
+                                           frames=1)
     assert 1 not in neighbours
 
 
