@@ -1,28 +1,49 @@
-"""UKF + MPCM for a neighbour whose maneuver switches at random (MODELS.md section 5.2).
+"""UKF + MPCM in an IMM for a neighbour whose maneuver switches at random (MODELS.md 5.2).
 
 State ``(x, y, phi, v, omega)``: the neighbour's pose and the maneuver it is
 flying. Carrying the maneuver in the state is how the no-switch branch gets
 "the neighbour's last maneuver" (step 3 of 5.2) with an honest uncertainty,
 instead of differencing two noisy state estimates.
 
-One step from t to t + dt:
+Why an IMM. Collapsing the no-switch and switch branches into one Gaussian on
+every step (first-order generalised pseudo-Bayes, GPB1) forgets a switch
+hypothesis before the measurements can confirm it: a change of turn rate
+shows in the positions only after a second or two (the deviation grows as
+v d_omega t^2 / 2). GPB1 pays for that twice: the merged covariance carries
+P Var(maneuver) of extra noise on every step (conservative, and at 1 s steps
+the filter forgets the maneuver it has learned: 0.84 of raw GPS), and it is
+overconfident for 1-2 s after a real switch. The IMM keeps the hypothesis
+alive over those seconds as its own mode. Three modes:
 
-* no-switch branch (prior weight 1 - P): the sigma points fly their own
-  (v, omega) with a small random walk;
-* switch branch (prior weight P): the same sigma points fly each MPCM point
-  (v_j, v_j kappa_l) of the current maneuver pdfs (section 5.3) and the branch
-  results are reduced with the MPCM weights (the Gauss weights of the grid);
-* both branches are updated with whatever measurement arrived (GPS, RSSI,
-  both, or none: a dropped frame is a missing measurement);
-* the mixture is moment-matched: mean of the means, covariance of the branches
-  plus the spread of their means (the seed mixed only the covariances, which is
-  overconfident). The branch weights are the posterior ones, prior weight
-  times measurement likelihood, as in a first-order generalised pseudo-Bayes
-  filter; with no measurement they are the prior P and 1 - P.
+* ``J`` (jumped this step): the maneuver is redrawn from the current maneuver
+  pdfs (section 5.3). Its filter is the UKF + MPCM switch branch: the sigma
+  points fly every MPCM point (v_j, v_j kappa_l) and the branches are reduced
+  with MPCM. The reduction uses the posterior weights w_j L_j / sum w L: the
+  posterior mean E[L x] / E[L] is a ratio of two expectations over the prior,
+  each an MPCM sum. The mode's likelihood is E[L], the MPCM mean of its
+  branches' likelihoods.
+* ``S`` (switched recently): the maneuver of a recent jump, flown on.
+* ``K`` (kept): the maneuver flown since longer ago.
 
-All branches go through filterpy's sigma points and unscented transform as one
-batch: the propagation and the measurement functions are evaluated for every
-(branch, sigma point) at once, which is what keeps a step under a millisecond.
+S and K fly the same dynamics (their sigma points keep their own (v, omega),
+with a small random walk); what separates them is their history. A switch
+(probability P = 1 - exp(-dt / mean hold) per step) sends any mode to J; J goes
+on to S; S hands over to K at the rate r = 1 - exp(-dt / settle_s), the time
+the measurements need to confirm or reject a switch:
+
+              to K           to S              to J
+    from K  [ 1 - P          0                 P ]
+    from S  [ (1 - P) r      (1 - P)(1 - r)    P ]
+    from J  [ 0              1 - P             P ]
+
+The IMM recursion itself is ``estimators.imm``. With r = 1 a switch hypothesis
+is kept apart for one step only, close to the GPB1 mixture of the seed's step 5;
+with a dropped frame (a missing measurement) the modes predict only and the
+mode probabilities follow the chain.
+
+All branches (K, S and the MPCM points of J) go through filterpy's sigma
+points and unscented transform as one batch: the propagation and the
+measurement functions are evaluated for every (branch, sigma point) at once.
 """
 
 from __future__ import annotations
@@ -36,6 +57,7 @@ from filterpy.kalman import unscented_transform
 
 from comms.angles import wrap_angle
 from comms.scenario import Mobility
+from estimators import imm
 from estimators.mpcm import Grid, Normal, Uniform, collocate
 from estimators.rssi_model import RssiModel
 from estimators.ukf import PHI, batch_sigma_points, julier_points, unicycle
@@ -135,8 +157,8 @@ class RssiMeasurement:
 class StepResult:
     x: np.ndarray
     P: np.ndarray  # noqa: N815
-    switch_probability: float  # posterior weight of the switch branch
-    keep: np.ndarray  # the no-switch branch's state: the maneuver flown, not shrunk to the prior
+    switch_probability: float  # posterior probability of a switch on this step (mode J)
+    keep: np.ndarray  # the state given no switch on this step (K and S): the maneuver flown
     used_gps: bool
     used_rssi: bool
 
@@ -146,61 +168,75 @@ def _unwrap_headings(states: np.ndarray, reference) -> None:
     states[..., PHI] = reference + wrap_angle(states[..., PHI] - reference)
 
 
-def _moment_match(means: np.ndarray, covs: np.ndarray, weights: np.ndarray):
-    """Mean and covariance of a Gaussian mixture (headings unwrapped around the first)."""
-    means = means.copy()
-    _unwrap_headings(means, means[0, PHI])
-    x = weights @ means
-    d = means - x
-    cov = np.einsum("b,bij->ij", weights, covs) + np.einsum("b,bi,bj->ij", weights, d, d)
-    return x, cov
+K, S, J = 0, 1, 2  # the modes: kept, switched recently, jumped this step
+
+
+def transition_matrix(p_switch: float, r_settle: float) -> np.ndarray:
+    """The mode chain of the module docstring (row: from, column: to)."""
+    keep = 1.0 - p_switch
+    return np.array([[keep, 0.0, p_switch],
+                     [keep * r_settle, keep * (1.0 - r_settle), p_switch],
+                     [0.0, keep, p_switch]])
 
 
 class NeighbourUkf:
-    """One neighbour's state under random switching, in a measurement ``mode``."""
+    """One neighbour's state under random switching, in a measurement ``mode``.
+
+    Process noise is given as densities (per second), so the filter's random
+    walk on the maneuver is the same whatever the step: ``q_speed`` in
+    m/s per sqrt(s), ``q_turn_rate`` in rad/s per sqrt(s), ``q_position`` in
+    m per sqrt(s). ``settle_s`` is the time a switch hypothesis is kept apart
+    (the S mode) before it merges with the kept one.
+    """
 
     def __init__(self, x0: tuple[float, float, float], prior: ManeuverPrior, dt_s: float,
                  mode: str, gps_sigma_m: float, rssi_model: RssiModel | None = None,
                  position_sigma0_m: float = 3.0, heading_sigma0_rad: float = 0.2,
-                 q_speed_mps: float = 0.05, q_turn_rate_rps: float = 0.005,
-                 q_position_m: float = 0.02) -> None:
+                 q_speed: float = 0.05, q_turn_rate: float = 0.005,
+                 q_position: float = 0.05, q_heading: float = 0.003,
+                 settle_s: float = 2.0) -> None:
         if mode not in MODES:
             raise ValueError(f"estimator mode: expected one of {MODES}, found {mode!r}")
         if mode != "gps" and rssi_model is None:
             raise ValueError(f"estimator mode {mode!r} needs an RSSI model")
+        if not settle_s > 0.0:
+            raise ValueError(f"settle_s: expected a duration > 0 s, found {settle_s!r}")
         self.mode = mode
         self.dt_s = dt_s
         self.prior = prior
         self.rssi_model = rssi_model
         self.points = julier_points(DIM)
         self.r_gps = gps_sigma_m**2
+        self.r_settle = 1.0 - math.exp(-dt_s / settle_s)
         v0, w0 = prior.speed_mean, prior.speed_mean * prior.curvature_mean_per_m
-        self.x = np.array([x0[0], x0[1], x0[2], v0, w0], dtype=float)
-        self.P = np.diag([position_sigma0_m**2, position_sigma0_m**2, heading_sigma0_rad**2,
-                          max(prior.speed_var, 1e-6), max(prior.turn_rate_var, 1e-8)])
-        self.q_keep = np.diag([q_position_m**2, q_position_m**2, 1e-6,
-                               q_speed_mps**2, q_turn_rate_rps**2])
-        # after a switch the maneuver is exactly the MPCM point: only a floor keeps P regular
-        self.q_switch = np.diag([q_position_m**2, q_position_m**2, 1e-6, 1e-6, 1e-8])
+        x = np.array([x0[0], x0[1], x0[2], v0, w0], dtype=float)
+        p = np.diag([position_sigma0_m**2, position_sigma0_m**2, heading_sigma0_rad**2,
+                     max(prior.speed_var, 1e-6), max(prior.turn_rate_var, 1e-8)])
+        # the bank: every mode starts from the launch estimate, all weight on K
+        self.means = np.repeat(x[None], 3, axis=0)
+        self.covs = np.repeat(p[None], 3, axis=0)
+        self.mu = np.array([1.0, 0.0, 0.0])
+        self.x, self.P = x, p
+        self.q_keep = np.diag([q_position, q_position, q_heading, q_speed, q_turn_rate])**2 * dt_s
+        # after a jump the maneuver is exactly the MPCM point: only a floor keeps P regular
+        self.q_jump = np.diag([q_position**2 * dt_s, q_position**2 * dt_s, q_heading**2 * dt_s,
+                               1e-6, 1e-8])
         self.last: StepResult | None = None
 
     # ------------------------------------------------------------------ model
-    def _branches(self, prior: ManeuverPrior) -> tuple[np.ndarray, np.ndarray]:
-        """Sigma points of every branch after one step, (B, 2L+1, DIM), and the MPCM weights."""
-        sig = self.points.sigma_points(self.x, self.P)
-        if prior.static or prior.switch_probability(self.dt_s) == 0.0:
-            branches = sig[None]
-            weights = np.zeros(0)
-        else:
-            grid = maneuver_grid(prior)
-            v = grid.points[:, 0]
-            omega = v * grid.points[:, 1]
-            branches = np.repeat(sig[None], 1 + len(v), axis=0)
-            branches[1:, :, V] = v[:, None]
-            branches[1:, :, OMEGA] = omega[:, None]
-            weights = grid.weights
-        moved = unicycle(branches, branches[..., V], branches[..., OMEGA], self.dt_s)
-        return moved, weights
+    def _branches(self, x0: np.ndarray, p0: np.ndarray, prior: ManeuverPrior,
+                  jumps: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Sigma points after one step, (B, 2L+1, DIM): K, S, then J's MPCM points."""
+        sig = batch_sigma_points(self.points, x0, p0)  # (3, 2L+1, DIM)
+        if not jumps:
+            return unicycle(sig[:2], sig[:2, :, V], sig[:2, :, OMEGA], self.dt_s), np.zeros(0)
+        grid = maneuver_grid(prior)
+        v = grid.points[:, 0]
+        omega = v * grid.points[:, 1]
+        branches = np.concatenate([sig[:2], np.repeat(sig[2:], len(v), axis=0)])
+        branches[2:, :, V] = v[:, None]
+        branches[2:, :, OMEGA] = omega[:, None]
+        return unicycle(branches, branches[..., V], branches[..., OMEGA], self.dt_s), grid.weights
 
     def _measure(self, sigmas: np.ndarray, gps: bool, rssi: RssiMeasurement | None):
         """Measurement sigma points (n, dim_z) for the measurement set in use."""
@@ -212,6 +248,32 @@ class NeighbourUkf:
                                                 sigmas[:, :2], rssi.dz_m))
         return np.stack(cols, axis=1)
 
+    def _update(self, means, covs, z: np.ndarray, r: np.ndarray, gps: bool,
+                rssi: RssiMeasurement | None):
+        """The UKF update of every branch at once; returns means, covs, log-likelihoods."""
+        wm, wc = self.points.Wm, self.points.Wc
+        n_b = len(means)
+        # as filterpy's UKF does after predict: fresh sigma points from each branch prior
+        sig = batch_sigma_points(self.points, means, covs)
+        zs = self._measure(sig.reshape(-1, DIM), gps, rssi).reshape(n_b, len(wm), -1)
+        zp = np.einsum("k,bkz->bz", wm, zs)
+        dz = zs - zp[:, None, :]
+        s = np.einsum("k,bki,bkj->bij", wc, dz, dz) + r
+        pxz = np.einsum("k,bki,bkj->bij", wc, sig - means[:, None, :], dz)
+        s_inv = np.linalg.inv(s)
+        gain = pxz @ s_inv
+        y = z - zp
+        means = means + np.einsum("bij,bj->bi", gain, y)
+        covs = covs - gain @ s @ np.swapaxes(gain, 1, 2)
+        _, logdet = np.linalg.slogdet(s)
+        log_lik = -0.5 * (np.einsum("bi,bij,bj->b", y, s_inv, y) + logdet
+                          + len(z) * math.log(2.0 * math.pi))
+        return means, covs, log_lik
+
+    def _mixing(self, p_switch: float) -> tuple[np.ndarray, np.ndarray]:
+        """The IMM's predicted mode probabilities and mixing weights for this step."""
+        return imm.mixing(self.mu, transition_matrix(p_switch, self.r_settle))
+
     # ------------------------------------------------------------------ step
     def step(self, gps_xy: tuple[float, float] | None, rssi: RssiMeasurement | None,
              prior: ManeuverPrior | None = None) -> StepResult:
@@ -219,50 +281,51 @@ class NeighbourUkf:
         prior = self.prior if prior is None else prior
         use_gps = gps_xy is not None and self.mode in ("gps", "fusion")
         use_rssi = rssi is not None and self.mode in ("rssi", "fusion")
-        moved, grid_weights = self._branches(prior)
+        p_switch = 0.0 if prior.static else prior.switch_probability(self.dt_s)
+        cbar, omega = self._mixing(p_switch)
+        x0, p0 = imm.mix(self.means, self.covs, omega, PHI)
+        jumps = p_switch > 0.0
+        moved, grid_weights = self._branches(x0, p0, prior, jumps)
         _unwrap_headings(moved, moved[:, :1, PHI])
         wm, wc = self.points.Wm, self.points.Wc
         n_b = len(moved)
         means, covs = np.empty((n_b, DIM)), np.empty((n_b, DIM, DIM))
         for b in range(n_b):  # filterpy's fast path: the headings are unwrapped around b's
             means[b], covs[b] = unscented_transform(moved[b], wm, wc,
-                                                    self.q_keep if b == 0 else self.q_switch)
+                                                    self.q_keep if b < 2 else self.q_jump)
         log_lik = np.zeros(n_b)
         if use_gps or use_rssi:
             z = np.array(([gps_xy[0], gps_xy[1]] if use_gps else [])
                          + ([rssi.rssi_dbm] if use_rssi else []))
             r = np.diag([self.r_gps] * (2 * use_gps)
                         + ([self.rssi_model.sigma_db**2] if use_rssi else []))
-            # as filterpy's UKF does after predict: fresh sigma points from each branch prior
-            sig = batch_sigma_points(self.points, means, covs)
-            zs = self._measure(sig.reshape(-1, DIM), use_gps, rssi if use_rssi else None)
-            zs = zs.reshape(n_b, len(wm), -1)
-            zp = np.einsum("k,bkz->bz", wm, zs)
-            dz = zs - zp[:, None, :]
-            s = np.einsum("k,bki,bkj->bij", wc, dz, dz) + r
-            pxz = np.einsum("k,bki,bkj->bij", wc, sig - means[:, None, :], dz)
-            s_inv = np.linalg.inv(s)
-            gain = pxz @ s_inv
-            y = z - zp
-            means = means + np.einsum("bij,bj->bi", gain, y)
-            covs = covs - gain @ s @ np.swapaxes(gain, 1, 2)
-            _, logdet = np.linalg.slogdet(s)
-            log_lik = -0.5 * (np.einsum("bi,bij,bj->b", y, s_inv, y) + logdet)
-        if n_b == 1:
-            x, cov, p_post = means[0].copy(), covs[0], 0.0
-        else:
-            x1, p1 = _moment_match(means[1:], covs[1:], grid_weights)
-            p = prior.switch_probability(self.dt_s)
-            # the switch branch's likelihood: the MPCM mean of its members' likelihoods
-            lik = np.exp(log_lik - log_lik.max())
-            weights = np.array([(1.0 - p) * lik[0], p * float(grid_weights @ lik[1:])])
-            weights /= weights.sum()
-            x, cov = _moment_match(np.stack([means[0], x1]), np.stack([covs[0], p1]), weights)
-            p_post = float(weights[1])
+            means, covs, log_lik = self._update(means, covs, z, r, use_gps,
+                                                rssi if use_rssi else None)
+        mode_means, mode_covs = np.empty((3, DIM)), np.empty((3, DIM, DIM))
+        mode_means[:2], mode_covs[:2] = means[:2], covs[:2]
+        mode_lik = np.zeros(3)
+        mode_lik[:2] = log_lik[:2]
+        if jumps:
+            # J: the MPCM reduction of its points under the posterior weights w_j L_j
+            top = log_lik[2:].max()
+            lik = grid_weights * np.exp(log_lik[2:] - top)
+            mode_means[J], mode_covs[J] = imm.moment_match(means[2:], covs[2:],
+                                                           lik / lik.sum(), PHI)
+            mode_lik[J] = top + math.log(lik.sum())
+        else:  # nothing jumps: J is unreachable and keeps the mixed estimate
+            mode_means[J], mode_covs[J] = x0[J], p0[J]
+            mode_lik[J] = 0.0
+        self.mu = imm.posterior(cbar, mode_lik)
+        mode_means[:, PHI] = wrap_angle(mode_means[:, PHI])
+        self.means, self.covs = mode_means, 0.5 * (mode_covs + np.swapaxes(mode_covs, 1, 2))
+        x, cov = imm.moment_match(self.means, self.covs, self.mu, PHI)
+        no_jump = self.mu[:2].sum()
+        keep = (imm.moment_match(self.means[:2], self.covs[:2], self.mu[:2] / no_jump, PHI)[0]
+                if no_jump > 0.0 else self.means[K])
         x[PHI] = wrap_angle(float(x[PHI]))
         self.x, self.P = x, 0.5 * (cov + cov.T)
-        self.last = StepResult(self.x.copy(), self.P.copy(), p_post, means[0].copy(), use_gps,
-                               use_rssi)
+        self.last = StepResult(self.x.copy(), self.P.copy(), float(self.mu[J]), keep,
+                               use_gps, use_rssi)
         return self.last
 
     @property
