@@ -1,7 +1,7 @@
 """Online intention estimation for a smooth-turn neighbour (MODELS.md section 5.3).
 
 Input, each step: the neighbour filter's estimate of the maneuver it flies
-(speed v and turn rate omega, from its no-switch branch). Per-step estimates
+(speed v and turn rate omega, from its kept mode K). Per-step estimates
 from noisy positions inflate the variances (the seed's table: speed variance
 three times too large), so this works per maneuver *segment*:
 
@@ -28,9 +28,29 @@ three times too large), so this works per maneuver *segment*:
   see thin the switching process; a thinned Poisson process is Poisson with
   rate q lam, so the rate is divided by the detection probability q, computed
   from the current pdf estimates (Gauss-Legendre over both speeds, closed form
-  in the curvatures). Segments shorter than the settling time merge with the
-  next one; measured on 10-minute runs, that and the detector's rare false
-  alarms roughly cancel, so no correction is made for them.
+  in the curvatures);
+* short segments. After a declared switch the detector ignores ``settle_s``
+  (b) and then needs two windows (w each: the test window and as many trusted
+  samples) before it can declare the next one. A segment that ends within b
+  is never sampled: its value is lost, which thins the values but does not
+  bias their variance (the values are independent of the holds). A segment
+  that ends in [b, b + 2w) is sampled for at most 2w and then merges with the
+  next one, whose samples run for about a mean hold H: the merged value is
+  w_o x_old + (1 - w_o) x_new with w_o about w / (w + H), whose variance is
+  (w_o^2 + (1 - w_o)^2) sigma^2, about (1 - 2 w_o) sigma^2. With holds
+  Exp(1/H) the merging fraction is exp(-b/H) (1 - exp(-2w/H)), so the sample
+  variance of the values is sigma^2 c with
+
+      c = 1 - 2 exp(-b/H) (1 - exp(-2w/H)) w / (w + H),
+
+  and the variances are divided by c (H the corrected mean hold). At b = 3 s,
+  w = 1 s and H = 20 s, c = 0.992: with a 1 s window merging is a small
+  effect. The larger bias was elsewhere and is gone: the filter's combined
+  estimate is pulled towards the prior by the recent-switch hypotheses
+  (segment means regressed on the true maneuvers: slope 0.96), so the samples
+  come from the filter's kept mode K (slope 0.99). Measured on 16 seeds x
+  10 min at dt 0.1 (estimate / realised): speed variance 0.96, curvature
+  variance 1.03, mean hold 1.01; with a 2 s window 0.93, 0.96 and 1.05.
 """
 
 from __future__ import annotations
@@ -88,7 +108,7 @@ class IntentionEstimate:
 
 class IntentionEstimator:
     def __init__(self, prior: ManeuverPrior, dt_s: float, *, settle_s: float = 3.0,
-                 window_s: float = 2.0, confirm_s: float = 0.3, n_sigma: float = 4.0,
+                 window_s: float = 1.0, confirm_s: float = 0.3, n_sigma: float = 4.0,
                  omega_floor_rps: float = 0.02, speed_floor_mps: float = 0.3) -> None:
         self.prior = prior
         self.dt_s = dt_s
@@ -245,7 +265,16 @@ class IntentionEstimator:
             est = IntentionEstimate(est.speed_mean_mps, est.speed_var,
                                     est.curvature_mean_per_m, est.curvature_var,
                                     hold * q, est.segments)
-        return est
+        c = self.merge_factor(est.mean_hold_s)
+        return IntentionEstimate(est.speed_mean_mps, est.speed_var / c, est.curvature_mean_per_m,
+                                 est.curvature_var / c, est.mean_hold_s, est.segments)
+
+    def merge_factor(self, mean_hold_s: float) -> float:
+        """c of the module docstring: the share of the variance that merged segments keep."""
+        if not math.isfinite(mean_hold_s) or mean_hold_s <= 0.0:
+            return 1.0
+        b, w, h = self.settle_s, self.window * self.dt_s, mean_hold_s
+        return 1.0 - 2.0 * math.exp(-b / h) * (1.0 - math.exp(-2.0 * w / h)) * w / (w + h)
 
     def current_prior(self) -> ManeuverPrior:
         """The pdfs for the neighbour filter's MPCM points: learned once there are enough."""

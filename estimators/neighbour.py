@@ -158,7 +158,7 @@ class StepResult:
     x: np.ndarray
     P: np.ndarray  # noqa: N815
     switch_probability: float  # posterior probability of a switch on this step (mode J)
-    keep: np.ndarray  # the state given no switch on this step (K and S): the maneuver flown
+    keep: np.ndarray  # mode K's state: the maneuver flown, not pulled by recent-switch hypotheses
     used_gps: bool
     used_rssi: bool
 
@@ -319,12 +319,10 @@ class NeighbourUkf:
         mode_means[:, PHI] = wrap_angle(mode_means[:, PHI])
         self.means, self.covs = mode_means, 0.5 * (mode_covs + np.swapaxes(mode_covs, 1, 2))
         x, cov = imm.moment_match(self.means, self.covs, self.mu, PHI)
-        no_jump = self.mu[:2].sum()
-        keep = (imm.moment_match(self.means[:2], self.covs[:2], self.mu[:2] / no_jump, PHI)[0]
-                if no_jump > 0.0 else self.means[K])
         x[PHI] = wrap_angle(float(x[PHI]))
         self.x, self.P = x, 0.5 * (cov + cov.T)
-        self.last = StepResult(self.x.copy(), self.P.copy(), float(self.mu[J]), keep,
+        self.last = StepResult(self.x.copy(), self.P.copy(), float(self.mu[J]),
+                               self.means[K].copy(),
                                use_gps, use_rssi)
         return self.last
 

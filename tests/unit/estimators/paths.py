@@ -18,6 +18,7 @@ class Path:
     maneuver: np.ndarray  # (steps, 2): v, omega flown from each tick to the next
     gps: np.ndarray  # (steps, 2): noisy fixes
     cfg: Mobility
+    dt_s: float = 0.1
 
     def segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The realised maneuvers: speed, curvature and holding time of each segment."""
@@ -25,7 +26,7 @@ class Path:
         starts = np.concatenate([[0], change])
         speed = self.maneuver[starts, 0]
         curvature = self.maneuver[starts, 1] / speed
-        holds = np.diff(starts) * 0.1  # completed segments only
+        holds = np.diff(starts) * self.dt_s  # completed segments only
         return speed, curvature, holds
 
 
@@ -45,4 +46,4 @@ def smooth_turn(seed: int, steps: int, dt_s: float = 0.1, gps_sigma_m: float = 1
         x += m.speed_mps * math.cos(phi) * dt_s
         y += m.speed_mps * math.sin(phi) * dt_s
         phi = wrap_angle(phi + m.turn_rate_rps * dt_s)
-    return Path(np.array(truth), np.array(man), np.array(gps), cfg)
+    return Path(np.array(truth), np.array(man), np.array(gps), cfg, dt_s)

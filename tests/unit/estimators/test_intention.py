@@ -22,35 +22,37 @@ def test_running_stats_match_numpy():
     assert st.var == pytest.approx(xs.var(ddof=1), rel=1e-12)
 
 
+def _ten_minutes(seed: int, dt_s: float = 0.1):
+    """The intention estimate after 10 minutes and the maneuvers the run actually drew."""
+    steps = int(round(600.0 / dt_s))
+    path = smooth_turn(seed=seed, steps=steps + 1, dt_s=dt_s)
+    prior = ManeuverPrior.from_mobility(path.cfg)
+    f = NeighbourUkf(tuple(path.truth[0]), prior, dt_s, "gps", 1.0)
+    est = IntentionEstimator(prior, dt_s)
+    for k in range(steps):
+        res = f.step(tuple(path.gps[k + 1]), None, est.current_prior())
+        est.update((k + 1) * dt_s, float(res.keep[3]), float(res.keep[4]))
+    return est, prior, path.segments()
+
+
 def test_ten_minute_run_recovers_the_maneuver_distribution():
     """One seeded 10-minute run, GPS sigma 1 m at 10 Hz, the neighbour filter in GPS mode.
 
     The estimates are compared with the maneuvers the run actually drew (about
     30 segments), so the tolerances cover the estimator, not the luck of the
-    draw. Measured over 16 seeds (ratio estimate / realised, mean +- sd):
-    speed mean 1.003 +- 0.011, speed variance 0.77 +- 0.07, curvature mean
-    offset 0.001 +- 0.001 /m, curvature variance 0.81 +- 0.24, mean hold
-    1.03 +- 0.11. The variances are biased low because a segment shorter than
-    the detector's settle + window (about 5 s, a quarter of the segments at a
-    20 s mean hold) merges with its neighbour and averages two maneuvers.
-    Tolerances: about three of those standard deviations around the measured
-    mean ratio.
+    draw. Over 16 seeds (the slow test below; ratio estimate / realised, mean
+    +- sd): speed mean 1.000 +- 0.010, speed variance 0.97 +- 0.08, curvature
+    variance 1.04 +- 0.20, mean hold 1.01 +- 0.11. This seed's tolerances are
+    about three of those standard deviations.
     """
-    path = smooth_turn(seed=4, steps=6001)
-    prior = ManeuverPrior.from_mobility(path.cfg)
-    f = NeighbourUkf(tuple(path.truth[0]), prior, 0.1, "gps", 1.0)
-    est = IntentionEstimator(prior, 0.1)
-    for k in range(6000):
-        res = f.step(tuple(path.gps[k + 1]), None, est.current_prior())
-        est.update((k + 1) * 0.1, float(res.keep[3]), float(res.keep[4]))
-    speed, curvature, holds = path.segments()
+    est, prior, (speed, curvature, holds) = _ten_minutes(seed=4)
     e = est.estimate()
     assert e is not None and e.segments >= 15
     assert e.speed_mean_mps == pytest.approx(speed.mean(), rel=0.035)
-    assert 0.55 < e.speed_var / speed.var(ddof=1) < 1.0
+    assert 0.72 < e.speed_var / speed.var(ddof=1) < 1.22
     # curvature sigma is 0.01 /m: the mean is good to a few tenths of it
     assert abs(e.curvature_mean_per_m - curvature.mean()) < 0.004
-    assert 0.3 < e.curvature_var / curvature.var(ddof=1) < 1.6
+    assert 0.45 < e.curvature_var / curvature.var(ddof=1) < 1.65
     assert 0.7 < e.mean_hold_s / holds.mean() < 1.35
     # and the pdfs it feeds back to the MPCM points are the learned ones
     learned = est.current_prior()
@@ -58,6 +60,33 @@ def test_ten_minute_run_recovers_the_maneuver_distribution():
     assert learned.speed_mean == pytest.approx(e.speed_mean_mps)
     half = learned.speed_max_mps - learned.speed_mean
     assert half == pytest.approx(math.sqrt(3.0 * e.speed_var))
+
+
+@pytest.mark.slow  # 16 runs of 10 minutes: about 35 s
+def test_sixteen_seeds_are_unbiased_within_ten_percent():
+    """Issue 16's acceptance: over 16 seeds x 10 min at dt 0.1, the mean ratios
+    estimate / realised of the speed and curvature variances and the mean hold lie
+    within +-10 %. Measured: 0.965, 1.041 and 1.013 (the merged-segment factor of
+    the module docstring is 0.992 of that; the rest came from sampling the kept mode)."""
+    ratios = []
+    for seed in range(16):
+        est, _, (speed, curvature, holds) = _ten_minutes(seed)
+        e = est.estimate()
+        ratios.append((e.speed_var / speed.var(ddof=1), e.curvature_var / curvature.var(ddof=1),
+                       e.mean_hold_s / holds.mean()))
+    mean = np.mean(ratios, axis=0)
+    assert np.all(np.abs(mean - 1.0) <= 0.10), mean
+
+
+def test_merge_factor_is_the_docstring_formula():
+    est = IntentionEstimator(ManeuverPrior(10.0, 15.0, 0.0, 1e-4, 20.0), 0.1)
+    b, w, h = 3.0, 1.0, 20.0
+    expected = 1.0 - 2.0 * math.exp(-b / h) * (1.0 - math.exp(-2.0 * w / h)) * w / (w + h)
+    assert est.merge_factor(h) == pytest.approx(expected, rel=1e-12)
+    assert est.merge_factor(h) == pytest.approx(0.992, abs=5e-4)
+    assert est.merge_factor(math.inf) == 1.0
+    # a longer window merges more: the factor falls
+    assert IntentionEstimator(est.prior, 0.1, window_s=2.0).merge_factor(h) < est.merge_factor(h)
 
 
 def test_until_enough_segments_the_scenario_prior_is_used():
