@@ -33,6 +33,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_estimator.py
 	$(BIN)/python benchmarks/bench_neighbour_filter.py
 	$(BIN)/python benchmarks/bench_antenna.py
+	$(BIN)/python benchmarks/bench_antenna_dt.py
 	$(BIN)/python benchmarks/bench_lockstep.py
 	$(BIN)/python benchmarks/bench_recorder.py
 	$(BIN)/python benchmarks/bench_rerun_columns.py

@@ -56,8 +56,12 @@ class AntennaControl:
                 self.learners[peer] = RssiLearner(estimators.rssi_model, self.dt, slot=slot,
                                                   slots=len(scn.sysids))
                 self.controllers[peer] = PointingController(self.dt, rate)
-        self.last_gps: dict[int, tuple[float, float]] = {}
-        self.gps_time: dict[int, float] = {}
+        # the launch plan is every neighbour's first fix (t = 0): where to look before any
+        # frame has arrived, and no reason to probe for it yet
+        starts = {peer: scn.vehicle(peer).start for peer in self.plates}
+        self.last_gps: dict[int, tuple[float, float]] = {
+            peer: (s.x_m, s.y_m) for peer, s in starts.items()}
+        self.gps_time: dict[int, float] = {peer: 0.0 for peer in self.plates}
 
     def decide(self, t_s: float, own_speed_mps: float, own_turn_rate_rps: float,
                rssi_dbm: dict[int, float], gps_xy: dict[int, tuple[float, float]]

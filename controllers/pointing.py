@@ -133,6 +133,13 @@ class PointingController:
                                                                 scen[2]))  # (N,)
         self.sweeps = 0
         value = self.evaluate(u[None], theta0, own, model, scen, dz_m)[0]
+        # a second start: slew onto each step's best heading at the rate limit. Coordinate
+        # changes of the warm start cannot cross a null of the pattern (each single change
+        # loses on the way), so an antenna far off would settle on a sidelobe
+        slew = self._slew(theta0, best_heading, own.turn_rate_rps)
+        v_slew = self.evaluate(slew[None], theta0, own, model, scen, dz_m)[0]
+        if v_slew > value:
+            u, value = slew, v_slew
         n = self.horizon
         rows = np.arange(n)
         while self.sweeps < self.max_sweeps:
@@ -165,6 +172,16 @@ class PointingController:
         target = theta0 + (u[0] + own.turn_rate_rps) * dt + dither_rad
         step = max(-r * dt, min(r * dt, wrap_angle(target - actual - own.turn_rate_rps * dt)))
         return wrap_angle(actual + own.turn_rate_rps * dt + step)
+
+
+    def _slew(self, theta0: float, best_heading: np.ndarray, own_turn_rps: float) -> np.ndarray:
+        """The policy that turns onto ``best_heading[l]`` at each step as fast as allowed."""
+        r, dt = self.rate_max, self.dt
+        u, theta = np.empty(self.horizon), theta0
+        for step, best in enumerate(best_heading):
+            u[step] = min(r, max(-r, wrap_angle(float(best) - theta) / dt - own_turn_rps))
+            theta += (u[step] + own_turn_rps) * dt
+        return u
 
 
 def gps_align_heading(own_xy: tuple[float, float], peer_gps_xy: tuple[float, float]) -> float:

@@ -10,8 +10,9 @@ peak gain: the neighbour points at us), so
 
 is minimised over a sliding window by scipy's bounded trust-region least
 squares, warm-started from the previous solution, with bounds
-``G_max <= datasheet``, ``|shift| <= 20 deg``, ``G_min`` in
-[datasheet - 20 dB, G_max - 1 dB].
+``G_max <= datasheet``, ``|shift| <= 20 deg`` and ``G_min`` at least 1 dB below
+``G_max`` (the fit's parameter is the depth G_max - G_min, in [1, datasheet depth
++ 20] dB).
 
 Learning needs excitation: while the estimate is uncertain the controller adds
 a dither to its pointing (`dither_rad`), a slow sine that sweeps the pointing
@@ -68,13 +69,17 @@ class Diagnostics:
 
 class RssiLearner:
     def __init__(self, datasheet: RssiModel, dt_s: float, *, window_s: float = 15.0,
-                 min_samples_s: float = 4.0, refit_every_s: float = 1.0,
+                 window_samples: int = 150, min_samples_s: float = 4.0, refit_every_s: float = 1.0,
                  shift_sd_target_rad: float = math.radians(1.5),
                  gain_sd_target_db: float = 0.5, dither_amplitude_rad: float = math.radians(25.0),
                  dither_period_s: float = 4.0, slot: int = 0, slots: int = 1) -> None:
         self.datasheet = datasheet
-        # a sample a tick: the window, the fit's minimum and the refit interval, in ticks
-        self.samples: deque[Sample] = deque(maxlen=ticks_in(window_s, dt_s))
+        # a sample a tick: the window, the fit's minimum and the refit interval, in ticks. The
+        # window spans window_s and holds at least window_samples: the fit's precision is set
+        # by its sample count (the shift's sd goes as 1 / sqrt(n)), so at coarse steps the
+        # window lengthens rather than the estimate coarsening (the environment's parameters
+        # are constants; what the window forgets is the neighbour's slowly varying pointing)
+        self.samples: deque[Sample] = deque(maxlen=max(ticks_in(window_s, dt_s), window_samples))
         self.min_samples = ticks_in(min_samples_s, dt_s, minimum=4)
         self.refit_every = ticks_in(refit_every_s, dt_s)
         self.shift_sd_target = shift_sd_target_rad
@@ -82,7 +87,11 @@ class RssiLearner:
         self.dither_amplitude = dither_amplitude_rad
         self.dither_period_s = dither_period_s
         self.slot, self.slots = slot, max(1, slots)
-        self.params = np.array([datasheet.gain_max_dbi, datasheet.gain_min_dbi, 0.0])
+        # fitted as (G_max, depth = G_max - G_min, shift): a depth >= 1 dB keeps the pattern's
+        # peak a peak (box bounds on G_max and G_min alone let G_min pass G_max, and an
+        # inverted pattern sends the controller to point away: measured at 1 s steps)
+        self.params = np.array([datasheet.gain_max_dbi,
+                                datasheet.gain_max_dbi - datasheet.gain_min_dbi, 0.0])
         self.model = datasheet
         self.diagnostics: Diagnostics | None = None
         self._since_fit = 0
@@ -139,10 +148,11 @@ class RssiLearner:
         ds = self.datasheet
 
         def residual(p):
-            return z - base - pattern.gain_dbi(offset + p[2], p[0], p[1])
+            return z - base - pattern.gain_dbi(offset + p[2], p[0], p[0] - p[1])
 
-        lower = [ds.gain_min_dbi + 1.0 - 20.0, ds.gain_min_dbi - 20.0, -SHIFT_BOUND_RAD]
-        upper = [ds.gain_max_dbi, ds.gain_max_dbi - 1.0, SHIFT_BOUND_RAD]
+        depth = ds.gain_max_dbi - ds.gain_min_dbi
+        lower = [ds.gain_min_dbi + 1.0 - 20.0, 1.0, -SHIFT_BOUND_RAD]
+        upper = [ds.gain_max_dbi, depth + 20.0, SHIFT_BOUND_RAD]
         x0 = np.clip(self.params, np.array(lower) + 1e-9, np.array(upper) - 1e-9)
         sol = least_squares(residual, x0, bounds=(lower, upper), method="trf", x_scale=[
             1.0, 1.0, 0.1])
@@ -152,7 +162,9 @@ class RssiLearner:
         jtj = sol.jac.T @ sol.jac
         try:
             cov = np.linalg.inv(jtj) * rms**2
-            sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+            # G_min = G_max - depth: its variance from the pair's covariance
+            var_min = cov[0, 0] + cov[1, 1] - 2.0 * cov[0, 1]
+            sd = np.sqrt(np.maximum([cov[0, 0], var_min, cov[2, 2]], 0.0))
         except np.linalg.LinAlgError:
             sd = np.full(3, math.inf)
         converged = bool(sol.success and sd[2] < self.shift_sd_target
@@ -164,6 +176,6 @@ class RssiLearner:
         self.params = sol.x
         # the fit saw a steady transmitter; in use the neighbour's own pointing varies
         # by a few dB that the model cannot know: widen the noise by that much
-        self.model = ds.learned(float(sol.x[0]), float(sol.x[1]), float(sol.x[2]),
+        self.model = ds.learned(float(sol.x[0]), float(sol.x[0] - sol.x[1]), float(sol.x[2]),
                                 math.hypot(rms, PEER_POINTING_DB))
         return True

@@ -116,13 +116,16 @@ class OwnStateUkf:
 
     def __init__(self, x0: tuple[float, float, float], dt_s: float, gps_sigma_m: float,
                  compass_sigma_rad: float = math.radians(2.0), position_sigma0_m: float = 3.0,
-                 q_position_m: float = 0.05, q_heading_rad: float = 0.005) -> None:
+                 q_position: float = 0.05 / math.sqrt(0.1),
+                 q_heading: float = 0.005 / math.sqrt(0.1)) -> None:
         points = JulierSigmaPoints(3, kappa=0.0, subtract=state_residual)  # 3 - L = 0
         ukf = UnscentedKalmanFilter(3, 3, dt_s, hx=None, fx=self._fx, points=points,
                                     x_mean_fn=state_mean, residual_x=state_residual)
         ukf.x = np.array(x0, dtype=float)
         ukf.P = np.diag([position_sigma0_m**2, position_sigma0_m**2, 0.1**2])
-        ukf.Q = np.diag([q_position_m**2, q_position_m**2, q_heading_rad**2])
+        # process noise as densities (m and rad per sqrt(s)): the same per second at any step
+        # (the values are the former 0.05 m and 0.005 rad per 0.1 s step)
+        ukf.Q = np.diag([q_position**2, q_position**2, q_heading**2]) * dt_s
         self.ukf = ukf
         self.dt_s = dt_s
         self.r_gps = gps_sigma_m**2

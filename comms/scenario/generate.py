@@ -1,9 +1,12 @@
-"""Scenario documents made in code: a ring of N UAVs, each linked to its two ring neighbours."""
+"""Scenarios made in code: a ring of N UAVs, each linked to its two ring neighbours; and the
+shifted pair of the step-size acceptance (overrides of acda_pair)."""
 
 from __future__ import annotations
 
 import math
 from typing import Any
+
+import numpy as np
 
 
 def ring(n: int, *, name: str | None = None, radius_m: float | None = None,
@@ -34,3 +37,30 @@ def ring(n: int, *, name: str | None = None, radius_m: float | None = None,
     links = [[i + 1, (i + 1) % n + 1] for i in range(n)]
     return {"run": {"name": name or f"ring{n}", "duration_s": duration_s},
             "radio": {"topology": links}, "vehicle": vehicles}
+
+
+#: acda_pair's plate yaws (body frame, compass) that point each UAV at its peer at t = 0
+PAIR_AIM_DEG = {1: 71.6, 2: 161.6}
+
+
+def shifted_pair(seed: int, dt_s: float, controller: str, *,
+                 duration_s: float = 120.0) -> tuple[str, ...]:
+    """``--set`` overrides of acda_pair: the antenna-control acceptance of the step-size issue.
+
+    Per seed, each side's environment shifted by 10-20 deg (random sign) and each plate
+    starting up to 90 deg off the bearing to its peer; no GPS denial; the transmit power
+    10 dB above acda_pair's, because two smooth-turn UAVs drift apart (300 m at the start,
+    often 600-900 m after 2 min) and with acda_pair's margin the link would end by range,
+    which no pointing fixes. The draws depend on the seed only, so every controller and
+    step size sees the same pair.
+    """
+    rng = np.random.default_rng(1000 + seed)
+    sets = [f"run.seed={seed}", f"run.dt_s={dt_s}", f"run.duration_s={duration_s}",
+            "gps.denied=[]", "radio.tx_power_dbm=10",
+            f"onboard.antenna_controller={controller}"]
+    for sysid, peer in ((1, 2), (2, 1)):
+        shift = float(rng.uniform(10.0, 20.0) * rng.choice([-1.0, 1.0]))
+        yaw = PAIR_AIM_DEG[sysid] + float(rng.uniform(-90.0, 90.0))
+        sets += [f"vehicle.{sysid}.environment.shift_deg={shift:.3f}",
+                 f"vehicle.{sysid}.antennas=[{{ peer = {peer}, yaw_deg = {yaw:.3f} }}]"]
+    return tuple(sets)

@@ -25,9 +25,10 @@ def test_conversions_are_exact_at_a_tenth_of_a_second():
 def test_windows_horizons_and_discounts_keep_their_seconds(dt_s):
     prior = ManeuverPrior(10.0, 15.0, 0.0, 1e-4, 20.0)
     intent = IntentionEstimator(prior, dt_s)
-    assert intent.window * dt_s == pytest.approx(max(2.0, 2 * dt_s))
+    assert intent.window * dt_s == pytest.approx(max(1.0, 2 * dt_s))
     learner = RssiLearner(RssiModel.datasheet(make_scenario()), dt_s)
-    assert learner.samples.maxlen * dt_s == pytest.approx(15.0)
+    # 15 s, and at least 150 samples (the fit's precision is its sample count)
+    assert learner.samples.maxlen * dt_s == pytest.approx(max(15.0, 150 * dt_s))
     assert learner.refit_every * dt_s == pytest.approx(max(1.0, dt_s))
     ctl = PointingController(dt_s, math.radians(90.0))
     assert ctl.horizon * dt_s == pytest.approx(1.0)

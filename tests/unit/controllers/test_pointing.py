@@ -136,3 +136,48 @@ def test_learning_without_excitation_does_not_claim_convergence():
         z = float(TRUE.predict(own, 0.0, np.array([peer]))[0]) + rng.normal(0.0, 1.0)
         learner.add(Sample(z, own, 0.0, peer), 0.0)
     assert learner.diagnostics is not None and not learner.converged
+
+
+def test_from_far_off_the_policy_slews_onto_the_main_lobe_not_a_sidelobe():
+    """An antenna 150 deg off its optimum, the neighbour still: the policy must cross the
+    pattern's nulls (every single-step change of a hold policy loses on the way, so
+    coordinate-wise improvement alone stays on a sidelobe: measured, the plate turned
+    20 deg the wrong way and stopped) and reach the optimum at the rate limit."""
+    for start_deg in (150.0, -150.0, 100.0):
+        ctl = PointingController(0.1, RATE)
+        own = OwnPath((0.0, 0.0), 0.0, 0.0, 0.0)
+        nb = NeighbourBelief((300.0, 100.0, 0.0, 0.0, 0.0), STILL)
+        optimum = math.atan2(100.0, 300.0) + TRUE.shift_rad
+        theta = optimum + math.radians(start_deg)
+        steps = math.ceil(math.radians(abs(start_deg)) / (RATE * 0.1))
+        for _ in range(steps + 2):
+            theta = ctl.step(theta, own, nb, TRUE)
+        assert abs(wrap_angle(theta - optimum)) < math.radians(0.5), start_deg
+
+
+def test_the_learned_pattern_keeps_its_peak_on_samples_that_would_invert_it():
+    """Samples taken far off the optimum (80-100 deg), stronger than the datasheet's floor:
+    with box bounds on G_max and G_min alone the fit put G_min above G_max (an inverted
+    pattern, whose 'optimum' points away: measured at 1 s steps). Fitted as the depth
+    G_max - G_min >= 1 dB, the peak stays a peak."""
+    learner = RssiLearner(DATASHEET, 0.1, dither_amplitude_rad=0.0)
+    rng = np.random.default_rng(4)
+    own, peer = (0.0, 0.0), (300.0, 0.0)
+    base = float(DATASHEET.free_space_db(300.0)) + DATASHEET.peer_gain_dbi
+    for k in range(200):
+        antenna = math.radians(rng.uniform(80.0, 100.0))
+        z = base + 11.0 + rng.normal(0.0, 1.0)  # as if the far-off gain were 11 dBi
+        learner.add(Sample(z, own, antenna, peer), k * 0.1)
+    m = learner.model
+    assert learner.fits > 0
+    assert m.gain_min_dbi <= m.gain_max_dbi - 1.0 + 1e-9
+    assert float(m.gain_dbi(np.array([0.0]))[0]) > float(m.gain_dbi(np.array([math.pi / 2]))[0])
+
+
+def test_the_window_holds_enough_samples_at_coarse_steps():
+    """15 s at dt 0.1 is 150 samples; at 0.5 and 1 s the window lengthens to keep 150 (the
+    shift's sd goes as 1 / sqrt(n)), and a longer span still holds its seconds."""
+    assert RssiLearner(DATASHEET, 0.1).samples.maxlen == 150
+    assert RssiLearner(DATASHEET, 0.5).samples.maxlen == 150
+    assert RssiLearner(DATASHEET, 1.0).samples.maxlen == 150
+    assert RssiLearner(DATASHEET, 0.05).samples.maxlen == 300
