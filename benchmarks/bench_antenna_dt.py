@@ -89,7 +89,8 @@ def main() -> None:
                     key=lambda r: r["seed"])
         ga = sorted((r for r in rows if r["dt_s"] == dt and r["controller"] == "gps_align"),
                     key=lambda r: r["seed"])
-        diff = np.array([np.mean(a["rssi"]) - np.mean(b["rssi"]) for a, b in zip(mp, ga)])
+        diff = np.array([np.mean(a["rssi"]) - np.mean(b["rssi"])
+                         for a, b in zip(mp, ga, strict=True)])
         half = stats.t.ppf(0.975, len(diff) - 1) * diff.std(ddof=1) / math.sqrt(len(diff))
         row = {"dt_s": dt, "mpcm_pi_pointing_rad": float(np.mean([r["pointing"] for r in mp])),
                "gps_align_pointing_rad": float(np.mean([r["pointing"] for r in ga])),
@@ -99,7 +100,8 @@ def main() -> None:
                "ideal_db": float(np.mean([r["ideal_db"] for r in mp]))}
         summary.append(row)
         lo, hi = row["rssi_advantage_ci95"]
-        print(f"{dt:4.1f} {row['mpcm_pi_pointing_rad']:11.3f} {row['gps_align_pointing_rad']:13.3f} "
+        print(f"{dt:4.1f} {row['mpcm_pi_pointing_rad']:11.3f} "
+              f"{row['gps_align_pointing_rad']:13.3f} "
               f"{row['rssi_advantage_db']:8.2f} [{lo:6.2f}, {hi:6.2f}] {row['ideal_db']:8.2f} "
               f"{row['shift_error_deg']:13.1f}", flush=True)
     out = ROOT / "benchmarks" / "results" / "bench_antenna_dt.json"

@@ -60,7 +60,7 @@ def test_mpcm_pi_meets_its_pointing_mark_and_beats_gps_align(runs, dt_s):
     mp = [runs[(s, dt_s, "mpcm_pi")] for s in SEEDS]
     ga = [runs[(s, dt_s, "gps_align")] for s in SEEDS]
     assert np.mean([_pointing(m) for m in mp]) <= 0.07
-    diff = np.array([_rssi(a) - _rssi(b) for a, b in zip(mp, ga)])
+    diff = np.array([_rssi(a) - _rssi(b) for a, b in zip(mp, ga, strict=True)])
     half = stats.t.ppf(0.975, len(diff) - 1) * diff.std(ddof=1) / math.sqrt(len(diff))
     assert diff.mean() - half > 0.0, diff
     assert diff.mean() >= 0.6 * 2.26, diff
