@@ -160,9 +160,10 @@ class NodeShell:
             try:
                 if msg.stop:
                     log.info("stop at tick %d after %d steps: %.3f s in steps, %.3f s of "
-                             "process CPU since the first (%.3f s before it)", msg.tick,
-                             self.steps, self.step_s, time.process_time() - self._cpu_joined,
-                             self._cpu_joined)
+                             "process CPU since the first (%.3f s before it); peak RSS %.1f MB",
+                             msg.tick, self.steps, self.step_s,
+                             time.process_time() - self._cpu_joined, self._cpu_joined,
+                             peak_rss_mb())
                     self.stop.set()
                     break
                 self._handle(msg, self._wanted(msg), self._loose(msg))
@@ -180,6 +181,13 @@ def serve(scn, keys, bus, participant: Participant, *, signals: bool = True) -> 
     if signals:
         shell.install_signal_handlers()
     return shell.run()
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident set (Linux reports ru_maxrss in KiB)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def node_main(scenario_path: str, bus_json: str, build, after=None) -> int:

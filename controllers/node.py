@@ -24,6 +24,7 @@ from comms.lockstep import Phase
 from comms.scenario import Scenario
 from comms.shell import node_main
 from comms.signing import Signer, parse_key
+from comms.stages import Stages
 from controllers import wire
 from controllers.antenna import AntennaControl
 from controllers.sense_avoid import SenseAndAvoid
@@ -67,22 +68,31 @@ class CompanionNode:
         self.antennas = AntennaControl(scn, sysid, self.estimators)
         self._unacked_warned = False
         self.plate_peer = {i + 1: m.peer for i, m in enumerate(scn.vehicle(sysid).antennas)}
+        self.stages = Stages()
 
     def step(self, tick: int, phase: Phase, t_s: float,
              inputs: Mapping[str, bytes]) -> dict[str, bytes]:
-        own, relay = self._read_own(inputs.get(self.keys.fc_tx(self.sysid), b""))
-        self.estimators.own_step(own.inputs(t_s))
-        radio = wire.read_radio((m for m, _ in frames(inputs.get(self.keys.radio_rx(self.sysid),
-                                                                 b""), self.stats)),
-                                self.sysid, self.home, self.neighbours)
+        stage = self.stages
+        with stage("decode"):
+            own, relay = self._read_own(inputs.get(self.keys.fc_tx(self.sysid), b""))
+            radio = wire.read_radio((m for m, _ in frames(
+                inputs.get(self.keys.radio_rx(self.sysid), b""), self.stats)),
+                self.sysid, self.home, self.neighbours)
+        with stage("own filter"):
+            self.estimators.own_step(own.inputs(t_s))
         if tick % self.heartbeat_every == 0:
             relay.insert(0, self.encoder.pack(wire.heartbeat()))
-        onboard = self._estimate(t_s, radio.heard)
-        commands, avoid_report = self._avoidance(t_s, radio.traffic)
+        with stage("neighbours and intention"):
+            onboard = self._estimate(t_s, radio.heard)
+        with stage("avoidance"):
+            commands, avoid_report = self._avoidance(t_s, radio.traffic)
         onboard += avoid_report
-        commands += self._point(t_s, own, radio.heard)
-        onboard += self._learning_report(t_s)
+        with stage("learning and pointing"):
+            commands += self._point(t_s, own, radio.heard)
+        with stage("learned-model report"):
+            onboard += self._learning_report(t_s)
         self.ticks += 1
+        stage.steps += 1
         return {self.keys.fc_rx(self.sysid): b"".join(commands),
                 self.keys.radio_tx(self.sysid): b"".join(relay),
                 self.keys.onboard(self.sysid): b"".join(onboard)}
@@ -177,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     return node_main(args.scenario, args.bus,
                  lambda scn, keys: CompanionNode(scn, args.sysid, keys),
-                 after=lambda node: log.info("%s", node.summary()))
+                 after=lambda node: log.info("%s; %s", node.summary(), node.stages.summary()))
 
 
 if __name__ == "__main__":

@@ -1,21 +1,27 @@
-"""The launcher's child processes: spawned as ``python -m <module>``, supervised, shut down.
+"""The launcher's child processes: forked from ``ground.forkserver``, supervised, shut down.
 
-Each node runs in its own OS process (spawn, never fork: Zenoh sessions do not
-survive a fork) with its log in ``logs/<node>.log``. `Children.shutdown` waits
-for a clean exit, then sends SIGTERM, then SIGKILL, within 5 s (a named child
-may be given longer first: the Rerun recorder draining its queue).
+Each node runs in its own OS process with its log in ``logs/<node>.log``. The
+heavy imports happen once per run, in the fork server, which forks every node
+before it opens its Zenoh session (see that module). Children are ordinary OS
+processes: their pid can be signalled, stopped and killed, and the server reports
+each one's exit code as ``Popen`` would (negative: the signal that ended it).
+
+`Children.shutdown` waits for a clean exit, then sends SIGTERM, then SIGKILL,
+within 5 s (a named child may be given longer first: the Rerun recorder
+draining its queue), then closes the fork server and waits for it.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
-from typing import Any
 
 from comms.bus import BusConfig
 from ground.nodes import NodeSpec
@@ -26,22 +32,119 @@ SHUTDOWN_GRACE_S = 1.5  # after the stop message, before SIGTERM
 TERM_GRACE_S = 2.5  # after SIGTERM, before SIGKILL (total stays under 5 s)
 
 
+class ForkServer:
+    """The launcher's end of ``ground.forkserver``: spawn requests out, pids and exits in."""
+
+    def __init__(self) -> None:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.proc = subprocess.Popen([sys.executable, "-m", "ground.forkserver"],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=None, env=env)
+        self._cv = threading.Condition()
+        self._pids: dict[int, int] = {}  # request id -> pid
+        self.codes: dict[int, int] = {}  # pid -> exit code
+        self._closed = False
+        self._next = 0
+        self._reader = threading.Thread(target=self._read, name="forkserver", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            msg = json.loads(line)
+            if "ready" in msg:  # imports done: nothing to wait for, requests queue anyway
+                continue
+            with self._cv:
+                if "code" in msg:
+                    self.codes[msg["pid"]] = msg["code"]
+                else:
+                    self._pids[msg["id"]] = msg["pid"]
+                self._cv.notify_all()
+        with self._cv:
+            self._closed = True
+            self._cv.notify_all()
+
+    def spawn(self, module: str, argv: list[str], log_path: Path) -> int:
+        """Fork a node; its pid (the server has the imports done before it answers)."""
+        with self._cv:
+            rid, self._next = self._next, self._next + 1
+        request = {"id": rid, "module": module, "argv": argv, "log": str(log_path)}
+        self.proc.stdin.write(json.dumps(request).encode() + b"\n")
+        self.proc.stdin.flush()
+        with self._cv:
+            self._cv.wait_for(lambda: rid in self._pids or self._closed)
+            if rid not in self._pids:
+                raise RuntimeError(f"the fork server exited (code {self.proc.poll()}) before "
+                                   f"it started {module}")
+            return self._pids[rid]
+
+    def wait_exit(self, pid: int, timeout: float | None) -> int | None:
+        with self._cv:
+            self._cv.wait_for(lambda: pid in self.codes or self._closed, timeout)
+            return self.codes.get(pid)
+
+    def close(self) -> None:
+        """EOF to the server: it ends what still runs, reaps it all and exits; wait for it."""
+        if self.proc.stdin and not self.proc.stdin.closed:
+            self.proc.stdin.close()
+        self.proc.wait()
+        self._reader.join()
+
+
+class NodeProcess:
+    """One forked node, with the part of ``subprocess.Popen`` the launcher and tests use."""
+
+    def __init__(self, server: ForkServer, pid: int) -> None:
+        self._server = server
+        self.pid = pid
+
+    @property
+    def returncode(self) -> int | None:
+        return self._server.codes.get(self.pid)
+
+    def poll(self) -> int | None:
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        code = self._server.wait_exit(self.pid, timeout)
+        if code is None:
+            raise TimeoutError(f"pid {self.pid} still running after {timeout} s")
+        return code
+
+    def send_signal(self, sig: int) -> None:
+        if self.returncode is None:  # an exited node's pid may be another process's now
+            os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+#: "fork": nodes forked from the fork server; "spawn": one fresh interpreter per node (as
+#: before the fork server; bench_fullstack's start-up baseline)
+START_METHOD = "fork"
+
+
 class Children:
-    """The spawned node processes, by node name."""
+    """The node processes, by node name, forked from one fork server per run."""
 
     def __init__(self, log_dir: Path) -> None:
         self.log_dir = log_dir
-        self.procs: dict[str, subprocess.Popen] = {}
-        self._files: list[Any] = []
+        self.procs: dict[str, NodeProcess | subprocess.Popen] = {}
+        # the server starts importing now, while the launcher sets up
+        self.server = ForkServer() if START_METHOD == "fork" else None
+        self._files: list = []
 
     def spawn(self, spec: NodeSpec, scenario_path: Path, bus: BusConfig) -> None:
-        out = (self.log_dir / f"{spec.name}.log").open("wb")
+        argv = ["--scenario", str(scenario_path), *spec.args, *bus.to_args()]
+        log_path = self.log_dir / f"{spec.name}.log"
+        if self.server is not None:
+            self.procs[spec.name] = NodeProcess(self.server,
+                                                self.server.spawn(spec.module, argv, log_path))
+            return
+        out = log_path.open("wb")
         self._files.append(out)
-        cmd = [sys.executable, "-m", spec.module, "--scenario", str(scenario_path),
-               *spec.args, *bus.to_args()]
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.procs[spec.name] = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
-                                                 stdin=subprocess.DEVNULL, env=env)
+        self.procs[spec.name] = subprocess.Popen(
+            [sys.executable, "-m", spec.module, *argv], stdout=out, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL, env=dict(os.environ, PYTHONUNBUFFERED="1"))
 
     def is_dead(self, name: str) -> bool:
         proc = self.procs.get(name)
@@ -88,9 +191,10 @@ class Children:
                 log.warning("pid %d did not stop: SIGKILL", proc.pid)
                 proc.kill()
                 proc.wait()
+        if self.server is not None:
+            self.server.close()
         for f in self._files:
             f.close()
-        self._files.clear()
         return {name: p.returncode for name, p in self.procs.items()}
 
 
@@ -108,8 +212,8 @@ def wait_stopped(pid: int, timeout_s: float = 2.0) -> None:
         time.sleep(0.001)  # a stop takes microseconds; there is no event to wait on
 
 
-def _wait(proc: subprocess.Popen, deadline: float) -> None:
+def _wait(proc: NodeProcess | subprocess.Popen, deadline: float) -> None:
     try:
         proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-    except subprocess.TimeoutExpired:
+    except (TimeoutError, subprocess.TimeoutExpired):
         pass

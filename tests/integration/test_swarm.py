@@ -117,6 +117,7 @@ def test_nothing_listens_beyond_loopback(tmp_path):
 
 
 def test_sigint_to_the_launcher_ends_every_child_within_5_s(tmp_path):
+    """Every node, the recorder and the fork server (whose forks the nodes are) are gone."""
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "ground.cli", "run", "swarm_small", "--duration-s", "3000",
            "--out", str(out), "--mode", "realtime"]
@@ -130,17 +131,26 @@ def test_sigint_to_the_launcher_ends_every_child_within_5_s(tmp_path):
                 started.set()
 
     threading.Thread(target=watch, daemon=True).start()
-    assert started.wait(60), "the run never started"
-    children = psutil.Process(proc.pid).children(recursive=True)
-    from ground.nodes import node_specs
+    try:
+        assert started.wait(60), "the run never started"
+        children = psutil.Process(proc.pid).children(recursive=True)
+        from ground.nodes import node_specs
 
-    nodes = node_specs(load_scenario("swarm_small"))  # vehicles, companions, the channel
-    assert len(children) == len(nodes) + 1  # and the Rerun recorder
-    proc.send_signal(signal.SIGINT)
-    code = proc.wait(timeout=5)
-    gone, alive = psutil.wait_procs(children, timeout=0.5)
-    assert alive == []
-    assert code == 1
+        # the launcher's one child is the fork server; every node is a fork of it
+        server = [c for c in children if c.ppid() == proc.pid]
+        assert len(server) == 1 and "ground.forkserver" in " ".join(server[0].cmdline())
+        nodes = node_specs(load_scenario("swarm_small"))  # vehicles, companions, the channel
+        forks = [c for c in children if c.ppid() == server[0].pid]
+        assert len(forks) == len(children) - 1 == len(nodes) + 1  # and the Rerun recorder
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=5)
+        gone, alive = psutil.wait_procs(children, timeout=0.5)
+        assert alive == []
+        assert code == 1
+    finally:  # a failed check must not leave a 3000 s swarm running
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["interrupted"] is True and metrics["ticks"] > 0
 

@@ -1,0 +1,165 @@
+"""A fork server for the node processes (``python -m ground.forkserver``).
+
+The heavy imports (numpy, scipy, filterpy, the MAVLink dialect: about a second of
+CPU each) happen once, here; every node is then a fork of this process that runs
+``<module>.main(argv)``, instead of a fresh interpreter importing them again.
+Nothing here opens a Zenoh session (the node modules import zenoh only when a
+node opens its bus, after the fork): sessions do not survive a fork, and none is
+inherited.
+
+One process, one thread (forking a threaded process is unsafe): it waits with
+`selectors` on its stdin, where the launcher writes one JSON request a line,
+``{"id": n, "module": ..., "argv": [...], "log": path}``, and on a wake-up pipe
+that SIGCHLD writes to. It answers on stdout, one JSON line each:
+``{"id": n, "pid": pid}`` once a child is forked, ``{"pid": pid, "code": c}`` once
+it has exited and been reaped (``c`` as ``subprocess.Popen.returncode``: negative
+for the signal that ended it). At EOF on stdin (the launcher closed it, or died)
+it sends SIGTERM to the children still running, SIGKILL after 2 s, reaps them and
+exits; the launcher waits for it, so nothing is left behind, not even a zombie.
+"""
+
+from __future__ import annotations
+
+import importlib
+import io
+import json
+import os
+import select
+import selectors
+import signal
+import sys
+import time
+import traceback
+
+#: imported once, before any fork; the recorder's rerun stays out (only it needs it)
+PRELOAD = ("vehicles.node", "controllers.node", "comms.node")
+TERM_GRACE_S = 2.0
+
+
+def run_node(module: str, argv: list[str], log_path: str) -> int:
+    """A child's body: log to ``log_path``, no stdin, ``<module>.main(argv)``'s exit code."""
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    null = os.open(os.devnull, os.O_RDONLY)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.dup2(null, 0)
+    os.close(fd)
+    os.close(null)
+    # unbuffered, as PYTHONUNBUFFERED gave spawned nodes: a crash loses no line
+    sys.stdout, sys.stderr = (
+        io.TextIOWrapper(io.FileIO(n, "w", closefd=False), encoding="utf-8",
+                         errors="backslashreplace", line_buffering=True, write_through=True)
+        for n in (1, 2))
+    try:
+        code = importlib.import_module(module).main(argv)
+    except SystemExit as stop:
+        code = stop.code
+    except BaseException:  # noqa: BLE001 - a crashed node: its traceback is its log's last lines
+        traceback.print_exc()
+        code = 1
+    sys.stdout.flush()
+    sys.stderr.flush()
+    return code if isinstance(code, int) else (0 if code is None else 1)
+
+
+class Server:
+    def __init__(self) -> None:
+        self.children: set[int] = set()
+        self.out = sys.stdout.buffer
+        self.wake_r, self.wake_w = os.pipe()
+        os.set_blocking(self.wake_r, False)
+        os.set_blocking(self.wake_w, False)
+        signal.set_wakeup_fd(self.wake_w)
+        signal.signal(signal.SIGCHLD, lambda *_: None)  # the wake-up fd does the work
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher decides when nodes stop
+
+    def send(self, message: dict) -> None:
+        self.out.write(json.dumps(message).encode() + b"\n")
+        self.out.flush()
+
+    def fork(self, request: dict) -> None:
+        pid = os.fork()
+        if pid == 0:  # the child: none of the server's plumbing
+            signal.set_wakeup_fd(-1)
+            for sig in (signal.SIGCHLD, signal.SIGINT):
+                signal.signal(sig, signal.SIG_DFL)
+            for fd in (self.wake_r, self.wake_w):
+                os.close(fd)
+            code = 1
+            try:
+                code = run_node(request["module"], request["argv"], request["log"])
+            finally:
+                os._exit(code)
+        self.children.add(pid)
+        self.send({"id": request["id"], "pid": pid})
+
+    def _clear_wakeups(self) -> None:
+        try:
+            while os.read(self.wake_r, 512):
+                pass
+        except BlockingIOError:
+            pass
+
+    def reap(self) -> None:
+        while self.children:
+            try:
+                pid, status = os.waitpid(-1, os.WNOHANG)
+            except ChildProcessError:
+                return
+            if pid == 0:
+                return
+            self.children.discard(pid)
+            self.send({"pid": pid, "code": os.waitstatus_to_exitcode(status)})
+
+    def drain(self) -> None:
+        """At EOF: end the children still running, and reap them all."""
+        for pid in self.children:
+            os.kill(pid, signal.SIGTERM)
+        deadline = time.monotonic() + TERM_GRACE_S
+        self.reap()
+        while self.children and (left := deadline - time.monotonic()) > 0:
+            select.select([self.wake_r], [], [], left)  # woken by SIGCHLD
+            self._clear_wakeups()
+            self.reap()
+        for pid in self.children:
+            os.kill(pid, signal.SIGKILL)
+        while self.children:
+            pid, status = os.waitpid(-1, 0)
+            self.children.discard(pid)
+            self.send({"pid": pid, "code": os.waitstatus_to_exitcode(status)})
+
+    def serve(self) -> None:
+        sel = selectors.DefaultSelector()
+        stdin = sys.stdin.buffer.raw
+        sel.register(stdin, selectors.EVENT_READ, "request")
+        sel.register(self.wake_r, selectors.EVENT_READ, "child")
+        pending = b""
+        while True:
+            for key, _ in sel.select():
+                if key.data == "child":
+                    self._clear_wakeups()
+                    self.reap()
+                    continue
+                chunk = os.read(stdin.fileno(), 65536)
+                if not chunk:
+                    self.drain()
+                    return
+                pending += chunk
+                *lines, pending = pending.split(b"\n")
+                for line in lines:
+                    if line.strip():
+                        self.fork(json.loads(line))
+            self.reap()
+
+
+def main() -> int:
+    for module in PRELOAD:
+        importlib.import_module(module)
+    server = Server()
+    server.send({"ready": True})
+    server.serve()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
