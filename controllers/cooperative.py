@@ -19,6 +19,14 @@ agent), the guaranteed margins are
     phase  +- arccos(1 / (2 lambda_R))     (none when lambda_R < 1/2)
     gain   [1 / (2 lambda_R), infinity)    (the loop gain may be scaled by any factor in it)
 
+Graphical game (8.2): agent i's Riccati equation carries its in-degree and
+pinning, A^T P_i + P_i A + Q_i - (d_i + g_i)^2 P_i B R_i^-1 B^T P_i = 0, and its
+distributed policy is u_i = (d_i + g_i) R_i^-1 B^T P_i eps_i (MODELS.md writes
+-(d_i + g_i) R_i^-1 B^T P_i delta_i with delta_i = -eps_i): one gain per agent.
+The cross-weights Q~_ij and Q^_ij that decouple the coupled HJ equations are
+returned with the design. Every function that takes a gain takes either one K
+for all agents or an (N, m, n) array, one per agent.
+
 A pure library: numpy and scipy, values in, values out; usable without the
 simulator, like `estimators.mpcm`.
 """
@@ -142,12 +150,92 @@ def margins(graph: Graph) -> Margins:
     return Margins(eig, lam, tree, phase, 1.0 / (2.0 * lam))
 
 
+@dataclass(frozen=True)
+class GameDesign:
+    """The graphical game's solution (MODELS.md 8.2), agents in ``graph.labels`` order."""
+
+    graph: Graph
+    riccati: np.ndarray  # (N, n, n): P_i
+    gains: np.ndarray  # (N, m, n): u_i = gains[i] @ eps_i
+    q_tilde: dict[tuple[int, int], np.ndarray]  # by (i, j) labels, for each edge j -> i
+    q_hat: dict[tuple[int, int], np.ndarray]
+
+
+def graphical_game(graph: Graph, a: np.ndarray, b: np.ndarray, q, r,
+                   r_cross=None) -> GameDesign:
+    """Per-agent Riccati solutions, distributed gains and cross-weights of MODELS.md 8.2.
+
+    ``q`` and ``r``: one matrix for every agent, or a sequence of one per agent;
+    ``r_cross`` (R_ij, only in the cross-weight Q^_ij): one matrix, a mapping from (i, j)
+    labels, or None for R_j. Agent i's Riccati equation is the LQR one with R_i scaled
+    by 1 / (d_i + g_i)^2, so an agent that receives nothing (d_i + g_i = 0) has no
+    design: that is an error naming it.
+    """
+    a, b = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (a, b))
+    labels, n_agents = graph.labels, len(graph.labels)
+    qs, rs = (_per_agent(name, v, n_agents) for name, v in (("q", q), ("r", r)))
+    weight = graph.adjacency.sum(axis=1) + graph.pinning  # d_i + g_i
+    for i, w in enumerate(weight):
+        if w <= 0:
+            raise CooperativeError(f"graphical_game: expected every agent to receive a state "
+                                   f"(d_i + g_i > 0), found agent {labels[i]} receiving none")
+    riccati, gains = [], []
+    for i in range(n_agents):
+        _, p_i = lqr_gain(a, b, qs[i], rs[i] / weight[i] ** 2)
+        riccati.append(p_i)
+        gains.append(weight[i] * np.linalg.solve(rs[i], b.T @ p_i))
+    neighbours = (graph.adjacency > 0).sum(axis=1)
+    q_tilde, q_hat = {}, {}
+    for i, j in zip(*np.nonzero(graph.adjacency), strict=True):
+        a_ij, w_j = graph.adjacency[i, j], weight[j]
+        r_j_inv_bt_pj = np.linalg.solve(rs[j], b.T @ riccati[j])
+        key = (labels[i], labels[j])
+        r_ij = _cross(r_cross, key, rs[j])
+        q_tilde[key] = -neighbours[i] * a_ij * w_j * riccati[i] @ b @ r_j_inv_bt_pj
+        q_hat[key] = -a_ij * w_j**2 * r_j_inv_bt_pj.T @ r_ij @ r_j_inv_bt_pj
+    return GameDesign(graph, np.array(riccati), np.array(gains), q_tilde, q_hat)
+
+
+def _per_agent(name: str, value, n_agents: int) -> list[np.ndarray]:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim <= 2:
+        return [np.atleast_2d(arr)] * n_agents
+    if len(arr) != n_agents:
+        raise CooperativeError(f"graphical_game: expected one {name} or {n_agents} (one per "
+                               f"agent), found {len(arr)}")
+    return list(arr)
+
+
+def _cross(r_cross, key: tuple[int, int], r_j: np.ndarray) -> np.ndarray:
+    if r_cross is None:
+        return r_j
+    if isinstance(r_cross, dict):
+        if key not in r_cross:
+            raise CooperativeError(f"graphical_game: expected R_ij for edge {key[1]}-{key[0]} "
+                                   "in r_cross, found none")
+        return np.atleast_2d(np.asarray(r_cross[key], dtype=float))
+    return np.atleast_2d(np.asarray(r_cross, dtype=float))
+
+
+def _gain_blocks(graph: Graph, b: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """blockdiag(B K_i): one K for all agents, or one per agent."""
+    n = len(graph.labels)
+    k = np.asarray(k, dtype=float)
+    ks = np.broadcast_to(k, (n, *k.shape)) if k.ndim == 2 else k
+    if ks.shape[0] != n:
+        raise CooperativeError(f"expected one gain or {n} (one per agent), found {ks.shape[0]}")
+    return linalg.block_diag(*(b @ ki for ki in ks))
+
+
 def closed_loop(graph: Graph, a: np.ndarray, b: np.ndarray, k: np.ndarray,
                 perturbation: complex = 1.0) -> np.ndarray:
-    """I (x) A - (L + G) (x) B P K: the global error dynamics, the input perturbed by a
-    gain and phase ``perturbation`` (k e^{j phi}) on every channel."""
+    """I (x) A - blockdiag(B K_i) ((L + G) (x) I): the global error dynamics (with one K,
+    I (x) A - (L + G) (x) B K), the input perturbed by a gain and phase ``perturbation``
+    (k e^{j phi}) on every channel."""
     n = len(graph.labels)
-    return np.kron(np.eye(n), a) - perturbation * np.kron(graph.lg, b @ k)
+    nx = np.asarray(a).shape[0]
+    return (np.kron(np.eye(n), a)
+            - perturbation * _gain_blocks(graph, b, k) @ np.kron(graph.lg, np.eye(nx)))
 
 
 def converges(graph: Graph, a: np.ndarray, b: np.ndarray, k: np.ndarray,
@@ -171,8 +259,9 @@ class Synchronisation:
 def simulate(graph: Graph, a: np.ndarray, b: np.ndarray, k: np.ndarray, x0: np.ndarray,
              leader_x0: np.ndarray, *, t_end_s: float, dt_s: float = 0.01,
              gain: float | np.ndarray = 1.0, delay_s: float = 0.0) -> Synchronisation:
-    """The network under u_i = K eps_i, each channel's input scaled by ``gain`` (a scalar or
-    one per agent) and delayed by ``delay_s`` (rounded to whole steps).
+    """The network under u_i = K_i eps_i (one K, or one per agent), each channel's input
+    scaled by ``gain`` (a scalar or one per agent) and delayed by ``delay_s`` (rounded to
+    whole steps).
 
     The controller is sampled every ``dt_s`` with a zero-order hold, and the plant is
     discretised exactly (x+ = Phi x + Gamma u, from one matrix exponential), so the
@@ -180,6 +269,7 @@ def simulate(graph: Graph, a: np.ndarray, b: np.ndarray, k: np.ndarray, x0: np.n
     """
     n = len(graph.labels)
     a, b, k = (np.asarray(m, dtype=float) for m in (a, b, k))
+    ks = np.broadcast_to(k, (n, *k.shape)) if k.ndim == 2 else k
     x = np.array(x0, dtype=float).reshape(n, a.shape[0])
     x_lead = np.array(leader_x0, dtype=float).reshape(a.shape[0])
     if not (t_end_s > 0 and dt_s > 0 and delay_s >= 0):
@@ -201,7 +291,7 @@ def simulate(graph: Graph, a: np.ndarray, b: np.ndarray, k: np.ndarray, x0: np.n
         if step == steps:
             break
         eps = -(lg @ delta)  # eps_i = sum_j a_ij (x_j - x_i) + g_i (x_0 - x_i)
-        pending.append(gains[:, None] * (eps @ k.T))
+        pending.append(gains[:, None] * np.einsum("imn,in->im", ks, eps))
         u = pending.pop(0)
         x = x @ phi.T + u @ gamma.T
         x_lead = phi @ x_lead
