@@ -239,6 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="also simulate the double-integrator network (LQR) and write "
                            "margins.json and sync_errors.png")
     marg.add_argument("--gain", type=float, default=1.0, help="input gain on every channel")
+    marg.add_argument("--design", choices=("lqr", "graphical_game"), default="lqr",
+                      help="--simulate's gains: one local LQR gain, or the graphical game's "
+                           "one per agent (MODELS.md 8.2)")
     marg.add_argument("--delay-s", type=float, default=0.0, dest="delay_s",
                       help="input delay (s, 0-60)")
     marg.add_argument("--t-end-s", type=float, default=30.0, dest="t_end_s")

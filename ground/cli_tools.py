@@ -177,11 +177,17 @@ def cmd_margins(args) -> int:
 
 
 def _simulate_margins(args, graph, m) -> None:
-    """Simulate the double-integrator network (LQR with Q = q I, R = r I) under the given
-    gain and delay; write margins.json and sync_errors.png into --out."""
+    """Simulate the double-integrator network (Q = q I, R = r I; local LQR or the graphical
+    game's gains) under the given gain and delay; write margins.json and sync_errors.png."""
     import numpy as np
 
-    from controllers.cooperative import double_integrator, lqr_gain, simulate
+    from controllers.cooperative import (
+        CooperativeError,
+        double_integrator,
+        graphical_game,
+        lqr_gain,
+        simulate,
+    )
 
     for name, value, ok in (("--gain", args.gain, abs(args.gain) <= 1e3),
                             ("--delay-s", args.delay_s, 0.0 <= args.delay_s <= 60.0),
@@ -190,16 +196,22 @@ def _simulate_margins(args, graph, m) -> None:
                             ("--r", args.r, 0.0 < args.r <= 1e6)):
         if not ok:  # also false for nan
             raise BadInput(f"{name}: expected a value in its range (see --help), found {value}")
+    a, b = double_integrator(2)
+    q, r = args.q * np.eye(4), args.r * np.eye(2)
+    try:
+        k = (graphical_game(graph, a, b, q, r).gains if args.design == "graphical_game"
+             else lqr_gain(a, b, q, r)[0])
+    except CooperativeError as exc:
+        raise BadInput(f"--design {args.design}: {exc}") from None
     out = output_folder(args.out if args.out is not None else "runs/margins",
                         overwrite=args.out is None or args.overwrite)
-    a, b = double_integrator(2)
-    k, _p = lqr_gain(a, b, args.q * np.eye(4), args.r * np.eye(2))
     rng = np.random.default_rng(args.seed)
     x0 = rng.normal(0.0, 10.0, (len(graph.labels), 4))
     run = simulate(graph, a, b, k, x0, np.array([0.0, 0.0, 2.0, -1.0]), t_end_s=args.t_end_s,
                    gain=args.gain, delay_s=args.delay_s)
     report = {**m.to_json(), "simulation": {
-        "gain": args.gain, "delay_s": args.delay_s, "t_end_s": args.t_end_s, "seed": args.seed,
+        "design": args.design, "gain": args.gain, "delay_s": args.delay_s,
+        "t_end_s": args.t_end_s, "seed": args.seed,
         "q": args.q, "r": args.r, "converged": run.converged(),
         "final_errors": {str(a_): float(e) for a_, e in zip(graph.labels, run.errors[-1],
                                                              strict=True)}}}
@@ -214,7 +226,8 @@ def _simulate_margins(args, graph, m) -> None:
         ax.semilogy(run.t_s, np.maximum(run.errors[:, i], 1e-12), label=f"agent {label}")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("|x_i - x_0| (m, m/s)")
-    ax.set_title(f"synchronisation error: gain {args.gain:g}, delay {args.delay_s:g} s, "
+    ax.set_title(f"synchronisation error ({args.design}): gain {args.gain:g}, delay "
+                 f"{args.delay_s:g} s, "
                  f"lambda_R {m.lambda_r:.3g}")
     ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()

@@ -52,3 +52,21 @@ def test_simulate_writes_the_report_and_the_plot(tmp_path, capsys):
     assert cli.main(["margins", "--edges", "1-2", "--pinned", "1", "--simulate", "--out",
                      str(tmp_path / "bad"), "--delay-s", "-1"]) == 2
     assert "--delay-s: expected" in capsys.readouterr().err
+
+
+def test_simulate_with_the_graphical_game(tmp_path, capsys):
+    """The game's gains on a graph with an agent of in-degree 2 converge; an agent that
+    receives nothing has no game design: one line, exit 2, and no output folder."""
+    out = tmp_path / "game"
+    assert cli.main(["margins", "--edges", "1-2,1-3,2-3", "--pinned", "1", "--simulate",
+                     "--design", "graphical_game", "--out", str(out), "--t-end-s", "40"]) == 0
+    report = json.loads((out / "margins.json").read_text())
+    assert report["simulation"]["design"] == "graphical_game"
+    assert report["simulation"]["converged"] is True
+    capsys.readouterr()
+    bad = tmp_path / "bad"
+    assert cli.main(["margins", "--edges", "1-2,3-2", "--pinned", "1", "--simulate",
+                     "--design", "graphical_game", "--out", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "agent 3 receiving none" in err[0], err
+    assert not bad.exists()
