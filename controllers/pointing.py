@@ -32,7 +32,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from comms.angles import wrap_angle
-from comms.geometry import unicycle_step
 from comms.timebase import per_step, ticks_in
 from estimators.neighbour import ManeuverPrior, maneuver_grid
 from estimators.rssi_model import RssiModel
@@ -57,14 +56,19 @@ class NeighbourBelief:
 
 
 def _fly(x, y, phi, v, w, steps: int, dt: float) -> np.ndarray:
-    """Positions after 1..steps steps of the unicycle, (..., steps, 2)."""
-    x, y, phi = (np.asarray(a, dtype=float) for a in (x, y, phi))
-    v, w = np.asarray(v, dtype=float), np.asarray(w, dtype=float)
-    out = np.empty(np.broadcast(x, v).shape + (steps, 2))
-    for k in range(steps):
-        x, y, phi = unicycle_step(x, y, phi, v, w, dt)
-        out[..., k, 0] = x
-        out[..., k, 1] = y
+    """Positions after 1..steps steps of the unicycle, (..., steps, 2).
+
+    The Euler steps of MODELS.md 1.1 (`comms.geometry.unicycle_step`) in closed form:
+    the heading before step m is phi + m w dt, so x_k = x + v dt sum_{m<k} cos(phi + m w dt),
+    one cumulative sum instead of a Python loop over the steps (the same positions to
+    rounding; checked against the stepped path in the tests).
+    """
+    x, y, phi, v, w = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, phi, v, w)))
+    headings = phi[..., None] + (w * dt)[..., None] * np.arange(steps)
+    step = (v * dt)[..., None]
+    out = np.empty(x.shape + (steps, 2))
+    out[..., 0] = x[..., None] + np.cumsum(step * np.cos(headings), axis=-1)
+    out[..., 1] = y[..., None] + np.cumsum(step * np.sin(headings), axis=-1)
     return out
 
 
@@ -168,7 +172,7 @@ class PointingController:
                 break
             u, value = candidate, v_new
         self.policy = u
-        self.value = float(self.evaluate(u[None], theta0, own, model, scen, dz_m)[0])
+        self.value = float(value)  # V of the plan kept (evaluated when it was accepted)
         target = theta0 + (u[0] + own.turn_rate_rps) * dt + dither_rad
         step = max(-r * dt, min(r * dt, wrap_angle(target - actual - own.turn_rate_rps * dt)))
         return wrap_angle(actual + own.turn_rate_rps * dt + step)

@@ -181,3 +181,18 @@ def test_the_window_holds_enough_samples_at_coarse_steps():
     assert RssiLearner(DATASHEET, 0.5).samples.maxlen == 150
     assert RssiLearner(DATASHEET, 1.0).samples.maxlen == 150
     assert RssiLearner(DATASHEET, 0.05).samples.maxlen == 300
+
+
+def test_the_closed_form_path_is_the_stepped_unicycle():
+    """`_fly` sums the Euler steps in closed form; it must be `unicycle_step` iterated."""
+    from comms.geometry import unicycle_step
+
+    rng = np.random.default_rng(5)
+    x0, y0 = rng.normal(0, 100, 4), rng.normal(0, 100, 4)
+    phi0, v, w = rng.uniform(-3, 3, 4), rng.uniform(0, 15, 4), rng.normal(0, 0.3, 4)
+    path = _fly(x0, y0, phi0, v, w, 40, 0.25)
+    x, y, phi = x0, y0, phi0
+    for k in range(40):
+        x, y, phi = unicycle_step(x, y, phi, v, w, 0.25)
+        np.testing.assert_allclose(path[:, k, 0], x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(path[:, k, 1], y, rtol=0, atol=1e-9)
