@@ -185,7 +185,7 @@ class NeighbourUkf:
     Process noise is given as densities (per second), so the filter's random
     walk on the maneuver is the same whatever the step: ``q_speed`` in
     m/s per sqrt(s), ``q_turn_rate`` in rad/s per sqrt(s), ``q_position`` in
-    m per sqrt(s). ``settle_s`` is the time a switch hypothesis is kept apart
+    m per sqrt(s), ``q_heading`` in rad per sqrt(s). ``settle_s`` is the time a switch hypothesis is kept apart
     (the S mode) before it merges with the kept one.
     """
 
@@ -322,8 +322,7 @@ class NeighbourUkf:
         x[PHI] = wrap_angle(float(x[PHI]))
         self.x, self.P = x, 0.5 * (cov + cov.T)
         self.last = StepResult(self.x.copy(), self.P.copy(), float(self.mu[J]),
-                               self.means[K].copy(),
-                               use_gps, use_rssi)
+                               self.means[K].copy(), use_gps, use_rssi)
         return self.last
 
     @property
