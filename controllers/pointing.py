@@ -111,9 +111,15 @@ class PointingController:
                  scen, dz_m: float = 0.0) -> np.ndarray:
         """V for each policy (C, N) from antenna heading ``theta0`` (policy evaluation)."""
         own_xy, nb_xy, weights = scen
+        geometry = model.link_geometry(own_xy[None, None], nb_xy[None], dz_m)  # (1, B, N)
+        return self._values(policies, theta0, own, model, geometry, weights)
+
+    def _values(self, policies, theta0: float, own: OwnPath, model: RssiModel, geometry,
+                weights) -> np.ndarray:
+        """`evaluate` on a geometry computed once for all the policies of a step."""
         theta = theta0 + np.cumsum((policies + own.turn_rate_rps) * self.dt, axis=1)  # (C, N)
         # expected RSSI at each step: MPCM mean over the switch points, mixed with no-switch
-        z = model.predict(own_xy[None, None], theta[:, None, :], nb_xy[None], dz_m)  # (C, B, N)
+        z = model.predict_at(geometry, theta[:, None, :])  # (C, B, N)
         expected = np.einsum("cbn,bn->cn", z, weights)
         disc = self.discount ** np.arange(self.horizon)
         return expected @ disc
@@ -136,12 +142,17 @@ class PointingController:
         best_heading = model.optimum_heading(scen[0], np.einsum("bnk,bn->nk", scen[1],
                                                                 scen[2]))  # (N,)
         self.sweeps = 0
-        value = self.evaluate(u[None], theta0, own, model, scen, dz_m)[0]
+        geometry = model.link_geometry(scen[0][None, None], scen[1][None], dz_m)
+
+        def values(policies: np.ndarray) -> np.ndarray:
+            return self._values(policies, theta0, own, model, geometry, scen[2])
+
+        value = values(u[None])[0]
         # a second start: slew onto each step's best heading at the rate limit. Coordinate
         # changes of the warm start cannot cross a null of the pattern (each single change
         # loses on the way), so an antenna far off would settle on a sidelobe
         slew = self._slew(theta0, best_heading, own.turn_rate_rps)
-        v_slew = self.evaluate(slew[None], theta0, own, model, scen, dz_m)[0]
+        v_slew = values(slew[None])[0]
         if v_slew > value:
             u, value = slew, v_slew
         n = self.horizon
@@ -156,18 +167,18 @@ class PointingController:
             c = cands.shape[1]
             policies = np.repeat(u[None], n * c, axis=0)
             policies[np.arange(n * c), np.repeat(rows, c)] = cands.ravel()
-            values = self.evaluate(policies, theta0, own, model, scen, dz_m).reshape(n, c)
+            tried = values(policies).reshape(n, c)
             # improvement: each step's best change at once; if the changes do not add up,
             # the single best change (which cannot be worse)
-            combined = cands[rows, np.argmax(values, axis=1)]
-            v_combined = self.evaluate(combined[None], theta0, own, model, scen, dz_m)[0]
-            j, k = np.unravel_index(int(np.argmax(values)), values.shape)
-            if v_combined >= values[j, k]:
+            combined = cands[rows, np.argmax(tried, axis=1)]
+            v_combined = values(combined[None])[0]
+            j, k = np.unravel_index(int(np.argmax(tried)), tried.shape)
+            if v_combined >= tried[j, k]:
                 candidate, v_new = combined, v_combined
             else:
                 candidate = u.copy()
                 candidate[j] = cands[j, k]
-                v_new = values[j, k]
+                v_new = tried[j, k]
             if v_new <= value + 1e-9:
                 break
             u, value = candidate, v_new
@@ -176,7 +187,6 @@ class PointingController:
         target = theta0 + (u[0] + own.turn_rate_rps) * dt + dither_rad
         step = max(-r * dt, min(r * dt, wrap_angle(target - actual - own.turn_rate_rps * dt)))
         return wrap_angle(actual + own.turn_rate_rps * dt + step)
-
 
     def _slew(self, theta0: float, best_heading: np.ndarray, own_turn_rps: float) -> np.ndarray:
         """The policy that turns onto ``best_heading[l]`` at each step as fast as allowed."""

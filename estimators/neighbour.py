@@ -185,8 +185,8 @@ class NeighbourUkf:
     Process noise is given as densities (per second), so the filter's random
     walk on the maneuver is the same whatever the step: ``q_speed`` in
     m/s per sqrt(s), ``q_turn_rate`` in rad/s per sqrt(s), ``q_position`` in
-    m per sqrt(s), ``q_heading`` in rad per sqrt(s). ``settle_s`` is the time a switch hypothesis is kept apart
-    (the S mode) before it merges with the kept one.
+    m per sqrt(s), ``q_heading`` in rad per sqrt(s). ``settle_s`` is the time a switch
+    hypothesis is kept apart (the S mode) before it merges with the kept one.
     """
 
     def __init__(self, x0: tuple[float, float, float], prior: ManeuverPrior, dt_s: float,

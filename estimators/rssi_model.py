@@ -69,11 +69,21 @@ class RssiModel:
         return np.arctan2(peer_xy[..., 1] - own_xy[..., 1],
                           peer_xy[..., 0] - own_xy[..., 0]) + self.shift_rad
 
-    def predict(self, own_xy, own_heading_rad, peer_xy, dz_m: float = 0.0) -> np.ndarray:
-        """Expected RSSI (dBm) for peer positions ``peer_xy`` (..., 2); broadcasts."""
+    def link_geometry(self, own_xy, peer_xy, dz_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """What a prediction needs that does not depend on the own antenna's heading: the
+        optimum's world heading (line of sight plus the shift) and free space plus the
+        peer's gain. A controller that tries many headings on one geometry computes it once."""
         own_xy, peer_xy = np.asarray(own_xy, dtype=float), np.asarray(peer_xy, dtype=float)
         dx = peer_xy[..., 0] - own_xy[..., 0]
         dy = peer_xy[..., 1] - own_xy[..., 1]
         d = np.sqrt(dx * dx + dy * dy + dz_m * dz_m)
-        error = np.arctan2(dy, dx) + self.shift_rad - own_heading_rad
-        return self.free_space_db(d) + self.peer_gain_dbi + self.gain_dbi(error)
+        return np.arctan2(dy, dx) + self.shift_rad, self.free_space_db(d) + self.peer_gain_dbi
+
+    def predict_at(self, geometry: tuple[np.ndarray, np.ndarray], own_heading_rad) -> np.ndarray:
+        """Expected RSSI (dBm) on a `link_geometry`, for own antenna headings; broadcasts."""
+        optimum, base = geometry
+        return base + self.gain_dbi(optimum - own_heading_rad)
+
+    def predict(self, own_xy, own_heading_rad, peer_xy, dz_m: float = 0.0) -> np.ndarray:
+        """Expected RSSI (dBm) for peer positions ``peer_xy`` (..., 2); broadcasts."""
+        return self.predict_at(self.link_geometry(own_xy, peer_xy, dz_m), own_heading_rad)
