@@ -42,7 +42,8 @@ with a dropped frame (a missing measurement) the modes predict only and the
 mode probabilities follow the chain.
 
 All branches (K, S and the MPCM points of J) go through filterpy's sigma
-points and unscented transform as one batch: the propagation and the
+points and unscented transform as one batch (`estimators.ukf`'s batched
+versions, equal to filterpy's to the bit): the propagation and the
 measurement functions are evaluated for every (branch, sigma point) at once.
 """
 
@@ -53,14 +54,19 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
-from filterpy.kalman import unscented_transform
 
 from comms.angles import wrap_angle
 from comms.scenario import Mobility
 from estimators import imm
 from estimators.mpcm import Grid, Normal, Uniform, collocate
 from estimators.rssi_model import RssiModel
-from estimators.ukf import PHI, batch_sigma_points, julier_points, unicycle
+from estimators.ukf import (
+    PHI,
+    batch_sigma_points,
+    batch_unscented_transform,
+    julier_points,
+    unicycle,
+)
 
 V, OMEGA = 3, 4
 DIM = 5
@@ -287,12 +293,11 @@ class NeighbourUkf:
         jumps = p_switch > 0.0
         moved, grid_weights = self._branches(x0, p0, prior, jumps)
         _unwrap_headings(moved, moved[:, :1, PHI])
-        wm, wc = self.points.Wm, self.points.Wc
         n_b = len(moved)
-        means, covs = np.empty((n_b, DIM)), np.empty((n_b, DIM, DIM))
-        for b in range(n_b):  # filterpy's fast path: the headings are unwrapped around b's
-            means[b], covs[b] = unscented_transform(moved[b], wm, wc,
-                                                    self.q_keep if b < 2 else self.q_jump)
+        noise = np.concatenate([np.repeat(self.q_keep[None], 2, axis=0),
+                                np.repeat(self.q_jump[None], n_b - 2, axis=0)])
+        # filterpy's fast path, every branch at once (its headings unwrapped around its own)
+        means, covs = batch_unscented_transform(moved, self.points.Wm, self.points.Wc, noise)
         log_lik = np.zeros(n_b)
         if use_gps or use_rssi:
             z = np.array(([gps_xy[0], gps_xy[1]] if use_gps else [])

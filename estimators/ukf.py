@@ -88,6 +88,19 @@ def batch_sigma_points(points: JulierSigmaPoints, means: np.ndarray,
                            means[:, None, :] - rows], axis=1)
 
 
+def batch_unscented_transform(sigmas: np.ndarray, wm: np.ndarray, wc: np.ndarray,
+                              noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """filterpy's ``unscented_transform(sigmas[b], wm, wc, noise[b])`` for every b at once.
+
+    The same arithmetic (its linear fast path: x = Wm . sigmas, P = y^T diag(Wc) y + Q),
+    batched with matmul, so the results are filterpy's to the bit (tested); angles must be
+    unwrapped by the caller, as for filterpy's fast path. ``noise``: (D, D) or (B, D, D).
+    """
+    x = wm @ sigmas  # (B, D)
+    y = sigmas - x[:, None, :]
+    return x, np.swapaxes(y, 1, 2) @ (np.diag(wc) @ y) + noise
+
+
 def angle_aware_z(angle_index: int | None):
     """``(z_mean_fn, residual_z)`` for a measurement vector whose ``angle_index`` is an angle."""
     if angle_index is None:

@@ -13,7 +13,13 @@ from comms.radio import Pattern
 from estimators.imm import moment_match
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement
 from estimators.rssi_model import RssiModel
-from estimators.ukf import OwnStateUkf, batch_sigma_points, julier_points, state_mean
+from estimators.ukf import (
+    OwnStateUkf,
+    batch_sigma_points,
+    batch_unscented_transform,
+    julier_points,
+    state_mean,
+)
 from tests.unit.estimators.paths import smooth_turn
 
 PRIOR = ManeuverPrior(10.0, 15.0, 0.0, 0.01**2, 20.0)
@@ -34,6 +40,19 @@ def test_batched_sigma_points_are_filterpys_points():
     for b in range(4):
         np.testing.assert_allclose(batch[b], points.sigma_points(means[b], covs[b]),
                                    rtol=1e-12, atol=1e-12)
+
+
+def test_the_batched_unscented_transform_is_filterpys_to_the_bit():
+    from filterpy.kalman import unscented_transform
+
+    points = julier_points(5)
+    rng = np.random.default_rng(4)
+    sigmas = rng.normal(0.0, 30.0, size=(8, 11, 5))
+    noise = np.stack([np.diag(rng.random(5)) for _ in range(8)])
+    means, covs = batch_unscented_transform(sigmas, points.Wm, points.Wc, noise)
+    for b in range(8):
+        x, p = unscented_transform(sigmas[b], points.Wm, points.Wc, noise[b])
+        assert np.array_equal(means[b], x) and np.array_equal(covs[b], p)
 
 
 def test_heading_mean_is_circular_across_the_wrap():
