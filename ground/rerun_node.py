@@ -18,7 +18,8 @@ while GPS is denied), ``world/uav/<sysid>/trail``, ``world/uav/<sysid>/antenna``
 (boresight arrows), ``world/uav/<sysid>/beam`` (main-lobe fans),
 ``world/uav/<sysid>/sensing`` (sensing circle, with sense-and-avoid),
 ``world/collisions``,
-``world/links`` (one strip per active link, coloured by RSSI),
+``world/links`` (every tick, one strip per pair with an active link at that
+tick's positions, coloured by the margin over the sensitivity, grey when down),
 ``world/blockage``, ``world/uav/<i>/estimate/<j>`` (UAV i's estimate of j, with
 its 2-sigma position ellipse), ``plots/estimation/<i>/<j>/position_sd_m``,
 ``plots/links/rssi_dbm``, ``plots/links/delivered``,
@@ -56,6 +57,8 @@ FAN_RANGE_M = 40.0  # drawn length of an antenna's beam fan
 GPS_OK, GPS_DENIED = (40, 120, 255), (255, 60, 60)
 TRAIL_TICKS = 300  # trail length (30 s at 10 Hz), re-logged every TRAIL_EVERY ticks
 TRAIL_EVERY = 10
+LINK_LAG_TICKS = 5  # a link table waits at most this many ticks for its positions
+LINK_DOWN = (150, 150, 150, 160)  # a pair whose links are both below the sensitivity
 BACKLOG_WARN = 10_000  # queued samples before the first "backlog" warning (then doubling)
 
 
@@ -95,6 +98,8 @@ class RerunRecorder:
         self.t0 = time.monotonic()
         self.logged_ticks = 0
         self.positions: dict[int, dict[int, tuple]] = defaultdict(dict)  # tick -> sysid -> xyz
+        self.pending_links: dict[int, np.ndarray] = {}  # tick -> link table awaiting positions
+        self.expected = set(scn.sysids)  # vehicles whose positions a tick's strips wait for
         self.latest: dict[int, tuple] = {}
         self.truth_samples = 0
         self.last_tick: dict[int, int] = {}  # sysid -> last tick whose truth was logged
@@ -133,6 +138,8 @@ class RerunRecorder:
             self.last_tick[sysid] = max(tick, self.last_tick.get(sysid, -1))
             self.positions[tick][sysid] = p
             self.latest[sysid] = p
+            if tick in self.pending_links:
+                self._draw_links(tick)
             colour = GPS_OK if body.gps_fix else GPS_DENIED  # red while GPS is denied
             add(f"world/uav/{sysid}", rr.Points3D, tick, "positions", positions=[p],
                 radii=[3.0], colors=[colour], labels=[f"UAV {sysid}"])
@@ -163,34 +170,69 @@ class RerunRecorder:
         return fan
 
     def link_table(self, tick: int, payload: bytes) -> None:
+        """The link plots at once; the link strips once that tick's positions are all in.
+
+        Truth and link tables arrive on different keys in no fixed order, so a tick's
+        strips wait (keyed by the stamp) for every vehicle still in the run to report
+        that tick; a table LINK_LAG_TICKS behind the newest, or left at the end, is drawn
+        with the positions that came (a lost vehicle's never do).
+        """
         rr = self.rr
         table = table_from_bytes(payload)
         active = table["active"].astype(bool)
         add = self.columns.add
         with self.lock:
-            truth_xyz = self.positions.pop(tick, {})
-            for old in [t for t in self.positions if t < tick - 5]:
-                del self.positions[old]
             rssi = np.where(active, table["rssi_dbm"], np.nan)
             add("plots/links/rssi_dbm", rr.Scalars, tick, "scalars", scalars=rssi)
             add("plots/links/delivered", rr.Scalars, tick, "scalars",
                 scalars=table["delivered"].astype(float))
             add("plots/links/pointing_error_rad", rr.Scalars, tick, "scalars",
                 scalars=np.where(active, table["pointing_error_rad"], np.nan))
-            strips, colours = [], []
-            for k in np.flatnonzero(active & (table["delivered"] > 0)):
-                a, b = int(table["tx"][k]), int(table["rx"][k])
-                if a < b and a in truth_xyz and b in truth_xyz:
-                    strips.append([truth_xyz[a], truth_xyz[b]])
-                    colours.append(rssi_colours(np.array([rssi[k]]),
-                                                self.scn.radio.sensitivity_dbm)[0])
-            add("world/links", rr.LineStrips3D, tick, "strips", strips=strips, colors=colours)
             wall = time.monotonic() - self.t0
             if wall > 0:
                 add("plots/run/real_time_factor", rr.Scalars, tick, "scalars",
                     scalars=[tick * self.dt / wall])
+            self.pending_links[tick] = table
+            self._draw_links(tick)
+            for old in [t for t in self.pending_links if t < tick - LINK_LAG_TICKS]:
+                self._draw_links(old, force=True)
             self.logged_ticks = max(self.logged_ticks, tick + 1)
             self.columns.tick_done(tick)
+
+    def _draw_links(self, tick: int, force: bool = False) -> None:
+        """``world/links`` of ``tick``: one strip per pair with an active link, coloured by
+        the better direction's margin over the sensitivity, grey when both are below it.
+        Under the lock; waits (returns) unless every expected position is in or ``force``."""
+        table = self.pending_links.get(tick)
+        xyz = self.positions.get(tick, {})
+        if table is None or not (force or self.expected <= xyz.keys()):
+            return
+        del self.pending_links[tick]
+        self.positions.pop(tick, None)
+        for old in [t for t in self.positions if t < tick - LINK_LAG_TICKS
+                    and t not in self.pending_links]:
+            del self.positions[old]
+        sensitivity = self.scn.radio.sensitivity_dbm
+        best: dict[tuple[int, int], float] = {}
+        for k in np.flatnonzero(table["active"]):
+            a, b = int(table["tx"][k]), int(table["rx"][k])
+            pair = (min(a, b), max(a, b))
+            best[pair] = max(best.get(pair, -np.inf), float(table["rssi_dbm"][k]))
+        strips, colours = [], []
+        for (a, b), rssi in sorted(best.items()):
+            if a in xyz and b in xyz:
+                strips.append([xyz[a], xyz[b]])
+                colours.append(rssi_colours(np.array([rssi]), sensitivity)[0]
+                               if rssi >= sensitivity else LINK_DOWN)
+        self.columns.add("world/links", self.rr.LineStrips3D, tick, "strips", strips=strips,
+                         colors=np.array(colours, dtype=np.uint8).reshape(-1, 4))
+
+    def finish(self) -> None:
+        """Draw the link tables still waiting (the run's last ticks), then flush."""
+        with self.lock:
+            for tick in sorted(self.pending_links):
+                self._draw_links(tick, force=True)
+            self.columns.flush()
 
     def onboard(self, observer: int, payload: bytes) -> None:
         """Estimates, at the tick each refers to: a point and its 2-sigma ellipse."""
@@ -230,6 +272,8 @@ class RerunRecorder:
         with self.lock:
             self._time(tick)
             self.rec.log("events", rr.TextLog(json.dumps(event, sort_keys=True), level=level))
+            if event["kind"] == "vehicle_lost":  # its positions stop: strips stop waiting
+                self.expected.discard(event.get("sysid"))
             if event["kind"] == "collision":
                 where = [self.latest[s] for s in event.get("sysids", []) if s in self.latest]
                 self.rec.log("world/collisions", rr.Points3D(where, radii=[6.0],
@@ -357,13 +401,13 @@ def main(argv: list[str] | None = None) -> int:
         thread.join()
     if failure:
         log.error("recorder failed: %s", failure[0])
+        recorder.finish()
         with recorder.lock:
-            recorder.columns.flush()
             rec.flush()
             rec.disconnect()
         return 1
+    recorder.finish()
     with recorder.lock:
-        recorder.columns.flush()
         rec.flush()
         rec.disconnect()
     log.info("wrote %s: %d truth samples, %d ticks with link tables", args.rrd,

@@ -127,3 +127,19 @@ def test_onboard_estimates_are_recorded_at_the_tick_they_refer_to(recorded):
     for r in rows[::25]:
         (x, y, _z), = by_tick[int(r["tick"])]
         assert (x, y) == pytest.approx((float(r["x_m"]), float(r["y_m"])), abs=1e-3)
+
+
+def test_every_tick_has_its_link_strip_drawn_at_that_ticks_positions(recorded):
+    """Truth and link tables arrive in no fixed order: a tick's strip waits for that tick's
+    positions (measured before: the strip was missing on 35 % of acda_pair's ticks, and
+    drawn only on ticks that happened to deliver a frame)."""
+    res, out = recorded
+    table = read_by_tick(out / "run.rrd")
+    strips = table.column("/world/links:LineStrips3D:strips").to_pylist()
+    p1 = table.column("/world/uav/1:Points3D:positions").to_pylist()
+    p2 = table.column("/world/uav/2:Points3D:positions").to_pylist()
+    assert len(strips) == res.metrics["ticks"]
+    for row, a, b in zip(strips, p1, p2, strict=True):
+        assert row is not None and len(row) == 1  # one pair, active on every tick
+        ends = np.array(row[0])
+        np.testing.assert_allclose(ends, [a[0], b[0]], rtol=0, atol=1e-3)
