@@ -124,7 +124,7 @@ def test_onboard_estimates_are_recorded_at_the_tick_they_refer_to(recorded):
     rows = [r for r in csv.DictReader((out / "estimates.csv").open())
             if r["observer"] == "1" and r["target"] == "2"]
     assert len(rows) > 100
-    for r in rows[::25]:
+    for r in rows:  # every one, to the last (they used to stop seconds before the end)
         (x, y, _z), = by_tick[int(r["tick"])]
         assert (x, y) == pytest.approx((float(r["x_m"]), float(r["y_m"])), abs=1e-3)
 
