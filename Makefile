@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow soak bench lint dialect clean
+.PHONY: demo test test-slow test-view soak bench lint dialect clean
 
 $(STAMP): pyproject.toml comms/dialect/swarmlink.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -21,6 +21,13 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
+
+# swarmlink view's headless screenshots: Rerun renders with Vulkan; Mesa's software driver
+# (lavapipe) is enough and is installed here if missing (Debian's package, as root)
+test-view: $(STAMP)
+	@ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 || \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -q mesa-vulkan-drivers
+	$(BIN)/python -m pytest -q -m slow tests/integration/test_view.py
 
 # long runs with recording on: every tick kept, memory flat (about 15 min on 2 cores)
 soak: $(STAMP)

@@ -21,7 +21,7 @@ from comms.scenario import (
     resolve_path,
 )
 from ground import GroundError
-from ground.cli_tools import cmd_airspace, cmd_bridge, cmd_margins
+from ground.cli_tools import cmd_airspace, cmd_bridge, cmd_margins, cmd_view
 from ground.inputs import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
@@ -227,6 +227,16 @@ def build_parser() -> argparse.ArgumentParser:
     bridge.add_argument("--gcs", required=True, metavar="udp:HOST:PORT")
     bridge.add_argument("--per-vehicle", action="store_true", dest="per_vehicle")
     bridge.set_defaults(func=cmd_bridge)
+
+    view = sub.add_parser("view", help="a run's recording in the Rerun viewer, or screenshots")
+    view.add_argument("run", help="the output folder of a `swarmlink run`")
+    view.add_argument("--web", action="store_true",
+                      help="serve the web viewer on 127.0.0.1 and print its URL")
+    view.add_argument("--screenshot", metavar="DIR",
+                      help="render PNGs headless into DIR instead of opening a window")
+    view.add_argument("--at", default="10,30", metavar="S,...",
+                      help="sim times of the screenshots, in seconds (default 10,30)")
+    view.set_defaults(func=cmd_view)
 
     marg = sub.add_parser("margins", help="lambda_R and the stability margins of a "
                                           "cooperative-tracking graph (MODELS.md 8.1)")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ground.inputs import (
     EXIT_BAD_INPUT,
+    EXIT_FAILED,
     EXIT_OK,
     BadInput,
     output_folder,
@@ -235,3 +236,20 @@ def _simulate_margins(args, graph, m) -> None:
     plt.close(fig)
     print(f"simulated {args.t_end_s:g} s: {'converged' if run.converged() else 'did not converge'}"
           f"; wrote {out / 'margins.json'} and {out / 'sync_errors.png'}")
+
+
+def cmd_view(args) -> int:
+    from ground.view import open_viewer, parse_times, recording, screenshots
+
+    rrd, last_tick = recording(args.run)
+    if args.screenshot is None:
+        return open_viewer(rrd, args.web)
+    times = parse_times(args.at)
+    try:
+        written = screenshots(rrd, last_tick, Path(args.screenshot), times)
+    except RuntimeError as exc:
+        print(f"view: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    for path in written:
+        print(path)
+    return EXIT_OK

@@ -57,6 +57,7 @@ FAN_RANGE_M = 40.0  # drawn length of an antenna's beam fan
 GPS_OK, GPS_DENIED = (40, 120, 255), (255, 60, 60)
 TRAIL_TICKS = 300  # trail length (30 s at 10 Hz), re-logged every TRAIL_EVERY ticks
 TRAIL_EVERY = 10
+UAV_MARKER_UI = -6.0  # a negative radius is in UI points: visible at any zoom
 LINK_LAG_TICKS = 5  # a link table waits at most this many ticks for its positions
 LINK_DOWN = (150, 150, 150, 160)  # a pair whose links are both below the sensitivity
 BACKLOG_WARN = 10_000  # queued samples before the first "backlog" warning (then doubling)
@@ -73,16 +74,49 @@ def rssi_colours(rssi_dbm: np.ndarray, sensitivity_dbm: float) -> np.ndarray:
     return rgba
 
 
-def blueprint(rrb):
-    return rrb.Blueprint(rrb.Horizontal(
-        rrb.Spatial3DView(origin="world", name="swarm"),
-        rrb.Vertical(
-            rrb.TimeSeriesView(origin="plots/links/rssi_dbm", name="RSSI (dBm)"),
-            rrb.TimeSeriesView(origin="plots/links/pointing_error_rad", name="pointing error"),
-            rrb.TimeSeriesView(origin="plots/links/delivered", name="frames delivered"),
-            rrb.TextLogView(origin="events", name="events"),
-        ),
-        column_shares=[3, 2]))
+FRAME_S = 30.0  # the swarm view frames where the UAVs can be in the first 30 s
+
+
+def top_down_eye(scn: Scenario) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Where the swarm view's camera starts: above the middle of the launch positions (or
+    of the torus box), high enough to frame them and how far the fastest can fly in
+    FRAME_S; looking straight down, north up."""
+    airspace = scn.world.airspace
+    if airspace.kind == "torus":
+        half = airspace.size_m / 2.0
+        cx = cy = half
+    else:
+        xs = [v.start.x_m for v in scn.vehicles]
+        ys = [v.start.y_m for v in scn.vehicles]
+        cx, cy = (min(xs) + max(xs)) / 2.0, (min(ys) + max(ys)) / 2.0
+        fastest = max(v.mobility.speed_max_mps if v.mobility.model == "smooth_turn"
+                      else v.mobility.speed_mps if v.mobility.model == "random_direction"
+                      else 0.0 for v in scn.vehicles)
+        half = max(max(xs) - min(xs), max(ys) - min(ys)) / 2.0 + fastest * FRAME_S
+    z = float(np.mean([v.start.alt_m for v in scn.vehicles]))
+    height = 2.4 * max(half, 50.0)  # the default field of view, with a margin
+    return (cx, cy - 1e-3 * height, z + height), (cx, cy, z)
+
+
+def blueprint(rrb, scn: Scenario):
+    position, target = top_down_eye(scn)
+    swarm = rrb.Spatial3DView(origin="world", name="swarm (seen from above)",
+                              eye_controls=rrb.EyeControls3D(
+                                  kind=rrb.Eye3DKind.Orbital, position=position,
+                                  look_target=target, eye_up=(0.0, 1.0, 0.0)))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            swarm,
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="plots/links/rssi_dbm", name="RSSI (dBm)"),
+                rrb.TimeSeriesView(origin="plots/links/pointing_error_rad",
+                                   name="pointing error (rad)"),
+                rrb.TimeSeriesView(origin="plots/links/delivered",
+                                   name="frames delivered (per tick)"),
+                rrb.TextLogView(origin="events", name="events"),
+            ),
+            column_shares=[3, 2]),
+        rrb.TimePanel(timeline="sim_time"))
 
 
 class RerunRecorder:
@@ -116,6 +150,12 @@ class RerunRecorder:
         names = [f"{a}->{b}" for a, b in self.links]
         for path in ("rssi_dbm", "delivered", "pointing_error_rad"):
             rec.log(f"plots/links/{path}", rr.SeriesLines(names=names), static=True)
+        airspace = scn.world.airspace
+        if airspace.kind == "torus":  # the box the UAVs wrap around in
+            b, z = airspace.size_m, float(np.mean([v.start.alt_m for v in scn.vehicles]))
+            rec.log("world/airspace", rr.LineStrips3D(
+                [[(0, 0, z), (b, 0, z), (b, b, z), (0, b, z), (0, 0, z)]],
+                colors=[(200, 200, 200)]), static=True)
         for i, zone in enumerate(scn.radio.blockage):
             ring = [(x, y, 0.0) for x, y in zone.polygon] + [(*zone.polygon[0], 0.0)]
             rec.log(f"world/blockage/{i}", rr.LineStrips3D([ring], colors=[(120, 120, 120)]),
@@ -142,7 +182,7 @@ class RerunRecorder:
                 self._draw_links(tick)
             colour = GPS_OK if body.gps_fix else GPS_DENIED  # red while GPS is denied
             add(f"world/uav/{sysid}", rr.Points3D, tick, "positions", positions=[p],
-                radii=[3.0], colors=[colour], labels=[f"UAV {sysid}"])
+                radii=[UAV_MARKER_UI], colors=[colour], labels=[f"UAV {sysid}"])
             if plates:
                 vec = [(30 * math.cos(m.heading_rad), 30 * math.sin(m.heading_rad), 0.0)
                        for m in plates]
@@ -297,10 +337,10 @@ def main(argv: list[str] | None = None) -> int:
     keys = Keys(cfg.prefix)
     rec = rr.RecordingStream("swarmlink", recording_id=cfg.prefix.replace("/", "-"))
     if args.viewer:
-        rec.spawn(default_blueprint=blueprint(rrb))
+        rec.spawn(default_blueprint=blueprint(rrb, scn))
         rec.set_sinks(rr.FileSink(args.rrd), rr.GrpcSink())
     else:
-        rec.save(args.rrd, default_blueprint=blueprint(rrb))
+        rec.save(args.rrd, default_blueprint=blueprint(rrb, scn))
     recorder = RerunRecorder(rr, rec, scn, live=args.viewer)
     stop = threading.Event()
     queue: deque = deque()  # (handler, key, payload, attachment); appends are atomic

@@ -164,3 +164,12 @@ def test_at_most_twenty_scenario_errors_are_printed_then_a_count(capsys, tmp_pat
     code, err = run_cli(capsys, "check", str(path))
     assert code == 2 and len(err) == 21
     assert err[-1] == "and 10 more"
+
+
+def test_view_of_a_folder_without_a_recording_is_one_line_and_exit_2(tmp_path, capsys):
+    assert cli.main(["view", str(tmp_path), "--screenshot", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "expected a swarmlink output folder with run.rrd" in err[0]
+    assert not (tmp_path / "s").exists()
+    assert cli.main(["view", str(tmp_path / "missing")]) == 2
+    assert cli.main(["view", str(tmp_path), "--screenshot", "x", "--at", "ten"]) == 2

@@ -1,0 +1,154 @@
+"""``swarmlink view RUN_DIR``: a run's recording in the Rerun viewer, or as PNG screenshots.
+
+* native: ``rerun RUN_DIR/run.rrd`` (the recording carries its blueprint);
+* ``--web``: the web viewer served on 127.0.0.1 (never another interface), its URL
+  printed;
+* ``--screenshot DIR --at 10,30``: a headless viewer (``rerun --headless``, on a
+  free loopback port, in its own process group so that the wrapper script and the
+  real binary both stop), driven by Rerun's viewer control API
+  (`rerun.experimental.ViewerClient`): open the recording, wait until the whole
+  run's timelines are known, set ``sim_time``, wait until the swarm view's picture
+  settles (its chunks load lazily), and save a screenshot of the window and one
+  of the swarm view, per time. Rendering needs a Vulkan driver (Mesa's lavapipe is
+  enough: ``make test-view`` installs it).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from ground.inputs import BadInput
+
+LOAD_TIMEOUT_S = 120.0
+
+
+def rerun_binary() -> str:
+    return str(Path(sys.executable).with_name("rerun"))
+
+
+def recording(run_dir: str) -> tuple[Path, int]:
+    """The run's ``run.rrd`` and its last tick, or a BadInput naming what is missing."""
+    folder = Path(run_dir)
+    rrd = folder / "run.rrd"
+    if not rrd.is_file():
+        raise BadInput(f"RUN: expected a swarmlink output folder with run.rrd, found "
+                       f"{'no folder' if not folder.is_dir() else 'no run.rrd'} at {folder}")
+    try:
+        ticks = int(json.loads((folder / "metrics.json").read_text())["ticks"])
+    except (OSError, ValueError, KeyError, TypeError):
+        ticks = 0  # a run cut short: screenshots wait for whatever loads
+    return rrd, ticks - 1
+
+
+def parse_times(text: str) -> list[float]:
+    try:
+        times = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise BadInput(f"--at: expected sim times in seconds such as 10,30, found {text!r}") \
+            from None
+    if not times or any(not (t >= 0.0) for t in times):
+        raise BadInput(f"--at: expected one or more sim times >= 0 s, found {text!r}")
+    return times
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def open_viewer(rrd: Path, web: bool) -> int:
+    """The native viewer (or the web viewer on loopback); returns when it is closed."""
+    cmd = [rerun_binary(), str(rrd)]
+    if web:
+        port = _free_port()
+        cmd += ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(port)]
+        print(f"web viewer: http://127.0.0.1:{port}", flush=True)
+    return subprocess.call(cmd, env={**os.environ, "RERUN_ANALYTICS": "0"})
+
+
+def screenshots(rrd: Path, last_tick: int, out_dir: Path, times: list[float],
+                size: str = "1600x900") -> list[Path]:
+    """PNGs of the whole window and of the swarm view at each sim time; their paths."""
+    from rerun.experimental import ViewerClient
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    port = _free_port()
+    viewer = subprocess.Popen(
+        [rerun_binary(), "--headless", "--bind", "127.0.0.1", "--port", str(port),
+         "--window-size", size, str(rrd.resolve())], env={**os.environ, "RERUN_ANALYTICS": "0"},
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        start_new_session=True)
+    written = []
+    try:
+        client = _connect(ViewerClient, f"rerun+http://127.0.0.1:{port}/proxy", viewer)
+        state = _wait_loaded(client, last_tick)
+        swarm = next((v.view_id for v in state.views if "3D" in v.view_class), None)
+        for t in times:
+            client.set_time("sim_time", duration=t, play_state="paused")
+            stem = f"{rrd.parent.name}_{t:g}s"
+            settled = _settled(client, swarm)  # the viewer streams chunks in as it paints
+            if swarm is not None:
+                (out_dir / f"{stem}_swarm.png").write_bytes(settled)
+            (out_dir / f"{stem}.png").write_bytes(client.take_screenshot())
+            written += [out_dir / f"{stem}.png"] + \
+                ([out_dir / f"{stem}_swarm.png"] if swarm is not None else [])
+    finally:
+        try:
+            os.killpg(viewer.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+        viewer.wait(timeout=10)
+    return written
+
+
+def _connect(client_cls, url: str, viewer: subprocess.Popen):
+    deadline = time.monotonic() + 30.0
+    while True:
+        try:
+            client = client_cls(url)
+            client.get_state()
+            return client
+        except Exception as exc:  # noqa: BLE001 - the viewer is still starting
+            if viewer.poll() is not None:
+                err = viewer.stderr.read().decode(errors="replace").strip().splitlines()
+                raise RuntimeError("the headless Rerun viewer exited: "
+                                   + (err[-1] if err else f"code {viewer.returncode}")) from None
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the headless Rerun viewer did not answer: {exc}") from None
+            time.sleep(0.2)  # it opens its port within a second; there is no event to wait on
+
+
+def _settled(client, view_id, repeats: int = 3, tries: int = 60) -> bytes:
+    """A screenshot of ``view_id`` once ``repeats`` paints in a row are identical: the file's
+    chunks load lazily, and the control API says nothing of that, so the picture is the
+    signal. Each call waits for a paint; no clock involved."""
+    last, same = None, 0
+    for _ in range(tries):
+        png = client.take_screenshot(view_id)
+        same = same + 1 if png == last else 0
+        if same + 1 >= repeats:
+            return png
+        last = png
+    raise RuntimeError(f"the view kept changing over {tries} paints")
+
+
+def _wait_loaded(client, last_tick: int):
+    """Until the active recording's tick timeline reaches ``last_tick`` and nothing loads."""
+    deadline = time.monotonic() + LOAD_TIMEOUT_S
+    while True:
+        state = client.get_state()
+        ends = [tl.end for rec in state.recordings for tl in rec.timelines if tl.name == "tick"]
+        if ends and max(ends) >= last_tick and not state.loading:
+            return state
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the recording did not load within {LOAD_TIMEOUT_S:g} s "
+                               f"(tick {max(ends, default=-1)} of {last_tick})")
+        time.sleep(0.2)  # the viewer streams the file in; polling its state is the API
