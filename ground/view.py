@@ -68,9 +68,11 @@ def open_viewer(rrd: Path, web: bool) -> int:
     """The native viewer (or the web viewer on loopback); returns when it is closed."""
     cmd = [rerun_binary(), str(rrd)]
     if web:
-        port = _free_port()
-        cmd += ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(port)]
-        print(f"web viewer: http://127.0.0.1:{port}", flush=True)
+        http, grpc = _free_port(), _free_port()
+        cmd += ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(http),
+                "--port", str(grpc)]
+        print(f"web viewer: http://127.0.0.1:{http}?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A"
+              f"{grpc}%2Fproxy", flush=True)
     return subprocess.call(cmd, env={**os.environ, "RERUN_ANALYTICS": "0"})
 
 
