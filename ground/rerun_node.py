@@ -54,10 +54,28 @@ log = logging.getLogger(__name__)
 
 RECORDER_NODE = "recorder"
 FAN_RANGE_M = 40.0  # drawn length of an antenna's beam fan
-GPS_OK, GPS_DENIED = (40, 120, 255), (255, 60, 60)
+GPS_DENIED = (255, 60, 60)  # a UAV's marker while its GPS is denied
+#: one colour per UAV (by sysid, cycling) for its marker, trail, beam and the estimates it
+#: makes; none of them is GPS_DENIED's red or the links' red-to-green
+PALETTE = ((40, 120, 255), (255, 160, 30), (190, 80, 255), (0, 200, 200),
+           (255, 90, 200), (255, 255, 255), (120, 200, 255), (120, 255, 160))
+
+
+def uav_colour(sysid: int) -> tuple[int, int, int]:
+    return PALETTE[(sysid - 1) % len(PALETTE)]
+
+
+def break_at_wraps(points: np.ndarray, box_m: float | None) -> list[np.ndarray]:
+    """A trail as strips that end where the position wrapped around the torus box (a jump
+    of more than half the box), so no line crosses the box; open airspace: one strip."""
+    if box_m is None or len(points) < 2:
+        return [points]
+    jumps = np.flatnonzero(np.abs(np.diff(points[:, :2], axis=0)).max(axis=1) > box_m / 2.0)
+    return [seg for seg in np.split(points, jumps + 1) if len(seg) > 1]
 TRAIL_TICKS = 300  # trail length (30 s at 10 Hz), re-logged every TRAIL_EVERY ticks
 TRAIL_EVERY = 10
 UAV_MARKER_UI = -6.0  # a negative radius is in UI points: visible at any zoom
+ESTIMATE_MARKER_UI = -3.0
 LINK_LAG_TICKS = 5  # a link table waits at most this many ticks for its positions
 LINK_DOWN = (150, 150, 150, 160)  # a pair whose links are both below the sensitivity
 BACKLOG_WARN = 10_000  # queued samples before the first "backlog" warning (then doubling)
@@ -135,6 +153,8 @@ class RerunRecorder:
         self.pending_links: dict[int, np.ndarray] = {}  # tick -> link table awaiting positions
         self.expected = set(scn.sysids)  # vehicles whose positions a tick's strips wait for
         self.latest: dict[int, tuple] = {}
+        airspace = scn.world.airspace
+        self.box_m = airspace.size_m if airspace.kind == "torus" else None
         self.truth_samples = 0
         self.last_tick: dict[int, int] = {}  # sysid -> last tick whose truth was logged
         # the main lobe out to the first null of the datasheet pattern (68 deg for 8 x 0.1)
@@ -180,7 +200,8 @@ class RerunRecorder:
             self.latest[sysid] = p
             if tick in self.pending_links:
                 self._draw_links(tick)
-            colour = GPS_OK if body.gps_fix else GPS_DENIED  # red while GPS is denied
+            own = uav_colour(sysid)
+            colour = own if body.gps_fix else GPS_DENIED  # red while GPS is denied
             add(f"world/uav/{sysid}", rr.Points3D, tick, "positions", positions=[p],
                 radii=[UAV_MARKER_UI], colors=[colour], labels=[f"UAV {sysid}"])
             if plates:
@@ -190,7 +211,7 @@ class RerunRecorder:
                     origins=[p], labels=[f"to {m.peer_sysid}" for m in plates])
                 add(f"world/uav/{sysid}/beam", rr.LineStrips3D, tick, "strips",
                     strips=[self._fan(p, m.heading_rad) for m in plates],
-                    colors=[(255, 200, 0, 120)])
+                    colors=[(*own, 140)])
             if self.circle is not None:
                 add(f"world/uav/{sysid}/sensing", rr.LineStrips3D, tick, "strips",
                     strips=[self.circle + np.array(p)], colors=[(160, 160, 160)])
@@ -198,7 +219,7 @@ class RerunRecorder:
             trail.append(p)
             if tick % TRAIL_EVERY == 0 and len(trail) > 1:
                 add(f"world/uav/{sysid}/trail", rr.LineStrips3D, tick, "strips",
-                    strips=[np.array(trail)])
+                    strips=break_at_wraps(np.array(trail), self.box_m), colors=[own])
 
     def _fan(self, p: tuple, heading: float) -> np.ndarray:
         """The beam's outline: apex, the arc between the first nulls, back to the apex."""
@@ -292,10 +313,11 @@ class RerunRecorder:
             path = f"world/uav/{observer}/estimate/{m.target_sysid}"
             add = self.columns.add
             with self.lock:
+                colour = uav_colour(observer)  # the estimates UAV i makes are in its colour
                 add(path, rr.Points3D, tick, "positions", positions=[(m.x_m, m.y_m, z)],
-                    radii=[1.5], colors=[(60, 200, 120)])
+                    radii=[ESTIMATE_MARKER_UI], colors=[colour])
                 add(f"{path}/ellipse", rr.LineStrips3D, tick, "strips", strips=[ring],
-                    colors=[(60, 200, 120)])
+                    colors=[colour])
                 add(f"plots/estimation/{observer}/{m.target_sysid}/position_sd_m", rr.Scalars,
                     tick, "scalars", scalars=[math.sqrt(max(c[0] + c[3], 0.0))])
 

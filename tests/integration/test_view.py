@@ -10,7 +10,7 @@ import pytest
 from comms.scenario import load_scenario
 from ground import cli
 from ground.launcher import launch
-from ground.rerun_node import GPS_OK
+from ground.rerun_node import uav_colour
 
 ICDS = glob.glob("/usr/share/vulkan/icd.d/*.json") + glob.glob("/etc/vulkan/icd.d/*.json")
 pytestmark = [
@@ -29,7 +29,7 @@ def _png(path) -> np.ndarray:
 @pytest.mark.parametrize("name", ["acda_pair", "airspace_rd"])
 def test_screenshots_show_the_swarm(tmp_path, name):
     """Two times of a built-in: every PNG has content (not one flat colour), and the swarm
-    view shows the UAV markers' colour (GPS fix: blue) where the camera frames them."""
+    view shows each UAV's own colour (its marker and trail) where the camera frames them."""
     out = tmp_path / name
     res = launch(load_scenario(name, ("run.duration_s=20",)), out, show_progress=False)
     assert res.exit_code == 0
@@ -39,6 +39,7 @@ def test_screenshots_show_the_swarm(tmp_path, name):
         window = _png(shots / f"{name}_{t}s.png")
         assert window.shape[0] > 400 and window.std() > 10.0  # not blank
         swarm = _png(shots / f"{name}_{t}s_swarm.png")
-        blue = np.all(np.abs(swarm - np.array(GPS_OK)) <= 40, axis=-1)
-        assert blue.sum() >= 20, f"no UAV marker in the swarm view at {t} s"
+        for sysid in load_scenario(name).sysids:
+            own = np.all(np.abs(swarm - np.array(uav_colour(sysid))) <= 30, axis=-1)
+            assert own.sum() >= 10, f"UAV {sysid}'s colour not in the swarm view at {t} s"
 
