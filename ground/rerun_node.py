@@ -41,6 +41,7 @@ from collections import defaultdict, deque
 
 import numpy as np
 
+from comms.angles import wrap_angle
 from comms.bus import BusConfig, ZenohBus
 from comms.channel import table_from_bytes
 from comms.codec import decode
@@ -49,93 +50,26 @@ from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
 from comms.scenario import Scenario, load_scenario
 from comms.truth import decode_truth
 from ground.rerun_columns import FLUSH_LIVE_S, FLUSH_S, ColumnBatcher
+from ground.rerun_style import (
+    ESTIMATE_MARKER_UI,
+    GPS_DENIED,
+    LINK_DOWN,
+    UAV_MARKER_UI,
+    blueprint,
+    break_at_wraps,
+    event_line,
+    rssi_colours,
+    uav_colour,
+)
 
 log = logging.getLogger(__name__)
 
 RECORDER_NODE = "recorder"
 FAN_RANGE_M = 40.0  # drawn length of an antenna's beam fan
-GPS_DENIED = (255, 60, 60)  # a UAV's marker while its GPS is denied
-#: one colour per UAV (by sysid, cycling) for its marker, trail, beam and the estimates it
-#: makes; none of them is GPS_DENIED's red or the links' red-to-green
-PALETTE = ((40, 120, 255), (255, 160, 30), (190, 80, 255), (0, 200, 200),
-           (255, 90, 200), (255, 255, 255), (120, 200, 255), (120, 255, 160))
-
-
-def uav_colour(sysid: int) -> tuple[int, int, int]:
-    return PALETTE[(sysid - 1) % len(PALETTE)]
-
-
-def break_at_wraps(points: np.ndarray, box_m: float | None) -> list[np.ndarray]:
-    """A trail as strips that end where the position wrapped around the torus box (a jump
-    of more than half the box), so no line crosses the box; open airspace: one strip."""
-    if box_m is None or len(points) < 2:
-        return [points]
-    jumps = np.flatnonzero(np.abs(np.diff(points[:, :2], axis=0)).max(axis=1) > box_m / 2.0)
-    return [seg for seg in np.split(points, jumps + 1) if len(seg) > 1]
 TRAIL_TICKS = 300  # trail length (30 s at 10 Hz), re-logged every TRAIL_EVERY ticks
 TRAIL_EVERY = 10
-UAV_MARKER_UI = -6.0  # a negative radius is in UI points: visible at any zoom
-ESTIMATE_MARKER_UI = -3.0
 LINK_LAG_TICKS = 5  # a link table waits at most this many ticks for its positions
-LINK_DOWN = (150, 150, 150, 160)  # a pair whose links are both below the sensitivity
 BACKLOG_WARN = 10_000  # queued samples before the first "backlog" warning (then doubling)
-
-
-def rssi_colours(rssi_dbm: np.ndarray, sensitivity_dbm: float) -> np.ndarray:
-    """Red at the sensitivity, green 40 dB above it (RGBA uint8, one row per link)."""
-    f = np.clip((rssi_dbm - sensitivity_dbm) / 40.0, 0.0, 1.0)
-    rgba = np.zeros((len(f), 4), dtype=np.uint8)
-    rgba[:, 0] = (255 * (1 - f)).astype(np.uint8)
-    rgba[:, 1] = (255 * f).astype(np.uint8)
-    rgba[:, 2] = 40
-    rgba[:, 3] = 255
-    return rgba
-
-
-FRAME_S = 30.0  # the swarm view frames where the UAVs can be in the first 30 s
-
-
-def top_down_eye(scn: Scenario) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-    """Where the swarm view's camera starts: above the middle of the launch positions (or
-    of the torus box), high enough to frame them and how far the fastest can fly in
-    FRAME_S; looking straight down, north up."""
-    airspace = scn.world.airspace
-    if airspace.kind == "torus":
-        half = airspace.size_m / 2.0
-        cx = cy = half
-    else:
-        xs = [v.start.x_m for v in scn.vehicles]
-        ys = [v.start.y_m for v in scn.vehicles]
-        cx, cy = (min(xs) + max(xs)) / 2.0, (min(ys) + max(ys)) / 2.0
-        fastest = max(v.mobility.speed_max_mps if v.mobility.model == "smooth_turn"
-                      else v.mobility.speed_mps if v.mobility.model == "random_direction"
-                      else 0.0 for v in scn.vehicles)
-        half = max(max(xs) - min(xs), max(ys) - min(ys)) / 2.0 + fastest * FRAME_S
-    z = float(np.mean([v.start.alt_m for v in scn.vehicles]))
-    height = 2.4 * max(half, 50.0)  # the default field of view, with a margin
-    return (cx, cy - 1e-3 * height, z + height), (cx, cy, z)
-
-
-def blueprint(rrb, scn: Scenario):
-    position, target = top_down_eye(scn)
-    swarm = rrb.Spatial3DView(origin="world", name="swarm (seen from above)",
-                              eye_controls=rrb.EyeControls3D(
-                                  kind=rrb.Eye3DKind.Orbital, position=position,
-                                  look_target=target, eye_up=(0.0, 1.0, 0.0)))
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            swarm,
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="plots/links/rssi_dbm", name="RSSI (dBm)"),
-                rrb.TimeSeriesView(origin="plots/links/pointing_error_rad",
-                                   name="pointing error (rad)"),
-                rrb.TimeSeriesView(origin="plots/links/delivered",
-                                   name="frames delivered (per tick)"),
-                rrb.TextLogView(origin="events", name="events"),
-            ),
-            column_shares=[3, 2]),
-        rrb.TimePanel(timeline="sim_time"))
-
 
 class RerunRecorder:
     """Turns stamped payloads into Rerun log calls (thread-safe, one lock)."""
@@ -168,8 +102,18 @@ class RerunRecorder:
         self.circle = np.stack([np.cos(ring), np.sin(ring), np.zeros_like(ring)], 1) \
             * scn.onboard.sense_m if scn.onboard.avoidance != "none" else None
         names = [f"{a}->{b}" for a, b in self.links]
-        for path in ("rssi_dbm", "delivered", "pointing_error_rad"):
-            rec.log(f"plots/links/{path}", rr.SeriesLines(names=names), static=True)
+        # a link is steerable when its receiver has an antenna for that peer: the others'
+        # "pointing error" is noise over +-180 deg, so they are left out of that plot
+        mounted = {(v.sysid, m.peer) for v in scn.vehicles for m in v.antennas}
+        self.steerable = np.array([(b, a) in mounted for a, b in self.links], dtype=bool)
+        rec.log("plots/links/rssi_dbm", rr.SeriesLines(names=[*names, "sensitivity"]),
+                static=True)
+        rec.log("plots/links/delivered_ratio", rr.SeriesLines(names=names), static=True)
+        rec.log("plots/links/pointing_error_deg",
+                rr.SeriesLines(names=[n for n, ok in zip(names, self.steerable, strict=True)
+                                      if ok]), static=True)
+        window = max(1, int(round(1.0 / scn.run.dt_s)))  # ticks in the sliding second
+        self.delivery = deque(maxlen=window)  # (delivered, dropped) arrays of the last second
         airspace = scn.world.airspace
         if airspace.kind == "torus":  # the box the UAVs wrap around in
             b, z = airspace.size_m, float(np.mean([v.start.alt_m for v in scn.vehicles]))
@@ -244,11 +188,18 @@ class RerunRecorder:
         add = self.columns.add
         with self.lock:
             rssi = np.where(active, table["rssi_dbm"], np.nan)
-            add("plots/links/rssi_dbm", rr.Scalars, tick, "scalars", scalars=rssi)
-            add("plots/links/delivered", rr.Scalars, tick, "scalars",
-                scalars=table["delivered"].astype(float))
-            add("plots/links/pointing_error_rad", rr.Scalars, tick, "scalars",
-                scalars=np.where(active, table["pointing_error_rad"], np.nan))
+            add("plots/links/rssi_dbm", rr.Scalars, tick, "scalars",
+                scalars=np.append(rssi, self.scn.radio.sensitivity_dbm))
+            self.delivery.append((table["delivered"].astype(float),
+                                  table["dropped"].astype(float)))
+            got = sum(d for d, _ in self.delivery)
+            sent = got + sum(x for _, x in self.delivery)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                add("plots/links/delivered_ratio", rr.Scalars, tick, "scalars",
+                    scalars=np.where(sent > 0, got / sent, np.nan))
+            error = np.degrees(wrap_angle(table["pointing_error_rad"]))
+            add("plots/links/pointing_error_deg", rr.Scalars, tick, "scalars",
+                scalars=np.where(active, error, np.nan)[self.steerable])
             wall = time.monotonic() - self.t0
             if wall > 0:
                 add("plots/run/real_time_factor", rr.Scalars, tick, "scalars",
@@ -333,7 +284,8 @@ class RerunRecorder:
                                             "link_down") else "INFO"
         with self.lock:
             self._time(tick)
-            self.rec.log("events", rr.TextLog(json.dumps(event, sort_keys=True), level=level))
+            self.rec.log("events", rr.TextLog(event_line(event), level=level),
+                         rr.AnyValues(**{k: json.dumps(v) for k, v in event.items()}))
             if event["kind"] == "vehicle_lost":  # its positions stop: strips stop waiting
                 self.expected.discard(event.get("sysid"))
             if event["kind"] == "collision":

@@ -58,7 +58,8 @@ def test_entity_paths_and_one_sample_per_vehicle_per_tick(recorded):
     for path in ("/world/uav/1:Points3D:positions", "/world/uav/2:Points3D:positions",
                  "/world/uav/1/antenna:Arrows3D:vectors", "/world/links:LineStrips3D:strips",
                  "/plots/links/rssi_dbm:Scalars:scalars", "/events:TextLog:text",
-                 "/plots/links/pointing_error_rad:Scalars:scalars",
+                 "/plots/links/pointing_error_deg:Scalars:scalars",
+                 "/plots/links/delivered_ratio:Scalars:scalars",
                  "/plots/nodes/vehicle-1/step_ms:Scalars:scalars",
                  "/plots/nodes/comms/step_ms:Scalars:scalars"):
         assert path in cols, path

@@ -10,7 +10,7 @@ import pytest
 from comms.scenario import load_scenario
 from ground import cli
 from ground.launcher import launch
-from ground.rerun_node import uav_colour
+from ground.rerun_style import uav_colour
 
 ICDS = glob.glob("/usr/share/vulkan/icd.d/*.json") + glob.glob("/etc/vulkan/icd.d/*.json")
 pytestmark = [

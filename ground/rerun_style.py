@@ -1,0 +1,103 @@
+"""What a swarmlink recording looks like: colours, the event lines, the default blueprint.
+
+Pure helpers of the Rerun recorder (`ground.rerun_node`); the screenshot test and
+`swarmlink view` use them too. Colours: one per UAV (by sysid, cycling) for its marker,
+trail, beam and the estimates it makes, red while its GPS is denied; links from red at
+the receiver sensitivity to green 40 dB above it, grey when down.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from comms.scenario import Scenario
+
+GPS_DENIED = (255, 60, 60)  # a UAV's marker while its GPS is denied
+#: one colour per UAV (by sysid, cycling) for its marker, trail, beam and the estimates it
+#: makes; none of them is GPS_DENIED's red or the links' red-to-green
+PALETTE = ((40, 120, 255), (255, 160, 30), (190, 80, 255), (0, 200, 200),
+           (255, 90, 200), (255, 255, 255), (120, 200, 255), (120, 255, 160))
+
+
+def event_line(event: dict) -> str:
+    """``35.0 s  gps_denied  UAV 1``: time, kind, who, then the other fields as key=value."""
+    rest = {k: v for k, v in event.items() if k not in ("t_s", "kind")}
+    who = f"UAV {rest.pop('sysid')}" if "sysid" in rest else \
+        f"link {rest.pop('link')}" if "link" in rest else ""
+    extra = "  ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                      for k, v in sorted(rest.items()))
+    return "  ".join(x for x in (f"{event.get('t_s', 0.0):.1f} s", str(event.get("kind")),
+                                 who, extra) if x)
+
+
+def uav_colour(sysid: int) -> tuple[int, int, int]:
+    return PALETTE[(sysid - 1) % len(PALETTE)]
+
+
+def break_at_wraps(points: np.ndarray, box_m: float | None) -> list[np.ndarray]:
+    """A trail as strips that end where the position wrapped around the torus box (a jump
+    of more than half the box), so no line crosses the box; open airspace: one strip."""
+    if box_m is None or len(points) < 2:
+        return [points]
+    jumps = np.flatnonzero(np.abs(np.diff(points[:, :2], axis=0)).max(axis=1) > box_m / 2.0)
+    return [seg for seg in np.split(points, jumps + 1) if len(seg) > 1]
+UAV_MARKER_UI = -6.0  # a negative radius is in UI points: visible at any zoom
+ESTIMATE_MARKER_UI = -3.0
+LINK_DOWN = (150, 150, 150, 160)  # a pair whose links are both below the sensitivity
+
+
+def rssi_colours(rssi_dbm: np.ndarray, sensitivity_dbm: float) -> np.ndarray:
+    """Red at the sensitivity, green 40 dB above it (RGBA uint8, one row per link)."""
+    f = np.clip((rssi_dbm - sensitivity_dbm) / 40.0, 0.0, 1.0)
+    rgba = np.zeros((len(f), 4), dtype=np.uint8)
+    rgba[:, 0] = (255 * (1 - f)).astype(np.uint8)
+    rgba[:, 1] = (255 * f).astype(np.uint8)
+    rgba[:, 2] = 40
+    rgba[:, 3] = 255
+    return rgba
+
+
+FRAME_S = 30.0  # the swarm view frames where the UAVs can be in the first 30 s
+
+
+def top_down_eye(scn: Scenario) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Where the swarm view's camera starts: above the middle of the launch positions (or
+    of the torus box), high enough to frame them and how far the fastest can fly in
+    FRAME_S; looking straight down, north up."""
+    airspace = scn.world.airspace
+    if airspace.kind == "torus":
+        half = airspace.size_m / 2.0
+        cx = cy = half
+    else:
+        xs = [v.start.x_m for v in scn.vehicles]
+        ys = [v.start.y_m for v in scn.vehicles]
+        cx, cy = (min(xs) + max(xs)) / 2.0, (min(ys) + max(ys)) / 2.0
+        fastest = max(v.mobility.speed_max_mps if v.mobility.model == "smooth_turn"
+                      else v.mobility.speed_mps if v.mobility.model == "random_direction"
+                      else 0.0 for v in scn.vehicles)
+        half = max(max(xs) - min(xs), max(ys) - min(ys)) / 2.0 + fastest * FRAME_S
+    z = float(np.mean([v.start.alt_m for v in scn.vehicles]))
+    height = 2.4 * max(half, 50.0)  # the default field of view, with a margin
+    return (cx, cy - 1e-3 * height, z + height), (cx, cy, z)
+
+
+def blueprint(rrb, scn: Scenario):
+    position, target = top_down_eye(scn)
+    swarm = rrb.Spatial3DView(origin="world", name="swarm (seen from above)",
+                              eye_controls=rrb.EyeControls3D(
+                                  kind=rrb.Eye3DKind.Orbital, position=position,
+                                  look_target=target, eye_up=(0.0, 1.0, 0.0)))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            swarm,
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="plots/links/rssi_dbm",
+                                   name="RSSI (dBm), with the sensitivity"),
+                rrb.TimeSeriesView(origin="plots/links/pointing_error_deg",
+                                   name="pointing error of steerable links (deg)"),
+                rrb.TimeSeriesView(origin="plots/links/delivered_ratio",
+                                   name="frames delivered (ratio, last 1 s)"),
+                rrb.TextLogView(origin="events", name="events"),
+            ),
+            column_shares=[3, 2]),
+        rrb.TimePanel(timeline="sim_time"))

@@ -1,0 +1,48 @@
+"""The recording's look: event lines, trails at torus wraps, the camera, one colour per UAV."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from comms.scenario import load_scenario
+from ground.rerun_style import (
+    GPS_DENIED,
+    PALETTE,
+    break_at_wraps,
+    event_line,
+    top_down_eye,
+    uav_colour,
+)
+
+
+def test_events_read_as_lines():
+    assert event_line({"kind": "gps_denied", "sysid": 1, "t_s": 35.0}) == \
+        "35.0 s  gps_denied  UAV 1"
+    assert event_line({"kind": "link_up", "link": "1->2", "rssi_dbm": -81.686, "rx": 2,
+                       "t_s": 0.4, "tx": 1}) == "0.4 s  link_up  link 1->2  rssi_dbm=-81.686  " \
+                                                "rx=2  tx=1"
+
+
+def test_a_trail_breaks_where_it_wraps_and_nowhere_else():
+    box = 100.0
+    xs = np.array([90.0, 95.0, 99.0, 3.0, 8.0, 12.0])  # wraps between 99 and 3
+    points = np.stack([xs, np.full(6, 50.0), np.zeros(6)], axis=1)
+    parts = break_at_wraps(points, box)
+    assert [len(p) for p in parts] == [3, 3]
+    assert len(break_at_wraps(points, None)) == 1  # open airspace: never broken
+    assert all(np.abs(np.diff(p[:, 0])).max() < box / 2 for p in parts)
+
+
+def test_the_camera_frames_the_swarm_from_above():
+    (ex, ey, ez), (tx, ty, tz) = top_down_eye(load_scenario("airspace_rd"))
+    assert (tx, ty) == (50.0, 50.0) and ez > tz + 100.0  # above the 100 m box's centre
+    assert abs(ex - tx) < 1e-6 and abs(ey - ty) < 1.0  # looking (almost) straight down
+    (_, _, ez2), (tx2, ty2, _) = top_down_eye(load_scenario("acda_pair"))
+    assert (tx2, ty2) == (150.0, 50.0)  # the middle of the launch positions
+    assert ez2 > 1000.0  # 300 m apart, and 30 s at 15 m/s each way
+
+
+def test_every_uav_has_its_own_colour_and_none_is_the_denied_red():
+    colours = [uav_colour(s) for s in range(1, len(PALETTE) + 1)]
+    assert len(set(colours)) == len(PALETTE) and GPS_DENIED not in colours
+    assert uav_colour(len(PALETTE) + 1) == uav_colour(1)  # cycling beyond the palette
