@@ -97,7 +97,13 @@ def blueprint(rrb, scn: Scenario):
                                    name="pointing error of steerable links (deg)"),
                 rrb.TimeSeriesView(origin="plots/links/delivered_ratio",
                                    name="frames delivered (ratio, last 1 s)"),
-                rrb.TextLogView(origin="events", name="events"),
+                rrb.Tabs(
+                    rrb.TextLogView(origin="events", name="events"),
+                    rrb.TimeSeriesView(origin="plots/estimation",
+                                       name="estimate position sd (m)"),
+                    rrb.TimeSeriesView(origin="plots/nodes", name="node step time (ms)"),
+                    rrb.TimeSeriesView(origin="plots/run", name="real-time factor"),
+                ),
             ),
             column_shares=[3, 2]),
         rrb.TimePanel(timeline="sim_time"))
