@@ -49,19 +49,21 @@ class ForkServer:
         self._reader.start()
 
     def _read(self) -> None:
-        for line in self.proc.stdout:
-            msg = json.loads(line)
-            if "ready" in msg:  # imports done: nothing to wait for, requests queue anyway
-                continue
+        try:
+            for line in self.proc.stdout:
+                msg = json.loads(line)
+                with self._cv:
+                    if "code" in msg:
+                        self.codes[msg["pid"]] = msg["code"]
+                    else:
+                        self._pids[msg["id"]] = msg["pid"]
+                    self._cv.notify_all()
+        except Exception:  # a garbled answer: nothing more can be trusted, say so loudly
+            log.exception("fork server: unreadable answer")
+        finally:  # a waiting spawn or wait_exit must not hang on a reader that is gone
             with self._cv:
-                if "code" in msg:
-                    self.codes[msg["pid"]] = msg["code"]
-                else:
-                    self._pids[msg["id"]] = msg["pid"]
+                self._closed = True
                 self._cv.notify_all()
-        with self._cv:
-            self._closed = True
-            self._cv.notify_all()
 
     def spawn(self, module: str, argv: list[str], log_path: Path) -> int:
         """Fork a node; its pid (the server has the imports done before it answers)."""

@@ -155,9 +155,7 @@ class Server:
 def main() -> int:
     for module in PRELOAD:
         importlib.import_module(module)
-    server = Server()
-    server.send({"ready": True})
-    server.serve()
+    Server().serve()
     return 0
 
 
