@@ -68,7 +68,11 @@ RECORDER_NODE = "recorder"
 FAN_RANGE_M = 40.0  # drawn length of an antenna's beam fan
 TRAIL_TICKS = 300  # trail length (30 s at 10 Hz), re-logged every TRAIL_EVERY ticks
 TRAIL_EVERY = 10
-LINK_LAG_TICKS = 5  # a link table waits at most this many ticks for its positions
+# a link table waits this long (sim time) for its tick's positions, which only a lost
+# vehicle's never send: a wait of 5 ticks was not enough once under the full test suite
+# (a tick was drawn without its strip), as the recorder's callbacks for different keys
+# come in no fixed order and a loaded machine spreads them out
+LINK_LAG_S = 10.0
 BACKLOG_WARN = 10_000  # queued samples before the first "backlog" warning (then doubling)
 
 class RerunRecorder:
@@ -86,6 +90,7 @@ class RerunRecorder:
         self.positions: dict[int, dict[int, tuple]] = defaultdict(dict)  # tick -> sysid -> xyz
         self.pending_links: dict[int, np.ndarray] = {}  # tick -> link table awaiting positions
         self.expected = set(scn.sysids)  # vehicles whose positions a tick's strips wait for
+        self.link_lag_ticks = max(5, int(round(LINK_LAG_S / scn.run.dt_s)))
         self.latest: dict[int, tuple] = {}
         airspace = scn.world.airspace
         self.box_m = airspace.size_m if airspace.kind == "torus" else None
@@ -179,7 +184,7 @@ class RerunRecorder:
 
         Truth and link tables arrive on different keys in no fixed order, so a tick's
         strips wait (keyed by the stamp) for every vehicle still in the run to report
-        that tick; a table LINK_LAG_TICKS behind the newest, or left at the end, is drawn
+        that tick; a table LINK_LAG_S behind the newest, or left at the end, is drawn
         with the positions that came (a lost vehicle's never do).
         """
         rr = self.rr
@@ -206,7 +211,7 @@ class RerunRecorder:
                     scalars=[tick * self.dt / wall])
             self.pending_links[tick] = table
             self._draw_links(tick)
-            for old in [t for t in self.pending_links if t < tick - LINK_LAG_TICKS]:
+            for old in [t for t in self.pending_links if t < tick - self.link_lag_ticks]:
                 self._draw_links(old, force=True)
             self.logged_ticks = max(self.logged_ticks, tick + 1)
             self.columns.tick_done(tick)
@@ -221,7 +226,7 @@ class RerunRecorder:
             return
         del self.pending_links[tick]
         self.positions.pop(tick, None)
-        for old in [t for t in self.positions if t < tick - LINK_LAG_TICKS
+        for old in [t for t in self.positions if t < tick - self.link_lag_ticks
                     and t not in self.pending_links]:
             del self.positions[old]
         sensitivity = self.scn.radio.sensitivity_dbm
