@@ -45,7 +45,7 @@ from comms.angles import wrap_angle
 from comms.bus import BusConfig, ZenohBus
 from comms.channel import table_from_bytes
 from comms.codec import decode
-from comms.keys import Keys
+from comms.keys import Keys, companion_node, vehicle_node
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
 from comms.scenario import Scenario, load_scenario
 from comms.truth import decode_truth
@@ -96,6 +96,7 @@ class RerunRecorder:
         self.box_m = airspace.size_m if airspace.kind == "torus" else None
         self.truth_samples = 0
         self.last_tick: dict[int, int] = {}  # sysid -> last tick whose truth was logged
+        self.last_estimate: dict[int, int] = {}  # observer -> last tick of its own estimate
         # the main lobe out to the first null of the datasheet pattern (68 deg for 8 x 0.1)
         n, d = scn.antenna.elements, scn.antenna.spacing_wavelengths
         cos_null = 1.0 - 1.0 / (2.0 * n * d)
@@ -269,6 +270,9 @@ class RerunRecorder:
             path = f"world/uav/{observer}/estimate/{m.target_sysid}"
             add = self.columns.add
             with self.lock:
+                if m.target_sysid == observer:
+                    self.last_estimate[observer] = max(tick,
+                                                       self.last_estimate.get(observer, -1))
                 colour = uav_colour(observer)  # the estimates UAV i makes are in its colour
                 add(path, rr.Points3D, tick, "positions", positions=[(m.x_m, m.y_m, z)],
                     radii=[ESTIMATE_MARKER_UI], colors=[colour])
@@ -385,12 +389,17 @@ def main(argv: list[str] | None = None) -> int:
             stop.set()
 
     def complete() -> bool:
-        """Every vehicle still in the run has its last tick's truth logged."""
+        """Every vehicle still in the run has its last tick's truth logged, and every
+        companion still in it its last tick's own estimate (another key, in no fixed
+        order with the truth)."""
         if "tick" not in final:
             return True  # stopped by a signal or the launcher's loss: nothing to wait for
+        last = final["tick"] - 1
         with recorder.lock:
-            return all(t >= final["tick"] - 1 for s, t in recorder.last_tick.items()
-                       if f"vehicle-{s}" not in final["lost"])
+            return (all(t >= last for s, t in recorder.last_tick.items()
+                        if vehicle_node(s) not in final["lost"])
+                    and all(t >= last for s, t in recorder.last_estimate.items()
+                            if companion_node(s) not in final["lost"]))
 
     def on_signal(signum, _frame):
         log.info("signal %d: closing the recording", signum)
