@@ -59,9 +59,8 @@ def one(args: tuple[int, float, str]) -> dict:
     sets = shifted_pair(seed, dt_s, controller)
     scn = load_scenario("acda_pair", sets)
     metrics = run_inprocess(scn)
-    shifts = {s.split("=")[0].split(".")[1]: float(s.split("=")[1])
-              for s in sets if "shift_deg" in s}
-    learned = [abs(metrics["learning"][f"{a}/{b}"]["shift_deg"] - shifts[str(a)])
+    learned = [abs(metrics["learning"][f"{a}/{b}"]["shift_deg"]
+                   - scn.vehicle(a).environment.shift_deg)
                for a, b in ((1, 2), (2, 1))
                if f"{a}/{b}" in metrics.get("learning", {})]
     return {"seed": seed, "dt_s": dt_s, "controller": controller,
