@@ -13,10 +13,13 @@ it runs ``swarmlink run``'s launcher in this process and prints
   the processes sharing them, so the total is what the swarm costs), sampled
   half-way through the run, per node kind (max) and in total.
 
-``--spawn-baseline N`` runs that size again right after, with one fresh interpreter
-per node (the way before the fork server). ``--realtime N`` then runs N UAVs in
-realtime mode for ``--realtime-s`` (120 s) and prints the late acks (a node that
-answered a tick's clock after its deadline). Results also go to
+``--reference-baseline N`` (32) runs that size again right after with the
+per-neighbour reference companion (``SWARMLINK_COMPANION=reference``), and prints
+the ratio of the RTFs. ``--spawn-baseline N`` runs that size again right after,
+with one fresh interpreter per node (the way before the fork server).
+``--realtime N`` then runs N UAVs in realtime mode for ``--realtime-s`` (120 s)
+and prints the late acks (a node that answered a tick's clock after its deadline).
+Results also go to
 ``benchmarks/results/bench_fullstack.json``.
 
     python benchmarks/bench_fullstack.py [--sizes 8,16,32,64] [--duration-s 30]
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import resource
 import statistics
@@ -44,6 +48,7 @@ sys.path.insert(0, str(ROOT))
 
 from comms.scenario import load_scenario  # noqa: E402
 from comms.scenario.generate import ring  # noqa: E402
+from controllers.node import IMPLEMENTATION_ENV  # noqa: E402
 from ground import children  # noqa: E402
 from ground.launcher import launch  # noqa: E402
 
@@ -80,8 +85,10 @@ def read_logs(log_dir: Path) -> tuple[dict, dict]:
             {k: statistics.median(v) for k, v in stages.items()})
 
 
-def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "fork") -> dict:
+def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "fork",
+            companion: str = "batched") -> dict:
     children.START_METHOD = start
+    os.environ[IMPLEMENTATION_ENV] = companion  # the nodes inherit it
     scn = scenario(n, duration_s, mode)
     out = Path(tempfile.mkdtemp())
     ticks = int(round(duration_s / scn.run.dt_s))
@@ -107,7 +114,8 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
     launcher_s = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
     cpu["launcher"] = launcher_s / max(m["ticks"], 1) * 1e3
     late = m.get("late_acks", {})
-    return {"n": n, "mode": mode, "start": start, "exit_code": res.exit_code, "ticks": m["ticks"],
+    return {"n": n, "mode": mode, "start": start, "companion": companion,
+            "exit_code": res.exit_code, "ticks": m["ticks"],
             "real_time_factor": m["real_time_factor"], "startup_s": m["startup_s"],
             "wall_s": wall, "cpu_ms_per_tick": cpu, "companion_stages_ms": stages,
             "pss_mb_max": {k: max(v) / 2**20 for k, v in memory.items()},
@@ -118,7 +126,7 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
 def show(row: dict) -> None:
     cpu = ", ".join(f"{k} {v:.2f}" for k, v in sorted(row["cpu_ms_per_tick"].items()))
     mem = ", ".join(f"{k} {v:.0f}" for k, v in sorted(row["pss_mb_max"].items()))
-    print(f"N={row['n']:3d} {row['mode']} ({row['start']}): RTF "
+    print(f"N={row['n']:3d} {row['mode']} ({row['start']}, {row['companion']} companion): RTF "
           f"{row['real_time_factor']:.2f}, start-up {row['startup_s']:.1f} s, "
           f"exit {row['exit_code']}, late acks "
           f"{sum(row['late_acks'].values())} (most of one node: "
@@ -138,11 +146,18 @@ def main() -> None:
     ap.add_argument("--realtime-s", type=float, default=120.0)
     ap.add_argument("--spawn-baseline", type=int, default=32,
                     help="also run this N with one fresh interpreter per node (0: none)")
+    ap.add_argument("--reference-baseline", type=int, default=32,
+                    help="also run this N with the per-neighbour reference companion (0: none)")
     args = ap.parse_args()
     rows = []
     for n in (int(x) for x in args.sizes.split(",")):
         rows.append(run_one(n, args.duration_s))
         show(rows[-1])
+        if n == args.reference_baseline:  # back to back: what batching the companion saves
+            rows.append(run_one(n, args.duration_s, companion="reference"))
+            show(rows[-1])
+            print(f"      RTF batched / reference: "
+                  f"{rows[-2]['real_time_factor'] / rows[-1]['real_time_factor']:.2f}")
         if n == args.spawn_baseline:  # back to back: the start-up the fork server saves
             rows.append(run_one(n, args.duration_s, start="spawn"))
             show(rows[-1])

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 from comms.scenario import Scenario
+from controllers import pointing_bank
 from controllers.pointing import NeighbourBelief, OwnPath, PointingController, gps_align_heading
 from controllers.rssi_learning import RssiLearner, Sample
 from estimators.onboard import OnboardEstimators
@@ -42,7 +43,9 @@ class PlateCommand:
 
 
 class AntennaControl:
-    def __init__(self, scn: Scenario, sysid: int, estimators: OnboardEstimators) -> None:
+    def __init__(self, scn: Scenario, sysid: int, estimators: OnboardEstimators,
+                 batched: bool = True) -> None:
+        self.batched = batched  # all antennas' pointing in one step; False: the reference
         self.kind = scn.onboard.antenna_controller
         self.dt = scn.run.dt_s
         self.est = estimators
@@ -73,7 +76,7 @@ class AntennaControl:
             return []
         own_x = self.est.own.x
         own_xy = (float(own_x[0]), float(own_x[1]))
-        out = []
+        out, plans = [], []
         for peer, plate in sorted(self.plates.items()):
             theta0 = self.est.own_antenna.get(peer)
             if theta0 is None:
@@ -83,11 +86,21 @@ class AntennaControl:
                     out.append(PlateCommand(plate, peer, gps_align_heading(
                         own_xy, self.last_gps[peer])))
                 continue
-            heading = self._mpcm_pi(t_s, peer, theta0, own_xy, float(own_x[2]), own_speed_mps,
-                                    own_turn_rate_rps, rssi_dbm.get(peer))
-            if heading is not None:
-                out.append(PlateCommand(plate, peer, heading))
-        return out
+            plan = self._plan(t_s, peer, theta0, own_xy, rssi_dbm.get(peer))
+            if plan is not None:
+                plans.append((plate, peer, plan))
+        if not plans:
+            return out
+        own = OwnPath(own_xy, float(own_x[2]), own_speed_mps, own_turn_rate_rps)
+        ctrls = [self.controllers[peer] for _, peer, _ in plans]
+        if self.batched:
+            theta0, belief, model, dither, dz = zip(*(plan for *_, plan in plans), strict=True)
+            headings = pointing_bank.step_all(ctrls, theta0, own, belief, model, dither, dz)
+        else:  # the reference: one antenna at a time
+            headings = [c.step(plan[0], own, *plan[1:]) for c, (*_, plan) in zip(ctrls, plans,
+                                                                                  strict=True)]
+        return out + [PlateCommand(plate, peer, h)
+                      for (plate, peer, _), h in zip(plans, headings, strict=True)]
 
     @staticmethod
     def _bearing_sd(own_xy, track) -> float:
@@ -96,7 +109,10 @@ class AntennaControl:
         rng = math.hypot(x[0] - own_xy[0], x[1] - own_xy[1])
         return math.sqrt(max(p[0, 0] + p[1, 1], 0.0)) / max(rng, 1.0)
 
-    def _mpcm_pi(self, t_s, peer, theta0, own_xy, own_heading, speed, turn, rssi):
+    def _plan(self, t_s, peer, theta0, own_xy, rssi):
+        """Learn from this tick's RSSI; what the antenna's pointing step takes, after
+        ``theta0``: the belief, the learned model, the dither and the altitude difference
+        (None before the neighbour's filter has run)."""
         track = self.est.tracks.get(peer)
         if track is None or track.last is None:
             return None
@@ -111,9 +127,8 @@ class AntennaControl:
                 self.est.set_rssi_model(learner.model, peer)
         belief = NeighbourBelief(tuple(float(v) for v in state), track.intention.current_prior(),
                                  lag_steps=1)
-        own = OwnPath(own_xy, own_heading, speed, turn)
         # without the neighbour's GPS only RSSI locates it, and a symmetric beam gives no
         # bearing unless the pointing varies: keep probing while its fixes are missing
         blind = t_s - self.gps_time.get(peer, -math.inf) > BLIND_AFTER_S
         dither = learner.dither_rad(t_s, PROBE_RAD if blind else 0.0)
-        return self.controllers[peer].step(theta0, own, belief, learner.model, dither, dz)
+        return theta0, belief, learner.model, dither, dz

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 from collections.abc import Mapping
 
 from comms import streams
@@ -32,16 +33,32 @@ from controllers.antenna import AntennaControl
 from controllers.formation import AgentState, FollowerControl
 from controllers.sense_avoid import SenseAndAvoid
 from controllers.wire import Acks, Heard, Neighbour, OwnTelemetry
-from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
+from estimators.onboard import ESTIMATOR_CODES, NeighbourInputs, OnboardEstimators
 
 log = logging.getLogger(__name__)
+
+#: ``SWARMLINK_COMPANION=reference`` runs every companion of a run (in-process, or the
+#: launcher's nodes: they inherit it) with the per-neighbour reference code: the baseline of
+#: ``benchmarks/bench_fullstack.py``. The results are the same (tested); only the cost differs.
+IMPLEMENTATION_ENV = "SWARMLINK_COMPANION"
+
+
+def batched_by_default() -> bool:
+    value = os.environ.get(IMPLEMENTATION_ENV, "batched")
+    if value not in ("batched", "reference"):
+        raise SystemExit(f"{IMPLEMENTATION_ENV}: expected 'batched' or 'reference', "
+                         f"found {value!r}")
+    return value == "batched"
 
 
 class CompanionNode:
     phases = frozenset({Phase.DECIDE})
 
-    def __init__(self, scn: Scenario, sysid: int, keys: Keys) -> None:
+    def __init__(self, scn: Scenario, sysid: int, keys: Keys, batched: bool | None = None) -> None:
         self.scn = scn
+        # all neighbours' filters and all antennas' pointing in one step each; the reference
+        # (one neighbour, one antenna at a time) is kept for the replay test and the bench
+        self.batched = batched_by_default() if batched is None else batched
         self.sysid = sysid
         self.keys = keys
         self.name = companion_node(sysid)
@@ -71,7 +88,7 @@ class CompanionNode:
             if scn.cooperative.follower(sysid) is not None else None
         self.own_velocity: tuple[float, float] | None = None  # the FC's, east and north
         self.estimators = OnboardEstimators(scn, sysid)
-        self.antennas = AntennaControl(scn, sysid, self.estimators)
+        self.antennas = AntennaControl(scn, sysid, self.estimators, batched=self.batched)
         self._unacked_warned = False
         self.plate_peer = {i + 1: m.peer for i, m in enumerate(scn.vehicle(sysid).antennas)}
         self.stages = Stages()
@@ -129,9 +146,15 @@ class CompanionNode:
         out = [self.encoder.pack(wire.estimate_message(
             t_s, self.sysid, est.own.x, est.own.P, est.own_gps, 0.0, ESTIMATOR_CODES["own"]))]
         code = ESTIMATOR_CODES[est.mode]
+        if self.batched:
+            steps = est.neighbours_step(t_s, {p: NeighbourInputs(
+                h.gps_xy, h.gps_time_s, h.rssi_dbm, h.altitude_m) for p, h in heard.items()})
+        else:
+            steps = {peer: est.neighbour_step(peer, t_s, h.gps_xy, h.gps_time_s, h.rssi_dbm,
+                                              h.altitude_m)
+                     for peer in sorted(est.tracks) if (h := heard.get(peer, Heard()))}
         for peer in sorted(est.tracks):
-            h = heard.get(peer, Heard())
-            res = est.neighbour_step(peer, t_s, h.gps_xy, h.gps_time_s, h.rssi_dbm, h.altitude_m)
+            res = steps[peer]
             if res is None:
                 continue
             tr = est.tracks[peer]

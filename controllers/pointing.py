@@ -88,9 +88,16 @@ class PointingController:
     # ---------------------------------------------------------------- model
     def scenarios(self, own: OwnPath, nb: NeighbourBelief):
         """Own positions (N, 2), neighbour positions (B, N, 2) and weights (B, N)."""
+        return (self.own_positions(own),) + self.neighbour_scenarios(nb)
+
+    def own_positions(self, own: OwnPath) -> np.ndarray:
+        """The own path over the horizon, (N, 2)."""
+        return _fly(own.xy[0], own.xy[1], own.heading_rad, own.speed_mps, own.turn_rate_rps,
+                    self.horizon, self.dt)
+
+    def neighbour_scenarios(self, nb: NeighbourBelief) -> tuple[np.ndarray, np.ndarray]:
+        """The neighbour's paths (B, N, 2): kept maneuver, then each MPCM point; weights (B, N)."""
         n, dt = self.horizon, self.dt
-        own_xy = _fly(own.xy[0], own.xy[1], own.heading_rad, own.speed_mps, own.turn_rate_rps,
-                      n, dt)
         x, y, phi, v, w = nb.state
         lag = nb.lag_steps
         keep = _fly(x, y, phi, v, w, n + lag, dt)[None, lag:]
@@ -98,14 +105,14 @@ class PointingController:
         steps = np.arange(1, n + 1) + lag
         still = (1.0 - p) ** steps  # P(no switch yet) at each look-ahead step
         if p == 0.0 or nb.prior.static:
-            return own_xy, keep, still[None, :] / still[None, :]
+            return keep, still[None, :] / still[None, :]
         grid = maneuver_grid(nb.prior)
         sv = grid.points[:, 0]
         sw = sv * grid.points[:, 1]
         switched = _fly(np.full_like(sv, x), np.full_like(sv, y), np.full_like(sv, phi), sv, sw,
                         n + lag, dt)[:, lag:]
         weights = np.vstack([still[None, :], (1.0 - still)[None, :] * grid.weights[:, None]])
-        return own_xy, np.concatenate([keep, switched]), weights
+        return np.concatenate([keep, switched]), weights
 
     def evaluate(self, policies: np.ndarray, theta0: float, own: OwnPath, model: RssiModel,
                  scen, dz_m: float = 0.0) -> np.ndarray:
@@ -138,7 +145,6 @@ class PointingController:
         self.dither = dither_rad
         scen = self.scenarios(own, nb)
         u = np.concatenate([self.policy[1:], self.policy[-1:]])  # warm start
-        r, dt = self.rate_max, self.dt
         best_heading = model.optimum_heading(scen[0], np.einsum("bnk,bn->nk", scen[1],
                                                                 scen[2]))  # (N,)
         self.sweeps = 0
@@ -160,10 +166,7 @@ class PointingController:
         while self.sweeps < self.max_sweeps:
             self.sweeps += 1
             # every single-step change of the policy, evaluated in one call
-            theta = theta0 + np.concatenate([[0.0], np.cumsum((u + own.turn_rate_rps) * dt)])
-            track = wrap_angle(best_heading - theta[:-1]) / dt - own.turn_rate_rps
-            cands = np.clip(np.stack([u, np.full(n, -r), np.full(n, r), np.zeros(n),
-                                      u + 0.25 * r, u - 0.25 * r, track], axis=1), -r, r)
+            cands = self.candidates(u, theta0, best_heading, own.turn_rate_rps)
             c = cands.shape[1]
             policies = np.repeat(u[None], n * c, axis=0)
             policies[np.arange(n * c), np.repeat(rows, c)] = cands.ravel()
@@ -182,11 +185,31 @@ class PointingController:
             if v_new <= value + 1e-9:
                 break
             u, value = candidate, v_new
+        return self.command(u, float(value), actual, theta0, own.turn_rate_rps, dither_rad)
+
+    def candidates(self, u: np.ndarray, theta0, best_heading: np.ndarray,
+                   own_turn_rps: float) -> np.ndarray:
+        """Each step's candidate rates (..., N, 7) around the policies ``u`` (..., N): the
+        current one, the limits, holding, a nudge either way, onto the best heading."""
+        r, dt = self.rate_max, self.dt
+        theta0 = np.asarray(theta0, dtype=float)[..., None]
+        theta = np.concatenate([theta0, theta0 + np.cumsum((u + own_turn_rps) * dt, axis=-1)],
+                               axis=-1)
+        track = wrap_angle(best_heading - theta[..., :-1]) / dt - own_turn_rps
+        lim = np.ones_like(u) * r
+        return np.clip(np.stack([u, -lim, lim, np.zeros_like(u), u + 0.25 * r, u - 0.25 * r,
+                                 track], axis=-1), -r, r)
+
+    def command(self, u: np.ndarray, value: float, actual: float, theta0: float,
+                own_turn_rps: float, dither_rad: float) -> float:
+        """Keep the plan ``u`` (of value V); the heading to reach by the next step: the plan's
+        first step plus the dither, within the rate limit from the actual heading."""
+        r, dt = self.rate_max, self.dt
         self.policy = u
-        self.value = float(value)  # V of the plan kept (evaluated when it was accepted)
-        target = theta0 + (u[0] + own.turn_rate_rps) * dt + dither_rad
-        step = max(-r * dt, min(r * dt, wrap_angle(target - actual - own.turn_rate_rps * dt)))
-        return wrap_angle(actual + own.turn_rate_rps * dt + step)
+        self.value = value  # V of the plan kept (evaluated when it was accepted)
+        target = theta0 + (u[0] + own_turn_rps) * dt + dither_rad
+        step = max(-r * dt, min(r * dt, wrap_angle(target - actual - own_turn_rps * dt)))
+        return wrap_angle(actual + own_turn_rps * dt + step)
 
     def _slew(self, theta0: float, best_heading: np.ndarray, own_turn_rps: float) -> np.ndarray:
         """The policy that turns onto ``best_heading[l]`` at each step as fast as allowed."""

@@ -20,11 +20,13 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from comms.angles import compass_deg_to_enu_rad, wrap_angle
 from comms.geometry import torus_delta
 from comms.scenario import Scenario
+from estimators import neighbour_bank
 from estimators.intention import IntentionEstimate, IntentionEstimator
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement, StepResult
 from estimators.rssi_model import RssiModel
@@ -48,6 +50,16 @@ class OwnInputs:
     speed_mps: float  # flown from t_k to t_k+1
     turn_rate_rps: float
     plate_yaw_rad: dict[int, float] = field(default_factory=dict)  # peer -> yaw rel. body, CCW
+    altitude_m: float | None = None
+
+
+@dataclass(frozen=True)
+class NeighbourInputs:
+    """What arrived from one neighbour at a tick (None: nothing of that kind)."""
+
+    gps_xy: tuple[float, float] | None = None
+    gps_time_s: float | None = None
+    rssi_dbm: float | None = None
     altitude_m: float | None = None
 
 
@@ -137,27 +149,60 @@ class OnboardEstimators:
         tr = self.tracks.get(peer)
         if tr is None:
             return None
-        target_s = t_s - self.dt_s
+        if self._due(tr, t_s, peer_altitude_m):
+            gps = self._fix(tr, t_s, gps_xy, gps_time_s)
+            self._advance(tr, t_s, tr.ukf.step(gps, tr.pending_rssi,
+                                               tr.intention.current_prior()), gps)
+        self._keep_rssi(tr, rssi_dbm)
+        return tr.last
+
+    def neighbours_step(self, t_s: float, heard: Mapping[int, NeighbourInputs]
+                        ) -> dict[int, StepResult | None]:
+        """`neighbour_step` for every track, with all due filters in one batched step
+        (`estimators.neighbour_bank`); a track missing from ``heard`` heard nothing."""
+        due = []
+        for peer, tr in sorted(self.tracks.items()):
+            h = heard.get(peer, NeighbourInputs())
+            if self._due(tr, t_s, h.altitude_m):
+                due.append((tr, self._fix(tr, t_s, h.gps_xy, h.gps_time_s)))
+        steps = neighbour_bank.step_all([tr.ukf for tr, _ in due], [g for _, g in due],
+                                        [tr.pending_rssi for tr, _ in due],
+                                        [tr.intention.current_prior() for tr, _ in due])
+        for (tr, gps), res in zip(due, steps, strict=True):
+            self._advance(tr, t_s, res, gps)
+        for peer, tr in self.tracks.items():
+            self._keep_rssi(tr, heard.get(peer, NeighbourInputs()).rssi_dbm)
+        return {peer: tr.last for peer, tr in self.tracks.items()}
+
+    def _due(self, tr: NeighbourTrack, t_s: float, peer_altitude_m: float | None) -> bool:
+        """Whether the track's filter steps at tick t_s (to t_s - dt)."""
         if peer_altitude_m is not None:
             tr.peer_altitude_m = peer_altitude_m
-        if target_s >= tr.t_s + 0.5 * self.dt_s:
-            fresh = gps_time_s is not None and abs(gps_time_s - target_s) < 0.5 * self.dt_s
-            gps = gps_xy if fresh else None
-            tr.last = tr.ukf.step(self._nearest_image(gps, tr.ukf.x), tr.pending_rssi,
-                                  tr.intention.current_prior())
-            self._wrap_into_torus(tr.ukf.x)
-            tr.last_gps = gps if tr.last.used_gps else None
-            tr.t_s = target_s
-            tr.intention.update(target_s, float(tr.last.keep[3]), float(tr.last.keep[4]))
+        return t_s - self.dt_s >= tr.t_s + 0.5 * self.dt_s
+
+    def _fix(self, tr: NeighbourTrack, t_s: float, gps_xy, gps_time_s):
+        """The relayed fix, if it was taken at t_s - dt, as the image nearest the track."""
+        target_s = t_s - self.dt_s
+        fresh = gps_time_s is not None and abs(gps_time_s - target_s) < 0.5 * self.dt_s
+        return self._nearest_image(gps_xy if fresh else None, tr.ukf.x)
+
+    def _advance(self, tr: NeighbourTrack, t_s: float, res: StepResult, gps) -> None:
+        tr.last = res
+        self._wrap_into_torus(tr.ukf.x)
+        tr.last_gps = gps if res.used_gps else None
+        tr.t_s = t_s - self.dt_s
+        tr.intention.update(tr.t_s, float(res.keep[3]), float(res.keep[4]))
+
+    def _keep_rssi(self, tr: NeighbourTrack, rssi_dbm: float | None) -> None:
+        """This tick's RSSI, with the own geometry of now, for the track's next step."""
         tr.pending_rssi = None
-        antenna = self.own_antenna.get(peer)
-        sensitivity = self.scn.radio.sensitivity_dbm
-        if rssi_dbm is not None and antenna is not None and rssi_dbm >= sensitivity:
+        antenna = self.own_antenna.get(tr.peer)
+        if rssi_dbm is not None and antenna is not None \
+                and rssi_dbm >= self.scn.radio.sensitivity_dbm:
             own = self.own.x
             dz = (tr.peer_altitude_m or 0.0) - self.own_altitude_m
             tr.pending_rssi = RssiMeasurement(rssi_dbm, (float(own[0]), float(own[1])), antenna,
                                               dz)
-        return tr.last
 
     def _nearest_image(self, xy: tuple[float, float] | None,
                        estimate) -> tuple[float, float] | None:
