@@ -20,7 +20,7 @@ import numpy as np
 from comms import params, streams
 from comms.angles import enu_rad_to_compass_deg
 from comms.channel import Channel, VehicleTruth
-from comms.codec import DecodeStats, Encoder, decode, frames
+from comms.codec import DecodeStats, Encoder, decode, scan
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
@@ -75,7 +75,8 @@ class CommsNode:
             self._control(msg)
         truths = truths_from({s: inputs.get(keys.truth(s), b"") for s in self.scn.sysids},
                              self.stats)
-        sent = {s: [raw for _msg, raw in frames(inputs.get(keys.radio_tx(s), b""), self.stats)]
+        # a radio forwards bytes: the frames are only delimited and checked, not decoded
+        sent = {s: [raw for _id, raw in scan(inputs.get(keys.radio_tx(s), b""), self.stats)]
                 for s in self.scn.sysids}
         table, masks = self.channel.step(truths, {s: len(f) for s, f in sent.items()}, self.rng)
         us = int(round(t_s * 1e6))
