@@ -43,6 +43,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_antenna_dt.py
 	$(BIN)/python benchmarks/bench_formation.py
 	$(BIN)/python benchmarks/bench_lockstep.py
+	$(BIN)/python benchmarks/bench_companion.py
 	$(BIN)/python benchmarks/bench_fullstack.py
 	$(BIN)/python benchmarks/bench_hosts.py
 	$(BIN)/python benchmarks/bench_recorder.py

@@ -38,6 +38,14 @@ def wrap_angle(angle_rad):
     return wrapped + TWO_PI if wrapped <= -math.pi else wrapped
 
 
+def wrap_angle_one(angle_rad: float) -> float:
+    """`wrap_angle`'s array arithmetic (the nearest whole turn subtracted) on one float: the
+    form compiled kernels use (numba compiles it where it is used), so that their angles
+    round as the array code's do."""
+    t = -np.rint(angle_rad * (1.0 / TWO_PI)) * TWO_PI + angle_rad
+    return t + TWO_PI if t <= -math.pi else t
+
+
 def compass_deg_to_enu_rad(heading_deg: float) -> float:
     """Compass heading (deg, clockwise from North) to ENU heading (rad from East, CCW)."""
     return wrap_angle(math.radians(90.0 - heading_deg))

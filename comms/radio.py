@@ -105,8 +105,41 @@ def free_space_db(tx_power_dbm: float, frequency_hz: float, distance_sq_m2,
     out = np.maximum(d2, 1e-4, out=out) if out is not None else np.array(np.maximum(d2, 1e-4))
     np.log(out, out=out)
     out *= -10.0 / math.log(10.0)  # -10 log10(d^2) = -20 log10(d)
-    out += tx_power_dbm + 20.0 * math.log10(wavelength_m(frequency_hz) / (4.0 * math.pi))
+    out += free_space_offset_db(tx_power_dbm, frequency_hz)
     return out if out.ndim else out[()]  # a scalar distance gives a scalar
+
+
+def free_space_offset_db(tx_power_dbm: float, frequency_hz: float) -> float:
+    """The part of `free_space_db` that does not depend on the distance: P_t + 20 log10(lambda
+    / (4 pi))."""
+    return tx_power_dbm + 20.0 * math.log10(wavelength_m(frequency_hz) / (4.0 * math.pi))
+
+
+# Scalar forms of the formulas above, step for step the arithmetic of the array code, for
+# compiled kernels (numba compiles them where they are used: `controllers.pointing_bank`);
+# tests check them against the array code.
+def free_space_one(offset_db: float, distance_sq_m2: float) -> float:
+    """`free_space_db` of one squared distance, given `free_space_offset_db`."""
+    return math.log(max(distance_sq_m2, 1e-4)) * (-10.0 / math.log(10.0)) + offset_db
+
+
+def gain_one(delta_rad: float, gain_max_dbi: float, gain_min_dbi: float, elements: int,
+             pi_spacing: float, boresight_factor: float) -> float:
+    """`Pattern.gain_dbi` of one angle (``pi_spacing``: pi times the element spacing in
+    wavelengths; ``boresight_factor``: `Pattern.boresight_factor`)."""
+    c = math.cos(delta_rad) - 1.0
+    c *= pi_spacing
+    c -= math.pi / (2 * elements)
+    c = math.cos(c)
+    if elements == 1:
+        u = 1.0
+    else:
+        c2 = c + c
+        u_prev, u = 1.0, c2
+        for _ in range(elements - 2):
+            u_prev, u = u, c2 * u - u_prev
+        u /= elements
+    return abs(u) * ((gain_max_dbi - gain_min_dbi) / boresight_factor) + gain_min_dbi
 
 
 def free_space_dbm(tx_power_dbm: float, frequency_hz: float, distance_m) -> np.ndarray:

@@ -28,12 +28,12 @@ from comms.scenario import Scenario
 from comms.shell import node_main
 from comms.signing import Signer, parse_key
 from comms.stages import Stages
-from controllers import wire
+from controllers import pointing_bank, wire
 from controllers.antenna import AntennaControl
 from controllers.formation import AgentState, FollowerControl
 from controllers.sense_avoid import SenseAndAvoid
 from controllers.wire import Acks, Heard, Neighbour, OwnTelemetry
-from estimators.onboard import ESTIMATOR_CODES, NeighbourInputs, OnboardEstimators
+from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
 
 log = logging.getLogger(__name__)
 
@@ -147,12 +147,13 @@ class CompanionNode:
             t_s, self.sysid, est.own.x, est.own.P, est.own_gps, 0.0, ESTIMATOR_CODES["own"]))]
         code = ESTIMATOR_CODES[est.mode]
         if self.batched:
-            steps = est.neighbours_step(t_s, {p: NeighbourInputs(
-                h.gps_xy, h.gps_time_s, h.rssi_dbm, h.altitude_m) for p, h in heard.items()})
-        else:
-            steps = {peer: est.neighbour_step(peer, t_s, h.gps_xy, h.gps_time_s, h.rssi_dbm,
-                                              h.altitude_m)
-                     for peer in sorted(est.tracks) if (h := heard.get(peer, Heard()))}
+            steps = est.neighbours_step(t_s, heard)
+        else:  # the reference: one neighbour at a time
+            steps = {}
+            for peer in sorted(est.tracks):
+                h = heard.get(peer, Heard())
+                steps[peer] = est.neighbour_step(peer, t_s, h.gps_xy, h.gps_time_s, h.rssi_dbm,
+                                                 h.altitude_m)
         for peer in sorted(est.tracks):
             res = steps[peer]
             if res is None:
@@ -227,6 +228,12 @@ class CompanionNode:
                 + f"; commands acked {a.accepted}, refused {a.refused}"
                 + f"; gimbal commands sent {a.gimbal_sent}, acked {a.gimbal_accepted}, "
                 f"refused {a.gimbal_refused}")
+
+
+def warm_up() -> None:
+    """Compile the batched companion's kernels (or load them from numba's cache): the fork
+    server calls this once before it forks the companions."""
+    pointing_bank.warm_up()
 
 
 def main(argv: list[str] | None = None) -> int:

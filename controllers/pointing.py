@@ -72,6 +72,22 @@ def _fly(x, y, phi, v, w, steps: int, dt: float) -> np.ndarray:
     return out
 
 
+def fly_into(out, x: float, y: float, phi: float, v: float, w: float, skip: int,
+             dt: float) -> None:
+    """`_fly`'s positions after steps skip+1 .. skip+len(out), into ``out`` (len, 2): the same
+    sums in the same order on scalars, the form compiled kernels use
+    (`controllers.pointing_bank`)."""
+    cx = cy = 0.0
+    step = v * dt
+    for m in range(skip + len(out)):
+        heading = phi + (w * dt) * m
+        cx += step * math.cos(heading)
+        cy += step * math.sin(heading)
+        if m >= skip:
+            out[m - skip, 0] = x + cx
+            out[m - skip, 1] = y + cy
+
+
 class PointingController:
     def __init__(self, dt_s: float, rate_max_rps: float, *, horizon_s: float = 1.0,
                  discount_per_100ms: float = 0.9, max_sweeps: int = 3) -> None:
@@ -141,7 +157,7 @@ class PointingController:
         a dither offsets the pointing, it does not accumulate.
         """
         actual = theta0
-        theta0 = wrap_angle(actual - self.dither)
+        theta0 = self.nominal_heading(actual)
         self.dither = dither_rad
         scen = self.scenarios(own, nb)
         u = np.concatenate([self.policy[1:], self.policy[-1:]])  # warm start
@@ -186,6 +202,10 @@ class PointingController:
                 break
             u, value = candidate, v_new
         return self.command(u, float(value), actual, theta0, own.turn_rate_rps, dither_rad)
+
+    def nominal_heading(self, actual: float) -> float:
+        """The heading the plan runs on: the actual one minus the dither applied last step."""
+        return wrap_angle(actual - self.dither)
 
     def candidates(self, u: np.ndarray, theta0, best_heading: np.ndarray,
                    own_turn_rps: float) -> np.ndarray:

@@ -1,106 +1,83 @@
-"""The MPCM policy iteration of `controllers.pointing` for all of a companion's antennas at
-once (issue 17).
+"""The MPCM policy iteration of `controllers.pointing` for all of a companion's antennas in
+one compiled call (issue 17).
 
-`PointingController.step` is the reference: one antenna, all its candidate
-policies in one vectorised evaluation, up to 8 evaluations a step. With A
-antennas that is A times the same dozen numpy calls on arrays of a few
-thousand numbers, and the calls, not the arithmetic, are most of the cost.
-`step_all` stacks the antennas on a leading axis:
+`PointingController.step` is the reference: one antenna, its candidate
+policies in one vectorised numpy evaluation, up to 8 evaluations a step. Its
+cost is numpy's per-call overhead on arrays of a few thousand numbers (about
+400 calls a step), not arithmetic. `step_all` packs each antenna's inputs (its
+neighbour belief and MPCM points, its learned model, its warm start) into a few
+arrays and runs everything between the reference's first and last lines in
+`_iterate`, one function compiled by numba: the neighbour's paths, the link
+geometry, the best heading, the slew start, the evaluations and the
+improvement sweeps. The nominal heading and the command stay the controller's
+own methods.
 
-* every antenna's scenarios (its neighbour's kept and switched paths; the own
-  path is one for all) are padded to the same number of branches, the padding
-  with weight 0, which adds exactly 0 to every expectation;
-* the evaluation of a set of policies is one call for all antennas: the pattern
-  (`comms.radio.Pattern`) takes each antenna's learned G_max and G_min as
-  arrays, and each antenna's shift is in its geometry (`RssiModel.link_geometry`);
-* the improvement sweeps run in lockstep; an antenna whose policy stopped
-  improving keeps it while the others go on (the reference's ``break``).
+The compiled code is the reference's loops on scalars, written once as plain
+functions in the formulas' homes (`comms.angles.wrap_angle_one`,
+`comms.radio.gain_one` and `free_space_one`, `controllers.pointing.fly_into`,
+each tested against its array form) and compiled here. So the policies, values
+and headings are the reference's to rounding: the replay test
+(`tests/unit/controllers/test_batched_companion.py`) compares them to 1e-9.
+One saving beyond the calls: a candidate differs from the current policy in one
+step l, so its expected RSSI before l is the current policy's (kept, not
+recomputed).
 
-The candidates, the slew start and the command are the controller's own
-methods, so the per-antenna arithmetic is the reference's; the replay test
-(`tests/unit/controllers/test_batched_companion.py`) compares the headings,
-policies and values to 1e-9.
+numba compiles the kernel once and caches it beside this file
+(``__pycache__``); the fork server calls `warm_up` before it forks, so every
+companion of a run starts with the compiled code (``benchmarks/bench_companion.py``
+prints the compile and cache-load times).
 """
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 
-from comms.angles import wrap_angle
-from controllers.pointing import NeighbourBelief, OwnPath, PointingController
+from comms.angles import wrap_angle_one
+from comms.radio import free_space_offset_db, free_space_one, gain_one
+from controllers.pointing import NeighbourBelief, OwnPath, PointingController, fly_into
+from estimators.neighbour import maneuver_grid
 from estimators.rssi_model import RssiModel
 
 
 def step_all(ctrls: Sequence[PointingController], actual: Sequence[float], own: OwnPath,
              beliefs: Sequence[NeighbourBelief], models: Sequence[RssiModel],
              dithers: Sequence[float], dz_m: Sequence[float]) -> list[float]:
-    """``[c.step(a, own, b, m, d, z) for ...]``, batched; the headings to reach."""
-    if len(ctrls) < 2 or not _stackable(ctrls, models):
+    """``[c.step(a, own, b, m, d, z) for ...]`` in one compiled call; the headings."""
+    if not _stackable(ctrls, models):
         return [c.step(a, own, b, m, d, z) for c, a, b, m, d, z
                 in zip(ctrls, actual, beliefs, models, dithers, dz_m, strict=True)]
-    c0 = ctrls[0]
+    c0, m0 = ctrls[0], models[0]
     n_a, n, dt, turn = len(ctrls), c0.horizon, c0.dt, own.turn_rate_rps
-    theta0 = np.array([wrap_angle(a - c.dither) for a, c in zip(actual, ctrls, strict=True)])
+    grids = [None if p == 0.0 or b.prior.static else maneuver_grid(b.prior)
+             for b in beliefs for p in (b.prior.switch_probability(dt),)]
+    n_g = max((len(g.weights) for g in grids if g is not None), default=0)
+    grid = np.zeros((n_a, 3, n_g))  # speed, curvature, weight of each MPCM point
+    n_grid = np.zeros(n_a, dtype=np.int64)
+    for i, g in enumerate(grids):
+        if g is not None:
+            n_grid[i] = len(g.weights)
+            grid[i, 0, :n_grid[i]], grid[i, 1, :n_grid[i]] = g.points[:, 0], g.points[:, 1]
+            grid[i, 2, :n_grid[i]] = g.weights
+    theta0 = np.array([c.nominal_heading(a) for c, a in zip(ctrls, actual, strict=True)])
     for c, d in zip(ctrls, dithers, strict=True):
         c.dither = d
-    own_xy = c0.own_positions(own)
-    scen = [c.neighbour_scenarios(b) for c, b in zip(ctrls, beliefs, strict=True)]
-    n_b = max(len(w) for _, w in scen)
-    paths = np.empty((n_a, n_b, n, 2))
-    weights = np.zeros((n_a, n_b, n))
-    optimum = np.empty((n_a, 1, n_b, n))
-    base = np.empty((n_a, 1, n_b, n))
-    best_heading = np.empty((n_a, n))
-    for i, ((xy, w), m, z) in enumerate(zip(scen, models, dz_m, strict=True)):
-        paths[i, :len(w)], paths[i, len(w):] = xy, xy[:1]  # padding: weight 0
-        weights[i, :len(w)] = w
-        best_heading[i] = m.optimum_heading(own_xy, np.einsum("bnk,bn->nk", xy, w))
-        geometry = m.link_geometry(own_xy[None, None], paths[i][None], z)
-        optimum[i], base[i] = geometry
-    gain_max = np.array([m.gain_max_dbi for m in models])[:, None, None, None]
-    gain_min = np.array([m.gain_min_dbi for m in models])[:, None, None, None]
-    pattern = models[0].pattern
-    disc = c0.discount ** np.arange(n)
-
-    def values(policies: np.ndarray) -> np.ndarray:
-        """V of policies (A, C, N): `PointingController._values` for every antenna."""
-        theta = theta0[:, None, None] + np.cumsum((policies + turn) * dt, axis=2)
-        z = base + pattern.gain_dbi(optimum - theta[:, :, None, :], gain_max, gain_min)
-        return np.einsum("acbn,abn->acn", z, weights) @ disc
-
-    u = np.concatenate([np.stack([c.policy[1:] for c in ctrls]),
-                        np.stack([c.policy[-1:] for c in ctrls])], axis=1)  # warm starts
-    value = values(u[:, None])[:, 0]
-    slew = np.stack([c._slew(t, b, turn) for c, t, b in zip(ctrls, theta0, best_heading,
-                                                          strict=True)])
-    v_slew = values(slew[:, None])[:, 0]
-    better = v_slew > value
-    u, value = np.where(better[:, None], slew, u), np.where(better, v_slew, value)
-    rows, ants = np.arange(n), np.arange(n_a)
-    active = np.ones(n_a, dtype=bool)
-    sweeps = np.zeros(n_a, dtype=int)
-    while active.any() and sweeps.max() < c0.max_sweeps:
-        sweeps[active] += 1
-        cands = c0.candidates(u, theta0, best_heading, turn)  # (A, N, 7)
-        k_c = cands.shape[2]
-        policies = np.repeat(u[:, None], n * k_c, axis=1)
-        policies[:, np.arange(n * k_c), np.repeat(rows, k_c)] = cands.reshape(n_a, -1)
-        tried = values(policies).reshape(n_a, n, k_c)
-        combined = cands[ants[:, None], rows[None, :], np.argmax(tried, axis=2)]
-        v_combined = values(combined[:, None])[:, 0]
-        flat = np.argmax(tried.reshape(n_a, -1), axis=1)
-        j, k = np.divmod(flat, k_c)
-        v_single = tried[ants, j, k]
-        single = u.copy()
-        single[ants, j] = cands[ants, j, k]
-        use_combined = v_combined >= v_single
-        candidate = np.where(use_combined[:, None], combined, single)
-        v_new = np.where(use_combined, v_combined, v_single)
-        active &= v_new > value + 1e-9
-        u = np.where(active[:, None], candidate, u)
-        value = np.where(active, v_new, value)
+    params = np.array([(m.shift_rad, m.gain_max_dbi, m.gain_min_dbi, m.peer_gain_dbi,
+                        free_space_offset_db(m.tx_power_dbm, m.frequency_hz), z,
+                        b.prior.switch_probability(dt))
+                       for m, z, b in zip(models, dz_m, beliefs, strict=True)])
+    u, value, sweeps = _iterate(
+        np.array([own.xy[0], own.xy[1], own.heading_rad, own.speed_mps, turn]),
+        np.array([b.state for b in beliefs], dtype=float),
+        np.array([b.lag_steps for b in beliefs], dtype=np.int64), grid, n_grid, params,
+        theta0, np.stack([np.concatenate([c.policy[1:], c.policy[-1:]]) for c in ctrls]),
+        m0.pattern.elements, math.pi * m0.pattern.spacing_wavelengths,
+        m0.pattern.boresight_factor, c0.discount ** np.arange(n), dt, c0.rate_max,
+        c0.max_sweeps)
     out = []
     for i, c in enumerate(ctrls):
         c.sweeps = int(sweeps[i])
@@ -110,8 +87,169 @@ def step_all(ctrls: Sequence[PointingController], actual: Sequence[float], own: 
 
 
 def _stackable(ctrls: Sequence[PointingController], models: Sequence[RssiModel]) -> bool:
-    """Whether the antennas share the horizon, rates and pattern that one stack needs."""
+    """Whether the antennas share the horizon, rates and pattern that one call needs."""
     c0, m0 = ctrls[0], models[0]
     return all((c.horizon, c.dt, c.rate_max, c.discount, c.max_sweeps)
                == (c0.horizon, c0.dt, c0.rate_max, c0.discount, c0.max_sweeps)
                for c in ctrls) and all(m.pattern == m0.pattern for m in models)
+
+
+# ----------------------------------------------------------------------------- compiled
+_wrap = numba.njit(cache=True)(wrap_angle_one)
+_gain = numba.njit(cache=True)(gain_one)
+_free_space = numba.njit(cache=True)(free_space_one)
+_fly = numba.njit(cache=True)(fly_into)
+
+
+@numba.njit(cache=True)
+def _scenarios(own_xy, nb, lag: int, p_switch: float, n_grid: int, grid, params, dt: float,
+               paths, optimum, base, weights, best) -> int:
+    """`PointingController.neighbour_scenarios`, the link geometry (`RssiModel.link_geometry`)
+    and the best heading of one antenna, into the scratch arrays; the number of branches."""
+    n = own_xy.shape[0]
+    shift, peer_gain, offset, dz = params[0], params[3], params[4], params[5]
+    x, y, phi, v, w = nb[0], nb[1], nb[2], nb[3], nb[4]
+    _fly(paths[0], x, y, phi, v, w, lag, dt)
+    for g in range(n_grid):
+        _fly(paths[1 + g], x, y, phi, grid[0, g], grid[0, g] * grid[1, g], lag, dt)
+    for step in range(n):
+        still = (1.0 - p_switch) ** float(step + 1 + lag)
+        if n_grid == 0:
+            weights[0, step] = still / still
+        else:
+            weights[0, step] = still
+            for g in range(n_grid):
+                weights[1 + g, step] = (1.0 - still) * grid[2, g]
+    n_b = 1 + n_grid
+    for step in range(n):
+        mx = my = 0.0
+        for b in range(n_b):
+            dx = paths[b, step, 0] - own_xy[step, 0]
+            dy = paths[b, step, 1] - own_xy[step, 1]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            optimum[b, step] = math.atan2(dy, dx) + shift
+            base[b, step] = _free_space(offset, d * d) + peer_gain
+            mx += paths[b, step, 0] * weights[b, step]
+            my += paths[b, step, 1] * weights[b, step]
+        best[step] = math.atan2(my - own_xy[step, 1], mx - own_xy[step, 0]) + shift
+    return n_b
+
+
+@numba.njit(cache=True)
+def _expected(policy, start: int, theta0: float, cum_start: float, n_b: int, optimum, base,
+              weights, g_max: float, g_min: float, elements: int, pi_spacing: float,
+              boresight: float, turn: float, dt: float, out) -> None:
+    """Expected RSSI ``out[n]`` of ``policy`` for the steps n >= start (`PointingController.
+    _values` before the discount), the plan's turn before ``start`` being ``cum_start``."""
+    cum = cum_start
+    for step in range(start, len(policy)):
+        cum += (policy[step] + turn) * dt
+        theta = theta0 + cum
+        e = 0.0
+        for b in range(n_b):
+            e += (base[b, step] + _gain(optimum[b, step] - theta, g_max, g_min, elements,
+                                        pi_spacing, boresight)) * weights[b, step]
+        out[step] = e
+
+
+@numba.njit(cache=True)
+def _discounted(e, disc) -> float:
+    v = 0.0
+    for step in range(len(disc)):
+        v += e[step] * disc[step]
+    return v
+
+
+@numba.njit(cache=True)
+def _iterate(own, nbs, lags, grids, n_grids, params, theta0, u0, elements, pi_spacing,
+             boresight, disc, dt, rate, max_sweeps):
+    """`PointingController.step` between its first and last lines for every antenna: the
+    policies kept, their values and the sweeps run."""
+    n_a, n = u0.shape
+    n_c, turn = 7, own[4]
+    n_bmax = 1 + grids.shape[2]
+    own_xy = np.empty((n, 2))
+    _fly(own_xy, own[0], own[1], own[2], own[3], own[4], 0, dt)
+    paths = np.empty((n_bmax, n, 2))
+    optimum, base = np.empty((n_bmax, n)), np.empty((n_bmax, n))
+    weights, best = np.empty((n_bmax, n)), np.empty(n)
+    u_out, v_out = np.empty((n_a, n)), np.empty(n_a)
+    sweeps_out = np.zeros(n_a, dtype=np.int64)
+    e_u, e_c, cum_u = np.empty(n), np.empty(n), np.empty(n + 1)
+    cands, tried = np.empty((n, n_c)), np.empty((n, n_c))
+    slew = np.empty(n)
+    for a in range(n_a):
+        n_b = _scenarios(own_xy, nbs[a], lags[a], params[a, 6], n_grids[a], grids[a],
+                         params[a], dt, paths, optimum, base, weights, best)
+        g_max, g_min, t0 = params[a, 1], params[a, 2], theta0[a]
+        # the warm start, and the slew onto each step's best heading (`_slew`)
+        u = u0[a].copy()
+        _expected(u, 0, t0, 0.0, n_b, optimum, base, weights, g_max, g_min, elements,
+                  pi_spacing, boresight, turn, dt, e_u)
+        value = _discounted(e_u, disc)
+        theta = t0
+        for step in range(n):
+            slew[step] = min(rate, max(-rate, _wrap(best[step] - theta) / dt - turn))
+            theta += (slew[step] + turn) * dt
+        _expected(slew, 0, t0, 0.0, n_b, optimum, base, weights, g_max, g_min, elements,
+                  pi_spacing, boresight, turn, dt, e_c)
+        v_slew = _discounted(e_c, disc)
+        if v_slew > value:
+            u[:] = slew
+            value = v_slew
+        sweeps = 0
+        while sweeps < max_sweeps:
+            sweeps += 1
+            _expected(u, 0, t0, 0.0, n_b, optimum, base, weights, g_max, g_min, elements,
+                      pi_spacing, boresight, turn, dt, e_u)
+            cum_u[0] = 0.0
+            for step in range(n):
+                cum_u[step + 1] = cum_u[step] + (u[step] + turn) * dt
+            for step in range(n):  # `PointingController.candidates`
+                track = _wrap(best[step] - (t0 + cum_u[step])) / dt - turn
+                row = (u[step], -rate, rate, 0.0, u[step] + 0.25 * rate,
+                       u[step] - 0.25 * rate, track)
+                for k in range(n_c):
+                    cands[step, k] = min(max(row[k], -rate), rate)
+            # each single-step change: before its step its expected RSSI is u's
+            for step in range(n):
+                e_c[:step] = e_u[:step]
+                held = u[step]
+                for k in range(n_c):
+                    u[step] = cands[step, k]
+                    _expected(u, step, t0, cum_u[step], n_b, optimum, base, weights, g_max,
+                              g_min, elements, pi_spacing, boresight, turn, dt, e_c)
+                    tried[step, k] = _discounted(e_c, disc)
+                u[step] = held
+            combined = np.empty(n)
+            for step in range(n):
+                combined[step] = cands[step, np.argmax(tried[step])]
+            _expected(combined, 0, t0, 0.0, n_b, optimum, base, weights, g_max, g_min,
+                      elements, pi_spacing, boresight, turn, dt, e_c)
+            v_combined = _discounted(e_c, disc)
+            flat = np.argmax(tried)
+            j, k = flat // n_c, flat % n_c
+            if v_combined >= tried[j, k]:
+                candidate, v_new = combined, v_combined
+            else:
+                candidate = u.copy()
+                candidate[j] = cands[j, k]
+                v_new = tried[j, k]
+            if v_new <= value + 1e-9:
+                break
+            u, value = candidate, v_new
+        u_out[a] = u
+        v_out[a] = value
+        sweeps_out[a] = sweeps
+    return u_out, v_out, sweeps_out
+
+
+def warm_up() -> float:
+    """Compile (or load from the cache) the kernel on a small problem; the seconds taken."""
+    t0 = time.perf_counter()
+    n = 3
+    _iterate(np.array([0.0, 0.0, 0.0, 10.0, 0.0]), np.array([[100.0, 0.0, 0.0, 10.0, 0.0]]),
+             np.ones(1, dtype=np.int64), np.full((1, 3, 1), 0.5), np.ones(1, dtype=np.int64),
+             np.array([[0.0, 10.0, -10.0, 10.0, -40.0, 0.0, 0.1]]), np.zeros(1),
+             np.zeros((1, n)), 4, math.pi * 0.25, 1.0, np.ones(n), 0.1, 1.0, 3)
+    return time.perf_counter() - t0

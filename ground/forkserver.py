@@ -154,7 +154,11 @@ class Server:
 
 def main() -> int:
     for module in PRELOAD:
-        importlib.import_module(module)
+        # a node module's compiled kernels, if it has any, are compiled (or loaded from
+        # numba's cache) here, once, so that no fork compiles its own
+        warm_up = getattr(importlib.import_module(module), "warm_up", None)
+        if warm_up is not None:
+            warm_up()
     Server().serve()
     return 0
 
