@@ -56,5 +56,6 @@ lint: $(STAMP)
 dialect: $(STAMP)
 	$(BIN)/python -m comms.dialect.generate
 
-clean:
+clean:  # also numba's kernel caches, which live in __pycache__
 	rm -rf $(VENV) runs .pytest_cache
+	find . -name __pycache__ -not -path './.venv/*' -prune -exec rm -rf {} +

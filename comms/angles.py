@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba.extending import register_jitable
 
 TWO_PI = 2.0 * math.pi
 
@@ -38,10 +39,11 @@ def wrap_angle(angle_rad):
     return wrapped + TWO_PI if wrapped <= -math.pi else wrapped
 
 
+@register_jitable
 def wrap_angle_one(angle_rad: float) -> float:
     """`wrap_angle`'s array arithmetic (the nearest whole turn subtracted) on one float: the
-    form compiled kernels use (numba compiles it where it is used), so that their angles
-    round as the array code's do."""
+    form compiled kernels use, so that their angles round as the array code's do. Plain
+    Python when called from Python; numba compiles it into a kernel that calls it."""
     t = -np.rint(angle_rad * (1.0 / TWO_PI)) * TWO_PI + angle_rad
     return t + TWO_PI if t <= -math.pi else t
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba.extending import register_jitable
 
 from comms.angles import wrap_angle
 
@@ -116,13 +117,16 @@ def free_space_offset_db(tx_power_dbm: float, frequency_hz: float) -> float:
 
 
 # Scalar forms of the formulas above, step for step the arithmetic of the array code, for
-# compiled kernels (numba compiles them where they are used: `controllers.pointing_bank`);
-# tests check them against the array code.
+# compiled kernels: plain Python when called from Python, compiled by numba into a kernel
+# that calls them (`controllers.pointing_bank`, `estimators.neighbour_bank`); tests check
+# them against the array code.
+@register_jitable
 def free_space_one(offset_db: float, distance_sq_m2: float) -> float:
     """`free_space_db` of one squared distance, given `free_space_offset_db`."""
     return math.log(max(distance_sq_m2, 1e-4)) * (-10.0 / math.log(10.0)) + offset_db
 
 
+@register_jitable
 def gain_one(delta_rad: float, gain_max_dbi: float, gain_min_dbi: float, elements: int,
              pi_spacing: float, boresight_factor: float) -> float:
     """`Pattern.gain_dbi` of one angle (``pi_spacing``: pi times the element spacing in

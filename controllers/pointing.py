@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba.extending import register_jitable
 
 from comms.angles import wrap_angle
 from comms.timebase import per_step, ticks_in
@@ -72,6 +73,7 @@ def _fly(x, y, phi, v, w, steps: int, dt: float) -> np.ndarray:
     return out
 
 
+@register_jitable
 def fly_into(out, x: float, y: float, phi: float, v: float, w: float, skip: int,
              dt: float) -> None:
     """`_fly`'s positions after steps skip+1 .. skip+len(out), into ``out`` (len, 2): the same

@@ -12,10 +12,11 @@ geometry, the best heading, the slew start, the evaluations and the
 improvement sweeps. The nominal heading and the command stay the controller's
 own methods.
 
-The compiled code is the reference's loops on scalars, written once as plain
-functions in the formulas' homes (`comms.angles.wrap_angle_one`,
-`comms.radio.gain_one` and `free_space_one`, `controllers.pointing.fly_into`,
-each tested against its array form) and compiled here. So the policies, values
+The compiled code is the reference's loops on scalars; the formulas are written
+once, as plain functions in their homes (`comms.angles.wrap_angle_one`,
+`comms.radio.gain_one`, `estimators.rssi_model.link_geometry_one`,
+`controllers.pointing.fly_into`; numba's ``register_jitable``: plain Python when
+called from Python), each tested against its array form. So the policies, values
 and headings are the reference's to rounding: the replay test
 (`tests/unit/controllers/test_batched_companion.py`) compares them to 1e-9.
 One saving beyond the calls: a candidate differs from the current policy in one
@@ -23,7 +24,8 @@ step l, so its expected RSSI before l is the current policy's (kept, not
 recomputed).
 
 numba compiles the kernel once and caches it beside this file
-(``__pycache__``); the fork server calls `warm_up` before it forks, so every
+(``__pycache__``; numba does not see a change in a function it inlined from another
+file: ``make clean`` drops the caches); the fork server calls `warm_up` before it forks, so every
 companion of a run starts with the compiled code (``benchmarks/bench_companion.py``
 prints the compile and cache-load times).
 """
@@ -38,10 +40,10 @@ import numba
 import numpy as np
 
 from comms.angles import wrap_angle_one
-from comms.radio import free_space_offset_db, free_space_one, gain_one
+from comms.radio import gain_one
 from controllers.pointing import NeighbourBelief, OwnPath, PointingController, fly_into
 from estimators.neighbour import maneuver_grid
-from estimators.rssi_model import RssiModel
+from estimators.rssi_model import RssiModel, link_geometry_one
 
 
 def step_all(ctrls: Sequence[PointingController], actual: Sequence[float], own: OwnPath,
@@ -66,9 +68,7 @@ def step_all(ctrls: Sequence[PointingController], actual: Sequence[float], own: 
     theta0 = np.array([c.nominal_heading(a) for c, a in zip(ctrls, actual, strict=True)])
     for c, d in zip(ctrls, dithers, strict=True):
         c.dither = d
-    params = np.array([(m.shift_rad, m.gain_max_dbi, m.gain_min_dbi, m.peer_gain_dbi,
-                        free_space_offset_db(m.tx_power_dbm, m.frequency_hz), z,
-                        b.prior.switch_probability(dt))
+    params = np.array([m.scalars()[:5] + (z, b.prior.switch_probability(dt))
                        for m, z, b in zip(models, dz_m, beliefs, strict=True)])
     u, value, sweeps = _iterate(
         np.array([own.xy[0], own.xy[1], own.heading_rad, own.speed_mps, turn]),
@@ -95,10 +95,6 @@ def _stackable(ctrls: Sequence[PointingController], models: Sequence[RssiModel])
 
 
 # ----------------------------------------------------------------------------- compiled
-_wrap = numba.njit(cache=True)(wrap_angle_one)
-_gain = numba.njit(cache=True)(gain_one)
-_free_space = numba.njit(cache=True)(free_space_one)
-_fly = numba.njit(cache=True)(fly_into)
 
 
 @numba.njit(cache=True)
@@ -109,9 +105,9 @@ def _scenarios(own_xy, nb, lag: int, p_switch: float, n_grid: int, grid, params,
     n = own_xy.shape[0]
     shift, peer_gain, offset, dz = params[0], params[3], params[4], params[5]
     x, y, phi, v, w = nb[0], nb[1], nb[2], nb[3], nb[4]
-    _fly(paths[0], x, y, phi, v, w, lag, dt)
+    fly_into(paths[0], x, y, phi, v, w, lag, dt)
     for g in range(n_grid):
-        _fly(paths[1 + g], x, y, phi, grid[0, g], grid[0, g] * grid[1, g], lag, dt)
+        fly_into(paths[1 + g], x, y, phi, grid[0, g], grid[0, g] * grid[1, g], lag, dt)
     for step in range(n):
         still = (1.0 - p_switch) ** float(step + 1 + lag)
         if n_grid == 0:
@@ -124,11 +120,9 @@ def _scenarios(own_xy, nb, lag: int, p_switch: float, n_grid: int, grid, params,
     for step in range(n):
         mx = my = 0.0
         for b in range(n_b):
-            dx = paths[b, step, 0] - own_xy[step, 0]
-            dy = paths[b, step, 1] - own_xy[step, 1]
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            optimum[b, step] = math.atan2(dy, dx) + shift
-            base[b, step] = _free_space(offset, d * d) + peer_gain
+            optimum[b, step], base[b, step] = link_geometry_one(
+                paths[b, step, 0] - own_xy[step, 0], paths[b, step, 1] - own_xy[step, 1], dz,
+                shift, offset, peer_gain)
             mx += paths[b, step, 0] * weights[b, step]
             my += paths[b, step, 1] * weights[b, step]
         best[step] = math.atan2(my - own_xy[step, 1], mx - own_xy[step, 0]) + shift
@@ -147,7 +141,7 @@ def _expected(policy, start: int, theta0: float, cum_start: float, n_b: int, opt
         theta = theta0 + cum
         e = 0.0
         for b in range(n_b):
-            e += (base[b, step] + _gain(optimum[b, step] - theta, g_max, g_min, elements,
+            e += (base[b, step] + gain_one(optimum[b, step] - theta, g_max, g_min, elements,
                                         pi_spacing, boresight)) * weights[b, step]
         out[step] = e
 
@@ -169,7 +163,7 @@ def _iterate(own, nbs, lags, grids, n_grids, params, theta0, u0, elements, pi_sp
     n_c, turn = 7, own[4]
     n_bmax = 1 + grids.shape[2]
     own_xy = np.empty((n, 2))
-    _fly(own_xy, own[0], own[1], own[2], own[3], own[4], 0, dt)
+    fly_into(own_xy, own[0], own[1], own[2], own[3], own[4], 0, dt)
     paths = np.empty((n_bmax, n, 2))
     optimum, base = np.empty((n_bmax, n)), np.empty((n_bmax, n))
     weights, best = np.empty((n_bmax, n)), np.empty(n)
@@ -189,7 +183,7 @@ def _iterate(own, nbs, lags, grids, n_grids, params, theta0, u0, elements, pi_sp
         value = _discounted(e_u, disc)
         theta = t0
         for step in range(n):
-            slew[step] = min(rate, max(-rate, _wrap(best[step] - theta) / dt - turn))
+            slew[step] = min(rate, max(-rate, wrap_angle_one(best[step] - theta) / dt - turn))
             theta += (slew[step] + turn) * dt
         _expected(slew, 0, t0, 0.0, n_b, optimum, base, weights, g_max, g_min, elements,
                   pi_spacing, boresight, turn, dt, e_c)
@@ -206,7 +200,7 @@ def _iterate(own, nbs, lags, grids, n_grids, params, theta0, u0, elements, pi_sp
             for step in range(n):
                 cum_u[step + 1] = cum_u[step] + (u[step] + turn) * dt
             for step in range(n):  # `PointingController.candidates`
-                track = _wrap(best[step] - (t0 + cum_u[step])) / dt - turn
+                track = wrap_angle_one(best[step] - (t0 + cum_u[step])) / dt - turn
                 row = (u[step], -rate, rate, 0.0, u[step] + 0.25 * rate,
                        u[step] - 0.25 * rate, track)
                 for k in range(n_c):

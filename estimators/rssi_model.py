@@ -21,8 +21,9 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numba.extending import register_jitable
 
-from comms.radio import Pattern, free_space_dbm
+from comms.radio import Pattern, free_space_dbm, free_space_offset_db, free_space_one
 from comms.scenario import Scenario
 
 
@@ -87,3 +88,18 @@ class RssiModel:
     def predict(self, own_xy, own_heading_rad, peer_xy, dz_m: float = 0.0) -> np.ndarray:
         """Expected RSSI (dBm) for peer positions ``peer_xy`` (..., 2); broadcasts."""
         return self.predict_at(self.link_geometry(own_xy, peer_xy, dz_m), own_heading_rad)
+
+    def scalars(self) -> tuple[float, float, float, float, float, float]:
+        """What the compiled kernels take of the model: shift, G_max, G_min, the peer's gain,
+        `comms.radio.free_space_offset_db` and sigma (the pattern is the scenario's)."""
+        return (self.shift_rad, self.gain_max_dbi, self.gain_min_dbi, self.peer_gain_dbi,
+                free_space_offset_db(self.tx_power_dbm, self.frequency_hz), self.sigma_db)
+
+
+@register_jitable
+def link_geometry_one(dx: float, dy: float, dz: float, shift_rad: float, offset_db: float,
+                      peer_gain_dbi: float) -> tuple[float, float]:
+    """`RssiModel.link_geometry` of one peer offset (dx, dy, dz) from the own position, for
+    compiled kernels: the optimum's world heading, free space plus the peer's gain."""
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return math.atan2(dy, dx) + shift_rad, free_space_one(offset_db, d * d) + peer_gain_dbi

@@ -17,8 +17,10 @@ import numpy as np
 import pytest
 
 from comms.angles import wrap_angle, wrap_angle_one
+from comms.geometry import unicycle_step, unicycle_step_one
 from comms.radio import Pattern, free_space_db, free_space_offset_db, free_space_one, gain_one
 from controllers.pointing import _fly, fly_into
+from estimators.rssi_model import RssiModel, link_geometry_one
 
 RNG = np.random.default_rng(7)
 
@@ -70,3 +72,27 @@ def test_fly_into_is_fly(compiled):
         out = np.empty((steps, 2))
         f(out, x, y, phi, v, w, skip, 0.1)
         np.testing.assert_allclose(out, expected, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_unicycle_step_one_is_the_array_step(compiled):
+    f = numba.njit(unicycle_step_one) if compiled else unicycle_step_one
+    n = 500
+    x, y, phi = RNG.uniform(-1e3, 1e3, n), RNG.uniform(-1e3, 1e3, n), RNG.uniform(-4, 4, n)
+    v, w = RNG.uniform(0, 20, n), RNG.uniform(-1, 1, n)
+    expected = np.stack(unicycle_step(x, y, phi, v, w, 0.1), axis=1)
+    got = np.array([f(*(float(a[i]) for a in (x, y, phi, v, w)), 0.1) for i in range(n)])
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_link_geometry_one_is_the_model(compiled):
+    f = numba.njit(link_geometry_one) if compiled else link_geometry_one
+    model = RssiModel(Pattern(4, 0.25), 20.0, 2.4e9, 9.0, -11.0, 0.2, 8.5, 3.0)
+    own, peers = np.array([10.0, -20.0]), RNG.uniform(-800, 800, (300, 2))
+    optimum, base = model.link_geometry(own, peers, 12.0)
+    shift, _gmax, _gmin, peer_gain, offset, _sigma = model.scalars()
+    got = np.array([f(float(px - own[0]), float(py - own[1]), 12.0, shift, offset, peer_gain)
+                    for px, py in peers])
+    np.testing.assert_allclose(got[:, 0], optimum, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[:, 1], base, rtol=0, atol=1e-12)
