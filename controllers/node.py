@@ -33,6 +33,7 @@ from controllers.antenna import AntennaControl
 from controllers.formation import AgentState, FollowerControl
 from controllers.sense_avoid import SenseAndAvoid
 from controllers.wire import Acks, Heard, Neighbour, OwnTelemetry
+from estimators import neighbour_bank
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
 
 log = logging.getLogger(__name__)
@@ -234,6 +235,7 @@ def warm_up() -> None:
     """Compile the batched companion's kernels (or load them from numba's cache): the fork
     server calls this once before it forks the companions."""
     pointing_bank.warm_up()
+    neighbour_bank.warm_up()
 
 
 def main(argv: list[str] | None = None) -> int:

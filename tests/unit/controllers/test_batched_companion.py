@@ -1,10 +1,17 @@
-"""The batched companion (all neighbours' filters, all antennas' pointing in one step each)
-against the per-neighbour reference code, replayed on the same recorded inputs (issue 17).
+"""The batched companion (every neighbour filter in one compiled step, every antenna's
+policy iteration in another) against the per-neighbour reference code, replayed on the
+same recorded inputs for whole runs (issue 17).
 
-Tolerance 1e-9 (absolute, on states in metres, radians, m/s and dBm, and their
-covariances): the batched code does the same operations on the same numbers; what
-differs is only how numpy groups a few reductions. The outputs (MAVLink frames,
-float32 fields) must be byte-identical.
+Per step the two implementations agree to 1e-9 (`tests/unit/estimators/
+test_neighbour_bank.py`, `test_pointing_bank.py`: the same operations, sums in
+another order). Over a run the differences do not stay at rounding: the RSSI
+learner's least-squares fit (scipy's trust region, stopping at its own
+tolerances) moves by about 1e-6 when its samples move by 1e-10, and the learned
+model feeds the filters and the pointing. Measured over 60 s (ring, acda_network5):
+estimates and covariances within 1.5e-9, plans and values within 5e-7, learned
+models within 3.5e-6, sweeps identical. The tolerances below keep a margin of
+about 30 over those, and every discrete decision (sweeps, frames sent, message
+types and integer fields) must be the same.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ import numpy as np
 import pytest
 import tomli_w
 
+from comms.codec import frames
 from comms.keys import Keys, companion_node
 from comms.scenario import load_scenario
 from comms.scenario.generate import ring
@@ -20,7 +28,9 @@ from controllers.node import CompanionNode
 from ground.inprocess import PREFIX
 from ground.replay import record_inputs, replay
 
-TOL = 1e-9
+TOL = {"x": 1e-7, "P": 1e-7, "means": 1e-7, "covs": 1e-7, "mu": 1e-7, "policy": 1e-5,
+       "value": 1e-5, "sweeps": 0.0, "model": 1e-4}
+FIELD_TOL = 1e-4  # float fields of the frames (float32 on the wire, from the values above)
 
 
 def _ring(tmp_path, n=4, duration_s=40.0):
@@ -30,55 +40,72 @@ def _ring(tmp_path, n=4, duration_s=40.0):
 
 
 def _state(node: CompanionNode) -> dict[str, np.ndarray]:
-    """Everything the companion estimates and decides, as arrays by name."""
+    """Everything the companion estimates and decides, as arrays by (peer, kind)."""
     est = node.estimators
-    out = {"own.x": est.own.x, "own.P": est.own.P}
+    out = {("own", "x"): est.own.x, ("own", "P"): est.own.P}
     for peer, tr in est.tracks.items():
         f = tr.ukf
-        out |= {f"{peer}.x": f.x, f"{peer}.P": f.P, f"{peer}.means": f.means,
-                f"{peer}.covs": f.covs, f"{peer}.mu": f.mu}
+        out |= {(peer, "x"): f.x, (peer, "P"): f.P, (peer, "means"): f.means,
+                (peer, "covs"): f.covs, (peer, "mu"): f.mu}
     for peer, c in node.antennas.controllers.items():
-        out |= {f"{peer}.policy": c.policy, f"{peer}.value": np.array([c.value]),
-                f"{peer}.sweeps": np.array([c.sweeps], dtype=float)}
+        out |= {(peer, "policy"): c.policy, (peer, "value"): np.array([c.value]),
+                (peer, "sweeps"): np.array([c.sweeps], dtype=float)}
     for peer, learner in node.antennas.learners.items():
         m = learner.model
-        out[f"{peer}.model"] = np.array([m.gain_max_dbi, m.gain_min_dbi, m.shift_rad,
+        out[(peer, "model")] = np.array([m.gain_max_dbi, m.gain_min_dbi, m.shift_rad,
                                          m.sigma_db])
     return out
 
 
-def _compare(scn, sysids) -> tuple[int, float]:
+def _same_frames(a: bytes, b: bytes, where: str) -> None:
+    fa, fb = frames(a), frames(b)
+    assert [m.get_type() for m, _ in fa] == [m.get_type() for m, _ in fb], where
+    for (ma, _), (mb, _) in zip(fa, fb, strict=True):
+        for name, va in ma.to_dict().items():
+            vb = mb.to_dict()[name]
+            if isinstance(va, float) or isinstance(va, list) and va \
+                    and isinstance(va[0], float):
+                x, y = np.atleast_1d(va), np.atleast_1d(vb)
+                bound = FIELD_TOL * np.maximum(1.0, np.nan_to_num(np.abs(x)))
+                # NaN: a field not estimated, by the protocol; it must be so in both
+                assert np.array_equal(np.isnan(x), np.isnan(y)), (where, name, va, vb)
+                assert np.all(np.nan_to_num(np.abs(x - y)) <= bound), (where, name, va, vb)
+            else:
+                assert va == vb, (where, name, va, vb)
+
+
+def _compare(scn, sysids) -> int:
     names = {companion_node(s): s for s in sysids}
     recorded = record_inputs(scn, names)
-    worst, steps = 0.0, 0
+    steps = 0
     for name, sysid in names.items():
         keys = Keys(PREFIX)
         ref = CompanionNode(scn, sysid, keys, batched=False)
         new = CompanionNode(scn, sysid, keys, batched=True)
         for out_ref, out_new in zip(replay(ref, recorded[name]), replay(new, recorded[name]),
                                     strict=True):
-            assert out_new == out_ref, f"{name}: outputs differ at step {steps}"
+            assert out_new.keys() == out_ref.keys()
+            for key in out_ref:
+                _same_frames(out_ref[key], out_new[key], f"{name} step {steps} {key}")
             a, b = _state(ref), _state(new)
             assert a.keys() == b.keys()
             for key in a:
                 same_nan = np.isnan(a[key]) & np.isnan(b[key])  # a value not computed yet
                 err = float(np.max(np.where(same_nan, 0.0, np.abs(a[key] - b[key])),
                                    initial=0.0))
-                worst = max(worst, err)
-                assert err <= TOL, f"{name} {key}: |batched - reference| = {err:g} at step {steps}"
+                assert err <= TOL[key[1]], f"{name} {key}: |batched - reference| = {err:g} " \
+                    f"at step {steps}"
             steps += 1
-    return steps, worst
+    return steps
 
 
 def test_ring_companions_batched_equal_the_reference(tmp_path):
     # two neighbours and two antennas each, fusion + mpcm_pi (the defaults)
-    steps, _ = _compare(_ring(tmp_path), (1, 3))
-    assert steps == 2 * 400
+    assert _compare(_ring(tmp_path), (1, 3)) == 2 * 400
 
 
 @pytest.mark.slow
 def test_acda_network5_batched_equals_the_reference():
     # three antennas on UAV 1: the learner and the dither are active in the first minute
     scn = load_scenario("acda_network5", ("run.duration_s=60",))
-    steps, _ = _compare(scn, scn.sysids)
-    assert steps == len(scn.sysids) * scn.run.ticks
+    assert _compare(scn, scn.sysids) == len(scn.sysids) * scn.run.ticks
