@@ -45,8 +45,8 @@ def state_mean(sigmas: np.ndarray, weights: np.ndarray) -> np.ndarray:
 def state_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """filterpy ``residual_x``: a - b with the heading difference wrapped.
 
-    filterpy calls it once per sigma point, so the one-state case takes the
-    scalar path of `wrap_angle`.
+    filterpy's sigma points call it once per point, so the one-state case takes the scalar
+    path of `wrap_angle`; the transforms here call it for all points at once.
     """
     d = np.subtract(a, b, dtype=float)
     if d.ndim == 1:
@@ -113,10 +113,40 @@ def angle_aware_z(angle_index: int | None):
 
     def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         d = np.subtract(a, b, dtype=float)
-        d[angle_index] = wrap_angle(float(d[angle_index]))
+        if d.ndim == 1:
+            d[angle_index] = wrap_angle(float(d[angle_index]))
+        else:  # every sigma point at once
+            d[..., angle_index] = wrap_angle(d[..., angle_index])
         return d
 
     return mean, residual
+
+
+def wrapped_unscented_transform(sigmas: np.ndarray, wm: np.ndarray, wc: np.ndarray, noise,
+                                mean_fn=None, residual_fn=None):
+    """filterpy's ``unscented_transform`` for wrap-aware mean and residual functions, with
+    the residuals of all sigma points in one call (filterpy calls ``residual_fn`` once per
+    point): x = mean_fn(sigmas, Wm), P = sum_k Wc[k] y_k y_k^T + noise, y_k = the residual
+    of point k. ``residual_fn`` must take (K, D) against (D,). The same sums, in matrix form."""
+    x = np.dot(wm, sigmas) if mean_fn is None else mean_fn(sigmas, wm)
+    y = sigmas - x[None, :] if residual_fn is None else residual_fn(sigmas, x[None, :])
+    p = y.T @ (wc[:, None] * y)
+    return x, p if noise is None else p + noise
+
+
+class _VectorisedUkf(UnscentedKalmanFilter):
+    """filterpy's UKF, with the two loops over sigma points it runs in Python (the process
+    function per point; the cross covariance, a residual pair per point) done for all points
+    at once. ``fx`` and the residuals must accept every sigma point at once (ours do)."""
+
+    def compute_process_sigmas(self, dt, fx=None, **fx_args):
+        fx = self.fx if fx is None else fx
+        self.sigmas_f = fx(self.points_fn.sigma_points(self.x, self.P), dt, **fx_args)
+
+    def cross_variance(self, x, z, sigmas_f, sigmas_h):
+        dx = self.residual_x(sigmas_f, x[None, :])
+        dz = self.residual_z(sigmas_h, z[None, :])
+        return dx.T @ (self.Wc[:, None] * dz)
 
 
 class OwnStateUkf:
@@ -132,7 +162,7 @@ class OwnStateUkf:
                  q_position: float = 0.05 / math.sqrt(0.1),
                  q_heading: float = 0.005 / math.sqrt(0.1)) -> None:
         points = JulierSigmaPoints(3, kappa=0.0, subtract=state_residual)  # 3 - L = 0
-        ukf = UnscentedKalmanFilter(3, 3, dt_s, hx=None, fx=self._fx, points=points,
+        ukf = _VectorisedUkf(3, 3, dt_s, hx=None, fx=self._fx, points=points,
                                     x_mean_fn=state_mean, residual_x=state_residual)
         ukf.x = np.array(x0, dtype=float)
         ukf.P = np.diag([position_sigma0_m**2, position_sigma0_m**2, 0.1**2])
@@ -157,7 +187,8 @@ class OwnStateUkf:
         return self.ukf.P
 
     def predict(self, speed_mps: float, turn_rate_rps: float) -> None:
-        self.ukf.predict(speed=speed_mps, turn_rate=turn_rate_rps)
+        self.ukf.predict(UT=wrapped_unscented_transform, speed=speed_mps,
+                         turn_rate=turn_rate_rps)
 
     def update(self, gps_xy: tuple[float, float] | None, heading_rad: float | None) -> None:
         """Update with what is available; neither: the prior stays (a missing measurement).
@@ -189,4 +220,5 @@ class OwnStateUkf:
             return
         angle = rows.index(PHI) if PHI in rows else None
         self.ukf.z_mean, self.ukf.residual_z = angle_aware_z(angle)
-        self.ukf.update(np.array(z), R=np.diag(r), hx=lambda x: x[rows])
+        self.ukf.update(np.array(z), R=np.diag(r), UT=wrapped_unscented_transform,
+                        hx=lambda x: x[rows])

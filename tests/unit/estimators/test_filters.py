@@ -185,3 +185,39 @@ def test_rssi_only_tracks_worse_than_gps_and_fusion_no_worse(capsys):
     assert np.isfinite(rssi_err).all()
     # with the exact model, RSSI adds range information: fusion is not worse than GPS
     assert fusion_err.mean() <= gps_err.mean() * 1.02
+
+
+def test_the_own_filter_is_filterpys_ukf_with_its_loops_vectorised():
+    """`OwnStateUkf` runs filterpy's UKF with the per-sigma-point loops (process function,
+    transform, cross covariance) done at once; a plain filterpy UKF with the same functions
+    gives the same estimates to 1e-12 over 300 steps (GPS and compass, either missing, and
+    headings across +-pi)."""
+    from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
+
+    from estimators.ukf import angle_aware_z, state_residual
+
+    rng = np.random.default_rng(4)
+    own = OwnStateUkf((0.0, 0.0, 3.0), 0.1, 1.0)
+    plain = UnscentedKalmanFilter(3, 3, 0.1, hx=None, fx=OwnStateUkf._fx,
+                                  points=JulierSigmaPoints(3, kappa=0.0, subtract=state_residual),
+                                  x_mean_fn=state_mean, residual_x=state_residual)
+    plain.x, plain.P, plain.Q = own.ukf.x.copy(), own.ukf.P.copy(), own.ukf.Q.copy()
+    x, y, phi = 0.0, 0.0, 3.0
+    for k in range(300):
+        speed, turn = 12.0, 0.3 * math.sin(0.02 * k)
+        own.predict(speed, turn)
+        plain.predict(speed=speed, turn_rate=turn)
+        x, y, phi = x + speed * math.cos(phi) * 0.1, y + speed * math.sin(phi) * 0.1, \
+            wrap_angle(phi + turn * 0.1)
+        gps = (x + rng.normal(), y + rng.normal()) if k % 4 else None
+        heading = wrap_angle(phi + rng.normal(0.0, 0.03)) if k % 7 else None
+        own.update(gps, heading)
+        z = ([gps[0], gps[1]] if gps else []) + ([heading] if heading is not None else [])
+        rows = ([0, 1] if gps else []) + ([2] if heading is not None else [])
+        if z:
+            plain.z_mean, plain.residual_z = angle_aware_z(rows.index(2) if 2 in rows else None)
+            plain.update(np.array(z), R=np.diag([1.0] * (2 if gps else 0)
+                                                + [math.radians(2.0) ** 2] * (heading is not None)),
+                         hx=lambda s, rows=rows: s[rows])
+        assert np.max(np.abs(own.x - plain.x)) < 1e-12, k
+        assert np.max(np.abs(own.P - plain.P)) < 1e-12, k
