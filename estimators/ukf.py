@@ -64,6 +64,13 @@ def unicycle(states: np.ndarray, speed, turn_rate, dt_s: float) -> np.ndarray:
     return out
 
 
+def upper_cholesky(a: np.ndarray) -> np.ndarray:
+    """U with U^T U = a: filterpy's default square root (``scipy.linalg.cholesky``) without
+    its input checks and wrappers, a third of its cost on a 3 x 3 matrix (the same LAPACK
+    factorisation, as its lower-triangular transpose)."""
+    return np.linalg.cholesky(a).T
+
+
 def julier_points(dim: int) -> JulierSigmaPoints:
     """The classic 2L+1 set with kappa = 3 - L (MODELS.md 5.1).
 
@@ -161,7 +168,8 @@ class OwnStateUkf:
                  compass_sigma_rad: float = math.radians(2.0), position_sigma0_m: float = 3.0,
                  q_position: float = 0.05 / math.sqrt(0.1),
                  q_heading: float = 0.005 / math.sqrt(0.1)) -> None:
-        points = JulierSigmaPoints(3, kappa=0.0, subtract=state_residual)  # 3 - L = 0
+        points = JulierSigmaPoints(3, kappa=0.0, subtract=state_residual,  # 3 - L = 0
+                                   sqrt_method=upper_cholesky)
         ukf = _VectorisedUkf(3, 3, dt_s, hx=None, fx=self._fx, points=points,
                                     x_mean_fn=state_mean, residual_x=state_residual)
         ukf.x = np.array(x0, dtype=float)

@@ -191,15 +191,20 @@ def test_the_own_filter_is_filterpys_ukf_with_its_loops_vectorised():
     """`OwnStateUkf` runs filterpy's UKF with the per-sigma-point loops (process function,
     transform, cross covariance) done at once; a plain filterpy UKF with the same functions
     gives the same estimates to 1e-12 over 300 steps (GPS and compass, either missing, and
-    headings across +-pi)."""
+    headings across +-pi). The square root is checked against filterpy's default too."""
     from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
+    from scipy.linalg import cholesky
 
-    from estimators.ukf import angle_aware_z, state_residual
+    from estimators.ukf import angle_aware_z, state_residual, upper_cholesky
+
+    a = np.array([[4.0, 1.0, 0.2], [1.0, 3.0, -0.5], [0.2, -0.5, 2.0]])
+    np.testing.assert_allclose(upper_cholesky(a), cholesky(a), rtol=0, atol=1e-14)
 
     rng = np.random.default_rng(4)
     own = OwnStateUkf((0.0, 0.0, 3.0), 0.1, 1.0)
     plain = UnscentedKalmanFilter(3, 3, 0.1, hx=None, fx=OwnStateUkf._fx,
-                                  points=JulierSigmaPoints(3, kappa=0.0, subtract=state_residual),
+                                  points=JulierSigmaPoints(3, kappa=0.0, subtract=state_residual,
+                                                           sqrt_method=upper_cholesky),
                                   x_mean_fn=state_mean, residual_x=state_residual)
     plain.x, plain.P, plain.Q = own.ukf.x.copy(), own.ukf.P.copy(), own.ukf.Q.copy()
     x, y, phi = 0.0, 0.0, 3.0
