@@ -3,6 +3,7 @@
 | key | producer | phase | payload |
 | --- | --- | --- | --- |
 | <prefix>/clock | ground (master) | - | clock message (lockstep.py) |
+| <prefix>/clock/<phase> | ground (master) | - | the same, for that phase only (and stop) |
 | <prefix>/ack/<node> | every participant | - | tick, phase, step time (us) |
 | <prefix>/alive/<node> | every node | - | liveliness token |
 | <prefix>/uav/<sysid>/fc/tx | vehicle <sysid> | SENSE | MAVLink telemetry frames |
@@ -45,6 +46,11 @@ class Keys:
     @property
     def clock(self) -> str:
         return f"{self.prefix}/clock"
+
+    def clock_phase(self, phase_name: str) -> str:
+        """The clock messages of one phase (``sense``, ``channel``, ``decide``) only: what the
+        nodes subscribe to, so that each hears its own phases, not all three."""
+        return f"{self.prefix}/clock/{phase_name.lower()}"
 
     def ack(self, node: str) -> str:
         return f"{self.prefix}/ack/{node}"

@@ -143,7 +143,8 @@ class NodeShell:
         self._ack = self.bus.publisher(self.keys.ack(self.p.name))
         for key in self.p.inputs:
             self.bus.subscribe(key, self.inbox.add)
-        self.bus.subscribe(self.keys.clock, self._on_clock)
+        for phase in self.p.phases:  # its phases only (the stop comes on every phase's key)
+            self.bus.subscribe(self.keys.clock_phase(phase.name), self._on_clock)
         # no orphans: when the launcher's token goes, so do we
         self.bus.subscribe_liveliness(self.keys.alive(MASTER_NODE), self._on_master)
         # the token goes last: once the master sees it, our subscriptions are known

@@ -82,6 +82,8 @@ class Master:
         self._expected: set[str] = set()
         self.stats = MasterStats()
         self._clock = bus.publisher(keys.clock)
+        # each node hears only its phases' clock messages (a delivery costs every node CPU)
+        self._clock_phase = {p: bus.publisher(keys.clock_phase(p.name)) for p in Phase}
         bus.subscribe(keys.ack_all, self._on_ack)
         bus.subscribe_liveliness(keys.alive_all, self._on_alive)
         bus.declare_token(keys.alive(MASTER_NODE))
@@ -139,7 +141,10 @@ class Master:
                       if phase in phases and n not in self.lost)
 
     def _publish(self, msg: ClockMessage) -> None:
-        self._clock.put(msg.encode())
+        payload = msg.encode()
+        self._clock.put(payload)
+        for phase in (Phase if msg.stop else (msg.phase,)):
+            self._clock_phase[phase].put(payload)
 
     def _wait_phase(self, tick: int, phase: Phase, deadline: float, lockstep: bool) -> None:
         key = (tick, int(phase))
