@@ -90,6 +90,21 @@ def fly_into(out, x: float, y: float, phi: float, v: float, w: float, skip: int,
             out[m - skip, 1] = y + cy
 
 
+@register_jitable
+def improvement(u, cands, tried, combined, v_combined):
+    """Policy improvement from the values ``tried`` (N, C) of every single-step change
+    ``cands`` of ``u``: each step's best change at once (``combined``, of value
+    ``v_combined``) if the changes add up, else the single best change (which cannot be
+    worse); the policy and its value. Shared with the compiled kernel."""
+    flat = np.argmax(tried)
+    j, k = flat // tried.shape[1], flat % tried.shape[1]
+    if v_combined >= tried[j, k]:
+        return combined, v_combined
+    candidate = u.copy()
+    candidate[j] = cands[j, k]
+    return candidate, tried[j, k]
+
+
 class PointingController:
     def __init__(self, dt_s: float, rate_max_rps: float, *, horizon_s: float = 1.0,
                  discount_per_100ms: float = 0.9, max_sweeps: int = 3) -> None:
@@ -192,14 +207,8 @@ class PointingController:
             # improvement: each step's best change at once; if the changes do not add up,
             # the single best change (which cannot be worse)
             combined = cands[rows, np.argmax(tried, axis=1)]
-            v_combined = values(combined[None])[0]
-            j, k = np.unravel_index(int(np.argmax(tried)), tried.shape)
-            if v_combined >= tried[j, k]:
-                candidate, v_new = combined, v_combined
-            else:
-                candidate = u.copy()
-                candidate[j] = cands[j, k]
-                v_new = tried[j, k]
+            candidate, v_new = improvement(u, cands, tried, combined,
+                                           values(combined[None])[0])
             if v_new <= value + 1e-9:
                 break
             u, value = candidate, v_new

@@ -41,7 +41,13 @@ import numpy as np
 
 from comms.angles import wrap_angle_one
 from comms.radio import gain_one
-from controllers.pointing import NeighbourBelief, OwnPath, PointingController, fly_into
+from controllers.pointing import (
+    NeighbourBelief,
+    OwnPath,
+    PointingController,
+    fly_into,
+    improvement,
+)
 from estimators.neighbour import maneuver_grid
 from estimators.rssi_model import RssiModel, link_geometry_one
 
@@ -220,15 +226,8 @@ def _iterate(own, nbs, lags, grids, n_grids, params, theta0, u0, elements, pi_sp
                 combined[step] = cands[step, np.argmax(tried[step])]
             _expected(combined, 0, t0, 0.0, n_b, optimum, base, weights, g_max, g_min,
                       elements, pi_spacing, boresight, turn, dt, e_c)
-            v_combined = _discounted(e_c, disc)
-            flat = np.argmax(tried)
-            j, k = flat // n_c, flat % n_c
-            if v_combined >= tried[j, k]:
-                candidate, v_new = combined, v_combined
-            else:
-                candidate = u.copy()
-                candidate[j] = cands[j, k]
-                v_new = tried[j, k]
+            candidate, v_new = improvement(u, cands, tried, combined,
+                                           _discounted(e_c, disc))
             if v_new <= value + 1e-9:
                 break
             u, value = candidate, v_new
