@@ -232,8 +232,9 @@ class CompanionNode:
 
 
 def warm_up() -> None:
-    """Compile the batched companion's kernels (or load them from numba's cache): the fork
-    server calls this once before it forks the companions."""
+    """Compile the batched companion's kernels (or load them from numba's cache). The fork
+    server calls this once before it forks the companions; a companion started on its own
+    calls it before it joins (in a fork it returns at once)."""
     pointing_bank.warm_up()
     neighbour_bank.warm_up()
 
@@ -244,6 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sysid", type=int, required=True)
     parser.add_argument("--bus", required=True)
     args = parser.parse_args(argv)
+    warm_up()  # before joining: a first step that compiled would miss its ack deadline
     return node_main(args.scenario, args.bus,
                  lambda scn, keys: CompanionNode(scn, args.sysid, keys),
                  after=lambda node: log.info("%s; %s", node.summary(), node.stages.summary()))
