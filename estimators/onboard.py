@@ -152,9 +152,10 @@ class OnboardEstimators:
         if tr is None:
             return None
         if self._due(tr, t_s, peer_altitude_m):
-            gps = self._fix(tr, t_s, gps_xy, gps_time_s)
-            self._advance(tr, t_s, tr.ukf.step(gps, tr.pending_rssi,
-                                               tr.intention.current_prior()), gps)
+            gps = self._fix(t_s, gps_xy, gps_time_s)
+            self._advance(tr, t_s, tr.ukf.step(self._nearest_image(gps, tr.ukf.x),
+                                               tr.pending_rssi, tr.intention.current_prior()),
+                          gps)
         self._keep_rssi(tr, rssi_dbm)
         return tr.last
 
@@ -166,8 +167,9 @@ class OnboardEstimators:
         for peer, tr in sorted(self.tracks.items()):
             h = heard.get(peer, NeighbourInputs())
             if self._due(tr, t_s, h.altitude_m):
-                due.append((tr, self._fix(tr, t_s, h.gps_xy, h.gps_time_s)))
-        steps = neighbour_bank.step_all([tr.ukf for tr, _ in due], [g for _, g in due],
+                due.append((tr, self._fix(t_s, h.gps_xy, h.gps_time_s)))
+        steps = neighbour_bank.step_all([tr.ukf for tr, _ in due],
+                                        [self._nearest_image(g, tr.ukf.x) for tr, g in due],
                                         [tr.pending_rssi for tr, _ in due],
                                         [tr.intention.current_prior() for tr, _ in due])
         for (tr, gps), res in zip(due, steps, strict=True):
@@ -182,11 +184,11 @@ class OnboardEstimators:
             tr.peer_altitude_m = peer_altitude_m
         return t_s - self.dt_s >= tr.t_s + 0.5 * self.dt_s
 
-    def _fix(self, tr: NeighbourTrack, t_s: float, gps_xy, gps_time_s):
-        """The relayed fix, if it was taken at t_s - dt, as the image nearest the track."""
+    def _fix(self, t_s: float, gps_xy, gps_time_s):
+        """The relayed fix, if it was taken at t_s - dt (the state the filter steps to)."""
         target_s = t_s - self.dt_s
         fresh = gps_time_s is not None and abs(gps_time_s - target_s) < 0.5 * self.dt_s
-        return self._nearest_image(gps_xy if fresh else None, tr.ukf.x)
+        return gps_xy if fresh else None
 
     def _advance(self, tr: NeighbourTrack, t_s: float, res: StepResult, gps) -> None:
         tr.last = res
