@@ -48,7 +48,7 @@ from controllers.pointing import (
     fly_into,
     improvement,
 )
-from estimators.neighbour import maneuver_grid
+from estimators.neighbour import maneuver_grid, stacked_grids
 from estimators.rssi_model import RssiModel, link_geometry_one
 
 
@@ -60,22 +60,16 @@ def step_all(ctrls: Sequence[PointingController], actual: Sequence[float], own: 
         return [c.step(a, own, b, m, d, z) for c, a, b, m, d, z
                 in zip(ctrls, actual, beliefs, models, dithers, dz_m, strict=True)]
     c0, m0 = ctrls[0], models[0]
-    n_a, n, dt, turn = len(ctrls), c0.horizon, c0.dt, own.turn_rate_rps
-    grids = [None if p == 0.0 or b.prior.static else maneuver_grid(b.prior)
-             for b in beliefs for p in (b.prior.switch_probability(dt),)]
-    n_g = max((len(g.weights) for g in grids if g is not None), default=0)
-    grid = np.zeros((n_a, 3, n_g))  # speed, curvature, weight of each MPCM point
-    n_grid = np.zeros(n_a, dtype=np.int64)
-    for i, g in enumerate(grids):
-        if g is not None:
-            n_grid[i] = len(g.weights)
-            grid[i, 0, :n_grid[i]], grid[i, 1, :n_grid[i]] = g.points[:, 0], g.points[:, 1]
-            grid[i, 2, :n_grid[i]] = g.weights
+    n, dt, turn = c0.horizon, c0.dt, own.turn_rate_rps
+    p_switch = [b.prior.switch_probability(dt) for b in beliefs]
+    # the switched paths exist only where the neighbour can switch (as `neighbour_scenarios`)
+    grid, n_grid = stacked_grids([None if p == 0.0 or b.prior.static else maneuver_grid(b.prior)
+                                  for b, p in zip(beliefs, p_switch, strict=True)])
     theta0 = np.array([c.nominal_heading(a) for c, a in zip(ctrls, actual, strict=True)])
     for c, d in zip(ctrls, dithers, strict=True):
         c.dither = d
-    params = np.array([m.scalars()[:5] + (z, b.prior.switch_probability(dt))
-                       for m, z, b in zip(models, dz_m, beliefs, strict=True)])
+    params = np.array([m.scalars()[:5] + (z, p)
+                       for m, z, p in zip(models, dz_m, p_switch, strict=True)])
     u, value, sweeps = _iterate(
         np.array([own.xy[0], own.xy[1], own.heading_rad, own.speed_mps, turn]),
         np.array([b.state for b in beliefs], dtype=float),

@@ -149,6 +149,20 @@ def maneuver_grid(prior: ManeuverPrior, degrees: tuple[int, int] = (2, 3)) -> Gr
     return replace(grid, points=points)
 
 
+def stacked_grids(grids: list[Grid | None]) -> tuple[np.ndarray, np.ndarray]:
+    """MPCM grids as arrays for compiled kernels: (F, 3, G) of each point's speed, curvature
+    and weight (zero-padded to the largest grid), and each grid's size (0 for None)."""
+    n_g = max((len(g.weights) for g in grids if g is not None), default=0)
+    stacked = np.zeros((len(grids), 3, n_g))
+    sizes = np.zeros(len(grids), dtype=np.int64)
+    for i, g in enumerate(grids):
+        if g is not None:
+            sizes[i] = len(g.weights)
+            stacked[i, :2, :sizes[i]] = g.points.T
+            stacked[i, 2, :sizes[i]] = g.weights
+    return stacked, sizes
+
+
 @dataclass(frozen=True)
 class RssiMeasurement:
     """One RSSI sample and the receiving side's own geometry when it was taken."""

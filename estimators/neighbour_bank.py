@@ -54,6 +54,7 @@ from estimators.neighbour import (
     StepResult,
     V,
     maneuver_grid,
+    stacked_grids,
     transition_matrix,
 )
 from estimators.rssi_model import link_geometry_one
@@ -77,19 +78,13 @@ def step_all(filters: Sequence[NeighbourUkf], gps: Sequence[tuple[float, float] 
         plans.append((g is not None and f.mode in ("gps", "fusion"),
                       r is not None and f.mode in ("rssi", "fusion"), p_switch,
                       maneuver_grid(prior) if p_switch > 0.0 else None))
-    n_g = max((len(grid.weights) for *_, grid in plans if grid is not None), default=0)
-    grid = np.zeros((n_f, 3, n_g))  # speed, curvature and weight of each MPCM point
-    n_grid = np.zeros(n_f, dtype=np.int64)
+    grid, n_grid = stacked_grids([mg for *_, mg in plans])
     flags = np.zeros((n_f, 2), dtype=np.int64)  # GPS used, RSSI used
     # GPS x, y and its variance; RSSI z, own x, y, antenna heading, dz; the filter's RSSI
     # model (`RssiModel.scalars`): shift, G_max, G_min, peer gain, free-space offset, sigma
     meas = np.zeros((n_f, 14))
-    for i, (f, g, r, (use_gps, use_rssi, _p, mg)) in enumerate(
+    for i, (f, g, r, (use_gps, use_rssi, _p, _grid)) in enumerate(
             zip(filters, gps, rssi, plans, strict=True)):
-        if mg is not None:
-            n_grid[i] = len(mg.weights)
-            grid[i, 0, :n_grid[i]], grid[i, 1, :n_grid[i]] = mg.points[:, 0], mg.points[:, 1]
-            grid[i, 2, :n_grid[i]] = mg.weights
         flags[i] = use_gps, use_rssi
         if use_gps:
             meas[i, 0:3] = g[0], g[1], f.r_gps
