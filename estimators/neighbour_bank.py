@@ -68,8 +68,10 @@ def step_all(filters: Sequence[NeighbourUkf], gps: Sequence[tuple[float, float] 
     if n_f == 0:
         return []
     f0 = filters[0]
-    if any(f.dt_s != f0.dt_s or f.rssi_model is not None and f0.rssi_model is not None
-           and f.rssi_model.pattern != f0.rssi_model.pattern for f in filters):
+    # one call needs one step size and one antenna pattern (each filter's model may differ)
+    if any(f.dt_s != f0.dt_s or (f.rssi_model is not None and f0.rssi_model is not None
+                                 and f.rssi_model.pattern != f0.rssi_model.pattern)
+           for f in filters):
         return [f.step(g, r, p) for f, g, r, p in zip(filters, gps, rssi, priors, strict=True)]
     plans = []
     for f, g, r, prior in zip(filters, gps, rssi, priors, strict=True):
