@@ -69,9 +69,8 @@ def step_all(filters: Sequence[NeighbourUkf], gps: Sequence[tuple[float, float] 
         return []
     f0 = filters[0]
     # one call needs one step size and one antenna pattern (each filter's model may differ)
-    if any(f.dt_s != f0.dt_s or (f.rssi_model is not None and f0.rssi_model is not None
-                                 and f.rssi_model.pattern != f0.rssi_model.pattern)
-           for f in filters):
+    patterns = {f.rssi_model.pattern for f in filters if f.rssi_model is not None}
+    if len(patterns) > 1 or any(f.dt_s != f0.dt_s for f in filters):
         return [f.step(g, r, p) for f, g, r, p in zip(filters, gps, rssi, priors, strict=True)]
     plans = []
     for f, g, r, prior in zip(filters, gps, rssi, priors, strict=True):
@@ -93,7 +92,7 @@ def step_all(filters: Sequence[NeighbourUkf], gps: Sequence[tuple[float, float] 
         if use_rssi:
             meas[i, 3:8] = r.rssi_dbm, r.own_xy[0], r.own_xy[1], r.own_antenna_rad, r.dz_m
             meas[i, 8:14] = f.rssi_model.scalars()
-    pattern = next((f.rssi_model.pattern for f in filters if f.rssi_model is not None), None)
+    pattern = next(iter(patterns), None)
     mu, means, covs = _steps(
         np.stack([f.mu for f in filters]), np.stack([f.means for f in filters]),
         np.stack([f.covs for f in filters]),
