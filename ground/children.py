@@ -35,9 +35,11 @@ TERM_GRACE_S = 2.5  # after SIGTERM, before SIGKILL (total stays under 5 s)
 class ForkServer:
     """The launcher's end of ``ground.forkserver``: spawn requests out, pids and exits in."""
 
-    def __init__(self) -> None:
+    def __init__(self, preload: tuple[str, ...] | None = None) -> None:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.proc = subprocess.Popen([sys.executable, "-m", "ground.forkserver"],
+        # the node modules it imports before forking (None: all of `forkserver.PRELOAD`)
+        modules = ["--preload", ",".join(preload)] if preload is not None else []
+        self.proc = subprocess.Popen([sys.executable, "-m", "ground.forkserver", *modules],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=None, env=env)
         self._cv = threading.Condition()
@@ -128,11 +130,11 @@ START_METHOD = "fork"
 class Children:
     """The node processes, by node name, forked from one fork server per run."""
 
-    def __init__(self, log_dir: Path) -> None:
+    def __init__(self, log_dir: Path, preload: tuple[str, ...] | None = None) -> None:
         self.log_dir = log_dir
         self.procs: dict[str, NodeProcess | subprocess.Popen] = {}
         # the server starts importing now, while the launcher sets up
-        self.server = ForkServer() if START_METHOD == "fork" else None
+        self.server = ForkServer(preload) if START_METHOD == "fork" else None
         self._files: list = []
         self._remote_tails: dict[str, dict[str, str]] = {}  # node -> its agent's tails
 

@@ -152,8 +152,14 @@ class Server:
             self.reap()
 
 
-def main() -> int:
-    for module in PRELOAD:
+def main(argv: list[str] | None = None) -> int:
+    """``python -m ground.forkserver [--preload a,b]``: the node modules to import before
+    forking (default `PRELOAD`; a run without companions has no use for their kernels)."""
+    argv = sys.argv[1:] if argv is None else argv
+    preload = PRELOAD
+    if argv[:1] == ["--preload"] and len(argv) == 2:
+        preload = tuple(m for m in argv[1].split(",") if m)
+    for module in preload:
         # a node module's compiled kernels, if it has any, are compiled (or loaded from
         # numba's cache) here, once, so that no fork compiles its own
         warm_up = getattr(importlib.import_module(module), "warm_up", None)

@@ -31,6 +31,7 @@ from ground.agent import AgentError, AgentLink
 from ground.bridge import Bridge
 from ground.children import SHUTDOWN_GRACE_S, Children
 from ground.clock import Master
+from ground.forkserver import PRELOAD
 from ground.nodes import NodeSpec, node_specs
 from ground.outputs import write_text_atomic
 from ground.progress import Progress
@@ -88,7 +89,8 @@ class LiveRun(Runner):
         self.on_tick = on_tick
         self.specs = node_specs(scn)
         self.agents: list[AgentLink] = []  # one per [hosts] entry, made at start
-        self.children = Children(out_dir / "logs")
+        self.children = Children(out_dir / "logs", preload=tuple(
+            m for m in PRELOAD if any(s.module == m for s in self.specs)))
         self.progress = Progress(scn.run.ticks, scn.run.dt_s, enabled=show_progress)
         self._closing: queue.SimpleQueue[int | None] = queue.SimpleQueue()
         self._closed = threading.Condition()

@@ -26,9 +26,8 @@ class NodeSpec:
 
 def node_specs(scn: Scenario) -> list[NodeSpec]:
     """Vehicles always; with ``onboard.companions``, one companion per UAV and the channel."""
-    from comms.node import CommsNode
-    from controllers.node import CompanionNode
-    from vehicles.node import VehicleNode
+    from vehicles.node import VehicleNode  # the others only when needed (the companion
+    #                                        imports numba and its kernels)
 
     onboard = scn.onboard.companions
     specs = []
@@ -39,6 +38,9 @@ def node_specs(scn: Scenario) -> list[NodeSpec]:
             build=lambda keys, s=sysid: VehicleNode(scn, s, keys, has_companion=onboard),
             phases=VehicleNode.phases))
     if onboard:
+        from comms.node import CommsNode
+        from controllers.node import CompanionNode
+
         specs.append(NodeSpec(name=COMMS_NODE, module="comms.node", args=(),
                               build=lambda keys: CommsNode(scn, keys), phases=CommsNode.phases))
         for sysid in scn.sysids:
