@@ -48,7 +48,7 @@ sys.path.insert(0, str(ROOT))
 
 from comms.scenario import load_scenario  # noqa: E402
 from comms.scenario.generate import ring  # noqa: E402
-from controllers.node import IMPLEMENTATION_ENV  # noqa: E402
+from controllers.implementation import IMPLEMENTATION_ENV  # noqa: E402
 from ground import children  # noqa: E402
 from ground.launcher import launch  # noqa: E402
 

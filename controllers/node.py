@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 from collections.abc import Mapping
 
 from comms import streams
@@ -31,26 +30,13 @@ from comms.stages import Stages
 from controllers import pointing_bank, wire
 from controllers.antenna import AntennaControl
 from controllers.formation import AgentState, FollowerControl
+from controllers.implementation import batched_by_default
 from controllers.sense_avoid import SenseAndAvoid
 from controllers.wire import Acks, Heard, Neighbour, OwnTelemetry
 from estimators import neighbour_bank
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
 
 log = logging.getLogger(__name__)
-
-#: ``SWARMLINK_COMPANION=reference`` runs every companion of a run (in-process, or the
-#: launcher's nodes: they inherit it) with the per-neighbour reference code: the baseline of
-#: ``benchmarks/bench_fullstack.py``. The results are the same (tested); only the cost differs.
-IMPLEMENTATION_ENV = "SWARMLINK_COMPANION"
-
-
-def batched_by_default() -> bool:
-    value = os.environ.get(IMPLEMENTATION_ENV, "batched")
-    if value not in ("batched", "reference"):
-        raise SystemExit(f"{IMPLEMENTATION_ENV}: expected 'batched' or 'reference', "
-                         f"found {value!r}")
-    return value == "batched"
-
 
 class CompanionNode:
     phases = frozenset({Phase.DECIDE})

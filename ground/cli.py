@@ -20,6 +20,7 @@ from comms.scenario import (
     read_raw,
     resolve_path,
 )
+from controllers.implementation import batched_by_default
 from ground import GroundError
 from ground.cli_tools import (
     cmd_agent,
@@ -365,6 +366,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
+    try:
+        batched_by_default()  # a bad SWARMLINK_COMPANION fails here, not in every node
+    except ValueError as exc:
+        print(f"swarmlink {args.command}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         return args.func(args)
     except ScenarioError as exc:

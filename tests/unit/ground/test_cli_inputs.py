@@ -173,3 +173,13 @@ def test_view_of_a_folder_without_a_recording_is_one_line_and_exit_2(tmp_path, c
     assert not (tmp_path / "s").exists()
     assert cli.main(["view", str(tmp_path / "missing")]) == 2
     assert cli.main(["view", str(tmp_path), "--screenshot", "x", "--at", "ten"]) == 2
+
+
+def test_a_bad_companion_implementation_in_the_environment_is_one_line(capsys, monkeypatch,
+                                                                        tmp_path):
+    monkeypatch.setenv("SWARMLINK_COMPANION", "fast")
+    code, err = run_cli(capsys, "run", "acda_pair", "--out", str(tmp_path / "out"))
+    assert_one_line(code, err, "SWARMLINK_COMPANION", "batched, reference", "'fast'")
+    assert not (tmp_path / "out").exists()  # nothing made
+    monkeypatch.setenv("SWARMLINK_COMPANION", "reference")
+    assert cli.main(["check", "acda_pair"]) == 0
