@@ -123,27 +123,6 @@ class ParticleReference:
         self.logw = np.zeros(n)
 
 
-def evaluate_particles(dt_s: float, runs: int, particles: int) -> dict:
-    """`evaluate` for the particle reference, on the same paths and initial estimates."""
-    steps = int(round(30.0 / dt_s))
-    nees, err, raw = (np.zeros((runs, steps)) for _ in range(3))
-    t0 = time.perf_counter()
-    for r in range(runs):
-        path = smooth_turn(seed=100 + r, steps=steps + 1, dt_s=dt_s)
-        rng = np.random.default_rng(5000 + r)
-        x0 = path.truth[0] + rng.standard_normal(3) * [3.0, 3.0, 0.2]
-        pf = ParticleReference(x0, PRIOR, dt_s, 1.0, np.random.default_rng(9000 + r), particles)
-        for k in range(steps):
-            x, cov = pf.step(path.gps[k + 1])
-            truth = path.truth[k + 1]
-            e = np.array([x[0] - truth[0], x[1] - truth[1], wrap_angle(x[2] - truth[2])])
-            nees[r, k] = float(e @ np.linalg.solve(cov, e))
-            err[r, k] = math.hypot(e[0], e[1])
-            raw[r, k] = math.hypot(*(path.gps[k + 1] - truth[:2]))
-    return _summary(f"particles {particles}", dt_s, runs, nees, err, raw,
-                    (time.perf_counter() - t0) / (runs * steps) * 1e3)
-
-
 def _summary(kind: str, dt_s: float, runs: int, nees, err, raw, ms: float) -> dict:
     lo, hi = stats.chi2.ppf([0.025, 0.975], 3 * runs) / runs
     avg = nees.mean(axis=0)
@@ -153,27 +132,39 @@ def _summary(kind: str, dt_s: float, runs: int, nees, err, raw, ms: float) -> di
             "ms_per_step": ms}
 
 
-def evaluate(kind: str, dt_s: float, runs: int) -> dict:
+def evaluate(kind: str, dt_s: float, runs: int, particles: int = 20000) -> dict:
     steps = int(round(30.0 / dt_s))
     nees, err, raw = (np.zeros((runs, steps)) for _ in range(3))
     t0 = time.perf_counter()
     for r in range(runs):
         path = smooth_turn(seed=100 + r, steps=steps + 1, dt_s=dt_s)
         rng = np.random.default_rng(5000 + r)
-        x0 = tuple(path.truth[0] + rng.standard_normal(3) * [3.0, 3.0, 0.2])
-        cls = ToldSwitches if kind == "told switches" else NeighbourUkf
-        f = cls(x0, PRIOR, dt_s, "gps", 1.0, settle_s=1e-9 if kind == "imm r=1" else 2.0)
+        x0 = path.truth[0] + rng.standard_normal(3) * [3.0, 3.0, 0.2]
+        if kind == "particles":
+            pf = ParticleReference(x0, PRIOR, dt_s, 1.0, np.random.default_rng(9000 + r),
+                                   particles)
+
+            def step(k, pf=pf, path=path):
+                return pf.step(path.gps[k + 1])
+        else:
+            cls = ToldSwitches if kind == "told switches" else NeighbourUkf
+            f = cls(tuple(x0), PRIOR, dt_s, "gps", 1.0,
+                    settle_s=1e-9 if kind == "imm r=1" else 2.0)
+
+            def step(k, f=f, path=path):
+                f.switched = k >= 1 and bool((path.maneuver[k] != path.maneuver[k - 1]).any())
+                res = f.step(tuple(path.gps[k + 1]), None)
+                return res.x[:3], res.P[:3, :3]
         for k in range(steps):
-            f.switched = k >= 1 and bool((path.maneuver[k] != path.maneuver[k - 1]).any())
-            res = f.step(tuple(path.gps[k + 1]), None)
+            x, cov = step(k)
             truth = path.truth[k + 1]
-            e = np.array([res.x[0] - truth[0], res.x[1] - truth[1],
-                          wrap_angle(res.x[2] - truth[2])])
-            nees[r, k] = float(e @ np.linalg.solve(res.P[:3, :3], e))
+            e = np.array([x[0] - truth[0], x[1] - truth[1], wrap_angle(x[2] - truth[2])])
+            nees[r, k] = float(e @ np.linalg.solve(cov, e))
             err[r, k] = math.hypot(e[0], e[1])
             raw[r, k] = math.hypot(*(path.gps[k + 1] - truth[:2]))
     ms = (time.perf_counter() - t0) / (runs * steps) * 1e3
-    return _summary(kind, dt_s, runs, nees, err, raw, ms)
+    return _summary(f"particles {particles}" if kind == "particles" else kind, dt_s, runs,
+                    nees, err, raw, ms)
 
 
 def main() -> None:
@@ -188,8 +179,7 @@ def main() -> None:
           f"{'err/raw':>7} {'ms':>5}")
     for dt_s in (float(x) for x in args.dts.split(",")):
         for kind in ("imm", "imm r=1", "told switches", "particles"):
-            row = evaluate_particles(dt_s, args.runs, args.particles) if kind == "particles" \
-                else evaluate(kind, dt_s, args.runs)
+            row = evaluate(kind, dt_s, args.runs, args.particles)
             kind = row["filter"]
             rows.append(row)
             print(f"{dt_s:5.2f} {kind:<15} {row['band']:5.2f} {row['below']:6.2f} "
