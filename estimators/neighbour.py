@@ -183,41 +183,9 @@ class StepResult:
     used_rssi: bool
 
 
-def unwrap_headings(states: np.ndarray, reference) -> None:
+def _unwrap_headings(states: np.ndarray, reference) -> None:
     """In place: headings moved to within pi of ``reference``, so linear means are exact."""
     states[..., PHI] = reference + wrap_angle(states[..., PHI] - reference)
-
-
-def kalman_update(points, sig: np.ndarray, means: np.ndarray, covs: np.ndarray,
-                  zs: np.ndarray, z: np.ndarray, r: np.ndarray):
-    """The UKF update of B branches at once, from their sigma points ``sig`` (B, 2L+1, DIM)
-    and measurement sigma points ``zs`` (B, 2L+1, dim_z); ``z`` and ``r`` are one
-    measurement (dim_z,) and its noise, or one per branch (B, dim_z), (B, dim_z, dim_z).
-    Returns the updated means, covariances and the log-likelihoods of ``z``."""
-    wm, wc = points.Wm, points.Wc
-    zp = np.einsum("k,bkz->bz", wm, zs)
-    dz = zs - zp[:, None, :]
-    s = np.einsum("k,bki,bkj->bij", wc, dz, dz) + r
-    pxz = np.einsum("k,bki,bkj->bij", wc, sig - means[:, None, :], dz)
-    s_inv = np.linalg.inv(s)
-    gain = pxz @ s_inv
-    y = z - zp
-    means = means + np.einsum("bij,bj->bi", gain, y)
-    covs = covs - gain @ s @ np.swapaxes(gain, 1, 2)
-    _, logdet = np.linalg.slogdet(s)
-    log_lik = -0.5 * (np.einsum("bi,bij,bj->b", y, s_inv, y) + logdet
-                      + z.shape[-1] * math.log(2.0 * math.pi))
-    return means, covs, log_lik
-
-
-def jump_mode(means: np.ndarray, covs: np.ndarray, log_lik: np.ndarray,
-              grid_weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Mode J from its MPCM points' updated branches: the reduction under the posterior
-    weights w_j L_j / sum w L, and the mode's log-likelihood log E[L] (the MPCM mean)."""
-    top = log_lik.max()
-    lik = grid_weights * np.exp(log_lik - top)
-    x, cov = imm.moment_match(means, covs, lik / lik.sum(), PHI)
-    return x, cov, top + math.log(lik.sum())
 
 
 K, S, J = 0, 1, 2  # the modes: kept, switched recently, jumped this step
@@ -303,11 +271,24 @@ class NeighbourUkf:
     def _update(self, means, covs, z: np.ndarray, r: np.ndarray, gps: bool,
                 rssi: RssiMeasurement | None):
         """The UKF update of every branch at once; returns means, covs, log-likelihoods."""
+        wm, wc = self.points.Wm, self.points.Wc
         n_b = len(means)
         # as filterpy's UKF does after predict: fresh sigma points from each branch prior
         sig = batch_sigma_points(self.points, means, covs)
-        zs = self._measure(sig.reshape(-1, DIM), gps, rssi).reshape(n_b, len(self.points.Wm), -1)
-        return kalman_update(self.points, sig, means, covs, zs, z, r)
+        zs = self._measure(sig.reshape(-1, DIM), gps, rssi).reshape(n_b, len(wm), -1)
+        zp = np.einsum("k,bkz->bz", wm, zs)
+        dz = zs - zp[:, None, :]
+        s = np.einsum("k,bki,bkj->bij", wc, dz, dz) + r
+        pxz = np.einsum("k,bki,bkj->bij", wc, sig - means[:, None, :], dz)
+        s_inv = np.linalg.inv(s)
+        gain = pxz @ s_inv
+        y = z - zp
+        means = means + np.einsum("bij,bj->bi", gain, y)
+        covs = covs - gain @ s @ np.swapaxes(gain, 1, 2)
+        _, logdet = np.linalg.slogdet(s)
+        log_lik = -0.5 * (np.einsum("bi,bij,bj->b", y, s_inv, y) + logdet
+                          + len(z) * math.log(2.0 * math.pi))
+        return means, covs, log_lik
 
     def _mixing(self, p_switch: float) -> tuple[np.ndarray, np.ndarray]:
         """The IMM's predicted mode probabilities and mixing weights for this step."""
@@ -325,7 +306,7 @@ class NeighbourUkf:
         x0, p0 = imm.mix(self.means, self.covs, omega, PHI)
         jumps = p_switch > 0.0
         moved, grid_weights = self._branches(x0, p0, prior, jumps)
-        unwrap_headings(moved, moved[:, :1, PHI])
+        _unwrap_headings(moved, moved[:, :1, PHI])
         n_b = len(moved)
         noise = np.concatenate([np.repeat(self.q_keep[None], 2, axis=0),
                                 np.repeat(self.q_jump[None], n_b - 2, axis=0)])
@@ -344,16 +325,15 @@ class NeighbourUkf:
         mode_lik = np.zeros(3)
         mode_lik[:2] = log_lik[:2]
         if jumps:
-            mode_means[J], mode_covs[J], mode_lik[J] = jump_mode(means[2:], covs[2:],
-                                                                 log_lik[2:], grid_weights)
+            # J: the MPCM reduction of its points under the posterior weights w_j L_j
+            top = log_lik[2:].max()
+            lik = grid_weights * np.exp(log_lik[2:] - top)
+            mode_means[J], mode_covs[J] = imm.moment_match(means[2:], covs[2:],
+                                                           lik / lik.sum(), PHI)
+            mode_lik[J] = top + math.log(lik.sum())
         else:  # nothing jumps: J is unreachable and keeps the mixed estimate
             mode_means[J], mode_covs[J] = x0[J], p0[J]
             mode_lik[J] = 0.0
-        return self.conclude(cbar, mode_means, mode_covs, mode_lik, use_gps, use_rssi)
-
-    def conclude(self, cbar: np.ndarray, mode_means: np.ndarray, mode_covs: np.ndarray,
-                 mode_lik: np.ndarray, used_gps: bool, used_rssi: bool) -> StepResult:
-        """The step's end: the posterior mode probabilities, the bank and the output."""
         self.mu = imm.posterior(cbar, mode_lik)
         mode_means[:, PHI] = wrap_angle(mode_means[:, PHI])
         self.means, self.covs = mode_means, 0.5 * (mode_covs + np.swapaxes(mode_covs, 1, 2))
@@ -361,7 +341,7 @@ class NeighbourUkf:
         x[PHI] = wrap_angle(float(x[PHI]))
         self.x, self.P = x, 0.5 * (cov + cov.T)
         self.last = StepResult(self.x.copy(), self.P.copy(), float(self.mu[J]),
-                               self.means[K].copy(), used_gps, used_rssi)
+                               self.means[K].copy(), use_gps, use_rssi)
         return self.last
 
     @property

@@ -17,11 +17,11 @@ reference does, in the same order:
    branch's first point;
 3. the unscented transform of every branch (filterpy's linear fast path, as
    `estimators.ukf.batch_unscented_transform`), then, with a measurement, the
-   update of every branch (`estimators.neighbour.kalman_update`) on GPS and/or
-   RSSI (`estimators.rssi_model.link_geometry_one`, `comms.radio.gain_one`: the
+   update of every branch (`NeighbourUkf._update`) on GPS and/or RSSI
+   (`estimators.rssi_model.link_geometry_one`, `comms.radio.gain_one`: the
    filter's own, possibly learned, model);
-4. mode J's reduction under the posterior weights (`jump_mode`), the mode
-   posterior and the output moment match (`NeighbourUkf.conclude`).
+4. mode J's reduction under the posterior weights, the mode posterior and the
+   output moment match (the end of `NeighbourUkf.step`).
 
 The same operations on the same numbers, so the estimates and covariances are
 the reference's to rounding (Cholesky, inverse and determinant are LAPACK's
@@ -171,7 +171,7 @@ def _moment_match(means, covs, weights, count: int, x, p) -> None:
 
 @numba.njit(cache=True)
 def _update(sig, x, p, flags, meas, wm, wc, elements, pi_spacing, boresight):
-    """`kalman_update` of one branch from its sigma points; x and p in place; log L."""
+    """`NeighbourUkf._update` of one branch from its sigma points; x and p in place; log L."""
     n_k, n = sig.shape
     use_gps, use_rssi = flags[0], flags[1]
     m = 2 * use_gps + use_rssi
