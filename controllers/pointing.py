@@ -121,16 +121,9 @@ class PointingController:
     # ---------------------------------------------------------------- model
     def scenarios(self, own: OwnPath, nb: NeighbourBelief):
         """Own positions (N, 2), neighbour positions (B, N, 2) and weights (B, N)."""
-        return (self.own_positions(own),) + self.neighbour_scenarios(nb)
-
-    def own_positions(self, own: OwnPath) -> np.ndarray:
-        """The own path over the horizon, (N, 2)."""
-        return _fly(own.xy[0], own.xy[1], own.heading_rad, own.speed_mps, own.turn_rate_rps,
-                    self.horizon, self.dt)
-
-    def neighbour_scenarios(self, nb: NeighbourBelief) -> tuple[np.ndarray, np.ndarray]:
-        """The neighbour's paths (B, N, 2): kept maneuver, then each MPCM point; weights (B, N)."""
         n, dt = self.horizon, self.dt
+        own_xy = _fly(own.xy[0], own.xy[1], own.heading_rad, own.speed_mps, own.turn_rate_rps,
+                      n, dt)
         x, y, phi, v, w = nb.state
         lag = nb.lag_steps
         keep = _fly(x, y, phi, v, w, n + lag, dt)[None, lag:]
@@ -138,14 +131,14 @@ class PointingController:
         steps = np.arange(1, n + 1) + lag
         still = (1.0 - p) ** steps  # P(no switch yet) at each look-ahead step
         if p == 0.0 or nb.prior.static:
-            return keep, still[None, :] / still[None, :]
+            return own_xy, keep, still[None, :] / still[None, :]
         grid = maneuver_grid(nb.prior)
         sv = grid.points[:, 0]
         sw = sv * grid.points[:, 1]
         switched = _fly(np.full_like(sv, x), np.full_like(sv, y), np.full_like(sv, phi), sv, sw,
                         n + lag, dt)[:, lag:]
         weights = np.vstack([still[None, :], (1.0 - still)[None, :] * grid.weights[:, None]])
-        return np.concatenate([keep, switched]), weights
+        return own_xy, np.concatenate([keep, switched]), weights
 
     def evaluate(self, policies: np.ndarray, theta0: float, own: OwnPath, model: RssiModel,
                  scen, dz_m: float = 0.0) -> np.ndarray:
@@ -178,6 +171,7 @@ class PointingController:
         self.dither = dither_rad
         scen = self.scenarios(own, nb)
         u = np.concatenate([self.policy[1:], self.policy[-1:]])  # warm start
+        r, dt = self.rate_max, self.dt
         best_heading = model.optimum_heading(scen[0], np.einsum("bnk,bn->nk", scen[1],
                                                                 scen[2]))  # (N,)
         self.sweeps = 0
@@ -199,7 +193,10 @@ class PointingController:
         while self.sweeps < self.max_sweeps:
             self.sweeps += 1
             # every single-step change of the policy, evaluated in one call
-            cands = self.candidates(u, theta0, best_heading, own.turn_rate_rps)
+            theta = theta0 + np.concatenate([[0.0], np.cumsum((u + own.turn_rate_rps) * dt)])
+            track = wrap_angle(best_heading - theta[:-1]) / dt - own.turn_rate_rps
+            cands = np.clip(np.stack([u, np.full(n, -r), np.full(n, r), np.zeros(n),
+                                      u + 0.25 * r, u - 0.25 * r, track], axis=1), -r, r)
             c = cands.shape[1]
             policies = np.repeat(u[None], n * c, axis=0)
             policies[np.arange(n * c), np.repeat(rows, c)] = cands.ravel()
@@ -217,19 +214,6 @@ class PointingController:
     def nominal_heading(self, actual: float) -> float:
         """The heading the plan runs on: the actual one minus the dither applied last step."""
         return wrap_angle(actual - self.dither)
-
-    def candidates(self, u: np.ndarray, theta0, best_heading: np.ndarray,
-                   own_turn_rps: float) -> np.ndarray:
-        """Each step's candidate rates (..., N, 7) around the policies ``u`` (..., N): the
-        current one, the limits, holding, a nudge either way, onto the best heading."""
-        r, dt = self.rate_max, self.dt
-        theta0 = np.asarray(theta0, dtype=float)[..., None]
-        theta = np.concatenate([theta0, theta0 + np.cumsum((u + own_turn_rps) * dt, axis=-1)],
-                               axis=-1)
-        track = wrap_angle(best_heading - theta[..., :-1]) / dt - own_turn_rps
-        lim = np.ones_like(u) * r
-        return np.clip(np.stack([u, -lim, lim, np.zeros_like(u), u + 0.25 * r, u - 0.25 * r,
-                                 track], axis=-1), -r, r)
 
     def command(self, u: np.ndarray, value: float, actual: float, theta0: float,
                 own_turn_rps: float, dither_rad: float) -> float:

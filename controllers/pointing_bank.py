@@ -62,7 +62,7 @@ def step_all(ctrls: Sequence[PointingController], actual: Sequence[float], own: 
     c0, m0 = ctrls[0], models[0]
     n, dt, turn = c0.horizon, c0.dt, own.turn_rate_rps
     p_switch = [b.prior.switch_probability(dt) for b in beliefs]
-    # the switched paths exist only where the neighbour can switch (as `neighbour_scenarios`)
+    # switched paths only where the neighbour can switch (as `PointingController.scenarios`)
     grid, n_grid = stacked_grids([None if p == 0.0 or b.prior.static else maneuver_grid(b.prior)
                                   for b, p in zip(beliefs, p_switch, strict=True)])
     theta0 = np.array([c.nominal_heading(a) for c, a in zip(ctrls, actual, strict=True)])
@@ -100,8 +100,9 @@ def _stackable(ctrls: Sequence[PointingController], models: Sequence[RssiModel])
 @numba.njit(cache=True)
 def _scenarios(own_xy, nb, lag: int, p_switch: float, n_grid: int, grid, params, dt: float,
                paths, optimum, base, weights, best) -> int:
-    """`PointingController.neighbour_scenarios`, the link geometry (`RssiModel.link_geometry`)
-    and the best heading of one antenna, into the scratch arrays; the number of branches."""
+    """`PointingController.scenarios` (the neighbour's part), the link geometry
+    (`RssiModel.link_geometry`) and the best heading of one antenna, into the scratch
+    arrays; the number of branches."""
     n = own_xy.shape[0]
     shift, peer_gain, offset, dz = params[0], params[3], params[4], params[5]
     x, y, phi, v, w = nb[0], nb[1], nb[2], nb[3], nb[4]
@@ -199,7 +200,7 @@ def _iterate(own, nbs, lags, grids, n_grids, params, theta0, u0, elements, pi_sp
             cum_u[0] = 0.0
             for step in range(n):
                 cum_u[step + 1] = cum_u[step] + (u[step] + turn) * dt
-            for step in range(n):  # `PointingController.candidates`
+            for step in range(n):  # the candidates of `PointingController.step`
                 track = wrap_angle_one(best[step] - (t0 + cum_u[step])) / dt - turn
                 row = (u[step], -rate, rate, 0.0, u[step] + 0.25 * rate,
                        u[step] - 0.25 * rate, track)
