@@ -57,7 +57,7 @@ class AntennaControl:
             slot = scn.sysids.index(sysid)  # dither slots: one UAV at a time (rssi_learning)
             for peer in self.plates:
                 self.learners[peer] = RssiLearner(estimators.rssi_model, self.dt, slot=slot,
-                                                  slots=len(scn.sysids))
+                                                  slots=len(scn.sysids), settle_s=math.pi / rate)
                 self.controllers[peer] = PointingController(self.dt, rate)
         # the launch plan is every neighbour's first fix (t = 0): where to look before any
         # frame has arrived, and no reason to probe for it yet

@@ -14,18 +14,39 @@ squares, warm-started from the previous solution, with bounds
 ``G_max`` (the fit's parameter is the depth G_max - G_min, in [1, datasheet depth
 + 20] dB).
 
+The environment's parameters are constants, so what a sample says must not be lost when
+it leaves the window. A sample leaving it is marginalised, as sliding-window
+estimators do: its residual, linearised at the estimate of the moment, joins a
+quadratic prior on the parameters (information Lambda = sum J^T J, and sum J^T a for
+the linearised residuals a + J p). Its part on the pattern's shape (depth and shift,
+G_max marginalised out: the level also carries the neighbour's pointing) enters every
+later fit as two rows ``L^T q + L^-1 b`` with ``L L^T = Lambda``. The prior fades with the time constant
+``memory_s``, so the estimate can still follow a slow change. Without it the sd grew
+back past its target as the dithered samples left the window, and the dither resumed
+once or twice a minute (measured: 6-10 % of a 2 min run spent dithering after
+convergence, most of the controller's loss against perfect pointing).
+
 Learning needs excitation: while the estimate is uncertain the controller adds
 a dither to its pointing (`dither_rad`), a slow sine that sweeps the pointing
 error across the main lobe; the dither stops once the standard deviations of
 the shift and of G_max (from the Gauss-Newton covariance at the solution, with
 the residual variance) are below their targets, and comes back if they grow.
+The dither costs RSSI while it runs, so it is short: +-15 deg (near the peak a
+sample's information on the shift and its loss both grow as the offset squared, so
+a wide sweep buys nothing per dB lost), and a first fit after 2 s of samples. Measured
+on the step-size issue's pairs, against +-25 deg and 4 s: +0.2 dB of mean RSSI. Its
+price: acda_pair's G_min is weakly seen at +-15 deg, and one side's 18 deg shift is
+learned as 18.6-20 (at +-25 deg, 16-19).
 
 The received RSSI also carries the transmitter's gain, so a neighbour that
 dithers at the same time corrupts the fit (measured: a 12 degree shift learned
 as 1 to 5 degrees). Dithering is therefore time-slotted: UAV number ``slot``
 of ``slots`` (its index among the scenario's vehicles) dithers, and records
 samples, only during its own dither periods, when every neighbour holds its
-antenna steady.
+antenna steady; and none before ``settle_s`` (the controller passes the longest
+slew, 180 deg at the plates' rate limit), while the plates' first slews onto their
+neighbours, the neighbour's too, change the received power in ways the own model
+cannot explain (measured: a 13 deg shift learned as 6 from them, and then kept).
 """
 
 from __future__ import annotations
@@ -69,10 +90,11 @@ class Diagnostics:
 
 class RssiLearner:
     def __init__(self, datasheet: RssiModel, dt_s: float, *, window_s: float = 15.0,
-                 window_samples: int = 150, min_samples_s: float = 4.0, refit_every_s: float = 1.0,
+                 window_samples: int = 150, min_samples_s: float = 2.0, refit_every_s: float = 1.0,
                  shift_sd_target_rad: float = math.radians(1.5),
-                 gain_sd_target_db: float = 0.5, dither_amplitude_rad: float = math.radians(25.0),
-                 dither_period_s: float = 4.0, slot: int = 0, slots: int = 1) -> None:
+                 gain_sd_target_db: float = 0.5, dither_amplitude_rad: float = math.radians(15.0),
+                 dither_period_s: float = 4.0, memory_s: float = 120.0, settle_s: float = 0.0,
+                 slot: int = 0, slots: int = 1) -> None:
         self.datasheet = datasheet
         # a sample a tick: the window, the fit's minimum and the refit interval, in ticks. The
         # window spans window_s and holds at least window_samples: the fit's precision is set
@@ -96,6 +118,14 @@ class RssiLearner:
         self.diagnostics: Diagnostics | None = None
         self._since_fit = 0
         self.fits = 0
+        # the marginalised samples' prior: information, its linear term, and when it was
+        # last faded (memory_s); the samples that left the window since the last fit
+        self.memory_s = memory_s
+        self.settle_s = settle_s
+        self.prior_info = np.zeros((3, 3))
+        self.prior_lin = np.zeros(3)
+        self._prior_t: float | None = None
+        self._leaving: list[Sample] = []
 
     @property
     def converged(self) -> bool:
@@ -121,17 +151,61 @@ class RssiLearner:
 
         True when the model changed.
         """
-        if not self.in_slot(t_s):
+        if not self.in_slot(t_s) or t_s < self.settle_s:
             return False
+        if len(self.samples) == self.samples.maxlen:
+            self._leaving.append(self.samples[0])
         self.samples.append(sample)
         self._since_fit += 1
         if len(self.samples) < self.min_samples or self._since_fit < self.refit_every:
             return False
         self._since_fit = 0
+        self._marginalise(t_s)
         return self.fit()
 
-    def _arrays(self):
-        s = self.samples
+    def _residual(self, p, z, base, offset):
+        pattern = self.datasheet.pattern
+        return z - base - pattern.gain_dbi(offset + p[2], p[0], p[0] - p[1])
+
+    def _marginalise(self, t_s: float) -> None:
+        """Fade the prior to ``t_s``, then fold in the samples that left the window, each
+        residual linearised at the current estimate (central differences)."""
+        if self._prior_t is not None:
+            fade = math.exp(-(t_s - self._prior_t) / self.memory_s)
+            self.prior_info *= fade
+            self.prior_lin *= fade
+        self._prior_t = t_s
+        if not self._leaving:
+            return
+        z, base, offset = self._arrays(self._leaving)
+        self._leaving = []
+        p = self.params
+        jac = np.empty((len(z), 3))
+        for i, h in enumerate((1e-4, 1e-4, 1e-5)):
+            e = np.zeros(3)
+            e[i] = h
+            jac[:, i] = (self._residual(p + e, z, base, offset)
+                         - self._residual(p - e, z, base, offset)) / (2.0 * h)
+        a = self._residual(p, z, base, offset) - jac @ p  # r(q) ~ a + J q
+        self.prior_info += jac.T @ jac
+        self.prior_lin += jac.T @ a
+
+    def _prior_rows(self):
+        """The prior on the pattern's shape (depth, shift) as two residual rows on p[1:]:
+        ||L^T q + L^-1 b||^2 = q^T Lambda q + 2 b^T q + const. G_max is marginalised out
+        (the Schur complement): it also carries the neighbour's transmit gain, which steps
+        when the neighbour learns its own shift and re-points (by its pattern's loss at
+        that shift, 0.5-2.2 dB for shifts of 10-20 deg), so only the window speaks for it."""
+        info, lin = self.prior_info, self.prior_lin
+        if info[0, 0] <= 0.0:
+            return None
+        k = info[1:, :1] / info[0, 0]
+        shape = info[1:, 1:] - k @ info[:1, 1:]
+        lower = np.linalg.cholesky(shape + 1e-9 * np.eye(2))
+        return lower.T, np.linalg.solve(lower, lin[1:] - k[:, 0] * lin[0])
+
+    def _arrays(self, s=None):
+        s = self.samples if s is None else s
         z = np.array([x.rssi_dbm for x in s])
         own = np.array([x.own_xy for x in s])
         peer = np.array([x.peer_xy for x in s])
@@ -144,11 +218,12 @@ class RssiLearner:
 
     def fit(self) -> bool:
         z, base, offset = self._arrays()
-        pattern = self.datasheet.pattern
         ds = self.datasheet
+        prior = self._prior_rows()
 
         def residual(p):
-            return z - base - pattern.gain_dbi(offset + p[2], p[0], p[0] - p[1])
+            r = self._residual(p, z, base, offset)
+            return r if prior is None else np.concatenate([r, prior[0] @ p[1:] + prior[1]])
 
         depth = ds.gain_max_dbi - ds.gain_min_dbi
         lower = [ds.gain_min_dbi + 1.0 - 20.0, 1.0, -SHIFT_BOUND_RAD]
@@ -158,8 +233,8 @@ class RssiLearner:
             1.0, 1.0, 0.1])
         self.fits += 1
         dof = max(len(z) - 3, 1)
-        rms = float(math.sqrt(np.sum(sol.fun**2) / dof))
-        jtj = sol.jac.T @ sol.jac
+        rms = float(math.sqrt(np.sum(sol.fun[:len(z)] ** 2) / dof))
+        jtj = sol.jac.T @ sol.jac  # the prior's rows add its information
         try:
             cov = np.linalg.inv(jtj) * rms**2
             # G_min = G_max - depth: its variance from the pair's covariance

@@ -51,19 +51,20 @@ def _rssi(m: dict) -> float:
 
 @pytest.mark.parametrize("dt_s", [0.1, 0.5])
 def test_mpcm_pi_meets_its_pointing_mark_and_beats_gps_align(runs, dt_s):
-    """Mean |pointing error| <= 0.07 rad (measured 0.068 at dt 0.1, 0.067 at 0.5), and the
-    paired RSSI advantage over gps_align has its 95 % interval above 0 (measured 1.57 dB
-    [1.02, 2.13] and 1.60 [0.92, 2.29]). The issue's 2 dB is not met: pointing exactly at
-    the shifted optimum would gain 2.26 dB on these seeds (the pattern loses 0.6 dB per
-    side at a 10 deg shift, 2.2 at 20), and the acquisition from up to 90 deg off and the
-    learning dither spend about 0.7 of it; asserted: at least 60 % of that bound."""
+    """Mean |pointing error| <= 0.07 rad (measured 0.039 at dt 0.1, 0.054 at 0.5), and the
+    paired RSSI advantage over gps_align has its 95 % interval above 0 (measured 2.02 dB
+    [1.42, 2.63] and 1.88 [1.27, 2.50]). Pointing exactly at the shifted optimum would
+    gain 2.26 dB on these seeds (the pattern loses 0.6 dB per side at a 10 deg shift, 2.2
+    at 20); the learning dither spends most of the rest, and at dt 0.5 it must run five
+    times longer for the same number of samples. Asserted: at least 80 % of that bound
+    (the issue's 2 dB is 88 %: met at dt 0.1, not at 0.5; closing note)."""
     mp = [runs[(s, dt_s, "mpcm_pi")] for s in SEEDS]
     ga = [runs[(s, dt_s, "gps_align")] for s in SEEDS]
     assert np.mean([_pointing(m) for m in mp]) <= 0.07
     diff = np.array([_rssi(a) - _rssi(b) for a, b in zip(mp, ga, strict=True)])
     half = stats.t.ppf(0.975, len(diff) - 1) * diff.std(ddof=1) / math.sqrt(len(diff))
     assert diff.mean() - half > 0.0, diff
-    assert diff.mean() >= 0.6 * 2.26, diff
+    assert diff.mean() >= 0.8 * 2.26, diff
 
 
 def test_pointing_and_consistency_agree_across_step_sizes(runs, capsys):
@@ -72,10 +73,9 @@ def test_pointing_and_consistency_agree_across_step_sizes(runs, capsys):
     pointing error and filter consistency are).
 
     * mpcm_pi's mean pointing error at 0.2 and 0.5 within 0.02 rad of dt 0.1's
-      (measured 0.068 / 0.058 / 0.067); at dt 1.0 it is 0.21 (closing note: one RSSI
-      sample a second, half of them in the own dither slot, so the learner converges
-      late and keeps dithering), asserted below 0.3; gps_align's is 0.245, so at 1 s
-      steps mpcm_pi is not the better pointer.
+      (measured 0.039 / 0.040 / 0.054); at dt 1.0 it is 0.134 (one RSSI sample a second,
+      half of them in the own dither slot: the learner converges late), asserted below
+      0.2; gps_align's is 0.245.
     * The neighbour filters' mean NEES (pose, 3 dof) within [1.8, 4.2] at every dt
       (measured 2.3-3.6); the own filter's within [0.7, 2.0] (1.0-1.6).
     * The neighbour error against raw GPS grows with dt (fewer fixes a second: physics).
@@ -87,7 +87,7 @@ def test_pointing_and_consistency_agree_across_step_sizes(runs, capsys):
               ", ".join(f"{dt}: {v:.3f} rad" for dt, v in point.items()))
     for dt in (0.2, 0.5):
         assert abs(point[dt] - point[0.1]) <= 0.02, point
-    assert point[1.0] < 0.3, point
+    assert point[1.0] < 0.2, point
     ratio = {}
     for dt in (0.1, 0.2, 0.5, 1.0):
         est = [runs[(s, dt, "mpcm_pi")]["estimation"] for s in SEEDS]

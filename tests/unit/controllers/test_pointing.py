@@ -100,7 +100,8 @@ def test_the_mpcm_value_of_a_policy_matches_monte_carlo():
 
 
 def test_learning_recovers_the_true_parameters_from_dithered_samples():
-    """Synthetic RSSI (1 dB noise) from the true environment, the antenna dithered +-25 deg.
+    """Synthetic RSSI (1 dB noise) from the true environment, the antenna dithered by the
+    learner's +-15 deg about the optimum it believes in, as the controller points it.
 
     Tolerances: shift 1 deg and G_max 0.5 dB (the learner's own convergence
     targets are 1.5 deg and 0.5 dB at one standard deviation; 150 samples
@@ -115,7 +116,7 @@ def test_learning_recovers_the_true_parameters_from_dithered_samples():
         t = k * 0.1
         peer_k = peer + np.array([0.0, 12.0 * t])
         los = math.atan2(peer_k[1], peer_k[0])
-        antenna = los + learner.dither_rad(t)
+        antenna = los + learner.model.shift_rad + learner.dither_rad(t)
         z = float(TRUE.predict(own, antenna, peer_k[None])[0]) + rng.normal(0.0, 1.0)
         learner.add(Sample(z, tuple(own), antenna, tuple(peer_k)), t)
     d = learner.diagnostics
@@ -196,3 +197,43 @@ def test_the_closed_form_path_is_the_stepped_unicycle():
         x, y, phi = unicycle_step(x, y, phi, v, w, 0.25)
         np.testing.assert_allclose(path[:, k, 0], x, rtol=0, atol=1e-9)
         np.testing.assert_allclose(path[:, k, 1], y, rtol=0, atol=1e-9)
+
+
+def test_marginalising_reproduces_the_fit_over_every_sample():
+    """With an infinite memory, window + prior must give the fit of all samples at once: the
+    prior is their exact quadratic, up to each residual's linearisation at the estimate of
+    the moment it left. Tolerances: 0.3 deg on the shift, half the whole fit's sd (0.6 deg
+    here; the window alone misses by 2.7 deg), and its sd within 25 % (G_min, weakly
+    observable at +-20 deg, is where the linearisation shows). G_max is the window's own
+    (the prior leaves it out): within twice the window's sd of it. A wrong sign or factor
+    in the prior's rows moves them by more."""
+    steps = 900
+    whole = RssiLearner(DATASHEET, 0.1, window_samples=10_000)
+    rng = np.random.default_rng(8)
+    own, peer = np.array([0.0, 0.0]), np.array([250.0, 80.0])
+    learner = RssiLearner(DATASHEET, 0.1, memory_s=math.inf)
+    for k in range(steps):
+        t = k * 0.1
+        peer_k = peer + np.array([30.0 * math.sin(0.05 * t), 12.0 * t])
+        antenna = math.atan2(peer_k[1], peer_k[0]) + math.radians(20.0) * math.sin(0.7 * t)
+        z = float(TRUE.predict(own, antenna, peer_k[None])[0]) + rng.normal(0.0, 1.0)
+        s = Sample(z, tuple(own), antenna, tuple(peer_k))
+        learner.add(s, t)
+        whole.add(s, t)
+    assert len(learner.samples) == 150 and len(whole.samples) == steps
+    a, b = learner.params, whole.params
+    assert math.degrees(abs(a[2] - b[2])) < 0.3, (a, b)
+    assert abs(a[0] - b[0]) < 2.0 * learner.diagnostics.gain_max_sd_db, (a, b)
+    assert learner.diagnostics.shift_sd_rad == pytest.approx(whole.diagnostics.shift_sd_rad,
+                                                             rel=0.25)
+
+
+def test_no_samples_before_every_plate_can_have_reached_its_neighbour():
+    """The first seconds hold the plates' acquisition slews, the neighbour's too, which the
+    own model cannot explain (measured: a 13 deg shift learned as 6 from them, then kept)."""
+    learner = RssiLearner(DATASHEET, 0.1, settle_s=2.0)
+    sample = Sample(-60.0, (0.0, 0.0), 0.0, (300.0, 0.0))
+    learner.add(sample, 1.9)
+    assert len(learner.samples) == 0
+    learner.add(sample, 2.0)
+    assert len(learner.samples) == 1
