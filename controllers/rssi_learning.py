@@ -20,11 +20,12 @@ estimators do: its residual, linearised at the estimate of the moment, joins a
 quadratic prior on the parameters (information Lambda = sum J^T J, and sum J^T a for
 the linearised residuals a + J p). Its part on the pattern's shape (depth and shift,
 G_max marginalised out: the level also carries the neighbour's pointing) enters every
-later fit as two rows ``L^T q + L^-1 b`` with ``L L^T = Lambda``. The prior fades with the time constant
-``memory_s``, so the estimate can still follow a slow change. Without it the sd grew
-back past its target as the dithered samples left the window, and the dither resumed
-once or twice a minute (measured: 6-10 % of a 2 min run spent dithering after
-convergence, most of the controller's loss against perfect pointing).
+later fit as two rows ``L^T q + L^-1 b`` with ``L L^T = Lambda``. The prior fades
+with the time constant ``memory_s``, so the estimate can still follow a slow change.
+Without it the sd grew back past its target as the dithered samples left the window,
+and the dither resumed once or twice a minute (measured on the step-size issue's
+pairs: 8-16 % of a 2 min run spent dithering, against 3-7 % with the prior; the
+dither was most of the controller's loss against perfect pointing).
 
 Learning needs excitation: while the estimate is uncertain the controller adds
 a dither to its pointing (`dither_rad`), a slow sine that sweeps the pointing
@@ -36,7 +37,7 @@ sample's information on the shift and its loss both grow as the offset squared, 
 a wide sweep buys nothing per dB lost), and a first fit after 2 s of samples. Measured
 on the step-size issue's pairs, against +-25 deg and 4 s: +0.2 dB of mean RSSI. Its
 price: acda_pair's G_min is weakly seen at +-15 deg, and one side's 18 deg shift is
-learned as 18.6-20 (at +-25 deg, 16-19).
+learned as 18.6-20 (17.5-19.2 at +-25 deg).
 
 The received RSSI also carries the transmitter's gain, so a neighbour that
 dithers at the same time corrupts the fit (measured: a 12 degree shift learned
