@@ -24,8 +24,8 @@ later fit as two rows ``L^T q + L^-1 b`` with ``L L^T = Lambda``. The prior fade
 with the time constant ``memory_s``, so the estimate can still follow a slow change.
 Without it the sd grew back past its target as the dithered samples left the window,
 and the dither resumed once or twice a minute (measured on the step-size issue's
-pairs: 8-16 % of a 2 min run spent dithering, against 3-7 % with the prior; the
-dither was most of the controller's loss against perfect pointing).
+pairs: 8-16 % of a 2 min run spent dithering, against 3-10 % with the prior at the
+same +-25 deg; the dither was most of the controller's loss against perfect pointing).
 
 Learning needs excitation: while the estimate is uncertain the controller adds
 a dither to its pointing (`dither_rad`), a slow sine that sweeps the pointing
