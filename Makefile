@@ -39,6 +39,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_mpcm.py
 	$(BIN)/python benchmarks/bench_estimator.py
 	$(BIN)/python benchmarks/bench_neighbour_filter.py
+	$(BIN)/python benchmarks/bench_nees_band.py
 	$(BIN)/python benchmarks/bench_antenna.py
 	$(BIN)/python benchmarks/bench_antenna_dt.py
 	$(BIN)/python benchmarks/bench_formation.py
