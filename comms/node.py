@@ -4,7 +4,10 @@ In the CHANNEL phase of tick k it reads every vehicle's truth of tick k and
 every companion's ``radio/tx`` of tick k-1 (what it transmitted after
 deciding), and publishes to each receiver's ``radio/rx``, per linked
 neighbour in sysid order: a LINK_RSSI report, then the neighbour's frames that
-got through; then ADSB_VEHICLE for the traffic within ``onboard.sense_m``. It
+got through; then LINK_REMOTE_RSSI, per neighbour whose frames got through: the
+RSSI at which that neighbour received this vehicle this tick, as a telemetry
+radio returns it (RADIO_STATUS.remrssi); then ADSB_VEHICLE for the traffic
+within ``onboard.sense_m``. It
 also publishes the true link table on ``<prefix>/links`` for the recorder.
 Only links of the scenario topology exist.
 """
@@ -81,6 +84,7 @@ class CommsNode:
         table, masks = self.channel.step(truths, {s: len(f) for s, f in sent.items()}, self.rng)
         us = int(round(t_s * 1e6))
         per_rx: dict[int, list[bytes]] = {s: [] for s in self.scn.sysids}
+        remote: dict[int, list[bytes]] = {s: [] for s in self.scn.sysids}
         for k in range(self.channel.n):
             if not table.active[k]:
                 continue
@@ -90,6 +94,13 @@ class CommsNode:
                 min(255, int(table.delivered[k])), min(255, int(table.dropped[k])))
             per_rx[r].append(self.encoder.pack(report))
             per_rx[r].extend(f for f, ok in zip(sent[t], masks[k], strict=True) if ok)
+            # the receiver's radio returns what it measured in its own frames: it reaches
+            # the transmitter when the reverse link delivered one this tick
+            if table.delivered[self.channel.rev[k]] > 0:
+                remote[t].append(self.encoder.pack(mav.MAVLink_link_remote_rssi_message(
+                    us, float(table.rssi_dbm[k]), r, self.antenna_id.get((t, r), 0))))
+        for s in self.scn.sysids:
+            per_rx[s].extend(remote[s])
         self._traffic(truths, per_rx, us)
         out = {keys.radio_rx(s): b"".join(per_rx[s]) for s in self.scn.sysids}
         out[keys.links] = table.to_bytes()

@@ -57,7 +57,8 @@ class AntennaControl:
             slot = scn.sysids.index(sysid)  # dither slots: one UAV at a time (rssi_learning)
             for peer in self.plates:
                 self.learners[peer] = RssiLearner(estimators.rssi_model, self.dt, slot=slot,
-                                                  slots=len(scn.sysids), settle_s=math.pi / rate)
+                                                  slots=len(scn.sysids), settle_s=math.pi / rate,
+                                                  noise_db=scn.radio.noise_sigma_db)
                 self.controllers[peer] = PointingController(self.dt, rate)
         # the launch plan is every neighbour's first fix (t = 0): where to look before any
         # frame has arrived, and no reason to probe for it yet
@@ -67,9 +68,10 @@ class AntennaControl:
         self.gps_time: dict[int, float] = {peer: 0.0 for peer in self.plates}
 
     def decide(self, t_s: float, own_speed_mps: float, own_turn_rate_rps: float,
-               rssi_dbm: dict[int, float], gps_xy: dict[int, tuple[float, float]]
-               ) -> list[PlateCommand]:
-        """Plate headings for the next tick from this tick's estimates and measurements."""
+               rssi_dbm: dict[int, float], gps_xy: dict[int, tuple[float, float]],
+               remote_rssi_dbm: dict[int, float] | None = None) -> list[PlateCommand]:
+        """Plate headings for the next tick from this tick's estimates and measurements
+        (``remote_rssi_dbm``: at which each neighbour received us this tick, its radio's)."""
         self.last_gps.update(gps_xy)
         self.gps_time.update({p: t_s for p in gps_xy})
         if self.kind == "fixed":
@@ -86,7 +88,8 @@ class AntennaControl:
                     out.append(PlateCommand(plate, peer, gps_align_heading(
                         own_xy, self.last_gps[peer])))
                 continue
-            plan = self._plan(t_s, peer, theta0, own_xy, rssi_dbm.get(peer))
+            plan = self._plan(t_s, peer, theta0, own_xy, rssi_dbm.get(peer),
+                              (remote_rssi_dbm or {}).get(peer))
             if plan is not None:
                 plans.append((plate, peer, plan))
         if not plans:
@@ -109,8 +112,10 @@ class AntennaControl:
         rng = math.hypot(x[0] - own_xy[0], x[1] - own_xy[1])
         return math.sqrt(max(p[0, 0] + p[1, 1], 0.0)) / max(rng, 1.0)
 
-    def _plan(self, t_s, peer, theta0, own_xy, rssi):
-        """Learn from this tick's RSSI; what the antenna's pointing step takes, after
+    def _plan(self, t_s, peer, theta0, own_xy, rssi, remote_rssi):
+        """Learn from this tick's RSSI, and from the neighbour's reading of ours (the channel
+        is reciprocal: the same two gains and path, an independent noise draw, so a second
+        sample of the same geometry); what the antenna's pointing step takes, after
         ``theta0``: the belief, the learned model, the dither and the altitude difference
         (None before the neighbour's filter has run)."""
         track = self.est.tracks.get(peer)
@@ -123,7 +128,9 @@ class AntennaControl:
                 and self._bearing_sd(own_xy, track) < LEARN_BEARING_SD_RAD:
             now = unicycle(state[None, :3], state[3], state[4], self.dt)[0]  # t_k - dt -> t_k
             sample = Sample(rssi, own_xy, theta0, (float(now[0]), float(now[1])), dz)
-            if learner.add(sample, t_s):
+            if remote_rssi is not None and remote_rssi < self.est.scn.radio.sensitivity_dbm:
+                remote_rssi = None
+            if learner.add(sample, t_s, remote_rssi):
                 self.est.set_rssi_model(learner.model, peer)
         belief = NeighbourBelief(tuple(float(v) for v in state), track.intention.current_prior(),
                                  lag_steps=1)

@@ -160,9 +160,12 @@ class CompanionNode:
     def _point(self, t_s: float, own: OwnTelemetry, heard: dict[int, Heard]) -> list[bytes]:
         """The antenna controller's plate headings, as gimbal-manager commands."""
         rssi = {p: h.rssi_dbm for p, h in heard.items() if h.rssi_dbm is not None}
+        remote = {p: h.remote_rssi_dbm for p, h in heard.items()
+                  if h.remote_rssi_dbm is not None}
         gps = {p: h.gps_xy for p, h in heard.items() if h.gps_xy is not None}
         out = [self.encoder.pack(wire.plate_command(self.sysid, cmd.plate_id, cmd.heading_rad))
-               for cmd in self.antennas.decide(t_s, own.speed_mps, own.turn_rate_rps, rssi, gps)]
+               for cmd in self.antennas.decide(t_s, own.speed_mps, own.turn_rate_rps, rssi, gps,
+                                               remote)]
         self.acks.gimbal_sent += len(out)
         if self.acks.gimbal_unacked > 3 * max(1, len(self.plate_peer)) \
                 and not self._unacked_warned:

@@ -36,8 +36,11 @@ The dither costs RSSI while it runs, so it is short: +-15 deg (near the peak a
 sample's information on the shift and its loss both grow as the offset squared, so
 a wide sweep buys nothing per dB lost), and a first fit after 2 s of samples. Measured
 on the step-size issue's pairs, against +-25 deg and 4 s: +0.2 dB of mean RSSI. Its
-price: acda_pair's G_min is weakly seen at +-15 deg, and one side's 18 deg shift is
-learned as 18.6-20 (17.5-19.2 at +-25 deg).
+price: the pattern's depth is weakly seen at +-15 deg. The datasheet's depth is
+therefore a prior of the fit (sd ``depth_sd_db``, one residual row scaled by the
+radio's ``noise_db``); without it the depth ran to its bound in one acda_pair run and
+took an 18 deg shift to 9.5. Even so acda_pair's 18 deg shift is learned as 19.3-20
+over 10 seeds (16-19 at +-25 deg, with less RSSI).
 
 The received RSSI also carries the transmitter's gain, so a neighbour that
 dithers at the same time corrupts the fit (measured: a 12 degree shift learned
@@ -48,13 +51,21 @@ antenna steady; and none before ``settle_s`` (the controller passes the longest
 slew, 180 deg at the plates' rate limit), while the plates' first slews onto their
 neighbours, the neighbour's too, change the received power in ways the own model
 cannot explain (measured: a 13 deg shift learned as 6 from them, and then kept).
+
+A tick can bring two readings of one geometry: the own LINK_RSSI, and the
+neighbour's reading of our transmission (LINK_REMOTE_RSSI, as a telemetry radio
+returns it). The channel is reciprocal (the same two gains and path) and draws its
+noise per direction, so both join the window as samples; the first fit still waits
+for ``min_samples_s`` of ticks, since a second reading adds no excitation. Measured
+on the step-size issue's pairs: -0.02 dB of mean RSSI at dt 0.1, +0.08 at 0.5 and
++0.34 at 1 s, where samples are fewest.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -95,7 +106,8 @@ class RssiLearner:
                  shift_sd_target_rad: float = math.radians(1.5),
                  gain_sd_target_db: float = 0.5, dither_amplitude_rad: float = math.radians(15.0),
                  dither_period_s: float = 4.0, memory_s: float = 120.0, settle_s: float = 0.0,
-                 slot: int = 0, slots: int = 1) -> None:
+                 noise_db: float = 1.0, depth_sd_db: float = 5.0, slot: int = 0,
+                 slots: int = 1) -> None:
         self.datasheet = datasheet
         # a sample a tick: the window, the fit's minimum and the refit interval, in ticks. The
         # window spans window_s and holds at least window_samples: the fit's precision is set
@@ -103,7 +115,10 @@ class RssiLearner:
         # window lengthens rather than the estimate coarsening (the environment's parameters
         # are constants; what the window forgets is the neighbour's slowly varying pointing)
         self.samples: deque[Sample] = deque(maxlen=max(ticks_in(window_s, dt_s), window_samples))
-        self.min_samples = ticks_in(min_samples_s, dt_s, minimum=4)
+        # the first fit waits for min_samples_s of distinct geometries (ticks), however many
+        # readings each brought: a second reading of the same geometry adds no excitation
+        self.min_ticks = ticks_in(min_samples_s, dt_s, minimum=4)
+        self._ticks = 0
         self.refit_every = ticks_in(refit_every_s, dt_s)
         self.shift_sd_target = shift_sd_target_rad
         self.gain_sd_target = gain_sd_target_db
@@ -123,6 +138,7 @@ class RssiLearner:
         # last faded (memory_s); the samples that left the window since the last fit
         self.memory_s = memory_s
         self.settle_s = settle_s
+        self.noise_db, self.depth_sd_db = noise_db, depth_sd_db
         self.prior_info = np.zeros((3, 3))
         self.prior_lin = np.zeros(3)
         self._prior_t: float | None = None
@@ -147,18 +163,24 @@ class RssiLearner:
             return 0.0
         return amplitude * math.sin(2.0 * math.pi * t_s / self.dither_period_s)
 
-    def add(self, sample: Sample, t_s: float) -> bool:
-        """Store a sample taken at ``t_s`` (own slots only); refit every ``refit_every``.
+    def add(self, sample: Sample, t_s: float, remote_rssi_dbm: float | None = None) -> bool:
+        """Store a sample taken at ``t_s`` (own slots only), and a second reading of the same
+        geometry if given (the neighbour's of our transmission); refit every ``refit_every``
+        ticks.
 
         True when the model changed.
         """
         if not self.in_slot(t_s) or t_s < self.settle_s:
             return False
-        if len(self.samples) == self.samples.maxlen:
-            self._leaving.append(self.samples[0])
-        self.samples.append(sample)
+        readings = [sample] if remote_rssi_dbm is None else [
+            sample, replace(sample, rssi_dbm=remote_rssi_dbm)]
+        for reading in readings:
+            if len(self.samples) == self.samples.maxlen:
+                self._leaving.append(self.samples[0])
+            self.samples.append(reading)
+        self._ticks += 1
         self._since_fit += 1
-        if len(self.samples) < self.min_samples or self._since_fit < self.refit_every:
+        if self._ticks < self.min_ticks or self._since_fit < self.refit_every:
             return False
         self._since_fit = 0
         self._marginalise(t_s)
@@ -221,12 +243,16 @@ class RssiLearner:
         z, base, offset = self._arrays()
         ds = self.datasheet
         prior = self._prior_rows()
+        depth = ds.gain_max_dbi - ds.gain_min_dbi
+        # the datasheet's depth as a prior, sd depth_sd_db, in the residuals' units (noise_db)
+        depth_weight = self.noise_db / self.depth_sd_db
 
         def residual(p):
-            r = self._residual(p, z, base, offset)
-            return r if prior is None else np.concatenate([r, prior[0] @ p[1:] + prior[1]])
+            rows = [self._residual(p, z, base, offset), [depth_weight * (p[1] - depth)]]
+            if prior is not None:
+                rows.append(prior[0] @ p[1:] + prior[1])
+            return np.concatenate(rows)
 
-        depth = ds.gain_max_dbi - ds.gain_min_dbi
         lower = [ds.gain_min_dbi + 1.0 - 20.0, 1.0, -SHIFT_BOUND_RAD]
         upper = [ds.gain_max_dbi, depth + 20.0, SHIFT_BOUND_RAD]
         x0 = np.clip(self.params, np.array(lower) + 1e-9, np.array(upper) - 1e-9)

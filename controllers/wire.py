@@ -67,6 +67,7 @@ class Heard:
     """What arrived from one neighbour this tick."""
 
     rssi_dbm: float | None = None
+    remote_rssi_dbm: float | None = None  # at which the neighbour received us (its radio's)
     gps_xy: tuple[float, float] | None = None
     gps_time_s: float | None = None
     altitude_m: float | None = None
@@ -121,8 +122,8 @@ class RadioTick:
 
 def read_radio(messages, own_sysid: int, home: Home,
                neighbours: dict[int, Neighbour]) -> RadioTick:
-    """What the channel delivered (LINK_RSSI, relayed GPS, ADSB_VEHICLE), counted into
-    ``neighbours`` (the one record this updates)."""
+    """What the channel delivered (LINK_RSSI, LINK_REMOTE_RSSI, relayed GPS, ADSB_VEHICLE),
+    counted into ``neighbours`` (the one record this updates)."""
     out = RadioTick()
     for msg in messages:
         kind = msg.get_type()
@@ -135,6 +136,9 @@ def read_radio(messages, own_sysid: int, home: Home,
             nb.rssi_dbm = msg.rssi_dbm
             nb.rssi_reports += 1
             out.heard.setdefault(msg.peer_sysid, Heard()).rssi_dbm = msg.rssi_dbm
+            continue
+        if kind == "LINK_REMOTE_RSSI":
+            out.heard.setdefault(msg.peer_sysid, Heard()).remote_rssi_dbm = msg.rssi_dbm
             continue
         src = msg.get_srcSystem()
         if src == own_sysid:

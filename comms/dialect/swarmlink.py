@@ -6322,6 +6322,7 @@ MAVLINK_MSG_ID_LINK_RSSI = 52502
 MAVLINK_MSG_ID_SWARM_ESTIMATE = 52503
 MAVLINK_MSG_ID_SWARM_INTENTION = 52504
 MAVLINK_MSG_ID_SWARM_LEARNED_MODEL = 52505
+MAVLINK_MSG_ID_LINK_REMOTE_RSSI = 52506
 MAVLINK_MSG_ID_SYS_STATUS = 1
 MAVLINK_MSG_ID_SYSTEM_TIME = 2
 MAVLINK_MSG_ID_PING = 4
@@ -6813,6 +6814,52 @@ class MAVLink_swarm_learned_model_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_swarm_learned_model_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_link_remote_rssi_message(MAVLink_message):
+    """
+    Remote RSSI, as a telemetry radio reports it
+    (RADIO_STATUS.remrssi, per neighbour and in dBm): the signal
+    strength at which a neighbour received this vehicle's
+    transmission, returned by the neighbour's radio over the reverse
+    link. Reported by the channel model to the transmitter, on a tick
+    when the reverse link delivered a frame.
+    """
+
+    id = MAVLINK_MSG_ID_LINK_REMOTE_RSSI
+    msgname = "LINK_REMOTE_RSSI"
+    fieldnames = ["time_usec", "rssi_dbm", "peer_sysid", "antenna_id"]
+    ordered_fieldnames = ["time_usec", "rssi_dbm", "peer_sysid", "antenna_id"]
+    fieldtypes = ["uint64_t", "float", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "rssi_dbm": "dBm"}
+    native_format = bytearray(b"<QfBB")
+    orders = [0, 1, 2, 3]
+    lengths = [1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0]
+    crc_extra = 97
+    unpacker = struct.Struct("<QfBB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_usec: int, rssi_dbm: float, peer_sysid: int, antenna_id: int):
+        MAVLink_message.__init__(self, MAVLink_link_remote_rssi_message.id, MAVLink_link_remote_rssi_message.msgname)
+        self._fieldnames = MAVLink_link_remote_rssi_message.fieldnames
+        self._instance_field = MAVLink_link_remote_rssi_message.instance_field
+        self._instance_offset = MAVLink_link_remote_rssi_message.instance_offset
+        self.time_usec = time_usec
+        self.rssi_dbm = rssi_dbm
+        self.peer_sysid = peer_sysid
+        self.antenna_id = antenna_id
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.rssi_dbm, self.peer_sysid, self.antenna_id), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_link_remote_rssi_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sys_status_message(MAVLink_message):
@@ -16894,6 +16941,7 @@ mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_SWARM_ESTIMATE: MAVLink_swarm_estimate_message,
     MAVLINK_MSG_ID_SWARM_INTENTION: MAVLink_swarm_intention_message,
     MAVLINK_MSG_ID_SWARM_LEARNED_MODEL: MAVLink_swarm_learned_model_message,
+    MAVLINK_MSG_ID_LINK_REMOTE_RSSI: MAVLink_link_remote_rssi_message,
     MAVLINK_MSG_ID_SYS_STATUS: MAVLink_sys_status_message,
     MAVLINK_MSG_ID_SYSTEM_TIME: MAVLink_system_time_message,
     MAVLINK_MSG_ID_PING: MAVLink_ping_message,
@@ -17713,6 +17761,40 @@ class MAVLink(object):
 
         """
         self.send(self.swarm_learned_model_encode(time_usec, gain_max_dbi, gain_min_dbi, shift_deg, peer_sysid, converged), force_mavlink1=force_mavlink1)
+
+    def link_remote_rssi_encode(self, time_usec: int, rssi_dbm: float, peer_sysid: int, antenna_id: int) -> MAVLink_link_remote_rssi_message:
+        """
+        Remote RSSI, as a telemetry radio reports it (RADIO_STATUS.remrssi,
+        per neighbour and in dBm): the signal strength at which a
+        neighbour received this vehicle's transmission, returned by
+        the neighbour's radio over the reverse link. Reported by the
+        channel model to the transmitter, on a tick when the reverse
+        link delivered a frame.
+
+        time_usec                 : Simulation time of the measurement. [us] (type:uint64_t)
+        rssi_dbm                  : Signal strength at the neighbour's receiver. [dBm] (type:float)
+        peer_sysid                : The neighbour that received. (type:uint8_t)
+        antenna_id                : This vehicle's transmitting antenna (plate id, 1-based). (type:uint8_t)
+
+        """
+        return MAVLink_link_remote_rssi_message(time_usec, rssi_dbm, peer_sysid, antenna_id)
+
+    def link_remote_rssi_send(self, time_usec: int, rssi_dbm: float, peer_sysid: int, antenna_id: int, force_mavlink1: bool = False) -> None:
+        """
+        Remote RSSI, as a telemetry radio reports it (RADIO_STATUS.remrssi,
+        per neighbour and in dBm): the signal strength at which a
+        neighbour received this vehicle's transmission, returned by
+        the neighbour's radio over the reverse link. Reported by the
+        channel model to the transmitter, on a tick when the reverse
+        link delivered a frame.
+
+        time_usec                 : Simulation time of the measurement. [us] (type:uint64_t)
+        rssi_dbm                  : Signal strength at the neighbour's receiver. [dBm] (type:float)
+        peer_sysid                : The neighbour that received. (type:uint8_t)
+        antenna_id                : This vehicle's transmitting antenna (plate id, 1-based). (type:uint8_t)
+
+        """
+        self.send(self.link_remote_rssi_encode(time_usec, rssi_dbm, peer_sysid, antenna_id), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

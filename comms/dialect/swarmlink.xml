@@ -74,5 +74,12 @@
       <field type="uint8_t" name="peer_sysid">The neighbour the antenna points at.</field>
       <field type="uint8_t" name="converged">1 once the fit has converged.</field>
     </message>
+    <message id="52506" name="LINK_REMOTE_RSSI">
+      <description>Remote RSSI, as a telemetry radio reports it (RADIO_STATUS.remrssi, per neighbour and in dBm): the signal strength at which a neighbour received this vehicle's transmission, returned by the neighbour's radio over the reverse link. Reported by the channel model to the transmitter, on a tick when the reverse link delivered a frame.</description>
+      <field type="uint64_t" name="time_usec" units="us">Simulation time of the measurement.</field>
+      <field type="float" name="rssi_dbm" units="dBm">Signal strength at the neighbour's receiver.</field>
+      <field type="uint8_t" name="peer_sysid">The neighbour that received.</field>
+      <field type="uint8_t" name="antenna_id">This vehicle's transmitting antenna (plate id, 1-based).</field>
+    </message>
   </messages>
 </mavlink>

@@ -29,8 +29,8 @@ def comparison():
 
 @pytest.mark.parametrize("link", ["1->2", "2->1"])
 def test_mpcm_pi_beats_gps_align_with_separate_95_percent_intervals(comparison, link):
-    """Measured (seeds 1-10): mean RSSI -77.5 [-79.2, -75.9] dBm against -82.0 [-83.6, -80.4];
-    pointing error 0.093-0.094 rad against 0.34-0.37 rad; delivered during the GPS denial
+    """Measured (seeds 1-10): mean RSSI -77.3 [-79.1, -75.5] dBm against -82.0 [-83.6, -80.4];
+    pointing error 0.078-0.083 rad against 0.34-0.37 rad; delivered during the GPS denial
     0.99 against 0.78-0.79."""
     mpcm, gps = comparison["mpcm_pi"], comparison["gps_align"]
     rssi = f"links.{link}.mean_rssi_dbm"

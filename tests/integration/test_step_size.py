@@ -51,13 +51,13 @@ def _rssi(m: dict) -> float:
 
 @pytest.mark.parametrize("dt_s", [0.1, 0.5])
 def test_mpcm_pi_meets_its_pointing_mark_and_beats_gps_align(runs, dt_s):
-    """Mean |pointing error| <= 0.07 rad (measured 0.039 at dt 0.1, 0.054 at 0.5), and the
-    paired RSSI advantage over gps_align has its 95 % interval above 0 (measured 2.02 dB
-    [1.42, 2.63] and 1.88 [1.27, 2.50]). Pointing exactly at the shifted optimum would
+    """Mean |pointing error| <= 0.07 rad (measured 0.042 at dt 0.1, 0.050 at 0.5), and the
+    paired RSSI advantage over gps_align has its 95 % interval above 0 (measured 2.04 dB
+    [1.43, 2.65] and 1.97 [1.37, 2.57]). Pointing exactly at the shifted optimum would
     gain 2.26 dB on these seeds (the pattern loses 0.6 dB per side at a 10 deg shift, 2.2
     at 20); the learning dither spends most of the rest, and at dt 0.5 it must run five
     times longer for the same number of samples. Asserted: at least 80 % of that bound
-    (the issue's 2 dB is 88 %: met at dt 0.1, not at 0.5; closing note)."""
+    (the issue's 2 dB is 88 %: met at dt 0.1, 0.03 dB short at 0.5; closing note)."""
     mp = [runs[(s, dt_s, "mpcm_pi")] for s in SEEDS]
     ga = [runs[(s, dt_s, "gps_align")] for s in SEEDS]
     assert np.mean([_pointing(m) for m in mp]) <= 0.07
@@ -73,7 +73,7 @@ def test_pointing_and_consistency_agree_across_step_sizes(runs, capsys):
     pointing error and filter consistency are).
 
     * mpcm_pi's mean pointing error at 0.2 and 0.5 within 0.02 rad of dt 0.1's
-      (measured 0.039 / 0.040 / 0.054); at dt 1.0 it is 0.134 (one RSSI sample a second,
+      (measured 0.042 / 0.035 / 0.050); at dt 1.0 it is 0.105 (one RSSI sample a second,
       half of them in the own dither slot: the learner converges late), asserted below
       0.2; gps_align's is 0.245.
     * The neighbour filters' mean NEES (pose, 3 dof) within [1.8, 4.2] at every dt

@@ -7,11 +7,17 @@ test_neighbour_bank.py`, `test_pointing_bank.py`: the same operations, sums in
 another order). Over a run the differences do not stay at rounding: the RSSI
 learner's least-squares fit (scipy's trust region, stopping at its own
 tolerances) moves by about 1e-6 when its samples move by 1e-10, and the learned
-model feeds the filters and the pointing. Measured over 60 s (ring, acda_network5):
-estimates and covariances within 1.5e-9, plans and values within 5e-7, learned
-models within 3.5e-6, sweeps identical. The tolerances below keep a margin of
-about 30 over those, and every discrete decision (sweeps, frames sent, message
-types and integer fields) must be the same.
+model feeds the filters and the pointing. Measured (ring 40 s / acda_network5 60 s):
+estimates and covariances within 1.1e-8 / 2.2e-7, plans within 2.4e-6 / 4.5e-5,
+values within 8.5e-7 / 1.7e-4, learned G_max and shift within 2.4e-7 / 2.6e-5, G_min
+within 4.1e-5 / 2.9e-4 (weakly observable, its sd several dB: the fit's stopping
+point moves most along it), the frames' float fields within 1.1e-5 / 2.6e-4
+(relative); sweeps identical. The spread grew about a hundredfold
+when the learner began to keep what its samples said (a prior from the samples that
+left its window) and to take the neighbour's reading of each link: a learner with
+more memory and more samples responds to a difference for longer. The tolerances
+below keep a margin of about 20 over the larger figures, and every discrete decision
+(sweeps, frames sent, message types and integer fields) must be the same.
 """
 
 from __future__ import annotations
@@ -28,9 +34,9 @@ from controllers.node import CompanionNode
 from ground.inprocess import PREFIX
 from ground.replay import record_inputs, replay
 
-TOL = {"x": 1e-7, "P": 1e-7, "means": 1e-7, "covs": 1e-7, "mu": 1e-7, "policy": 1e-5,
-       "value": 1e-5, "sweeps": 0.0, "model": 1e-4}
-FIELD_TOL = 1e-4  # float fields of the frames (float32 on the wire, from the values above)
+TOL = {"x": 5e-6, "P": 5e-6, "means": 5e-6, "covs": 5e-6, "mu": 5e-6, "policy": 1e-3,
+       "value": 3e-3, "sweeps": 0.0, "model": 5e-3}
+FIELD_TOL = 5e-3  # float fields of the frames (float32 on the wire, from the values above)
 
 
 def _ring(tmp_path, n=4, duration_s=40.0):

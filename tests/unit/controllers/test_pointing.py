@@ -237,3 +237,43 @@ def test_no_samples_before_every_plate_can_have_reached_its_neighbour():
     assert len(learner.samples) == 0
     learner.add(sample, 2.0)
     assert len(learner.samples) == 1
+
+
+def test_a_second_reading_of_the_same_geometry_is_a_sample_but_not_a_tick():
+    """The neighbour's reading of our transmission (the channel is reciprocal) joins the
+    window beside the own one; the first fit still waits for min_samples_s of ticks, since
+    a second reading of one geometry adds no excitation."""
+    learner = RssiLearner(DATASHEET, 0.1, min_samples_s=2.0)
+    own, peer = (0.0, 0.0), (300.0, 0.0)
+    for k in range(19):
+        learner.add(Sample(-60.0 - 0.1 * k, own, 0.01 * k, peer), 0.1 * k, -61.0 - 0.1 * k)
+    assert len(learner.samples) == 38 and learner.fits == 0
+    assert [s.rssi_dbm for s in list(learner.samples)[:2]] == [-60.0, -61.0]
+    assert learner.samples[1].antenna_rad == learner.samples[0].antenna_rad
+    learner.add(Sample(-62.0, own, 0.2, peer), 1.9)
+    assert learner.fits == 1
+
+
+def test_the_datasheet_depth_holds_a_depth_the_samples_cannot_see_and_the_shift_with_it():
+    """Within +-8 deg of the optimum the pattern's depth is not observable. With the
+    datasheet's depth as a prior (sd 5 dB) it stays near it and the shift is right (five
+    seeds; tolerances 5 dB and 2 deg: measured 1.9 dB and 1.3 deg at most); without it
+    the depth wanders (measured 2 to 34 dB against the truth's 23.5) and takes the
+    shift along (8 deg off once)."""
+    def learn(seed, sd):
+        learner = RssiLearner(DATASHEET, 0.1, depth_sd_db=sd)
+        rng = np.random.default_rng(seed)
+        own, peer = np.array([0.0, 0.0]), np.array([250.0, 80.0])
+        for k in range(300):
+            t = k * 0.1
+            peer_k = peer + np.array([0.0, 12.0 * t])
+            antenna = math.atan2(peer_k[1], peer_k[0]) + TRUE.shift_rad \
+                + math.radians(8.0) * math.sin(2.0 * math.pi * t / 4.0)
+            z = float(TRUE.predict(own, antenna, peer_k[None])[0]) + rng.normal(0.0, 1.0)
+            learner.add(Sample(z, tuple(own), antenna, tuple(peer_k)), t)
+        return learner.params[1], math.degrees(abs(learner.params[2] - TRUE.shift_rad))
+
+    held = [learn(seed, 5.0) for seed in range(5)]
+    free = [learn(seed, math.inf) for seed in range(5)]
+    assert all(abs(depth - 23.0) < 5.0 and shift < 2.0 for depth, shift in held), held
+    assert max(abs(depth - 23.5) for depth, _ in free) > 8.0, free

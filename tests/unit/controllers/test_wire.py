@@ -69,12 +69,14 @@ def test_read_radio_splits_rssi_relayed_gps_and_traffic_and_counts_them():
                                             mav.ADSB_ALTITUDE_TYPE_GEOMETRIC,
                                             int(round(alt * 1e3)), 0, 0, 0, b"UAV9", 0, 1, 0, 0)
     msgs = [roundtrip(mav.MAVLink_link_rssi_message(0, -71.5, 3, 1, 1, 0), 250),
+            roundtrip(mav.MAVLink_link_remote_rssi_message(0, -72.25, 3, 1), 250),
             roundtrip(gps(5.0, 6.0, 100.0, t_us=2_500_000), 3),
             roundtrip(gps(0.0, 0.0, 100.0), 1),  # our own frame, echoed: not a neighbour
             roundtrip(adsb, 250)]
     neighbours: dict[int, wire.Neighbour] = {}
     radio = wire.read_radio(msgs, 1, HOME, neighbours)
     assert radio.heard[3].rssi_dbm == pytest.approx(-71.5)
+    assert radio.heard[3].remote_rssi_dbm == pytest.approx(-72.25)
     assert radio.heard[3].gps_xy == pytest.approx((5.0, 6.0), abs=0.02)
     assert radio.heard[3].gps_time_s == 2.5
     assert radio.traffic[9] == pytest.approx((50.0, 60.0), abs=0.02)
