@@ -33,13 +33,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from estimators.consistency import average_band  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -131,10 +134,9 @@ def evaluate(dt_s: float, runs: int, keep: int = 1024, duration_s: float = 30.0)
             e = truth[k] - mu
             nees[r, k] = float(e @ np.linalg.solve(cov, e))
         pruned = max(pruned, f.pruned)
-    lo, hi = stats.chi2.ppf([0.025, 0.975], 2 * runs) / runs
-    avg = nees.mean(axis=0)
-    return {"dt_s": dt_s, "runs": runs, "band": float(((avg >= lo) & (avg <= hi)).mean()),
-            "below": float((avg < lo).mean()), "above": float((avg > hi).mean()),
+    band = average_band(nees, 2)
+    return {"dt_s": dt_s, "runs": runs, "band": band.inside,
+            "below": band.below, "above": band.above,
             "mean_nees": float(nees.mean()), "median_nees": float(np.median(nees)),
             "mean_nees_se": float(nees.mean(axis=1).std(ddof=1) / math.sqrt(runs)),
             "max_pruned_mass": pruned}

@@ -30,13 +30,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from comms.angles import wrap_angle  # noqa: E402
 from comms.geometry import unicycle_step  # noqa: E402
+from estimators.consistency import average_band  # noqa: E402
 from estimators.neighbour import J, ManeuverPrior, NeighbourUkf  # noqa: E402
 from tests.unit.estimators.paths import smooth_turn  # noqa: E402
 
@@ -124,10 +124,9 @@ class ParticleReference:
 
 
 def _summary(kind: str, dt_s: float, runs: int, nees, err, raw, ms: float) -> dict:
-    lo, hi = stats.chi2.ppf([0.025, 0.975], 3 * runs) / runs
-    avg = nees.mean(axis=0)
-    return {"filter": kind, "dt_s": dt_s, "band": float(((avg >= lo) & (avg <= hi)).mean()),
-            "below": float((avg < lo).mean()), "above": float((avg > hi).mean()),
+    band = average_band(nees, 3)
+    return {"filter": kind, "dt_s": dt_s, "band": band.inside,
+            "below": band.below, "above": band.above,
             "mean_nees": float(nees.mean()), "err_over_raw": float(err.mean() / raw.mean()),
             "ms_per_step": ms}
 

@@ -10,6 +10,7 @@ from scipy import stats
 
 from comms.angles import wrap_angle
 from comms.radio import Pattern
+from estimators.consistency import average_band
 from estimators.imm import moment_match
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement
 from estimators.rssi_model import RssiModel
@@ -165,9 +166,7 @@ def test_neighbour_imm_is_consistent_and_beats_gps_at_any_step(dt_s):
     lo, hi = stats.chi2.ppf([0.025, 0.975], 3)
     assert float(((nees >= lo) & (nees <= hi)).mean()) >= inside_min
     assert abs(nees.mean() - 3.0) < mean_tol, nees.mean()
-    band_lo, band_hi = stats.chi2.ppf([0.025, 0.975], 3 * runs) / runs
-    per_step = nees.mean(axis=0)
-    assert float(((per_step >= band_lo) & (per_step <= band_hi)).mean()) >= band_min
+    assert average_band(nees, 3).inside >= band_min
     assert err.mean() < ratio_max * raw.mean()
 
 

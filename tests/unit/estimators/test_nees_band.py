@@ -11,16 +11,15 @@ noisy); the exact Gaussian sum on a switching target (20 s mean hold) has mean N
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 from benchmarks.bench_nees_band import GaussianSum, JumpModel
+from estimators.consistency import average_band
 
 RUNS, BATCHES, STEPS = 50, 8, 60
 
 
 def _batches(hold_s: float, keep: int) -> tuple[float, list[float]]:
     model = JumpModel(0.5, hold_s=hold_s)
-    lo, hi = stats.chi2.ppf([0.025, 0.975], 2 * RUNS) / RUNS
     means, bands = [], []
     for b in range(BATCHES):
         nees = np.empty((RUNS, STEPS))
@@ -31,9 +30,8 @@ def _batches(hold_s: float, keep: int) -> tuple[float, list[float]]:
                 mu, cov = f.step(fixes[k])
                 e = truth[k] - mu
                 nees[r, k] = e @ np.linalg.solve(cov, e)
-        avg = nees.mean(axis=0)
         means.append(nees.mean())
-        bands.append(float(((avg >= lo) & (avg <= hi)).mean()))
+        bands.append(average_band(nees, 2).inside)
     return float(np.mean(means)), bands
 
 
