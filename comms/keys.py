@@ -11,7 +11,7 @@
 | <prefix>/uav/<sysid>/fc/rx | companion <sysid> | DECIDE | MAVLink commands to the FC |
 | <prefix>/uav/<sysid>/radio/tx | companion <sysid> | DECIDE | frames sent over the air |
 | <prefix>/uav/<sysid>/onboard | companion <sysid> | DECIDE | onboard state (NAMED_VALUE_INT) |
-| <prefix>/uav/<sysid>/radio/rx | comms | CHANNEL | LINK_RSSI, frames, LINK_REMOTE_RSSI, ADSB_VEHICLE |
+| <prefix>/uav/<sysid>/radio/rx | comms | CHANNEL | LINK_RSSI, frames, LINK_REMOTE_RSSI, ADSB |
 | <prefix>/channel/rx | ground (scripts) | - | PARAM_SET to the channel (sysid 250) |
 | <prefix>/events | ground | - | events.jsonl entries, one JSON object a payload |
 | <prefix>/links | comms | CHANNEL | true link table (numpy records, `comms.channel.LINK_DTYPE`) |
