@@ -89,16 +89,17 @@ class CommsNode:
             if not table.active[k]:
                 continue
             t, r = int(table.tx[k]), int(table.rx[k])
-            report = mav.MAVLink_link_rssi_message(
-                us, float(table.rssi_dbm[k]), t, self.antenna_id.get((r, t), 0),
-                min(255, int(table.delivered[k])), min(255, int(table.dropped[k])))
-            per_rx[r].append(self.encoder.pack(report))
+            per_rx[r].append(self.encoder.frame(
+                mav.MAVLink_link_rssi_message, us, float(table.rssi_dbm[k]), t,
+                self.antenna_id.get((r, t), 0), min(255, int(table.delivered[k])),
+                min(255, int(table.dropped[k]))))
             per_rx[r].extend(f for f, ok in zip(sent[t], masks[k], strict=True) if ok)
             # the receiver's radio returns what it measured in its own frames: it reaches
             # the transmitter when the reverse link delivered one this tick
             if table.delivered[self.channel.rev[k]] > 0:
-                remote[t].append(self.encoder.pack(mav.MAVLink_link_remote_rssi_message(
-                    us, float(table.rssi_dbm[k]), r, self.antenna_id.get((t, r), 0))))
+                remote[t].append(self.encoder.frame(
+                    mav.MAVLink_link_remote_rssi_message, us, float(table.rssi_dbm[k]), r,
+                    self.antenna_id.get((t, r), 0)))
         for s in self.scn.sysids:
             per_rx[s].extend(remote[s])
         self._traffic(truths, per_rx, us)
