@@ -79,7 +79,7 @@ class GaussianSum:
     """The exact posterior of `JumpModel`, one Kalman filter per switch history, pruned to
     the ``keep`` heaviest after each step (`pruned`: the largest mass dropped in a step)."""
 
-    def __init__(self, model: JumpModel, keep: int = 256) -> None:
+    def __init__(self, model: JumpModel, keep: int = 1024) -> None:
         self.m, self.keep = model, keep
         self.mean = np.array([[0.0, model.v_mean]])
         self.cov = np.array([[[model.x_var0, 0.0], [0.0, model.v_var]]])
