@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from filterpy.kalman import UnscentedKalmanFilter
+from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -34,8 +34,9 @@ from estimators.neighbour import (  # noqa: E402
     RssiMeasurement,
     maneuver_grid,
 )
+from estimators.own_ukf import OwnStateUkf  # noqa: E402
 from estimators.rssi_model import RssiModel  # noqa: E402
-from estimators.ukf import OwnStateUkf, julier_points, state_mean, state_residual  # noqa: E402
+from estimators.ukf import state_mean, state_residual  # noqa: E402
 from estimators.ukf import unicycle as fly  # noqa: E402
 
 PRIOR = ManeuverPrior(10.0, 15.0, 0.0, 1e-4, 20.0)
@@ -75,7 +76,7 @@ def separate_filters(data, steps: int) -> float:
     filters = []
     for _ in maneuvers:
         f = UnscentedKalmanFilter(5, 2, 0.1, hx=lambda x: x[:2], fx=fx,
-                                  points=julier_points(5), x_mean_fn=state_mean,
+                                  points=JulierSigmaPoints(5, kappa=-2.0), x_mean_fn=state_mean,
                                   residual_x=state_residual)
         f.x = np.array([0.0, 0.0, 0.3, 12.5, 0.0])
         f.P = np.diag([9.0, 9.0, 0.04, 2.0, 0.01])

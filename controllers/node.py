@@ -33,7 +33,7 @@ from controllers.formation import AgentState, FollowerControl
 from controllers.implementation import batched_by_default
 from controllers.sense_avoid import SenseAndAvoid
 from controllers.wire import Acks, Heard, Neighbour, OwnTelemetry
-from estimators import neighbour_bank
+from estimators import neighbour_bank, own_filter
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
 
 log = logging.getLogger(__name__)
@@ -74,7 +74,7 @@ class CompanionNode:
         self.formation = FollowerControl(scn, sysid) \
             if scn.cooperative.follower(sysid) is not None else None
         self.own_velocity: tuple[float, float] | None = None  # the FC's, east and north
-        self.estimators = OnboardEstimators(scn, sysid)
+        self.estimators = OnboardEstimators(scn, sysid, compiled=self.batched)
         self.antennas = AntennaControl(scn, sysid, self.estimators, batched=self.batched)
         self._unacked_warned = False
         self.plate_peer = {i + 1: m.peer for i, m in enumerate(scn.vehicle(sysid).antennas)}
@@ -226,6 +226,7 @@ def warm_up() -> None:
     calls it before it joins (in a fork it returns at once)."""
     pointing_bank.warm_up()
     neighbour_bank.warm_up()
+    own_filter.warm_up()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -115,8 +115,9 @@ def step_all(filters: Sequence[NeighbourUkf], gps: Sequence[tuple[float, float] 
 
 # ----------------------------------------------------------------------------- compiled
 @numba.njit(cache=True)
-def _sigma_points(x, p, kappa: float, out) -> None:
-    """filterpy's Julier points of N(x, p) into ``out`` (2L+1, L), as batch_sigma_points."""
+def sigma_points_into(x, p, kappa: float, out) -> None:
+    """The Julier points of N(x, p) into ``out`` (2L+1, L), as `estimators.ukf.batch_sigma_points`
+    (compiled; the own-state filter uses it too)."""
     n = len(x)
     lower = np.linalg.cholesky((n + kappa) * p)
     for i in range(n):
@@ -248,7 +249,7 @@ def _steps(mu_in, means_in, covs_in, trans, grids, n_grids, noise, flags, meas, 
             _moment_match(means_in[f], covs_in[f], omega[:, j].copy(), 3, x0[j], p0[j])
         # 2. sigma points, flown: K, S, then J at every MPCM point
         for j in range(3):
-            _sigma_points(x0[j], p0[j], kappa, sig[j])
+            sigma_points_into(x0[j], p0[j], kappa, sig[j])
         jumps = n_grids[f] > 0
         n_b = 2 + n_grids[f] if jumps else 2
         for b in range(n_b):
@@ -270,7 +271,7 @@ def _steps(mu_in, means_in, covs_in, trans, grids, n_grids, noise, flags, meas, 
             _transform(moved[b], wm, wc, noise[f, 0 if b < 2 else 1], bx[b], bp[b])
             log_lik[b] = 0.0
             if flags[f, 0] or flags[f, 1]:
-                _sigma_points(bx[b], bp[b], kappa, sig2)
+                sigma_points_into(bx[b], bp[b], kappa, sig2)
                 log_lik[b] = _update(sig2, bx[b], bp[b], flags[f], meas[f], wm, wc, elements,
                                      pi_spacing, boresight)
         # 4. the modes, the posterior and the output

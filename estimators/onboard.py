@@ -29,8 +29,8 @@ from comms.scenario import Scenario
 from estimators import neighbour_bank
 from estimators.intention import IntentionEstimate, IntentionEstimator
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement, StepResult
+from estimators.own_filter import OwnStateFilter
 from estimators.rssi_model import RssiModel
-from estimators.ukf import OwnStateUkf
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +78,10 @@ class NeighbourTrack:
 
 
 class OnboardEstimators:
-    def __init__(self, scn: Scenario, sysid: int) -> None:
+    """``compiled``: the own-state filter compiled (`OwnStateFilter`, the default); False:
+    filterpy's (`OwnStateUkf`, the reference companion's)."""
+
+    def __init__(self, scn: Scenario, sysid: int, compiled: bool = True) -> None:
         self.scn = scn
         self.sysid = sysid
         self.dt_s = scn.run.dt_s
@@ -88,8 +91,12 @@ class OnboardEstimators:
         gps_sigma = max(scn.gps.sigma_m, GPS_SIGMA_FLOOR_M)
         airspace = scn.world.airspace
         self.torus_m = airspace.size_m if airspace.kind == "torus" else None
-        self.own = OwnStateUkf((start.x_m, start.y_m, compass_deg_to_enu_rad(start.heading_deg)),
-                               self.dt_s, gps_sigma)
+        if compiled:
+            own_filter = OwnStateFilter
+        else:  # imported here: filterpy brings scipy.stats, which companions need not load
+            from estimators.own_ukf import OwnStateUkf as own_filter
+        self.own = own_filter((start.x_m, start.y_m, compass_deg_to_enu_rad(start.heading_deg)),
+                              self.dt_s, gps_sigma)
         self.own_t_s: float | None = None
         self._own_maneuver = (0.0, 0.0)
         self.own_gps: tuple[float, float] | None = None
@@ -117,7 +124,7 @@ class OnboardEstimators:
         if self.own_t_s is not None:
             self.own.predict(*self._own_maneuver)
         self.own.update(self._nearest_image(inputs.gps_xy, self.own.x), inputs.heading_rad)
-        self._wrap_into_torus(self.own.ukf.x)
+        self._wrap_into_torus(self.own.x)
         self.own_t_s = inputs.t_s
         self._own_maneuver = (inputs.speed_mps, inputs.turn_rate_rps)
         self.own_gps = inputs.gps_xy

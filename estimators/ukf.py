@@ -1,4 +1,4 @@
-"""UKF building blocks on filterpy (MODELS.md section 5.1) and the own-state filter.
+"""UKF building blocks (MODELS.md section 5.1) and the own-state filter's model.
 
 The state of every filter here starts with ``(x, y, phi)`` in the ENU plane
 (``phi`` from East, counter-clockwise). Angles cannot be averaged or subtracted
@@ -9,15 +9,22 @@ be negative: Julier's centre point) and every residual is wrapped to (-pi, pi].
 The own-state filter knows its own maneuver: the flight controller reports the
 speed it flies (GLOBAL_POSITION_INT vx, vy) and its turn rate (ATTITUDE), so
 the prediction is the unicycle step of MODELS.md section 1 with those inputs,
-and GPS (x, y) plus the compass heading (ATTITUDE yaw) update it.
+and GPS (x, y) plus the compass heading (ATTITUDE yaw) update it. Its model
+(`OwnFilterModel`) has one home here; it runs in two implementations:
+`estimators.own_ukf.OwnStateUkf` (filterpy's UKF, the reference) and
+`estimators.own_filter.OwnStateFilter` (compiled, what companions run).
+
+Nothing here imports filterpy: its package imports every subpackage, scipy.stats
+among them (17 MB and 0.5 s per process), and the node processes do not need it.
+The Julier weights below are filterpy's formula; a test compares them.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
 
 from comms.angles import wrap_angle
 from comms.geometry import unicycle_step
@@ -71,18 +78,37 @@ def upper_cholesky(a: np.ndarray) -> np.ndarray:
     return np.linalg.cholesky(a).T
 
 
-def julier_points(dim: int) -> JulierSigmaPoints:
-    """The classic 2L+1 set with kappa = 3 - L (MODELS.md 5.1).
+@dataclass(frozen=True)
+class JulierPoints:
+    """The classic 2L+1 sigma-point set of MODELS.md 5.1: x, x + row k of U, x - row k,
+    U^T U = (L + kappa) P; weights kappa / (L + kappa) for x and 1 / (2 (L + kappa)) for the
+    rest, the same for mean and covariance (filterpy's ``JulierSigmaPoints``, tested)."""
+
+    n: int
+    kappa: float
+    Wm: np.ndarray  # noqa: N815 - filterpy's names, which the formulas use
+    Wc: np.ndarray  # noqa: N815
+
+    @staticmethod
+    def of(n: int, kappa: float) -> JulierPoints:
+        wm = np.full(2 * n + 1, 0.5 / (n + kappa))
+        wm[0] = kappa / (n + kappa)
+        return JulierPoints(n, kappa, wm, wm)
+
+
+def julier_points(dim: int) -> JulierPoints:
+    """The set with kappa = 3 - L (MODELS.md 5.1).
 
     Sigma points are x +- columns of a matrix square root: a heading beyond pi
     is harmless there (the dynamics wrap it), so plain subtraction is used.
     """
-    return JulierSigmaPoints(dim, kappa=3.0 - dim)
+    return JulierPoints.of(dim, 3.0 - dim)
 
 
-def batch_sigma_points(points: JulierSigmaPoints, means: np.ndarray,
+def batch_sigma_points(points: JulierPoints, means: np.ndarray,
                        covs: np.ndarray) -> np.ndarray:
-    """``points.sigma_points(means[b], covs[b])`` for every b at once, (B, 2L+1, L).
+    """filterpy's ``JulierSigmaPoints.sigma_points(means[b], covs[b])`` for every b at once,
+    (B, 2L+1, L).
 
     The same points in the same order as filterpy (x, then x + row k of the
     upper Cholesky factor U of (L + kappa) P, then x - row k), with one batched
@@ -141,79 +167,42 @@ def wrapped_unscented_transform(sigmas: np.ndarray, wm: np.ndarray, wc: np.ndarr
     return x, p if noise is None else p + noise
 
 
-class _VectorisedUkf(UnscentedKalmanFilter):
-    """filterpy's UKF, with the two loops over sigma points it runs in Python (the process
-    function per point; the cross covariance, a residual pair per point) done for all points
-    at once. ``fx`` and the residuals must accept every sigma point at once (ours do)."""
+@dataclass(frozen=True)
+class OwnFilterModel:
+    """The own-state filter's model: (x, y, phi) with the own maneuver known, the unicycle
+    as its dynamics, GPS (x, y) and the compass heading as its measurements.
 
-    def compute_process_sigmas(self, dt, fx=None, **fx_args):
-        fx = self.fx if fx is None else fx
-        self.sigmas_f = fx(self.points_fn.sigma_points(self.x, self.P), dt, **fx_args)
-
-    def cross_variance(self, x, z, sigmas_f, sigmas_h):
-        dx = self.residual_x(sigmas_f, x[None, :])
-        dz = self.residual_z(sigmas_h, z[None, :])
-        return dx.T @ (self.Wc[:, None] * dz)
-
-
-class OwnStateUkf:
-    """The local UAV's (x, y, phi), with its own maneuver known (filterpy UKF).
-
-    ``predict(speed, turn_rate)`` flies one step of the maneuver reported at the
-    previous tick; ``update(gps_xy, heading)`` takes whichever is available
-    (a denied GPS is a missing measurement, not a zero).
+    Process noise as densities (m and rad per sqrt(s)), the same per second at any step
+    (the values are the former 0.05 m and 0.005 rad per 0.1 s step).
     """
 
-    def __init__(self, x0: tuple[float, float, float], dt_s: float, gps_sigma_m: float,
-                 compass_sigma_rad: float = math.radians(2.0), position_sigma0_m: float = 3.0,
-                 q_position: float = 0.05 / math.sqrt(0.1),
-                 q_heading: float = 0.005 / math.sqrt(0.1)) -> None:
-        points = JulierSigmaPoints(3, kappa=0.0, subtract=state_residual,  # 3 - L = 0
-                                   sqrt_method=upper_cholesky)
-        ukf = _VectorisedUkf(3, 3, dt_s, hx=None, fx=self._fx, points=points,
-                                    x_mean_fn=state_mean, residual_x=state_residual)
-        ukf.x = np.array(x0, dtype=float)
-        ukf.P = np.diag([position_sigma0_m**2, position_sigma0_m**2, 0.1**2])
-        # process noise as densities (m and rad per sqrt(s)): the same per second at any step
-        # (the values are the former 0.05 m and 0.005 rad per 0.1 s step)
-        ukf.Q = np.diag([q_position**2, q_position**2, q_heading**2]) * dt_s
-        self.ukf = ukf
-        self.dt_s = dt_s
-        self.r_gps = gps_sigma_m**2
-        self.r_compass = compass_sigma_rad**2
+    dt_s: float
+    gps_sigma_m: float
+    compass_sigma_rad: float = math.radians(2.0)
+    position_sigma0_m: float = 3.0
+    q_position: float = 0.05 / math.sqrt(0.1)
+    q_heading: float = 0.005 / math.sqrt(0.1)
 
-    @staticmethod
-    def _fx(x: np.ndarray, dt: float, speed: float = 0.0, turn_rate: float = 0.0) -> np.ndarray:
-        return unicycle(x, speed, turn_rate, dt)
+    #: Julier's set for L = 3 with kappa = 3 - L = 0: the centre point has no weight
+    points = JulierPoints.of(3, 0.0)
+
+    def initial_covariance(self) -> np.ndarray:
+        return np.diag([self.position_sigma0_m**2, self.position_sigma0_m**2, 0.1**2])
+
+    def process_noise(self) -> np.ndarray:
+        return np.diag([self.q_position**2, self.q_position**2, self.q_heading**2]) * self.dt_s
 
     @property
-    def x(self) -> np.ndarray:
-        return self.ukf.x
+    def r_gps(self) -> float:
+        return self.gps_sigma_m**2
 
     @property
-    def P(self) -> np.ndarray:  # noqa: N802 - the filter's own name for it
-        return self.ukf.P
+    def r_compass(self) -> float:
+        return self.compass_sigma_rad**2
 
-    def predict(self, speed_mps: float, turn_rate_rps: float) -> None:
-        self.ukf.predict(UT=wrapped_unscented_transform, speed=speed_mps,
-                         turn_rate=turn_rate_rps)
-
-    def update(self, gps_xy: tuple[float, float] | None, heading_rad: float | None) -> None:
-        """Update with what is available; neither: the prior stays (a missing measurement).
-
-        A heading far outside the filter's uncertainty is a commanded heading
-        change (random direction, a velocity override): part of the known own
-        maneuver, so the heading is set to it rather than filtered towards it.
-        """
-        if heading_rad is not None:
-            jump = wrap_angle(float(heading_rad - self.ukf.x[PHI]))
-            if abs(jump) > 5.0 * math.sqrt(self.r_compass + self.ukf.P[PHI, PHI]):
-                self.ukf.x[PHI] = heading_rad
-                self.ukf.P[PHI, :] = 0.0
-                self.ukf.P[:, PHI] = 0.0
-                self.ukf.P[PHI, PHI] = self.r_compass
-                # filterpy's update uses the prior's sigma points: redraw them
-                self.ukf.sigmas_f = self.ukf.points_fn.sigma_points(self.ukf.x, self.ukf.P)
+    def measurement(self, gps_xy: tuple[float, float] | None, heading_rad: float | None
+                    ) -> tuple[list[float], list[float], list[int]]:
+        """(z, variances, state rows) of what is available; all empty for neither."""
         z, r, rows = [], [], []
         if gps_xy is not None:
             z += [gps_xy[0], gps_xy[1]]
@@ -223,10 +212,20 @@ class OwnStateUkf:
             z.append(heading_rad)
             r.append(self.r_compass)
             rows.append(PHI)
-        if not z:
-            self.ukf.update(None)
-            return
-        angle = rows.index(PHI) if PHI in rows else None
-        self.ukf.z_mean, self.ukf.residual_z = angle_aware_z(angle)
-        self.ukf.update(np.array(z), R=np.diag(r), UT=wrapped_unscented_transform,
-                        hx=lambda x: x[rows])
+        return z, r, rows
+
+    def take_heading(self, x: np.ndarray, p: np.ndarray, heading_rad: float | None) -> bool:
+        """A heading far outside the filter's uncertainty is a commanded heading change
+        (random direction, a velocity override): part of the known own maneuver, so the
+        heading is set to it (x and p in place) rather than filtered towards it. True if
+        so: the caller redraws its sigma points from the new (x, p)."""
+        if heading_rad is None:
+            return False
+        jump = wrap_angle(float(heading_rad - x[PHI]))
+        if abs(jump) <= 5.0 * math.sqrt(self.r_compass + p[PHI, PHI]):
+            return False
+        x[PHI] = heading_rad
+        p[PHI, :] = 0.0
+        p[:, PHI] = 0.0
+        p[PHI, PHI] = self.r_compass
+        return True

@@ -13,9 +13,9 @@ from comms.radio import Pattern
 from estimators.consistency import average_band
 from estimators.imm import moment_match
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement
+from estimators.own_ukf import OwnStateUkf
 from estimators.rssi_model import RssiModel
 from estimators.ukf import (
-    OwnStateUkf,
     batch_sigma_points,
     batch_unscented_transform,
     julier_points,
@@ -32,14 +32,19 @@ def pose_nees(x, cov, truth) -> float:
 
 
 def test_batched_sigma_points_are_filterpys_points():
+    from filterpy.kalman import JulierSigmaPoints
+
     points = julier_points(5)
+    ours = JulierSigmaPoints(5, kappa=-2.0)
+    assert points.kappa == ours.kappa
+    assert np.array_equal(points.Wm, ours.Wm) and np.array_equal(points.Wc, ours.Wc)
     rng = np.random.default_rng(3)
     means = rng.normal(size=(4, 5))
     a = rng.normal(size=(4, 5, 5))
     covs = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(5)
     batch = batch_sigma_points(points, means, covs)
     for b in range(4):
-        np.testing.assert_allclose(batch[b], points.sigma_points(means[b], covs[b]),
+        np.testing.assert_allclose(batch[b], ours.sigma_points(means[b], covs[b]),
                                    rtol=1e-12, atol=1e-12)
 
 
@@ -225,3 +230,37 @@ def test_the_own_filter_is_filterpys_ukf_with_its_loops_vectorised():
                          hx=lambda s, rows=rows: s[rows])
         assert np.max(np.abs(own.x - plain.x)) < 1e-12, k
         assert np.max(np.abs(own.P - plain.P)) < 1e-12, k
+
+
+def test_the_compiled_own_filter_is_the_reference_to_rounding():
+    """`OwnStateFilter` (compiled) against `OwnStateUkf` (filterpy) on the same inputs:
+    an update before the first predict, 400 steps with GPS and compass either missing,
+    headings across +-pi, and commanded heading jumps (the reset and redrawn points).
+    Estimates and covariances agree to 1e-12 at every step (sums in another order: a
+    deliberate error in any one term of the kernels is far larger)."""
+    from estimators.own_filter import OwnStateFilter
+
+    rng = np.random.default_rng(8)
+    ref = OwnStateUkf((5.0, -3.0, 3.1), 0.1, 1.5)
+    fast = OwnStateFilter((5.0, -3.0, 3.1), 0.1, 1.5)
+    x, y, phi = 5.0, -3.0, 3.1
+    jumps = 0
+    for k in range(400):
+        if k:
+            speed, turn = 12.0, 0.4 * math.sin(0.03 * k)
+            ref.predict(speed, turn)
+            fast.predict(speed, turn)
+            x, y = x + speed * math.cos(phi) * 0.1, y + speed * math.sin(phi) * 0.1
+            phi = wrap_angle(phi + turn * 0.1)
+        if k % 97 == 50:  # a commanded turn: the compass jumps
+            phi = wrap_angle(phi + 1.5)
+            jumps += 1
+        gps = (x + rng.normal(0.0, 1.5), y + rng.normal(0.0, 1.5)) if k % 5 else None
+        heading = wrap_angle(phi + rng.normal(0.0, 0.03)) if k % 6 else None
+        ref.update(gps, heading)
+        fast.update(gps, heading)
+        assert np.max(np.abs(fast.x - ref.x)) < 1e-12, k
+        assert np.max(np.abs(fast.P - ref.P)) < 1e-12, k
+    assert jumps == 4
+    # it filtered: the estimate is near the truth, not the prior
+    assert math.hypot(fast.x[0] - x, fast.x[1] - y) < 3.0

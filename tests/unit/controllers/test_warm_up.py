@@ -1,0 +1,31 @@
+"""The fork server compiles the companion's kernels once (`controllers.node.warm_up`) and
+forks; a call with a signature warm-up did not compile (another dtype, layout, or a
+read-only array) is compiled again in every companion, at its first step: seconds of CPU
+and tens of MB each. This checks that a run's calls add no signature."""
+
+from __future__ import annotations
+
+import numba
+
+from comms.keys import companion_node
+from comms.scenario import load_scenario
+from controllers import node as companion
+from controllers import pointing_bank
+from estimators import neighbour_bank, own_filter
+from ground.replay import record_inputs
+
+
+def signatures() -> dict[str, list]:
+    return {f"{mod.__name__}.{name}": list(f.signatures)
+            for mod in (neighbour_bank, own_filter, pointing_bank)
+            for name, f in vars(mod).items()
+            if isinstance(f, numba.core.registry.CPUDispatcher)}
+
+
+def test_a_runs_kernel_calls_are_the_ones_warm_up_compiled():
+    companion.warm_up()
+    warm = signatures()
+    assert warm["estimators.neighbour_bank._steps"] and warm["estimators.own_filter._update"]
+    scn = load_scenario("acda_network5", ("run.duration_s=3",))  # three antennas, GPS and RSSI
+    record_inputs(scn, [companion_node(s) for s in scn.sysids])  # every companion steps
+    assert signatures() == warm
