@@ -6,12 +6,14 @@ lockstep, recording on, 30 s of sim (``--duration-s``). For each N (``--sizes``)
 it runs ``swarmlink run``'s launcher in this process and prints
 
 * the real-time factor and the start-up (launch to the first tick);
-* CPU per tick by node kind (vehicle, companion, comms, recorder: from each node's
-  stop line in its log; launcher: this process), mean over the nodes of a kind;
+* CPU per tick by node kind (vehicle, companion, comms, recorder, launcher: this
+  process), mean over the nodes of a kind, over the run's middle half (from /proc:
+  every thread, Zenoh's too), the sum over all and how many cores that kept busy;
 * the companion's CPU per tick by stage (its ``stage CPU per step`` line);
 * memory: each process's proportional set size (PSS: shared pages split between
   the processes sharing them, so the total is what the swarm costs), sampled
-  half-way through the run, per node kind (max) and in total.
+  half-way through the run, per node kind (max) and in total; and each process's peak
+  RSS (VmHWM, three quarters through), per kind (max) and summed.
 
 ``--reference-baseline N`` (32) runs that size again right after with the
 per-neighbour reference companion (``SWARMLINK_COMPANION=reference``), and prints
@@ -32,7 +34,6 @@ import argparse
 import json
 import os
 import re
-import resource
 import statistics
 import sys
 import tempfile
@@ -52,7 +53,6 @@ from controllers.implementation import IMPLEMENTATION_ENV  # noqa: E402
 from ground import children  # noqa: E402
 from ground.launcher import launch  # noqa: E402
 
-STOP_LINE = re.compile(r"after (\d+) steps: [\d.]+ s in steps, ([\d.]+) s of process CPU")
 STAGE_LINE = re.compile(r"stage CPU per step: (.*)$")
 
 
@@ -68,58 +68,98 @@ def scenario(n: int, duration_s: float, mode: str = "lockstep"):
     return load_scenario(str(path))
 
 
-def read_logs(log_dir: Path) -> tuple[dict, dict]:
-    """CPU per tick per node kind (ms), and the companions' stage CPU per step (ms)."""
-    cpu, stages = defaultdict(list), defaultdict(list)
+def read_stages(log_dir: Path) -> dict:
+    """The companions' stage CPU per step (ms), median over the companions."""
+    stages = defaultdict(list)
     for log in sorted(log_dir.glob("*.log")):
-        text = log.read_text(errors="replace")
-        m = STOP_LINE.search(text)
-        if m and int(m.group(1)) > 0:
-            cpu[kind_of(log.stem)].append(float(m.group(2)) / int(m.group(1)) * 1e3)
-        s = STAGE_LINE.search(text)
+        s = STAGE_LINE.search(log.read_text(errors="replace"))
         if s:
             for part in s.group(1).split(", "):
                 name, ms, _ = part.rsplit(" ", 2)
                 stages[name].append(float(ms))
-    return ({k: statistics.mean(v) for k, v in cpu.items()},
-            {k: statistics.median(v) for k, v in stages.items()})
+    return {k: statistics.median(v) for k, v in stages.items()}
+
+
+def _cpu_s(pid: int) -> float | None:
+    try:
+        t = psutil.Process(pid).cpu_times()
+    except psutil.Error:
+        return None
+    return t.user + t.system
+
+
+def _peak_rss_mb(pid: int) -> float | None:
+    """VmHWM: the process's peak resident set so far (pages it shares with the fork
+    server count in full, as they do in any RSS)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
 
 
 def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "fork",
             companion: str = "batched") -> dict:
+    """One run; CPU per tick per node kind over its middle half (ticks N/4 to 3N/4, from
+    /proc: every thread of every process, Zenoh's included), PSS at its middle, peak RSS
+    at 3N/4."""
     children.START_METHOD = start
     os.environ[IMPLEMENTATION_ENV] = companion  # the nodes inherit it
     scn = scenario(n, duration_s, mode)
     out = Path(tempfile.mkdtemp())
     ticks = int(round(duration_s / scn.run.dt_s))
+    window = (ticks // 4, 3 * ticks // 4)
     memory: dict[str, list[float]] = defaultdict(list)
+    peak: dict[str, list[float]] = defaultdict(list)
+    cpu_at: dict[int, dict[str, float]] = {}
+    wall_at: dict[int, float] = {}
+
+    def pids(children) -> dict[str, int]:
+        return {**{name: proc.pid for name, proc in children.procs.items()},
+                "launcher": os.getpid()}
 
     def on_tick(tick, children):
-        if tick != ticks // 2:
-            return
-        for name, proc in children.procs.items():
-            try:
-                memory[kind_of(name)].append(psutil.Process(proc.pid).memory_full_info().pss)
-            except psutil.Error:
-                pass
-        memory["launcher"].append(psutil.Process().memory_full_info().pss)
+        if tick in window:
+            wall_at[tick] = time.monotonic()
+            cpu_at[tick] = {name: c for name, pid in pids(children).items()
+                            if (c := _cpu_s(pid)) is not None}
+        if tick == window[1]:
+            for name, pid in pids(children).items():
+                if (mb := _peak_rss_mb(pid)) is not None:
+                    peak[kind_of(name)].append(mb)
+        if tick == ticks // 2:
+            for name, pid in pids(children).items():
+                try:
+                    memory[kind_of(name)].append(psutil.Process(pid).memory_full_info().pss)
+                except psutil.Error:
+                    pass
 
-    cpu0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.monotonic()
     res = launch(scn, out, show_progress=False, on_tick=on_tick)
     wall = time.monotonic() - t0
-    cpu1 = resource.getrusage(resource.RUSAGE_SELF)
     m = res.metrics
-    cpu, stages = read_logs(out / "logs")
-    launcher_s = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
-    cpu["launcher"] = launcher_s / max(m["ticks"], 1) * 1e3
+    stages = read_stages(out / "logs")
+    cpu: dict[str, list[float]] = defaultdict(list)
+    if len(cpu_at) == 2:
+        a, b = cpu_at[window[0]], cpu_at[window[1]]
+        for name in a.keys() & b.keys():
+            cpu[kind_of(name)].append((b[name] - a[name]) / (window[1] - window[0]) * 1e3)
     late = m.get("late_acks", {})
     return {"n": n, "mode": mode, "start": start, "companion": companion,
             "exit_code": res.exit_code, "ticks": m["ticks"],
             "real_time_factor": m["real_time_factor"], "startup_s": m["startup_s"],
-            "wall_s": wall, "cpu_ms_per_tick": cpu, "companion_stages_ms": stages,
+            "wall_s": wall, "cpu_ms_per_tick": {k: statistics.mean(v) for k, v in cpu.items()},
+            "cpu_ms_per_tick_total": sum(sum(v) for v in cpu.values()),
+            "cpu_cores_busy": (sum(sum(v) for v in cpu.values()) * (window[1] - window[0])
+                               / 1e3 / (wall_at[window[1]] - wall_at[window[0]])
+                               if len(wall_at) == 2 else None),
+            "companion_stages_ms": stages,
             "pss_mb_max": {k: max(v) / 2**20 for k, v in memory.items()},
             "pss_mb_total": sum(sum(v) for v in memory.values()) / 2**20,
+            "peak_rss_mb_max": {k: max(v) for k, v in peak.items()},
+            "peak_rss_mb_total": sum(sum(v) for v in peak.values()),
             "late_acks": late}
 
 
@@ -131,11 +171,17 @@ def show(row: dict) -> None:
           f"exit {row['exit_code']}, late acks "
           f"{sum(row['late_acks'].values())} (most of one node: "
           f"{max(row['late_acks'].values(), default=0)})")
-    print(f"      CPU ms/tick: {cpu}")
+    busy = row["cpu_cores_busy"]
+    print(f"      CPU ms/tick (mean per node of a kind): {cpu}; all nodes "
+          f"{row['cpu_ms_per_tick_total']:.1f}"
+          + ("" if busy is None else f", {busy:.2f} of this machine's cores busy"))
     if row["companion_stages_ms"]:
         print("      companion stages ms/tick: " + ", ".join(
             f"{k} {v:.3f}" for k, v in row["companion_stages_ms"].items()))
-    print(f"      PSS MB (max per kind): {mem}; total {row['pss_mb_total']:.0f}", flush=True)
+    rss = ", ".join(f"{k} {v:.0f}" for k, v in sorted(row["peak_rss_mb_max"].items()))
+    print(f"      PSS MB (max per kind): {mem}; total {row['pss_mb_total']:.0f}")
+    print(f"      peak RSS MB (max per kind): {rss}; sum {row['peak_rss_mb_total']:.0f} "
+          "(shared pages counted in every process)", flush=True)
 
 
 def main() -> None:
