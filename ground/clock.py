@@ -114,6 +114,12 @@ class Master:
             self._cv.notify_all()
 
     # ------------------------------------------------------------------ joining
+    def joined(self) -> set[str]:
+        """The nodes whose liveliness token is seen now: those that hear the clock (a node
+        declares its token after its subscriptions)."""
+        with self._lock:
+            return set(self._alive)
+
     def wait_joined(self, timeout_s: float, failed: Callable[[], str | None],
                     also: tuple[str, ...] = ()) -> list[str]:
         """Wait until every participant's token (and those named in ``also``) is seen;

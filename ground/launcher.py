@@ -87,6 +87,7 @@ class LiveRun(Runner):
         self._send_lock = threading.Lock()
         self._events_sent = 0
         self.on_tick = on_tick
+        self.recorder_patience_s = RECORDER_DRAIN_S  # at the stop: none if it never joined
         self.specs = node_specs(scn)
         self.agents: list[AgentLink] = []  # one per [hosts] entry, made at start
         self.children = Children(out_dir / "logs", preload=tuple(
@@ -300,13 +301,17 @@ class LiveRun(Runner):
         self._closing.put(None)
         self._closer.join()
         self._publish_events()  # before the stop message, so the recording has them all
+        # a recorder that had not joined (a run stopped while starting) never hears the stop:
+        # it gets no time to drain, only the SIGTERM, which closes its recording
+        hears_stop = self.master.joined()
         self.master.send_stop(stats.ticks)
         self.progress.finish()
         for proc in self.children.procs.values():  # frozen nodes must run to die cleanly
             if proc.poll() is None:
                 proc.send_signal(signal.SIGCONT)
         t_stop = time.monotonic()
-        codes = self.children.shutdown(patient={RECORDER_NODE: RECORDER_DRAIN_S})
+        self.recorder_patience_s = RECORDER_DRAIN_S if RECORDER_NODE in hears_stop else 0.0
+        codes = self.children.shutdown(patient={RECORDER_NODE: self.recorder_patience_s})
         if self.bridge is not None:
             self.bridge.close()
         self.bus.close()

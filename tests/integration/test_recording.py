@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from comms.scenario import load_scenario
-from ground.launcher import launch
+from ground.launcher import RECORDER_DRAIN_S, LiveRun, launch
 
 pytestmark = pytest.mark.integration
 
@@ -103,6 +103,21 @@ def test_the_recording_is_complete_after_sigint(tmp_path):
     assert json.loads((out / "metrics.json").read_text())["interrupted"] is True
     check = verify(out / "run.rrd")
     assert check.returncode == 0, check.stderr
+
+
+def test_a_run_stopped_while_starting_does_not_wait_for_a_recorder_that_missed_the_stop(
+        tmp_path):
+    """A signal during start-up: the stop message goes out before the Rerun recorder has
+    joined, so it never hears it. The launcher gives it no drain time (it used to wait
+    RECORDER_DRAIN_S, 120 s, for it) and the folder is still written."""
+    stop = threading.Event()
+    stop.set()  # the signal came before any node joined
+    scn = load_scenario("acda_pair", ("run.duration_s=5",))
+    with LiveRun(scn, tmp_path, show_progress=False, stop=stop) as run:
+        result = run.run_all()
+    assert run.recorder_patience_s == 0.0 < RECORDER_DRAIN_S
+    assert result.metrics["interrupted"] is True and result.metrics["ticks"] == 0
+    assert (tmp_path / "metrics.json").exists()
 
 
 def test_no_recording_when_switched_off(tmp_path):
