@@ -26,8 +26,29 @@ from __future__ import annotations
 from collections import defaultdict
 from typing import Any
 
+import numpy as np
+
 FLUSH_S = 20.0  # sim seconds per batch when writing a file
 FLUSH_LIVE_S = 1.0  # ... when a viewer watches live
+
+
+def sim_time(ticks: list[int], dt_s: float) -> np.ndarray:
+    """The ticks' sim times as nanoseconds, rounded as rerun rounds a float duration in
+    seconds (``set_time(duration=)``, or a list given to ``TimeColumn``): one array for the
+    bindings instead of a conversion per row."""
+    return np.rint(np.asarray(ticks) * dt_s * 1e9).astype("timedelta64[ns]")
+
+
+def packed(instances: list) -> Any:
+    """Instances that are numpy arrays of one 2-D shape (line strips of a fixed number of
+    points: beams, ellipses, circles) as one (n, M, 3) array, which rerun converts in one
+    call; it converts a list of them one strip at a time, which was half of the recorder's
+    CPU at 32 UAVs. Anything else as it is."""
+    first = instances[0] if instances else None
+    if isinstance(first, np.ndarray) and first.ndim == 2 and all(
+            isinstance(v, np.ndarray) and v.shape == first.shape for v in instances):
+        return np.stack(instances)
+    return instances
 
 
 class ColumnBatcher:
@@ -65,7 +86,7 @@ class ColumnBatcher:
                         value = list(value) * n  # one value for every instance
                     columns[name].extend(value)
             indexes = [rr.TimeColumn("tick", sequence=ticks),
-                       rr.TimeColumn("sim_time", duration=[t * self.dt_s for t in ticks])]
-            self.rec.send_columns(entity, indexes,
-                                  archetype.columns(**columns).partition(lengths))
+                       rr.TimeColumn("sim_time", duration=sim_time(ticks, self.dt_s))]
+            self.rec.send_columns(entity, indexes, archetype.columns(
+                **{n: packed(v) for n, v in columns.items()}).partition(lengths))
         self._rows.clear()

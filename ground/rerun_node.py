@@ -50,7 +50,8 @@ import numpy as np
 from comms.angles import wrap_angle
 from comms.bus import BusConfig, ZenohBus
 from comms.channel import table_from_bytes
-from comms.codec import decode
+from comms.codec import scan, unpack
+from comms.dialect import swarmlink as mav
 from comms.keys import Keys, companion_node, vehicle_node
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
 from comms.scenario import Scenario, load_scenario
@@ -71,6 +72,7 @@ from ground.rerun_style import (
     legend,
     link_groups,
     rssi_colours,
+    sigma_ellipse,
     uav_colour,
 )
 
@@ -265,7 +267,8 @@ class RerunRecorder:
                 strips.append([xyz[a], xyz[b]])
                 colours.append(rssi_colours(np.array([rssi]), sensitivity)[0]
                                if rssi >= sensitivity else LINK_DOWN)
-        self.columns.add("world/links", self.rr.LineStrips3D, tick, "strips", strips=strips,
+        self.columns.add("world/links", self.rr.LineStrips3D, tick, "strips",
+                         strips=np.array(strips, dtype=float).reshape(-1, 2, 3),  # packable
                          colors=np.array(colours, dtype=np.uint8).reshape(-1, 4))
         if self.formation is not None:
             self._draw_formation(tick, table, xyz)
@@ -295,22 +298,19 @@ class RerunRecorder:
             self.columns.flush()
 
     def onboard(self, observer: int, payload: bytes) -> None:
-        """Estimates, at the tick each refers to: a point and its 2-sigma ellipse."""
+        """Estimates, at the tick each refers to: a point and its 2-sigma ellipse. Only the
+        SWARM_ESTIMATE frames are unpacked (as values: no message objects)."""
         rr = self.rr
-        for m in decode(payload):
-            if m.get_type() != "SWARM_ESTIMATE":
+        add = self.columns.add
+        for msgid, raw in scan(payload):
+            if msgid != mav.MAVLINK_MSG_ID_SWARM_ESTIMATE:
                 continue
+            m = unpack(msgid, raw)
             tick = int(round(m.time_usec * 1e-6 / self.dt))
             c = m.covariance
-            cov = np.array([[c[0], c[1]], [c[1], c[3]]])
-            values, vectors = np.linalg.eigh(cov)
-            axes = vectors * (2.0 * np.sqrt(np.maximum(values, 0.0)))
             z = self.latest.get(m.target_sysid, (0.0, 0.0, 0.0))[2]
-            ring = np.empty((self.unit_circle.shape[1], 3))
-            ring[:, :2] = (axes @ self.unit_circle).T + (m.x_m, m.y_m)
-            ring[:, 2] = z
+            ring = sigma_ellipse(m.x_m, m.y_m, z, c[0], c[1], c[3], self.unit_circle)
             path = f"world/uav/{observer}/estimate/{m.target_sysid}"
-            add = self.columns.add
             with self.lock:
                 if m.target_sysid == observer:
                     self.last_estimate[observer] = max(tick,

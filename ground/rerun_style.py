@@ -8,6 +8,8 @@ the receiver sensitivity to green 40 dB above it, grey when down.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from comms.scenario import Scenario
@@ -101,6 +103,23 @@ def beam_fan(p: tuple, heading: float, offsets: np.ndarray, range_m: float) -> n
     fan[1:-1, 0] += range_m * np.cos(arc)
     fan[1:-1, 1] += range_m * np.sin(arc)
     return fan
+
+
+def sigma_ellipse(x: float, y: float, z: float, cxx: float, cxy: float, cyy: float,
+                  unit_circle: np.ndarray, k: float = 2.0) -> np.ndarray:
+    """A 2-D covariance's k-sigma ellipse, {d : d^T C^-1 d = k^2} around (x, y), as a ring
+    (M, 3) at height z: (x, y) + k L u for the points u of ``unit_circle`` (2, M), L the
+    Cholesky factor of C (L L^T = C maps the unit circle onto it). Closed form: a 2 x 2
+    needs no LAPACK call. A C that is not positive definite is clipped (sqrt of max(0, .))."""
+    l11 = math.sqrt(max(cxx, 0.0))
+    l21 = cxy / l11 if l11 > 0.0 else 0.0
+    l22 = math.sqrt(max(cyy - l21 * l21, 0.0))
+    cos, sin = unit_circle
+    ring = np.empty((cos.shape[0], 3))
+    ring[:, 0] = x + (k * l11) * cos
+    ring[:, 1] = y + (k * l21) * cos + (k * l22) * sin
+    ring[:, 2] = z
+    return ring
 
 
 def link_groups(links: tuple[tuple[int, int], ...]) -> dict[str, list[int]]:

@@ -13,6 +13,7 @@ from ground.rerun_style import (
     event_line,
     legend,
     link_groups,
+    sigma_ellipse,
     top_down_eye,
     uav_colour,
 )
@@ -72,3 +73,23 @@ def test_the_legend_names_each_uavs_colour_and_the_link_scale():
     text = legend(load_scenario("formation5"))
     assert "UAV 1 blue" in text and "UAV 5 pink" in text
     assert "-90 dBm" in text and "-50 dBm" in text and "world/formation" in text
+
+
+def test_the_sigma_ellipse_is_the_covariances_k_sigma_contour():
+    """Every ring point d from the centre has d^T C^-1 d = k^2, and the ring reaches the
+    eigen semi-axes k sqrt(lambda) (so it is the whole ellipse, not a part of it)."""
+    rng = np.random.default_rng(5)
+    angles = np.linspace(0.0, 2.0 * np.pi, 721)
+    unit = np.stack([np.cos(angles), np.sin(angles)])
+    for _ in range(20):
+        a = rng.normal(size=(2, 2))
+        cov = a @ a.T + 0.01 * np.eye(2)
+        ring = sigma_ellipse(3.0, -4.0, 70.0, cov[0, 0], cov[0, 1], cov[1, 1], unit, k=2.0)
+        d = ring[:, :2] - (3.0, -4.0)
+        np.testing.assert_allclose(np.einsum("ni,ij,nj->n", d, np.linalg.inv(cov), d), 4.0,
+                                   rtol=1e-9)
+        reach = np.linalg.norm(d, axis=1)
+        lam = np.linalg.eigvalsh(cov)
+        assert abs(reach.max() - 2.0 * np.sqrt(lam[1])) < 1e-3 * reach.max()
+        assert abs(reach.min() - 2.0 * np.sqrt(lam[0])) < 1e-3 * reach.max()
+        assert np.all(ring[:, 2] == 70.0)
