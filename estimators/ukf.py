@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -184,7 +185,7 @@ class OwnFilterModel:
     q_heading: float = 0.005 / math.sqrt(0.1)
 
     #: Julier's set for L = 3 with kappa = 3 - L = 0: the centre point has no weight
-    points = JulierPoints.of(3, 0.0)
+    points: ClassVar[JulierPoints] = JulierPoints.of(3, 0.0)
 
     def initial_covariance(self) -> np.ndarray:
         return np.diag([self.position_sigma0_m**2, self.position_sigma0_m**2, 0.1**2])

@@ -20,6 +20,7 @@ exits; the launcher waits for it, so nothing is left behind, not even a zombie.
 
 from __future__ import annotations
 
+import gc
 import importlib
 import io
 import json
@@ -165,6 +166,11 @@ def main(argv: list[str] | None = None) -> int:
         warm_up = getattr(importlib.import_module(module), "warm_up", None)
         if warm_up is not None:
             warm_up()
+    # what the imports made lives as long as the nodes: out of the collector's sight, so a
+    # node's full collection does not walk it (55-70 ms here, a late tick in realtime) and
+    # does not write to those pages (which the forks then keep shared)
+    gc.collect()
+    gc.freeze()
     Server().serve()
     return 0
 

@@ -4,9 +4,10 @@ Rerun charges a fixed cost per ``log`` call (0.1-0.3 ms measured here, most of
 it in the bindings' ``log_arrow_msg``), and a tick of a four-UAV swarm made
 about 70 of them: the recorder fell behind the run. `ColumnBatcher` keeps each
 entity's rows with their ``tick`` and ``sim_time`` and sends them with
-``send_columns`` once every ``flush_s`` of sim time: one call per entity per
-batch, and bigger chunks in the file. What the file holds is the same rows at
-the same times; a live viewer sees them up to ``flush_s`` late.
+``send_columns`` once every ``flush_s`` of sim time, the entities taking turns
+tick by tick: one call per entity per batch, and bigger chunks in the file.
+What the file holds is the same rows at the same times; a live viewer sees them
+up to ``flush_s`` late.
 
 Why 20 s: rerun-sdk 0.41 keeps about 840 bytes per ``send_columns`` call for the
 life of the recording (measured here: Python's heap stays flat while the
@@ -52,41 +53,59 @@ def packed(instances: list) -> Any:
 
 
 class ColumnBatcher:
+    """Rows per (entity, archetype), each sent as one ``send_columns`` every ``flush_ticks``.
+
+    The entities take turns: each is given a slot (tick modulo ``flush_ticks``) when it
+    first has a row, and `tick_done` sends the entities of that tick's slot. Sending all
+    at once (about 580 entities at 32 UAVs) took the recorder a burst of CPU every 20 s
+    of sim, and in realtime the nodes' acks came late for the 2-3 s after it.
+    """
+
     def __init__(self, rr, rec, dt_s: float, flush_s: float = FLUSH_S) -> None:
         self.rr, self.rec, self.dt_s = rr, rec, dt_s
         self.flush_ticks = max(1, round(flush_s / dt_s))
         # (entity, archetype) -> rows of (tick, {component: instances})
-        self._rows: dict[tuple[str, type], list[tuple[int, dict[str, Any]]]] = defaultdict(list)
-        self._last_flush_tick = 0
+        self._rows: dict[tuple[str, type], list[tuple[int, dict[str, Any]]]] = {}
+        self._slots: dict[int, list[tuple[str, type]]] = defaultdict(list)
 
     def add(self, entity: str, archetype: type, tick: int, primary: str, **components) -> None:
         """One row: ``components[primary]`` has the row's instances, the others as many or one."""
-        self._rows[(entity, archetype)].append((tick, {"_primary": primary, **components}))
+        key = (entity, archetype)
+        rows = self._rows.get(key)
+        if rows is None:
+            self._rows[key] = rows = []
+            self._slots[len(self._rows) % self.flush_ticks].append(key)
+        rows.append((tick, {"_primary": primary, **components}))
 
     def tick_done(self, tick: int) -> None:
-        """Flush once ``flush_ticks`` ticks have passed since the last flush."""
-        if tick - self._last_flush_tick >= self.flush_ticks:
-            self.flush()
-            self._last_flush_tick = tick
+        """Send the entities whose turn it is (each one every ``flush_ticks`` ticks)."""
+        for key in self._slots.get(tick % self.flush_ticks, ()):
+            self._send(key)
 
     def flush(self) -> None:
+        """Send every row still held (at the end of a run)."""
+        for key in self._rows:
+            self._send(key)
+
+    def _send(self, key: tuple[str, type]) -> None:
+        rows = self._rows[key]
+        if not rows:
+            return
+        entity, archetype = key
         rr = self.rr
-        for (entity, archetype), rows in self._rows.items():
-            if not rows:
-                continue
-            ticks = [t for t, _ in rows]
-            primary = rows[0][1]["_primary"]
-            names = [n for n in rows[0][1] if n != "_primary"]
-            lengths = [len(c[primary]) for _, c in rows]
-            columns: dict[str, list] = {n: [] for n in names}
-            for (_, comps), n in zip(rows, lengths, strict=True):
-                for name in names:
-                    value = comps[name]
-                    if name != primary and len(value) == 1 and n != 1:
-                        value = list(value) * n  # one value for every instance
-                    columns[name].extend(value)
-            indexes = [rr.TimeColumn("tick", sequence=ticks),
-                       rr.TimeColumn("sim_time", duration=sim_time(ticks, self.dt_s))]
-            self.rec.send_columns(entity, indexes, archetype.columns(
-                **{n: packed(v) for n, v in columns.items()}).partition(lengths))
-        self._rows.clear()
+        ticks = [t for t, _ in rows]
+        primary = rows[0][1]["_primary"]
+        names = [n for n in rows[0][1] if n != "_primary"]
+        lengths = [len(c[primary]) for _, c in rows]
+        columns: dict[str, list] = {n: [] for n in names}
+        for (_, comps), n in zip(rows, lengths, strict=True):
+            for name in names:
+                value = comps[name]
+                if name != primary and len(value) == 1 and n != 1:
+                    value = list(value) * n  # one value for every instance
+                columns[name].extend(value)
+        indexes = [rr.TimeColumn("tick", sequence=ticks),
+                   rr.TimeColumn("sim_time", duration=sim_time(ticks, self.dt_s))]
+        self.rec.send_columns(entity, indexes, archetype.columns(
+            **{n: packed(v) for n, v in columns.items()}).partition(lengths))
+        rows.clear()

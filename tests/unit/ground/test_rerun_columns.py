@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
-from ground.rerun_columns import packed, sim_time
+from ground.rerun_columns import ColumnBatcher, packed, sim_time
 
 
 def test_sim_times_round_as_reruns_own_conversion_of_float_seconds():
@@ -35,3 +35,36 @@ def test_strips_of_different_lengths_and_other_instances_stay_as_they_are():
     points = [(1.0, 2.0, 3.0), (4.0, 5.0, 6.0)]
     assert packed(points) is points
     assert packed([]) == []
+
+
+class Sent:
+    """A recording stream that keeps what `send_columns` was given."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, list[int]]] = []
+
+    def send_columns(self, entity, indexes, columns) -> None:
+        self.calls.append((entity, indexes[0].times.to_pylist()))
+
+
+def test_entities_take_turns_and_every_row_is_sent_once_in_order():
+    """Each entity is sent every flush_ticks ticks, the entities spread over the ticks (at
+    most ceil(entities / flush_ticks) a tick, not all in one), and every row is sent once,
+    in tick order, by the end."""
+    rec = Sent()
+    batcher = ColumnBatcher(rr, rec, 0.1, flush_s=0.5)  # 5 ticks
+    entities = [f"plots/e{i}" for i in range(12)]
+    per_tick = []
+    for tick in range(23):
+        for e in entities:
+            batcher.add(e, rr.Scalars, tick, "scalars", scalars=[float(tick)])
+        before = len(rec.calls)
+        batcher.tick_done(tick)
+        per_tick.append(len(rec.calls) - before)
+    assert max(per_tick) == 3 and min(per_tick[5:]) == 2  # 12 entities over 5 slots
+    batcher.flush()
+    for e in entities:
+        sent = [t for entity, ticks in rec.calls if entity == e for t in ticks]
+        assert sent == list(range(23)), e
+        gaps = [len(ticks) for entity, ticks in rec.calls if entity == e][1:-1]
+        assert all(g == 5 for g in gaps), (e, gaps)  # a batch every 5 ticks between the ends
