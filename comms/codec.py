@@ -14,7 +14,7 @@ import collections
 import functools
 import operator
 import struct
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Collection, Iterable
 from dataclasses import dataclass, field
 
 from comms.dialect import swarmlink as mavlink
@@ -251,6 +251,33 @@ def unpack(msgid: int, raw: bytes) -> tuple:
     return _fields_type(cls)._make(args)
 
 
+def values(payload: bytes, stats: DecodeStats | None = None,
+           ids: Collection[int] | None = None) -> list[tuple[int, tuple]]:
+    """(message id, `unpack`'s field values) of every valid frame in ``payload`` whose id
+    is in ``ids`` (None: all); never raises. It counts as `frames` does, except that a
+    frame it skips counts as valid on its checksum alone (`frames` would also find one
+    whose fields do not unpack bad). For readers that want the values of a few message
+    types, not pymavlink objects."""
+    stats = stats if stats is not None else DecodeStats()
+    out: list[tuple[int, tuple]] = []
+    for msgid, raw in scan(payload, stats):
+        if ids is not None and msgid not in ids:
+            continue
+        try:
+            out.append((msgid, unpack(msgid, raw)))
+        except Exception as exc:  # a checksummed frame whose fields still do not unpack
+            _bad_fields(stats, exc)
+    return out
+
+
+def _bad_fields(stats: DecodeStats, exc: Exception) -> None:
+    """A frame `scan` counted as valid whose fields do not decode: a bad frame after all."""
+    stats.frames -= 1
+    stats.bad_frames += 1
+    if len(stats.errors) < 20:
+        stats.errors.append(f"{type(exc).__name__}: {exc}")
+
+
 def _decode_frame(msgid: int, raw: bytes) -> mavlink.MAVLink_message:
     """pymavlink's ``MAVLink.decode`` for a frame `scan` already validated (the CRC is not
     checked again); the same message object, attribute for attribute (a test checks
@@ -278,10 +305,7 @@ def frames(payload: bytes, stats: DecodeStats | None = None
         try:
             msg = _decode_frame(msgid, raw)
         except Exception as exc:  # a checksummed frame whose fields still do not decode
-            stats.frames -= 1
-            stats.bad_frames += 1
-            if len(stats.errors) < 20:
-                stats.errors.append(f"{type(exc).__name__}: {exc}")
+            _bad_fields(stats, exc)
             continue
         out.append((msg, raw))
     return out

@@ -24,7 +24,7 @@ from typing import Any
 
 
 def format_row(row: tuple) -> str:
-    return ",".join(repr(v) for v in row)
+    return ",".join(map(repr, row))
 
 
 class OrderedStream:

@@ -19,7 +19,7 @@ import numpy as np
 
 from comms.angles import wrap_angle
 from comms.channel import LINK_DTYPE, table_from_bytes
-from comms.codec import decode, scan
+from comms.codec import decode, scan, values
 from comms.dialect import swarmlink as mav
 from comms.geometry import torus_delta
 from comms.scenario import Scenario
@@ -31,6 +31,9 @@ from ground.linkstats import LinkStats
 from ground.outputs import csv_stream, events_stream, write_json_atomic
 from ground.tracks import EstimationTrack, VehicleTrack
 
+#: what the recorder reads of a companion's onboard report
+_ONBOARD_IDS = frozenset((mav.MAVLINK_MSG_ID_SWARM_ESTIMATE, mav.MAVLINK_MSG_ID_SWARM_LEARNED_MODEL,
+                          mav.MAVLINK_MSG_ID_SWARM_INTENTION, mav.MAVLINK_MSG_ID_NAMED_VALUE_INT))
 _UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth|onboard)$")
 _LINKS_KEY = re.compile(r".*/links$")
 
@@ -55,6 +58,29 @@ ESTIMATE_COLUMNS = ("tick", "t_s", "observer", "target", "estimator", "x_m", "y_
                     "position_error_m", "gps_error_m", "nees", "switch_probability")
 ESTIMATOR_NAMES = {0: "own", 1: "gps", 2: "rssi", 3: "fusion"}
 TRUTH_HISTORY_TICKS = 8  # estimates may refer to a few ticks back (relayed measurements)
+
+
+def _nees(errors: list[tuple[float, float, float]], covariances: list) -> list[float]:
+    """e^T C^-1 e of each (x, y, heading) error against its covariance (SWARM_ESTIMATE's
+    upper triangle), the solves in one LAPACK call (the same solve per matrix as one call
+    each: the figures are the same to the bit); inf for a singular covariance."""
+    if not errors:
+        return []
+    c = np.array(covariances, dtype=float)
+    covs = c[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
+    err = np.array(errors, dtype=float)
+    try:
+        sol = np.linalg.solve(covs, err[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:  # one is singular: solve them one by one
+        return [_nees_one(e, cov) for e, cov in zip(err, covs, strict=True)]
+    return [float(e @ x) for e, x in zip(err, sol, strict=True)]
+
+
+def _nees_one(err: np.ndarray, cov: np.ndarray) -> float:
+    try:
+        return float(err @ np.linalg.solve(cov, err))
+    except np.linalg.LinAlgError:
+        return math.inf
 
 
 class Recorder:
@@ -180,24 +206,20 @@ class Recorder:
                 self.series[path].append((t_s, value))
 
     def _onboard(self, tick: int, sysid: int, payload: bytes) -> None:
-        for msg in decode(payload, self.tracks[sysid].decode):
-            kind = msg.get_type()
-            if kind == "SWARM_ESTIMATE":
+        for msgid, msg in values(payload, self.tracks[sysid].decode, _ONBOARD_IDS):
+            if msgid == mav.MAVLINK_MSG_ID_SWARM_ESTIMATE:
                 self._estimates.append((tick, sysid, msg))
-                continue
-            if kind == "SWARM_LEARNED_MODEL":  # the antenna controller's model, per peer
+            elif msgid == mav.MAVLINK_MSG_ID_SWARM_LEARNED_MODEL:  # the antenna's, per peer
                 self.learning[(sysid, msg.peer_sysid)] = {
                     "gain_max_dbi": msg.gain_max_dbi, "gain_min_dbi": msg.gain_min_dbi,
                     "shift_deg": msg.shift_deg, "converged": bool(msg.converged)}
-                continue
-            if kind == "SWARM_INTENTION":
+            elif msgid == mav.MAVLINK_MSG_ID_SWARM_INTENTION:
                 self.intention[(sysid, msg.target_sysid)] = {
                     "speed_mean_mps": msg.speed_mean_mps, "speed_var": msg.speed_var,
                     "curvature_mean_per_m": msg.curvature_mean_per_m,
                     "curvature_var": msg.curvature_var, "mean_hold_s": msg.mean_hold_s,
                     "segments": msg.segments}
-                continue
-            if msg.get_type() == "NAMED_VALUE_INT" and msg.name.rstrip("\x00") == "avoid":
+            elif msg.name == b"avoid":  # NAMED_VALUE_INT (char arrays unpack as bytes)
                 active = msg.value != 0
                 if active != self._avoiding.get(sysid, False):
                     kind = "avoidance_start" if active else "avoidance_end"
@@ -230,6 +252,9 @@ class Recorder:
     def _judge_estimates(self, tick: int) -> None:
         """Compare this tick's onboard estimates with truth at the time each refers to."""
         dt = self.scn.run.dt_s
+        box = self.scn.world.airspace.size_m if self.scn.world.airspace.kind == "torus" \
+            else None
+        judged = []  # (observer, msg, at, truth, error, gps error)
         for _received, observer, msg in self._estimates:
             at = int(round(msg.time_usec * 1e-6 / dt))
             truth = self._truth_hist.get(at, {}).get(msg.target_sysid)
@@ -238,20 +263,16 @@ class Recorder:
             tx, ty, th = truth
             ex, ey = msg.x_m - tx, msg.y_m - ty
             gx, gy = msg.gps_x_m - tx, msg.gps_y_m - ty
-            if self.scn.world.airspace.kind == "torus":  # the cyclic difference
-                b = self.scn.world.airspace.size_m
-                ex, ey = torus_delta(ex, b), torus_delta(ey, b)
+            if box is not None:  # the cyclic difference
+                ex, ey = torus_delta(ex, box), torus_delta(ey, box)
                 if math.isfinite(gx):
-                    gx, gy = torus_delta(gx, b), torus_delta(gy, b)
+                    gx, gy = torus_delta(gx, box), torus_delta(gy, box)
             eh = wrap_angle(msg.heading_rad - th)
-            c = msg.covariance
-            cov = np.array([[c[0], c[1], c[2]], [c[1], c[3], c[4]], [c[2], c[4], c[5]]])
-            err = np.array([ex, ey, eh])
-            try:
-                nees = float(err @ np.linalg.solve(cov, err))
-            except np.linalg.LinAlgError:
-                nees = math.inf
-            gps_err = math.hypot(gx, gy) if math.isfinite(gx) else math.nan
+            judged.append((observer, msg, at, truth, (ex, ey, eh),
+                           math.hypot(gx, gy) if math.isfinite(gx) else math.nan))
+        for (observer, msg, at, (tx, ty, th), (ex, ey, eh), gps_err), nees in zip(
+                judged, _nees([e for *_, e, _ in judged], [m.covariance for _, m, *_ in judged]),
+                strict=True):
             track = self.estimation.setdefault((observer, msg.target_sysid), EstimationTrack())
             track.estimator = ESTIMATOR_NAMES.get(msg.estimator, str(msg.estimator))
             track.samples += 1
@@ -263,9 +284,9 @@ class Recorder:
                 track.gps_samples += 1
                 track.gps_error_sum += gps_err
             self.estimate_csv.add((at, at * dt, observer, msg.target_sysid,
-                                       track.estimator, msg.x_m, msg.y_m, msg.heading_rad,
-                                       tx, ty, th, pos_err, gps_err, nees,
-                                       msg.switch_probability))
+                                   track.estimator, msg.x_m, msg.y_m, msg.heading_rad,
+                                   tx, ty, th, pos_err, gps_err, nees,
+                                   msg.switch_probability))
         self._estimates.clear()
         for old in [k for k in self._truth_hist if k < tick - TRUTH_HISTORY_TICKS]:
             del self._truth_hist[old]

@@ -50,7 +50,7 @@ import numpy as np
 from comms.angles import wrap_angle
 from comms.bus import BusConfig, ZenohBus
 from comms.channel import table_from_bytes
-from comms.codec import scan, unpack
+from comms.codec import values
 from comms.dialect import swarmlink as mav
 from comms.keys import Keys, companion_node, vehicle_node
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
@@ -77,6 +77,7 @@ from ground.rerun_style import (
 )
 
 log = logging.getLogger(__name__)
+_ESTIMATE = (mav.MAVLINK_MSG_ID_SWARM_ESTIMATE,)
 
 RECORDER_NODE = "recorder"
 FAN_RANGE_M = 40.0  # drawn length of an antenna's beam fan
@@ -302,10 +303,7 @@ class RerunRecorder:
         SWARM_ESTIMATE frames are unpacked (as values: no message objects)."""
         rr = self.rr
         add = self.columns.add
-        for msgid, raw in scan(payload):
-            if msgid != mav.MAVLINK_MSG_ID_SWARM_ESTIMATE:
-                continue
-            m = unpack(msgid, raw)
+        for _, m in values(payload, ids=_ESTIMATE):
             tick = int(round(m.time_usec * 1e-6 / self.dt))
             c = m.covariance
             z = self.latest.get(m.target_sysid, (0.0, 0.0, 0.0))[2]

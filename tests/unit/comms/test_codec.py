@@ -8,7 +8,7 @@ import struct
 import numpy as np
 import pytest
 
-from comms.codec import DecodeStats, Encoder, decode, scan, unpack
+from comms.codec import DecodeStats, Encoder, decode, scan, unpack, values
 from comms.dialect import generate
 from comms.dialect import swarmlink as mav
 from comms.signing import Signer
@@ -177,6 +177,21 @@ def test_unpack_gives_the_decoded_message_s_field_values_for_every_dialect_messa
             for name, value in zip(cls.fieldnames, values, strict=True):
                 expected = getattr(msg, "_" + name + "_raw", getattr(msg, name))
                 assert repr(value) == repr(expected), (cls.msgname, name)
+
+
+def test_values_are_unpacks_of_the_frames_asked_for_and_count_as_scan_does():
+    rng = np.random.default_rng(15)
+    enc = Encoder(3, 1)
+    classes = [mav.mavlink_map[i] for i in (mav.MAVLINK_MSG_ID_SWARM_ESTIMATE,
+                                           mav.MAVLINK_MSG_ID_NAMED_VALUE_INT,
+                                           mav.MAVLINK_MSG_ID_HEARTBEAT)] * 3
+    payload = b"junk" + b"".join(enc.pack(random_message(c, rng, False)) for c in classes)
+    everything = [(msgid, unpack(msgid, raw)) for msgid, raw in scan(payload)]
+    assert values(payload) == everything and len(everything) == 9
+    wanted = {mav.MAVLINK_MSG_ID_SWARM_ESTIMATE, mav.MAVLINK_MSG_ID_HEARTBEAT}
+    stats = DecodeStats()
+    assert values(payload, stats, wanted) == [v for v in everything if v[0] in wanted]
+    assert (stats.frames, stats.bad_bytes) == (9, 4)
 
 
 def test_frame_rejects_values_of_the_wrong_shape():

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 
+import numpy as np
 import pytest
 
 from comms.codec import Encoder
@@ -46,3 +48,22 @@ def test_rows_collisions_losses_and_metrics_from_truth_alone(tmp_path):
     assert metrics["vehicles"][str(a)]["distance_m"] == pytest.approx(9.0)  # 1 m a tick
     assert metrics["vehicles"][str(b)]["lost"] is True
     assert metrics["airspace"]["collision_steps"] == 3  # ticks 5, 6 and 7
+
+
+def test_nees_of_a_batch_equals_each_solve_and_a_singular_covariance_is_inf():
+    from ground.recorder import _nees
+
+    rng = np.random.default_rng(9)
+    errors, covs, expected = [], [], []
+    for _ in range(7):
+        a = rng.normal(size=(3, 3))
+        cov = a @ a.T + 0.1 * np.eye(3)
+        e = rng.normal(size=3)
+        errors.append(tuple(e))
+        covs.append([cov[0, 0], cov[0, 1], cov[0, 2], cov[1, 1], cov[1, 2], cov[2, 2]])
+        expected.append(float(e @ np.linalg.solve(cov, e)))
+    assert _nees(errors, covs) == expected  # to the bit
+    covs[3] = [0.0] * 6
+    out = _nees(errors, covs)
+    assert out[3] == math.inf and out[:3] + out[4:] == expected[:3] + expected[4:]
+    assert _nees([], []) == []
