@@ -16,6 +16,7 @@ import operator
 import struct
 from collections.abc import Callable, Collection, Iterable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from comms.dialect import swarmlink as mavlink
 
@@ -251,23 +252,40 @@ def unpack(msgid: int, raw: bytes) -> tuple:
     return _fields_type(cls)._make(args)
 
 
+class Frame(NamedTuple):
+    """One valid frame of a payload, as `views` gives it."""
+
+    msgid: int
+    src: int  # the sender's system id (the header's)
+    raw: bytes
+    fields: tuple | None  # `unpack`'s values, for the message ids asked for; else None
+
+
+def views(payload: bytes, stats: DecodeStats | None = None,
+          ids: Collection[int] | None = None) -> list[Frame]:
+    """Every valid frame in ``payload`` with its header's sender and raw bytes, and the
+    field values of those whose id is in ``ids`` (None: all); never raises. It counts as
+    `frames` does, except that a frame whose fields it does not unpack counts as valid
+    on its checksum alone. For readers that want a few message types' values, not
+    pymavlink objects (a third of the cost per frame)."""
+    stats = stats if stats is not None else DecodeStats()
+    out: list[Frame] = []
+    for msgid, raw in scan(payload, stats):
+        fields = None
+        if ids is None or msgid in ids:
+            try:
+                fields = unpack(msgid, raw)
+            except Exception as exc:  # a checksummed frame whose fields still do not unpack
+                _bad_fields(stats, exc)
+                continue
+        out.append(Frame(msgid, raw[5], raw, fields))
+    return out
+
+
 def values(payload: bytes, stats: DecodeStats | None = None,
            ids: Collection[int] | None = None) -> list[tuple[int, tuple]]:
-    """(message id, `unpack`'s field values) of every valid frame in ``payload`` whose id
-    is in ``ids`` (None: all); never raises. It counts as `frames` does, except that a
-    frame it skips counts as valid on its checksum alone (`frames` would also find one
-    whose fields do not unpack bad). For readers that want the values of a few message
-    types, not pymavlink objects."""
-    stats = stats if stats is not None else DecodeStats()
-    out: list[tuple[int, tuple]] = []
-    for msgid, raw in scan(payload, stats):
-        if ids is not None and msgid not in ids:
-            continue
-        try:
-            out.append((msgid, unpack(msgid, raw)))
-        except Exception as exc:  # a checksummed frame whose fields still do not unpack
-            _bad_fields(stats, exc)
-    return out
+    """(message id, field values) of the frames of `views` whose id is in ``ids``."""
+    return [(f.msgid, f.fields) for f in views(payload, stats, ids) if f.fields is not None]
 
 
 def _bad_fields(stats: DecodeStats, exc: Exception) -> None:

@@ -19,7 +19,8 @@ import logging
 from collections.abc import Mapping
 
 from comms import streams
-from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, DecodeStats, Encoder, frames
+from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, DecodeStats, Encoder, views
+from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
 from comms.lockstep import Phase
@@ -85,9 +86,9 @@ class CompanionNode:
         stage = self.stages
         with stage("decode"):
             own, relay = self._read_own(inputs.get(self.keys.fc_tx(self.sysid), b""))
-            radio = wire.read_radio((m for m, _ in frames(
-                inputs.get(self.keys.radio_rx(self.sysid), b""), self.stats)),
-                self.sysid, self.home, self.neighbours)
+            radio = wire.read_radio(views(inputs.get(self.keys.radio_rx(self.sysid), b""),
+                                          self.stats, wire.READ_IDS),
+                                    self.sysid, self.home, self.neighbours)
         with stage("own filter"):
             self.estimators.own_step(own.inputs(t_s))
         if tick % self.heartbeat_every == 0:
@@ -112,15 +113,15 @@ class CompanionNode:
     def _read_own(self, payload: bytes) -> tuple[OwnTelemetry, list[bytes]]:
         """The own flight controller's telemetry, and the frames relayed over the air."""
         own, relay = OwnTelemetry(), []
-        for msg, raw in frames(payload, self.stats):
-            if msg.get_srcSystem() != self.sysid:
+        for frame in views(payload, self.stats, wire.READ_IDS):
+            if frame.src != self.sysid:
                 continue
-            if msg.get_type() in wire.RELAYED:
-                relay.append(raw)
-            own.add(msg, self.home, self.plate_peer)
-            if msg.get_type() == "COMMAND_ACK" and not self.acks.add(msg):
+            if frame.msgid in wire.RELAYED:
+                relay.append(frame.raw)
+            own.add(frame, self.home, self.plate_peer)
+            if frame.msgid == mav.MAVLINK_MSG_ID_COMMAND_ACK and not self.acks.add(frame.fields):
                 log.warning("command %d refused by the flight controller: result %d",
-                            msg.command, msg.result)
+                            frame.fields.command, frame.fields.result)
         if own.position_xy is not None:
             self.own_xy = own.position_xy
         if own.velocity_xy is not None:

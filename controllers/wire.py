@@ -9,16 +9,25 @@ NED yaw and compass degrees in; SI, ENU headings and radians out.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from comms.angles import enu_rad_to_compass_deg, ned_yaw_to_enu_rad
+from comms.codec import Frame
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from controllers.sense_avoid import Command
 from estimators.onboard import OwnInputs
 
 #: own telemetry relayed to the neighbours over the directional link
-RELAYED = ("GPS_RAW_INT", "GLOBAL_POSITION_INT")
+RELAYED = frozenset((mav.MAVLINK_MSG_ID_GPS_RAW_INT, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
+#: the message ids whose fields the companion reads (`comms.codec.views`); of the others it
+#: counts the frames (a neighbour's) or relays them
+READ_IDS = frozenset((
+    mav.MAVLINK_MSG_ID_GPS_RAW_INT, mav.MAVLINK_MSG_ID_ATTITUDE,
+    mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mav.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS,
+    mav.MAVLINK_MSG_ID_COMMAND_ACK, mav.MAVLINK_MSG_ID_LINK_RSSI,
+    mav.MAVLINK_MSG_ID_LINK_REMOTE_RSSI, mav.MAVLINK_MSG_ID_ADSB_VEHICLE))
 
 
 def enu_of(home: Home, lat_e7: int, lon_e7: int, alt_mm: int) -> tuple[float, float, float]:
@@ -39,20 +48,23 @@ class OwnTelemetry:
     velocity_xy: tuple[float, float] | None = None  # its velocity, east and north (m/s)
     plate_yaw: dict[int, float] = field(default_factory=dict)  # peer -> body yaw, CCW rad
 
-    def add(self, msg, home: Home, plate_peer: dict[int, int]) -> None:
-        kind = msg.get_type()
-        if kind == "GPS_RAW_INT" and msg.fix_type >= mav.GPS_FIX_TYPE_2D_FIX:
+    def add(self, frame: Frame, home: Home, plate_peer: dict[int, int]) -> None:
+        """One frame of the own flight controller's (`comms.codec.views`, with the fields of
+        `READ_IDS`)."""
+        kind, msg = frame.msgid, frame.fields
+        if kind == mav.MAVLINK_MSG_ID_GPS_RAW_INT and msg.fix_type >= mav.GPS_FIX_TYPE_2D_FIX:
             x, y, z = enu_of(home, msg.lat, msg.lon, msg.alt)
             self.gps_xy, self.altitude_m = (x, y), z
-        elif kind == "ATTITUDE":
+        elif kind == mav.MAVLINK_MSG_ID_ATTITUDE:
             self.heading_rad = ned_yaw_to_enu_rad(msg.yaw)
             self.turn_rate_rps = -msg.yawspeed  # NED yaw rate is clockwise
-        elif kind == "GLOBAL_POSITION_INT":
+        elif kind == mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             self.speed_mps = math.hypot(msg.vx, msg.vy) * 0.01
             self.velocity_xy = (msg.vy * 0.01, msg.vx * 0.01)  # NED vx is north
             x, y, _z = enu_of(home, msg.lat, msg.lon, msg.alt)
             self.position_xy = (x, y)
-        elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS" and msg.gimbal_device_id in plate_peer:
+        elif kind == mav.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS \
+                and msg.gimbal_device_id in plate_peer:
             w, x, y, z = msg.q
             yaw_cw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
             self.plate_yaw[plate_peer[msg.gimbal_device_id]] = -yaw_cw
@@ -120,32 +132,31 @@ class RadioTick:
     traffic: dict[int, tuple[float, float]] = field(default_factory=dict)  # ICAO -> (x, y)
 
 
-def read_radio(messages, own_sysid: int, home: Home,
+def read_radio(frames: Iterable[Frame], own_sysid: int, home: Home,
                neighbours: dict[int, Neighbour]) -> RadioTick:
-    """What the channel delivered (LINK_RSSI, LINK_REMOTE_RSSI, relayed GPS, ADSB_VEHICLE),
-    counted into ``neighbours`` (the one record this updates)."""
+    """What the channel delivered (LINK_RSSI, LINK_REMOTE_RSSI, relayed GPS, ADSB_VEHICLE;
+    `comms.codec.views` with the fields of `READ_IDS`), counted into ``neighbours`` (the one
+    record this updates)."""
     out = RadioTick()
-    for msg in messages:
-        kind = msg.get_type()
-        if kind == "ADSB_VEHICLE":
+    for kind, src, _raw, msg in frames:
+        if kind == mav.MAVLINK_MSG_ID_ADSB_VEHICLE:
             x, y, _z = enu_of(home, msg.lat, msg.lon, msg.altitude)
             out.traffic[msg.ICAO_address] = (x, y)
             continue
-        if kind == "LINK_RSSI":
+        if kind == mav.MAVLINK_MSG_ID_LINK_RSSI:
             nb = neighbours.setdefault(msg.peer_sysid, Neighbour())
             nb.rssi_dbm = msg.rssi_dbm
             nb.rssi_reports += 1
             out.heard.setdefault(msg.peer_sysid, Heard()).rssi_dbm = msg.rssi_dbm
             continue
-        if kind == "LINK_REMOTE_RSSI":
+        if kind == mav.MAVLINK_MSG_ID_LINK_REMOTE_RSSI:
             out.heard.setdefault(msg.peer_sysid, Heard()).remote_rssi_dbm = msg.rssi_dbm
             continue
-        src = msg.get_srcSystem()
         if src == own_sysid:
             continue
         nb = neighbours.setdefault(src, Neighbour())
         nb.frames += 1
-        if kind == "GPS_RAW_INT" and msg.fix_type >= mav.GPS_FIX_TYPE_2D_FIX:
+        if kind == mav.MAVLINK_MSG_ID_GPS_RAW_INT and msg.fix_type >= mav.GPS_FIX_TYPE_2D_FIX:
             nb.gps_reports += 1
             x, y, z = enu_of(home, msg.lat, msg.lon, msg.alt)
             h = out.heard.setdefault(src, Heard())

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from comms.codec import Encoder, decode
+from comms.codec import Encoder, decode, views
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from controllers import wire
@@ -19,8 +19,14 @@ HOME = Home(32.7357, -97.1081, 180.0)
 
 
 def roundtrip(msg, sysid: int = 2):
-    """As the companion would receive it: packed by ``sysid``, decoded again."""
+    """As a ground station would receive it: packed by ``sysid``, decoded again."""
     return decode(Encoder(sysid, 1).pack(msg))[0]
+
+
+def received(msg, sysid: int = 2):
+    """As the companion reads it: packed by ``sysid``, its frame view (`comms.codec.views`)."""
+    (frame,) = views(Encoder(sysid, 1).pack(msg), ids=wire.READ_IDS)
+    return frame
 
 
 def gps(x_m: float, y_m: float, z_m: float, fix: int = mav.GPS_FIX_TYPE_3D_FIX, t_us: int = 0):
@@ -32,10 +38,10 @@ def gps(x_m: float, y_m: float, z_m: float, fix: int = mav.GPS_FIX_TYPE_3D_FIX, 
 
 def test_own_telemetry_converts_units_and_frames():
     own = wire.OwnTelemetry()
-    own.add(roundtrip(gps(120.0, -40.0, 100.0)), HOME, {})
+    own.add(received(gps(120.0, -40.0, 100.0)), HOME, {})
     # NED yaw 0 (north) is ENU +pi/2; a clockwise NED yaw rate is a negative ENU one
-    own.add(roundtrip(mav.MAVLink_attitude_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2)), HOME, {})
-    own.add(roundtrip(mav.MAVLink_global_position_int_message(
+    own.add(received(mav.MAVLink_attitude_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2)), HOME, {})
+    own.add(received(mav.MAVLink_global_position_int_message(
         0, *(int(round(v)) for v in (HOME.to_geodetic(10.0, 20.0, 0.0)[0] * 1e7,
                                      HOME.to_geodetic(10.0, 20.0, 0.0)[1] * 1e7, 0)), 0,
         300, 400, 0, 0)), HOME, {})
@@ -49,7 +55,7 @@ def test_own_telemetry_converts_units_and_frames():
 
 def test_a_gps_report_without_a_fix_is_ignored():
     own = wire.OwnTelemetry()
-    own.add(roundtrip(gps(1.0, 2.0, 3.0, fix=mav.GPS_FIX_TYPE_NO_FIX)), HOME, {})
+    own.add(received(gps(1.0, 2.0, 3.0, fix=mav.GPS_FIX_TYPE_NO_FIX)), HOME, {})
     assert own.gps_xy is None
 
 
@@ -59,7 +65,7 @@ def test_plate_yaw_from_the_gimbal_quaternion_is_counter_clockwise():
     q = [math.cos(yaw_cw / 2), 0.0, 0.0, math.sin(yaw_cw / 2)]
     msg = mav.MAVLink_gimbal_device_attitude_status_message(0, 0, 0, 0, q, 0.0, 0.0, 0.0, 0,
                                                             gimbal_device_id=7)
-    own.add(roundtrip(msg), HOME, {7: 3})
+    own.add(received(msg), HOME, {7: 3})
     assert own.plate_yaw == {3: pytest.approx(-yaw_cw)}
 
 
@@ -68,11 +74,11 @@ def test_read_radio_splits_rssi_relayed_gps_and_traffic_and_counts_them():
     adsb = mav.MAVLink_adsb_vehicle_message(9, int(round(lat * 1e7)), int(round(lon * 1e7)),
                                             mav.ADSB_ALTITUDE_TYPE_GEOMETRIC,
                                             int(round(alt * 1e3)), 0, 0, 0, b"UAV9", 0, 1, 0, 0)
-    msgs = [roundtrip(mav.MAVLink_link_rssi_message(0, -71.5, 3, 1, 1, 0), 250),
-            roundtrip(mav.MAVLink_link_remote_rssi_message(0, -72.25, 3, 1), 250),
-            roundtrip(gps(5.0, 6.0, 100.0, t_us=2_500_000), 3),
-            roundtrip(gps(0.0, 0.0, 100.0), 1),  # our own frame, echoed: not a neighbour
-            roundtrip(adsb, 250)]
+    msgs = [received(mav.MAVLink_link_rssi_message(0, -71.5, 3, 1, 1, 0), 250),
+            received(mav.MAVLink_link_remote_rssi_message(0, -72.25, 3, 1), 250),
+            received(gps(5.0, 6.0, 100.0, t_us=2_500_000), 3),
+            received(gps(0.0, 0.0, 100.0), 1),  # our own frame, echoed: not a neighbour
+            received(adsb, 250)]
     neighbours: dict[int, wire.Neighbour] = {}
     radio = wire.read_radio(msgs, 1, HOME, neighbours)
     assert radio.heard[3].rssi_dbm == pytest.approx(-71.5)
