@@ -38,6 +38,14 @@ class Coverage:
         if self.links is not None and 0 <= tick < len(self.links):
             self.links[tick] = True
 
+    def has_tick(self, tick: int, lost: set[str]) -> bool:
+        """Whether ``tick``'s truth of every vehicle still in the run and its link table
+        (while the channel runs) are logged: what the recorder waits for after the stop.
+        Each key's samples come in order, but the keys in no order among themselves."""
+        links = self.links is None or COMMS_NODE in lost or self.links[tick]
+        return bool(links) and all(seen[tick] for sysid, seen in self.truth.items()
+                                   if vehicle_node(sysid) not in lost)
+
     def missing(self, ticks_run: int, lost: set[str]) -> list[str]:
         """One line per gap in ticks 0..ticks_run-1 (lost nodes' records are not judged)."""
         out = []

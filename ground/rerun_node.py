@@ -52,7 +52,7 @@ from comms.bus import BusConfig, ZenohBus
 from comms.channel import table_from_bytes
 from comms.codec import values
 from comms.dialect import swarmlink as mav
-from comms.keys import Keys, companion_node, vehicle_node
+from comms.keys import Keys, companion_node
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
 from comms.scenario import Scenario, load_scenario
 from comms.truth import decode_truth
@@ -110,7 +110,6 @@ class RerunRecorder:
         airspace = scn.world.airspace
         self.box_m = airspace.size_m if airspace.kind == "torus" else None
         self.truth_samples = 0
-        self.last_tick: dict[int, int] = {}  # sysid -> last tick whose truth was logged
         self.last_estimate: dict[int, int] = {}  # observer -> last tick of its own estimate
         self.coverage = Coverage(scn.sysids, scn.run.ticks, scn.onboard.companions)
         # the main lobe out to the first null of the datasheet pattern (68 deg for 8 x 0.1)
@@ -175,7 +174,6 @@ class RerunRecorder:
         with self.lock:
             self.truth_samples += 1
             self.coverage.mark_truth(sysid, tick)
-            self.last_tick[sysid] = max(tick, self.last_tick.get(sysid, -1))
             self.positions[tick][sysid] = p
             self.latest[sysid] = p
             if tick in self.pending_links:
@@ -429,15 +427,17 @@ def main(argv: list[str] | None = None) -> int:
             stop.set()
 
     def complete() -> bool:
-        """Every vehicle still in the run has its last tick's truth logged, and every
-        companion still in it its last tick's own estimate (another key, in no fixed
-        order with the truth)."""
+        """The last tick's truth of every vehicle still in the run and its link table are
+        logged, and every companion still in it has its last tick's own estimate logged
+        (keys in no fixed order among themselves: the link tables once came three ticks
+        after the estimates, and the recording failed its own check)."""
         if "tick" not in final:
             return True  # stopped by a signal or the launcher's loss: nothing to wait for
         last = final["tick"] - 1
+        if last < 0:
+            return True
         with recorder.lock:
-            return (all(t >= last for s, t in recorder.last_tick.items()
-                        if vehicle_node(s) not in final["lost"])
+            return (recorder.coverage.has_tick(last, final["lost"])
                     and all(t >= last for s, t in recorder.last_estimate.items()
                             if companion_node(s) not in final["lost"]))
 

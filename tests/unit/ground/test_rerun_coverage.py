@@ -28,3 +28,15 @@ def test_gaps_of_vehicles_and_link_tables_up_to_the_stop():
     cov.mark_truth(9, 5)  # an unknown sysid or a tick past the end is ignored, not an error
     cov.mark_links(500)
     assert Coverage((1,), ticks=10, links=False).missing(0, set()) == []
+
+
+def test_a_tick_is_had_once_every_vehicles_truth_and_its_link_table_are_in():
+    cov = Coverage((1, 2), ticks=10, links=True)
+    cov.mark_truth(1, 9)
+    cov.mark_truth(2, 9)
+    assert not cov.has_tick(9, set())  # the link table, on another key, is not in yet
+    assert cov.has_tick(9, {"comms"})  # ... unless the channel is lost
+    cov.mark_links(9)
+    assert cov.has_tick(9, set())
+    assert not cov.has_tick(8, set()) and cov.has_tick(8, {"vehicle-1", "vehicle-2", "comms"})
+    assert Coverage((1,), ticks=10, links=False).has_tick(3, {"vehicle-1"})
