@@ -29,7 +29,7 @@ from ground import formation
 from ground.expect import Outcome, check_all
 from ground.linkstats import LinkStats
 from ground.outputs import csv_stream, events_stream, write_json_atomic
-from ground.tracks import EstimationTrack, VehicleTrack
+from ground.tracks import EstimationTrack, VehicleTrack, nees_of
 
 #: what the recorder reads of a companion's onboard report
 _ONBOARD_IDS = frozenset((mav.MAVLINK_MSG_ID_SWARM_ESTIMATE, mav.MAVLINK_MSG_ID_SWARM_LEARNED_MODEL,
@@ -58,29 +58,6 @@ ESTIMATE_COLUMNS = ("tick", "t_s", "observer", "target", "estimator", "x_m", "y_
                     "position_error_m", "gps_error_m", "nees", "switch_probability")
 ESTIMATOR_NAMES = {0: "own", 1: "gps", 2: "rssi", 3: "fusion"}
 TRUTH_HISTORY_TICKS = 8  # estimates may refer to a few ticks back (relayed measurements)
-
-
-def _nees(errors: list[tuple[float, float, float]], covariances: list) -> list[float]:
-    """e^T C^-1 e of each (x, y, heading) error against its covariance (SWARM_ESTIMATE's
-    upper triangle), the solves in one LAPACK call (the same solve per matrix as one call
-    each: the figures are the same to the bit); inf for a singular covariance."""
-    if not errors:
-        return []
-    c = np.array(covariances, dtype=float)
-    covs = c[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
-    err = np.array(errors, dtype=float)
-    try:
-        sol = np.linalg.solve(covs, err[:, :, None])[:, :, 0]
-    except np.linalg.LinAlgError:  # one is singular: solve them one by one
-        return [_nees_one(e, cov) for e, cov in zip(err, covs, strict=True)]
-    return [float(e @ x) for e, x in zip(err, sol, strict=True)]
-
-
-def _nees_one(err: np.ndarray, cov: np.ndarray) -> float:
-    try:
-        return float(err @ np.linalg.solve(cov, err))
-    except np.linalg.LinAlgError:
-        return math.inf
 
 
 class Recorder:
@@ -271,7 +248,7 @@ class Recorder:
             judged.append((observer, msg, at, truth, (ex, ey, eh),
                            math.hypot(gx, gy) if math.isfinite(gx) else math.nan))
         for (observer, msg, at, (tx, ty, th), (ex, ey, eh), gps_err), nees in zip(
-                judged, _nees([e for *_, e, _ in judged], [m.covariance for _, m, *_ in judged]),
+                judged, nees_of([e for *_, e, _ in judged], [m.covariance for _, m, *_ in judged]),
                 strict=True):
             track = self.estimation.setdefault((observer, msg.target_sysid), EstimationTrack())
             track.estimator = ESTIMATOR_NAMES.get(msg.estimator, str(msg.estimator))

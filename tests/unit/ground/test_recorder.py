@@ -51,7 +51,7 @@ def test_rows_collisions_losses_and_metrics_from_truth_alone(tmp_path):
 
 
 def test_nees_of_a_batch_equals_each_solve_and_a_singular_covariance_is_inf():
-    from ground.recorder import _nees
+    from ground.tracks import nees_of
 
     rng = np.random.default_rng(9)
     errors, covs, expected = [], [], []
@@ -62,8 +62,8 @@ def test_nees_of_a_batch_equals_each_solve_and_a_singular_covariance_is_inf():
         errors.append(tuple(e))
         covs.append([cov[0, 0], cov[0, 1], cov[0, 2], cov[1, 1], cov[1, 2], cov[2, 2]])
         expected.append(float(e @ np.linalg.solve(cov, e)))
-    assert _nees(errors, covs) == expected  # to the bit
+    assert nees_of(errors, covs) == expected  # to the bit
     covs[3] = [0.0] * 6
-    out = _nees(errors, covs)
+    out = nees_of(errors, covs)
     assert out[3] == math.inf and out[:3] + out[4:] == expected[:3] + expected[4:]
-    assert _nees([], []) == []
+    assert nees_of([], []) == []
