@@ -1,7 +1,7 @@
 """A fork server for the node processes (``python -m ground.forkserver``).
 
-The heavy imports (numpy, scipy, filterpy, the MAVLink dialect: about a second of
-CPU each) happen once, here; every node is then a fork of this process that runs
+The heavy imports (numpy, scipy, numba and its kernels, the MAVLink dialect: about a
+second of CPU each) happen once, here; every node is then a fork of this process that runs
 ``<module>.main(argv)``, instead of a fresh interpreter importing them again.
 Nothing here opens a Zenoh session (the node modules import zenoh only when a
 node opens its bus, after the fork): sessions do not survive a fork, and none is

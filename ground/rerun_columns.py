@@ -43,8 +43,8 @@ def sim_time(ticks: list[int], dt_s: float) -> np.ndarray:
 def packed(instances: list) -> Any:
     """Instances that are numpy arrays of one 2-D shape (line strips of a fixed number of
     points: beams, ellipses, circles) as one (n, M, 3) array, which rerun converts in one
-    call; it converts a list of them one strip at a time, which was half of the recorder's
-    CPU at 32 UAVs. Anything else as it is."""
+    call; it converts a list of them one strip at a time: with the rest of a batch's
+    conversion, 45 % of the recorder's CPU at 32 UAVs (profiled). Anything else as it is."""
     first = instances[0] if instances else None
     if isinstance(first, np.ndarray) and first.ndim == 2 and all(
             isinstance(v, np.ndarray) and v.shape == first.shape for v in instances):
