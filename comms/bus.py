@@ -161,7 +161,20 @@ class ZenohBus:
 
         return Publisher(put)
 
-    def subscribe(self, key_expr: str, callback: Callback) -> None:
+    def subscribe(self, key_expr: str, callback: Callback, *, direct: bool = False) -> None:
+        """``callback(key, payload, attachment)`` for every sample on ``key_expr``.
+
+        By default zenoh-python runs a subscriber's Python callback on a Python thread of
+        its own, one per subscription, woken for every sample. ``direct`` runs it on
+        Zenoh's receive thread instead: no thread hand-off, but that thread (and every
+        sample behind it on the link) waits while the callback runs and while it waits
+        for the GIL. Only for callbacks that are short and never block, in a process
+        whose other threads do not hold the GIL while samples come (a node's inputs,
+        which come between its steps); never in the router's process, whose receive
+        threads carry everyone's traffic. Measured at N = 64 (bench_fullstack,
+        alternating): the comms node, with 128 inputs a tick, 9.6 -> 6.8-7.4 ms of CPU
+        a tick.
+        """
         def on_sample(sample: zenoh.Sample) -> None:
             att = sample.attachment
             try:
@@ -170,7 +183,8 @@ class ZenohBus:
             except Exception:  # a callback must never take the Zenoh thread down
                 log.exception("subscriber callback for %s failed", key_expr)
 
-        self._keep.append(self.session.declare_subscriber(key_expr, on_sample))
+        handler = zenoh.handlers.Callback(on_sample, indirect=False) if direct else on_sample
+        self._keep.append(self.session.declare_subscriber(key_expr, handler))
 
     def subscribe_queue(self, key_expr: str, capacity: int = 1 << 20) -> SampleQueue:
         """Samples on ``key_expr`` buffered in Zenoh (no Python callback per sample),
@@ -260,7 +274,8 @@ class MemoryBus:
         for cb in targets:
             cb(key, payload, attachment)
 
-    def subscribe(self, key_expr: str, callback: Callback) -> None:
+    def subscribe(self, key_expr: str, callback: Callback, *, direct: bool = False) -> None:
+        """Every callback here is direct: it runs in the publisher's ``put``."""
         with self._lock:
             self.subscribers.append((key_expr, callback))
 

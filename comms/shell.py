@@ -33,11 +33,13 @@ log = logging.getLogger(__name__)
 class NodeShell:
     """Runs one `Participant` over a bus: clock in, inputs in, outputs and ack out.
 
-    Fast path: when a clock message arrives and every input it needs is
-    already in the inbox (the usual case, since inputs travel the same router
-    link ahead of the clock), the step runs right in the subscriber callback,
-    saving a thread hand-off per phase. Otherwise the message goes to the main
-    thread, which waits for the inputs. One step runs at a time, in clock order.
+    Inputs go into the inbox on Zenoh's receive thread (direct callbacks, see
+    `comms.bus.ZenohBus.subscribe`): no Python thread woken per input. Fast path:
+    when a clock message arrives and every input it needs is already in the inbox
+    (the usual case, since inputs travel the same router link ahead of the clock),
+    the step runs right in the clock's subscriber callback, saving a thread
+    hand-off per phase. Otherwise the message goes to the main thread, which waits
+    for the inputs. One step runs at a time, in clock order.
     """
 
     def __init__(self, bus, keys, participant: Participant, *, input_timeout_s: float = 10.0):
@@ -141,8 +143,8 @@ class NodeShell:
         self._puts = {phase: [(key, self.bus.publisher(key).put)
                               for key in self.p.outputs.get(phase, ())] for phase in Phase}
         self._ack = self.bus.publisher(self.keys.ack(self.p.name))
-        for key in self.p.inputs:
-            self.bus.subscribe(key, self.inbox.add)
+        for key in self.p.inputs:  # Inbox.add is short and never blocks: on Zenoh's thread
+            self.bus.subscribe(key, self.inbox.add, direct=True)
         for phase in self.p.phases:  # its phases only (the stop comes on every phase's key)
             self.bus.subscribe(self.keys.clock_phase(phase.name), self._on_clock)
         # no orphans: when the launcher's token goes, so do we

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import threading
+
 import pytest
 
-from comms.bus import BusConfig, MemoryBus, key_matches, zenoh_config
+from comms.bus import BusConfig, MemoryBus, ZenohBus, key_matches, zenoh_config
 from comms.keys import Keys
 from comms.lockstep import ClockMessage, Mode, Phase, decode_stamp, encode_stamp, expected_stamp
+from ground.launcher import endpoint, free_port
 
 
 @pytest.mark.parametrize("expr,key,ok", [
@@ -78,3 +81,28 @@ def test_zenoh_config_listens_on_loopback_only_and_scouts_no_multicast():
     assert "0.0.0.0" not in text and "[::]" not in text
     assert BusConfig.from_json(BusConfig("p", connect=("tcp/127.0.0.1:9",)).to_args()[1]) == \
         BusConfig("p", connect=("tcp/127.0.0.1:9",))
+
+
+@pytest.mark.parametrize("direct", [True, False])
+def test_direct_callbacks_run_on_zenohs_receive_thread(direct):
+    """A direct callback runs on Zenoh's own (non-Python) receive thread; the default one
+    on a Python thread that zenoh-python starts for the subscription."""
+    port = free_port()
+    seen: list[threading.Thread] = []
+    got = threading.Event()
+
+    def callback(key, payload, att):
+        seen.append(threading.current_thread())
+        got.set()
+
+    with ZenohBus(BusConfig("t", mode="router", listen=(endpoint(port),))) as router, \
+            ZenohBus(BusConfig("t", mode="client", connect=(endpoint(port),))) as client:
+        client.subscribe("t/x", callback, direct=direct)
+        put = router.publisher("t/x").put
+        for _ in range(200):  # until the subscription has reached the router (<= 10 s)
+            put(b"ping")
+            if got.wait(0.05):
+                break
+    assert seen, "no sample arrived in 10 s"
+    foreign = isinstance(seen[0], threading._DummyThread)  # not started by Python
+    assert foreign == direct
