@@ -20,7 +20,9 @@ per-neighbour reference companion (``SWARMLINK_COMPANION=reference``), and print
 the ratio of the RTFs. ``--spawn-baseline N`` runs that size again right after,
 with one fresh interpreter per node (the way before the fork server).
 ``--realtime N`` then runs N UAVs in realtime mode for ``--realtime-s`` (120 s)
-and prints the late acks (a node that answered a tick's clock after its deadline).
+and prints the late acks (a node that answered a phase's clock after its deadline)
+and the late ticks (those with any late ack); that run samples no PSS (the walk of
+every process's mappings held the master up for some 400 ms: four late ticks).
 Results also go to
 ``benchmarks/results/bench_fullstack.json``.
 
@@ -129,7 +131,9 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
             for name, pid in pids(children).items():
                 if (mb := _peak_rss_mb(pid)) is not None:
                     peak[kind_of(name)].append(mb)
-        if tick == ticks // 2:
+        # PSS walks every mapping of 66 processes: some 400 ms on the master's thread, which
+        # in realtime made four ticks late; the lockstep runs give the memory figures
+        if tick == ticks // 2 and mode != "realtime":
             for name, pid in pids(children).items():
                 try:
                     memory[kind_of(name)].append(psutil.Process(pid).memory_full_info().pss)
@@ -160,7 +164,7 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
             "pss_mb_total": sum(sum(v) for v in memory.values()) / 2**20,
             "peak_rss_mb_max": {k: max(v) for k, v in peak.items()},
             "peak_rss_mb_total": sum(sum(v) for v in peak.values()),
-            "late_acks": late}
+            "late_acks": late, "late_ticks": m.get("late_ticks", 0)}
 
 
 def show(row: dict) -> None:
@@ -170,7 +174,8 @@ def show(row: dict) -> None:
           f"{row['real_time_factor']:.2f}, start-up {row['startup_s']:.1f} s, "
           f"exit {row['exit_code']}, late acks "
           f"{sum(row['late_acks'].values())} (most of one node: "
-          f"{max(row['late_acks'].values(), default=0)})")
+          f"{max(row['late_acks'].values(), default=0)}) in {row['late_ticks']} of "
+          f"{row['ticks']} ticks")
     busy = row["cpu_cores_busy"]
     print(f"      CPU ms/tick (mean per node of a kind): {cpu}; all nodes "
           f"{row['cpu_ms_per_tick_total']:.1f}"

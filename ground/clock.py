@@ -31,6 +31,7 @@ class MasterStats:
     phases: int = 0
     barrier_wait_s: float = 0.0
     late: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    late_ticks: set[int] = field(default_factory=set)  # realtime: ticks with a late ack
     stopped_early: bool = False
 
 
@@ -177,6 +178,7 @@ class Master:
                             self._drop(name, tick, f"no ack within {self.ack_timeout_s:g} s")
                         else:
                             self.stats.late[name] += 1
+                            self.stats.late_ticks.add(tick)
                     break
                 self._cv.wait(min(0.05, deadline - now))
             self._acks.pop(key, None)

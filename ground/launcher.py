@@ -317,6 +317,7 @@ class LiveRun(Runner):
         self.bus.close()
         rec = self.recorder
         rec.late = dict(stats.late)
+        rec.late_ticks = len(stats.late_ticks)
         t_end = stats.ticks * self.scn.run.dt_s
         self._judge_recorder(codes, time.monotonic() - t_stop, t_end)
         for name, code in sorted(codes.items()):

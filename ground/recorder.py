@@ -80,7 +80,8 @@ class Recorder:
                                        window=TRUTH_HISTORY_TICKS)
         self.events_file = events_stream(csv("events.jsonl"),
                                          (TRUTH_HISTORY_TICKS + 2) * scn.run.dt_s)
-        self.late: dict[str, int] = {}
+        self.late: dict[str, int] = {}  # realtime: late acks per node
+        self.late_ticks = 0  # realtime: ticks in which some node acked late
         self.link_stats = LinkStats(scn)
         self.formation = formation.FormationMonitor(scn) if scn.cooperative.enabled else None
         self._followers = [f.sysid for f in scn.cooperative.followers]
@@ -378,6 +379,7 @@ class Recorder:
             out["links"] = links
         if self.late:
             out["late_acks"] = dict(sorted(self.late.items()))
+            out["late_ticks"] = self.late_ticks
         return out
 
     def evaluate(self, metrics: dict[str, Any]) -> list[Outcome]:
@@ -407,4 +409,4 @@ def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def wall_clock_fields() -> tuple[str, ...]:
     """Fields of metrics.json that depend on the wall clock (excluded when comparing runs)."""
-    return ("wall_s", "real_time_factor", "late_acks")
+    return ("wall_s", "real_time_factor", "late_acks", "late_ticks")

@@ -100,3 +100,25 @@ def test_a_participant_whose_token_goes_is_dropped_at_once():
     master.run()
     assert ticks_seen == [0, 1, 2, 3]
     assert lost == [("companion-1", 2, "process ended")]
+
+
+def test_realtime_counts_late_acks_per_node_and_the_ticks_they_fell_in():
+    """A node that misses tick 1's phase deadline (it never acks it) is counted late once,
+    in tick 1; its acks of ticks 0 and 2 are in time."""
+    from comms.lockstep import ClockMessage, encode_ack
+
+    bus = MemoryBus()
+    ack = bus.publisher(KEYS.ack("vehicle-1")).put
+
+    def on_clock(_key, payload, _att):  # synchronous on the in-memory bus: in time
+        msg = ClockMessage.decode(payload)
+        if not msg.stop and msg.tick != 1:
+            ack(encode_ack(msg.tick, msg.phase, 0))
+
+    bus.subscribe(KEYS.clock_phase(Phase.SENSE.name), on_clock)
+    bus.declare_token(KEYS.alive("vehicle-1"))
+    master = make_master(bus, [Consumer()], ticks=3, mode=Mode.REALTIME, ack_timeout_s=5.0)
+    stats = master.run()
+    assert stats.ticks == 3 and master.lost == []
+    assert dict(stats.late) == {"vehicle-1": 1}
+    assert stats.late_ticks == {1}
