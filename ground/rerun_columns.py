@@ -52,6 +52,22 @@ def packed(instances: list) -> Any:
     return instances
 
 
+class _Columns:
+    """One (entity, archetype)'s rows since its last batch, kept as columns: the ticks, the
+    instances per row, and each component's instances end to end. Growing lists of numbers,
+    tuples and arrays, not a dict and lists per row: at 32 UAVs the rows held for a 20 s
+    batch were some 200,000 objects for Python's cyclic collector to walk, and its full
+    collections in the recorder came just before late ticks in realtime."""
+
+    __slots__ = ("primary", "ticks", "lengths", "values")
+
+    def __init__(self, primary: str, names) -> None:
+        self.primary = primary
+        self.ticks: list[int] = []
+        self.lengths: list[int] = []
+        self.values: dict[str, list] = {n: [] for n in names}
+
+
 class ColumnBatcher:
     """Rows per (entity, archetype), each sent as one ``send_columns`` every ``flush_ticks``.
 
@@ -64,18 +80,26 @@ class ColumnBatcher:
     def __init__(self, rr, rec, dt_s: float, flush_s: float = FLUSH_S) -> None:
         self.rr, self.rec, self.dt_s = rr, rec, dt_s
         self.flush_ticks = max(1, round(flush_s / dt_s))
-        # (entity, archetype) -> rows of (tick, {component: instances})
-        self._rows: dict[tuple[str, type], list[tuple[int, dict[str, Any]]]] = {}
+        self._rows: dict[tuple[str, type], _Columns] = {}
         self._slots: dict[int, list[tuple[str, type]]] = defaultdict(list)
 
     def add(self, entity: str, archetype: type, tick: int, primary: str, **components) -> None:
-        """One row: ``components[primary]`` has the row's instances, the others as many or one."""
+        """One row: ``components[primary]`` has the row's instances, the others as many or
+        one (one value for every instance). The first row names the components."""
         key = (entity, archetype)
-        rows = self._rows.get(key)
-        if rows is None:
-            self._rows[key] = rows = []
+        cols = self._rows.get(key)
+        if cols is None:
+            self._rows[key] = cols = _Columns(primary, components)
             self._slots[len(self._rows) % self.flush_ticks].append(key)
-        rows.append((tick, {"_primary": primary, **components}))
+        n = len(components[primary])
+        cols.ticks.append(tick)
+        cols.lengths.append(n)
+        for name, column in cols.values.items():
+            value = components[name]
+            if name != primary and len(value) == 1 and n != 1:
+                column.extend(list(value) * n)  # one value for every instance
+            else:
+                column.extend(value)
 
     def tick_done(self, tick: int) -> None:
         """Send the entities whose turn it is (each one every ``flush_ticks`` ticks)."""
@@ -88,24 +112,13 @@ class ColumnBatcher:
             self._send(key)
 
     def _send(self, key: tuple[str, type]) -> None:
-        rows = self._rows[key]
-        if not rows:
+        cols = self._rows[key]
+        if not cols.ticks:
             return
         entity, archetype = key
         rr = self.rr
-        ticks = [t for t, _ in rows]
-        primary = rows[0][1]["_primary"]
-        names = [n for n in rows[0][1] if n != "_primary"]
-        lengths = [len(c[primary]) for _, c in rows]
-        columns: dict[str, list] = {n: [] for n in names}
-        for (_, comps), n in zip(rows, lengths, strict=True):
-            for name in names:
-                value = comps[name]
-                if name != primary and len(value) == 1 and n != 1:
-                    value = list(value) * n  # one value for every instance
-                columns[name].extend(value)
-        indexes = [rr.TimeColumn("tick", sequence=ticks),
-                   rr.TimeColumn("sim_time", duration=sim_time(ticks, self.dt_s))]
+        indexes = [rr.TimeColumn("tick", sequence=cols.ticks),
+                   rr.TimeColumn("sim_time", duration=sim_time(cols.ticks, self.dt_s))]
         self.rec.send_columns(entity, indexes, archetype.columns(
-            **{n: packed(v) for n, v in columns.items()}).partition(lengths))
-        rows.clear()
+            **{n: packed(v) for n, v in cols.values.items()}).partition(cols.lengths))
+        self._rows[key] = _Columns(cols.primary, cols.values)

@@ -36,6 +36,7 @@ arrows at that tick's positions, from the leader in its colour),
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import math
@@ -363,6 +364,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         rec.save(args.rrd, default_blueprint=blueprint(rrb, scn))
     recorder = RerunRecorder(rr, rec, scn, live=args.viewer)
+    # rerun's modules and the recorder's set-up live as long as the process: out of the
+    # cyclic collector's sight, as in the fork server. A full collection walked them (and
+    # the rows then held per entity) every few seconds: 86 ms of CPU at 32 UAVs, 3 ms now
+    gc.collect()
+    gc.freeze()
     stop = threading.Event()
     queue: deque = deque()  # (handler, key, payload, attachment); appends are atomic
     work = threading.Event()

@@ -68,3 +68,42 @@ def test_entities_take_turns_and_every_row_is_sent_once_in_order():
         assert sent == list(range(23)), e
         gaps = [len(ticks) for entity, ticks in rec.calls if entity == e][1:-1]
         assert all(g == 5 for g in gaps), (e, gaps)  # a batch every 5 ticks between the ends
+
+
+class FakeArchetype:
+    """Records what `ColumnBatcher` hands to ``columns(...).partition(lengths)``."""
+
+    sent: list = []
+
+    @classmethod
+    def columns(cls, **components):
+        class Partition:
+            def partition(self, lengths):
+                cls.sent.append((components, list(lengths)))
+                return components
+        return Partition()
+
+
+def test_a_batch_holds_every_rows_instances_end_to_end_and_few_objects():
+    """Rows come out as the columns they make (a one-value component repeated for each of
+    the row's instances), and holding 200 rows takes a handful of objects for Python's
+    collector, not several per row."""
+    import gc
+
+    FakeArchetype.sent = []
+    batcher = ColumnBatcher(rr, Sent(), 0.1, flush_s=100.0)  # no batch before the flush
+    gc.collect()
+    before = len(gc.get_objects())
+    for tick in range(200):
+        n = 1 + tick % 3
+        batcher.add("world/e", FakeArchetype, tick, "positions",
+                    positions=[(float(tick), float(i), 0.0) for i in range(n)],
+                    colors=[(tick % 256, 0, 0)])
+    gc.collect()  # tuples of numbers leave the collector's sight once it has seen them
+    assert len(gc.get_objects()) - before < 20
+    batcher.flush()
+    [(columns, lengths)] = FakeArchetype.sent
+    assert lengths == [1 + t % 3 for t in range(200)]
+    assert columns["positions"] == [(float(t), float(i), 0.0)
+                                    for t in range(200) for i in range(1 + t % 3)]
+    assert columns["colors"] == [(t % 256, 0, 0) for t in range(200) for _ in range(1 + t % 3)]
