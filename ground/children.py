@@ -67,13 +67,21 @@ class ForkServer:
                 self._closed = True
                 self._cv.notify_all()
 
-    def spawn(self, module: str, argv: list[str], log_path: Path) -> int:
+    def _request(self, request: dict) -> None:
+        self.proc.stdin.write(json.dumps(request).encode() + b"\n")
+        self.proc.stdin.flush()
+
+    def rehearse(self, scenario_path: Path) -> None:
+        """Have the server record the run's first ticks, which every node forked after this
+        steps through before it joins (`ground.rehearsal`)."""
+        self._request({"rehearse": str(scenario_path)})
+
+    def spawn(self, module: str, argv: list[str], log_path: Path, node: str | None = None) -> int:
         """Fork a node; its pid (the server has the imports done before it answers)."""
         with self._cv:
             rid, self._next = self._next, self._next + 1
-        request = {"id": rid, "module": module, "argv": argv, "log": str(log_path)}
-        self.proc.stdin.write(json.dumps(request).encode() + b"\n")
-        self.proc.stdin.flush()
+        self._request({"id": rid, "module": module, "argv": argv, "log": str(log_path),
+                       "node": node})
         with self._cv:
             self._cv.wait_for(lambda: rid in self._pids or self._closed)
             if rid not in self._pids:
@@ -148,14 +156,19 @@ class Children:
         argv = ["--scenario", str(scenario_path), *spec.args, *bus.to_args()]
         log_path = self.log_dir / f"{spec.name}.log"
         if self.server is not None:
-            self.procs[spec.name] = NodeProcess(self.server,
-                                                self.server.spawn(spec.module, argv, log_path))
+            self.procs[spec.name] = NodeProcess(self.server, self.server.spawn(
+                spec.module, argv, log_path, spec.name))
             return
         out = log_path.open("wb")
         self._files.append(out)
         self.procs[spec.name] = subprocess.Popen(
             [sys.executable, "-m", spec.module, *argv], stdout=out, stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+
+    def rehearse(self, scenario_path: Path) -> None:
+        """The nodes forked from now on rehearse the run's first ticks before they join."""
+        if self.server is not None:
+            self.server.rehearse(scenario_path)
 
     def freeze(self, name: str) -> None:
         """SIGSTOP a node and return once it is stopped (signals land asynchronously); a

@@ -9,8 +9,10 @@ inherited.
 
 One process, one thread (forking a threaded process is unsafe): it waits with
 `selectors` on its stdin, where the launcher writes one JSON request a line,
-``{"id": n, "module": ..., "argv": [...], "log": path}``, and on a wake-up pipe
-that SIGCHLD writes to. It answers on stdout, one JSON line each:
+``{"id": n, "module": ..., "argv": [...], "log": path, "node": name}``, and on a
+wake-up pipe that SIGCHLD writes to. A request ``{"rehearse": scenario_path}`` (no
+answer) records the first ticks of the run for the nodes forked after it, which
+rehearse them before they join (`ground.rehearsal`). It answers on stdout, one JSON line each:
 ``{"id": n, "pid": pid}`` once a child is forked, ``{"pid": pid, "code": c}`` once
 it has exited and been reaped (``c`` as ``subprocess.Popen.returncode``: negative
 for the signal that ended it). At EOF on stdin (the launcher closed it, or died)
@@ -24,7 +26,9 @@ import gc
 import importlib
 import io
 import json
+import logging
 import os
+import pickle
 import select
 import selectors
 import signal
@@ -37,8 +41,9 @@ PRELOAD = ("vehicles.node", "controllers.node", "comms.node")
 TERM_GRACE_S = 2.0
 
 
-def run_node(module: str, argv: list[str], log_path: str) -> int:
-    """A child's body: log to ``log_path``, no stdin, ``<module>.main(argv)``'s exit code."""
+def run_node(module: str, argv: list[str], log_path: str, rehearse=None) -> int:
+    """A child's body: log to ``log_path``, no stdin, ``rehearse()`` if given (see
+    `ground.rehearsal`), then ``<module>.main(argv)``'s exit code."""
     fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     null = os.open(os.devnull, os.O_RDONLY)
     os.dup2(fd, 1)
@@ -52,6 +57,8 @@ def run_node(module: str, argv: list[str], log_path: str) -> int:
                          errors="backslashreplace", line_buffering=True, write_through=True)
         for n in (1, 2))
     try:
+        if rehearse is not None:
+            rehearse()
         code = importlib.import_module(module).main(argv)
     except SystemExit as stop:
         code = stop.code
@@ -66,6 +73,8 @@ def run_node(module: str, argv: list[str], log_path: str) -> int:
 class Server:
     def __init__(self) -> None:
         self.children: set[int] = set()
+        self.rehearsal = None  # (scenario, key prefix, {node: its recorded steps})
+        self.no_rehearsal: str | None = None  # why the recording failed, if it did
         self.out = sys.stdout.buffer
         self.wake_r, self.wake_w = os.pipe()
         os.set_blocking(self.wake_r, False)
@@ -78,21 +87,88 @@ class Server:
         self.out.write(json.dumps(message).encode() + b"\n")
         self.out.flush()
 
+    def _plain_child(self) -> None:
+        """In a fresh fork: none of the server's plumbing."""
+        signal.set_wakeup_fd(-1)
+        for sig in (signal.SIGCHLD, signal.SIGINT):
+            signal.signal(sig, signal.SIG_DFL)
+        for fd in (self.wake_r, self.wake_w):
+            os.close(fd)
+
     def fork(self, request: dict) -> None:
         pid = os.fork()
-        if pid == 0:  # the child: none of the server's plumbing
-            signal.set_wakeup_fd(-1)
-            for sig in (signal.SIGCHLD, signal.SIGINT):
-                signal.signal(sig, signal.SIG_DFL)
-            for fd in (self.wake_r, self.wake_w):
-                os.close(fd)
+        if pid == 0:
+            self._plain_child()
             code = 1
             try:
-                code = run_node(request["module"], request["argv"], request["log"])
+                code = run_node(request["module"], request["argv"], request["log"],
+                                self._rehearsal_of(request.get("node")))
             finally:
                 os._exit(code)
         self.children.add(pid)
         self.send({"id": request["id"], "pid": pid})
+
+    def _rehearsal_of(self, node: str | None):
+        if node is None:
+            return None
+        if self.rehearsal is None:
+            why = self.no_rehearsal
+            return None if why is None else lambda: print(f"rehearsal: none ({why})",
+                                                          file=sys.stderr)
+        from ground.rehearsal import rehearse
+
+        scn, prefix, recorded = self.rehearsal
+
+        def rehearsal() -> None:
+            t0 = time.perf_counter()
+            steps = rehearse(scn, node, prefix, recorded.get(node))
+            if steps:  # in the node's log, before anything of its own
+                print(f"rehearsal: {steps} steps in {(time.perf_counter() - t0) * 1e3:.1f} ms",
+                      file=sys.stderr)
+        return rehearsal
+
+    def record_rehearsal(self, scenario_path: str) -> None:
+        """The first ticks of the run's scenario, recorded in a forked helper (its memory
+        goes with it, not into every node's) for the nodes forked after this
+        (`ground.rehearsal`). If that fails, one line on stderr: the nodes start cold."""
+        from comms.scenario import load_scenario
+        from ground.rehearsal import record
+
+        try:
+            scn = load_scenario(scenario_path)
+        except Exception as exc:  # noqa: BLE001 - the launcher wrote it: say so, go on cold
+            self._cold(f"{type(exc).__name__}: {exc}")
+            return
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:
+            self._plain_child()
+            os.close(r)
+            null = os.open(os.devnull, os.O_RDWR)  # not a byte on the answer pipe or the
+            for fd in (0, 1, 2):                    # launcher's terminal: the result goes on w
+                os.dup2(null, fd)
+            try:
+                logging.disable(logging.CRITICAL)
+                result = ("ok", *record(scn))
+            except BaseException as exc:  # noqa: BLE001 - reported by the server, in a line
+                result = ("failed", f"{type(exc).__name__}: {exc}")
+            with os.fdopen(w, "wb") as out:
+                out.write(pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
+            os._exit(0)
+        os.close(w)
+        with os.fdopen(r, "rb") as pipe:
+            data = pipe.read()
+        os.waitpid(pid, 0)
+        result = pickle.loads(data) if data else ("failed", "the helper died")  # noqa: S301
+        if result[0] == "ok":
+            self.rehearsal = (scn, result[1], result[2])
+        else:
+            self._cold(result[1])
+
+    def _cold(self, why: str) -> None:
+        self.no_rehearsal = why
+        print(f"fork server: no rehearsal ({why}); the nodes start cold", file=sys.stderr,
+              flush=True)
 
     def _clear_wakeups(self) -> None:
         try:
@@ -149,7 +225,11 @@ class Server:
                 *lines, pending = pending.split(b"\n")
                 for line in lines:
                     if line.strip():
-                        self.fork(json.loads(line))
+                        request = json.loads(line)
+                        if "rehearse" in request:
+                            self.record_rehearsal(request["rehearse"])
+                        else:
+                            self.fork(request)
             self.reap()
 
 

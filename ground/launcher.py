@@ -103,6 +103,7 @@ class LiveRun(Runner):
         (self.out_dir / "logs").mkdir(exist_ok=True)
         scenario_path = self.out_dir / "scenario.toml"
         write_text_atomic(scenario_path, dump_scenario(scn))
+        self.children.rehearse(scenario_path)  # recorded while the launcher sets up
         router_port = free_port()
         tls = scn.bus.tls
         self.bus = ZenohBus(BusConfig(keys.prefix, mode="router",

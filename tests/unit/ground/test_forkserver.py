@@ -64,3 +64,34 @@ def test_closing_the_server_ends_its_nodes_and_leaves_no_process(tmp_path):
     assert node.poll() == -signal.SIGTERM
     assert server.proc.returncode == 0
     assert not psutil.pid_exists(pid) and not psutil.pid_exists(server_pid)
+
+
+def test_a_node_rehearses_its_first_ticks_before_its_main(server, tmp_path):
+    """After a rehearse request a forked node steps a throwaway copy of itself through the
+    run's recorded first ticks, then runs its main; a name with no recording does not."""
+    from comms.scenario import dump_scenario, load_scenario
+
+    path = tmp_path / "scenario.toml"
+    path.write_text(dump_scenario(load_scenario("acda_pair")))
+    server.rehearse(path)
+    logs = {}
+    for node in ("companion-1", "comms", "recorder"):
+        logs[node] = tmp_path / f"{node}.log"
+        proc = NodeProcess(server, server.spawn(PROBE, ["exit", "0"], logs[node], node))
+        assert proc.wait(60) == 0, logs[node].read_text()
+    for node in ("companion-1", "comms"):
+        first, second = logs[node].read_text().splitlines()[:2]
+        assert first.startswith("rehearsal: 3 steps in "), (node, first)
+        assert second.startswith("probe exit"), (node, second)
+    assert logs["recorder"].read_text().startswith("probe exit")  # not a participant
+
+
+def test_a_rehearsal_that_cannot_be_recorded_leaves_nodes_cold_and_says_why(server, tmp_path):
+    """(The fork server also says it in one line on its stderr, the launcher's.)"""
+    server.rehearse(tmp_path / "missing.toml")
+    log = tmp_path / "vehicle-1.log"
+    node = NodeProcess(server, server.spawn(PROBE, ["exit", "0"], log, "vehicle-1"))
+    assert node.wait(60) == 0
+    first, second = log.read_text().splitlines()[:2]
+    assert first.startswith("rehearsal: none (ScenarioError: ") and "missing.toml" in first
+    assert second.startswith("probe exit")
