@@ -120,11 +120,11 @@ class Server:
         scn, prefix, recorded = self.rehearsal
 
         def rehearsal() -> None:
-            t0 = time.perf_counter()
+            t0, cpu0 = time.perf_counter(), time.process_time()
             steps = rehearse(scn, node, prefix, recorded.get(node))
             if steps:  # in the node's log, before anything of its own
-                print(f"rehearsal: {steps} steps in {(time.perf_counter() - t0) * 1e3:.1f} ms",
-                      file=sys.stderr)
+                print(f"rehearsal: {steps} steps in {(time.perf_counter() - t0) * 1e3:.1f} ms "
+                      f"({(time.process_time() - cpu0) * 1e3:.1f} ms of CPU)", file=sys.stderr)
         return rehearsal
 
     def record_rehearsal(self, scenario_path: str) -> None:
