@@ -73,7 +73,7 @@ def run_node(module: str, argv: list[str], log_path: str, rehearse=None) -> int:
 class Server:
     def __init__(self) -> None:
         self.children: set[int] = set()
-        self.rehearsal = None  # (scenario, key prefix, {node: its recorded steps})
+        self.rehearsal = None  # (key prefix, {node: (its NodeSpec, its recorded steps)})
         self.no_rehearsal: str | None = None  # why the recording failed, if it did
         self.out = sys.stdout.buffer
         self.wake_r, self.wake_w = os.pipe()
@@ -117,14 +117,17 @@ class Server:
                                                           file=sys.stderr)
         from ground.rehearsal import rehearse
 
-        scn, prefix, recorded = self.rehearsal
+        prefix, nodes = self.rehearsal
+        if node not in nodes:  # not a participant (the Rerun recorder)
+            return None
+        spec, recorded = nodes[node]
 
         def rehearsal() -> None:
             t0, cpu0 = time.perf_counter(), time.process_time()
-            steps = rehearse(scn, node, prefix, recorded.get(node))
-            if steps:  # in the node's log, before anything of its own
-                print(f"rehearsal: {steps} steps in {(time.perf_counter() - t0) * 1e3:.1f} ms "
-                      f"({(time.process_time() - cpu0) * 1e3:.1f} ms of CPU)", file=sys.stderr)
+            steps = rehearse(spec.build, prefix, recorded)
+            # in the node's log, before anything of its own
+            print(f"rehearsal: {steps} steps in {(time.perf_counter() - t0) * 1e3:.1f} ms "
+                  f"({(time.process_time() - cpu0) * 1e3:.1f} ms of CPU)", file=sys.stderr)
         return rehearsal
 
     def record_rehearsal(self, scenario_path: str) -> None:
@@ -161,7 +164,11 @@ class Server:
         os.waitpid(pid, 0)
         result = pickle.loads(data) if data else ("failed", "the helper died")  # noqa: S301
         if result[0] == "ok":
-            self.rehearsal = (scn, result[1], result[2])
+            from ground.nodes import node_specs
+
+            prefix, recorded = result[1], result[2]
+            self.rehearsal = (prefix, {s.name: (s, recorded[s.name]) for s in node_specs(scn)
+                                       if s.build is not None and s.name in recorded})
         else:
             self._cold(result[1])
 

@@ -20,9 +20,10 @@ from __future__ import annotations
 
 import logging
 import pickle
+from collections.abc import Callable
 
 from comms.keys import Keys
-from comms.lockstep import Phase
+from comms.lockstep import Participant, Phase
 from comms.scenario import Scenario
 
 TICKS = 3  # the page faults settle within two steps (measured); one more for the phases
@@ -50,18 +51,11 @@ def _recording(step, into: list):
     return wrapped
 
 
-def rehearse(scn: Scenario, name: str, prefix: str, recorded: bytes | None) -> int:
-    """Step a new participant ``name`` of ``scn`` (keys under ``prefix``, as recorded)
-    through ``recorded`` and drop it; the steps taken (0: nothing recorded for it)."""
-    from ground.nodes import node_specs
-
-    if not recorded:
-        return 0
-    spec = next((s for s in node_specs(scn) if s.name == name), None)
-    if spec is None or spec.build is None:
-        return 0
+def rehearse(build: Callable[[Keys], Participant], prefix: str, recorded: bytes) -> int:
+    """Step a participant made by ``build`` (its `ground.nodes.NodeSpec`'s, keys under
+    ``prefix`` as recorded) through ``recorded`` and drop it; the steps taken."""
     steps = pickle.loads(recorded)  # noqa: S301 - our own helper's, for this very run
-    node = spec.build(Keys(prefix))
+    node = build(Keys(prefix))
     previous = logging.root.manager.disable
     logging.disable(logging.CRITICAL)  # its messages would read as the real node's
     try:

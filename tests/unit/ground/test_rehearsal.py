@@ -16,15 +16,13 @@ from ground.rehearsal import record, rehearse
 def test_every_node_gets_its_first_ticks_and_steps_a_throwaway_through_them():
     scn = load_scenario("acda_pair")
     prefix, recorded = record(scn, ticks=3)
-    names = {s.name for s in node_specs(scn)}
-    assert set(recorded) == names
+    specs = {s.name: s for s in node_specs(scn)}
+    assert set(recorded) == set(specs)
     for name, blob in recorded.items():
         steps = pickle.loads(blob)
         assert [tick for tick, *_ in steps] == [0, 1, 2], name
         assert all(key.startswith(prefix + "/") for *_, inputs in steps for key in inputs)
-        assert rehearse(scn, name, prefix, blob) == 3
-    assert rehearse(scn, "companion-9", prefix, recorded["companion-1"]) == 0  # no such node
-    assert rehearse(scn, "companion-1", prefix, None) == 0
+        assert rehearse(specs[name].build, prefix, blob) == 3
 
 
 def test_a_rehearsal_leaves_the_runs_results_as_they_were():
@@ -38,6 +36,6 @@ def test_a_rehearsal_leaves_the_runs_results_as_they_were():
 
     before = truth()
     prefix, recorded = record(scn)
-    for name, blob in recorded.items():
-        rehearse(scn, name, prefix, blob)
+    for spec in node_specs(scn):
+        assert rehearse(spec.build, prefix, recorded[spec.name]) == 3
     assert truth() == before
