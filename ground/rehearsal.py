@@ -33,22 +33,13 @@ def record(scn: Scenario, ticks: int = TICKS) -> tuple[str, dict[str, bytes]]:
     """Run ``scn`` in process for its first ``ticks`` ticks: the run's key prefix, and per
     node its steps pickled as ``[(tick, phase, t_s, inputs), ...]`` (plain values, so that
     unpickling them imports nothing)."""
-    from ground.inprocess import InProcessRun  # the helper's import, not the fork server's
+    from ground.inprocess import PREFIX  # the helper's imports, not the fork server's
+    from ground.replay import record_inputs
 
-    run = InProcessRun(scn)
-    steps: dict[str, list] = {node.name: [] for node in run.nodes}
-    for node in run.nodes:
-        node.step = _recording(node.step, steps[node.name])
-    run.run_all(min(ticks, scn.run.ticks))
-    return run.keys.prefix, {name: pickle.dumps(s, protocol=pickle.HIGHEST_PROTOCOL)
-                             for name, s in steps.items()}
-
-
-def _recording(step, into: list):
-    def wrapped(tick, phase, t_s, inputs):
-        into.append((tick, int(phase), t_s, dict(inputs)))
-        return step(tick, phase, t_s, inputs)
-    return wrapped
+    recorded = record_inputs(scn, None, ticks)
+    return PREFIX, {name: pickle.dumps([(s.tick, int(s.phase), s.t_s, s.inputs) for s in steps],
+                                       protocol=pickle.HIGHEST_PROTOCOL)
+                    for name, steps in recorded.items()}
 
 
 def rehearse(build: Callable[[Keys], Participant], prefix: str, recorded: bytes) -> int:

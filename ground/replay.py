@@ -26,18 +26,20 @@ class Step:
     inputs: dict[str, bytes]
 
 
-def record_inputs(scn: Scenario, names: Iterable[str]) -> dict[str, list[Step]]:
-    """Run ``scn`` to the end in this process; the steps the named nodes were given."""
-    wanted = set(names)
-    recorded: dict[str, list[Step]] = {name: [] for name in wanted}
+def record_inputs(scn: Scenario, names: Iterable[str] | None,
+                  ticks: int | None = None) -> dict[str, list[Step]]:
+    """Run ``scn`` in this process, to the end or for its first ``ticks``; the steps the
+    named nodes (None: every node) were given."""
     run = InProcessRun(scn)
+    wanted = {n.name for n in run.nodes} if names is None else set(names)
+    recorded: dict[str, list[Step]] = {name: [] for name in wanted}
     for node in run.nodes:
         if node.name in wanted:
             node.step = _recording(node.step, recorded[node.name])
     missing = wanted - {n.name for n in run.nodes}
     if missing:
         raise ValueError(f"record_inputs: no node named {sorted(missing)} in {scn.run.name}")
-    run.run_all()
+    run.run_all(ticks)
     return recorded
 
 
