@@ -118,7 +118,7 @@ class Channel:
         self._index = index
         self._side_loss: np.ndarray | None = None  # per link, the transmitter side's dB
         self.shadow_db: np.ndarray | None = None
-        self.last_xyz: dict[int, np.ndarray] = {}
+        self.last_xyz: dict[int, tuple[float, ...]] = {}
 
     def _sides(self) -> None:
         """Per-link environment arrays of the transmitter side, from the per-UAV environment."""
@@ -213,9 +213,11 @@ class Channel:
         """Distance each pair's ends moved since the last tick (sum of both ends)."""
         moved = {}
         for s, t in truths.items():
-            xyz = np.array(t.xyz_m)
+            xyz = tuple(t.xyz_m)
             last = self.last_xyz.get(s)
-            moved[s] = 0.0 if last is None else float(np.linalg.norm(xyz - last))
+            # math.dist, not np.linalg.norm: a 1-D norm is a BLAS dot product, whose last bit
+            # depends on the CPU's kernel (comms.smallmat)
+            moved[s] = 0.0 if last is None else math.dist(xyz, last)
             self.last_xyz[s] = xyz
         out = np.zeros(self.n_pairs)
         for k, (a, b) in enumerate(zip(self.tx, self.rx, strict=True)):

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from comms import smallmat
 from comms.geometry import torus_delta
 from comms.scenario import CooperativeConfig, Scenario
 from controllers.cooperative import Graph, double_integrator, graphical_game, lqr_gain
@@ -174,7 +175,7 @@ class FollowerControl:
                     d[:2] = torus_delta(d[:2], self.box_m)
                 eps += d
                 used.append(j)
-        u = self.perturb @ (self.k @ eps)
+        u = smallmat.matvec(self.perturb, smallmat.matvec(self.k, eps))
         self.in_flight.append(u)
         u = self.in_flight.popleft()
         norm = math.hypot(u[0], u[1])

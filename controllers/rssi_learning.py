@@ -8,8 +8,9 @@ peak gain: the neighbour points at us), so
 
     r_i(p) = z_i - [free(d_i) + G_peer + G(los_i + shift - theta_i; G_max, G_min)]
 
-is minimised over a sliding window by scipy's bounded trust-region least
-squares, warm-started from the previous solution, with bounds
+is minimised over a sliding window by bounded Levenberg-Marquardt
+(`estimators.least_squares`: a fixed order of operations, so the same fit on
+every machine), warm-started from the previous solution, with bounds
 ``G_max <= datasheet``, ``|shift| <= 20 deg`` and ``G_min`` at least 1 dB below
 ``G_max`` (the fit's parameter is the depth G_max - G_min, in [1, datasheet depth
 + 20] dB).
@@ -68,9 +69,10 @@ from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import least_squares
 
+from comms import smallmat
 from comms.timebase import ticks_in
+from estimators.least_squares import apply, bounded_least_squares, gram, project
 from estimators.rssi_model import RssiModel
 
 SHIFT_BOUND_RAD = math.radians(20.0)
@@ -97,7 +99,7 @@ class Diagnostics:
     shift_sd_rad: float
     converged: bool
     fits: int
-    status: int  # scipy's least_squares status (> 0: a solution)
+    status: int  # `estimators.least_squares.Solution.status` (> 0: a solution)
 
 
 class RssiLearner:
@@ -209,9 +211,9 @@ class RssiLearner:
             e[i] = h
             jac[:, i] = (self._residual(p + e, z, base, offset)
                          - self._residual(p - e, z, base, offset)) / (2.0 * h)
-        a = self._residual(p, z, base, offset) - jac @ p  # r(q) ~ a + J q
-        self.prior_info += jac.T @ jac
-        self.prior_lin += jac.T @ a
+        a = self._residual(p, z, base, offset) - apply(jac, p)  # r(q) ~ a + J q
+        self.prior_info += gram(jac)
+        self.prior_lin += project(jac, a)
 
     def _prior_rows(self):
         """The prior on the pattern's shape (depth, shift) as two residual rows on p[1:]:
@@ -223,9 +225,9 @@ class RssiLearner:
         if info[0, 0] <= 0.0:
             return None
         k = info[1:, :1] / info[0, 0]
-        shape = info[1:, 1:] - k @ info[:1, 1:]
-        lower = np.linalg.cholesky(shape + 1e-9 * np.eye(2))
-        return lower.T, np.linalg.solve(lower, lin[1:] - k[:, 0] * lin[0])
+        shape = info[1:, 1:] - k * info[:1, 1:]  # the outer product k info[0, 1:]
+        lower = smallmat.cholesky(shape + 1e-9 * np.eye(2))
+        return lower.T, smallmat.solve_lower(lower, lin[1:] - k[:, 0] * lin[0])
 
     def _arrays(self, s=None):
         s = self.samples if s is None else s
@@ -250,20 +252,19 @@ class RssiLearner:
         def residual(p):
             rows = [self._residual(p, z, base, offset), [depth_weight * (p[1] - depth)]]
             if prior is not None:
-                rows.append(prior[0] @ p[1:] + prior[1])
+                rows.append(smallmat.matvec(prior[0], p[1:]) + prior[1])
             return np.concatenate(rows)
 
         lower = [ds.gain_min_dbi + 1.0 - 20.0, 1.0, -SHIFT_BOUND_RAD]
         upper = [ds.gain_max_dbi, depth + 20.0, SHIFT_BOUND_RAD]
         x0 = np.clip(self.params, np.array(lower) + 1e-9, np.array(upper) - 1e-9)
-        sol = least_squares(residual, x0, bounds=(lower, upper), method="trf", x_scale=[
-            1.0, 1.0, 0.1])
+        sol = bounded_least_squares(residual, x0, lower, upper, x_scale=[1.0, 1.0, 0.1])
         self.fits += 1
         dof = max(len(z) - 3, 1)
         rms = float(math.sqrt(np.sum(sol.fun[:len(z)] ** 2) / dof))
-        jtj = sol.jac.T @ sol.jac  # the prior's rows add its information
+        jtj = gram(sol.jac)  # the prior's rows add its information
         try:
-            cov = np.linalg.inv(jtj) * rms**2
+            cov = smallmat.spd_inverse(jtj) * rms**2
             # G_min = G_max - depth: its variance from the pair's covariance
             var_min = cov[0, 0] + cov[1, 1] - 2.0 * cov[0, 1]
             sd = np.sqrt(np.maximum([cov[0, 0], var_min, cov[2, 2]], 0.0))

@@ -24,10 +24,12 @@ reference does, in the same order:
    output moment match (the end of `NeighbourUkf.step`).
 
 The same operations on the same numbers, so the estimates and covariances are
-the reference's to rounding (Cholesky, inverse and determinant are LAPACK's
-in both): the replay test (`tests/unit/controllers/test_batched_companion.py`)
-compares every estimate, covariance and mode probability to 1e-9. numba
-caches the compiled kernel beside this file; the fork server calls `warm_up`.
+the reference's to rounding (the reference's Cholesky, inverse and determinant
+are LAPACK's; the kernel's are `comms.smallmat`'s, in a fixed order, so its
+results do not depend on the BLAS kernel the machine picks): the replay test
+(`tests/unit/controllers/test_batched_companion.py`) compares every estimate,
+covariance and mode probability to 1e-9. numba caches the compiled kernel beside
+this file; the fork server calls `warm_up`.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from collections.abc import Sequence
 import numba
 import numpy as np
 
+from comms import smallmat
 from comms.angles import wrap_angle_one
 from comms.geometry import unicycle_step_one
 from comms.radio import gain_one
@@ -119,7 +122,7 @@ def sigma_points_into(x, p, kappa: float, out) -> None:
     """The Julier points of N(x, p) into ``out`` (2L+1, L), as `estimators.ukf.batch_sigma_points`
     (compiled; the own-state filter uses it too)."""
     n = len(x)
-    lower = np.linalg.cholesky((n + kappa) * p)
+    lower = smallmat.cholesky((n + kappa) * p)
     for i in range(n):
         out[0, i] = x[i]
     for k in range(n):
@@ -206,13 +209,14 @@ def _update(sig, x, p, flags, meas, wm, wc, elements, pi_spacing, boresight):
             for i in range(n):
                 pxz[i, a] += wc[k] * (sig[k, i] - x[i]) * da
     s += r
-    s_inv = np.linalg.inv(s)
-    gain = pxz @ s_inv
+    low = smallmat.cholesky(s)
+    s_inv = smallmat.cho_inverse(low)
+    gain = smallmat.matmul(pxz, s_inv)
     y = z - zp
-    x += gain @ y
-    p -= (gain @ s) @ gain.T
-    _sign, logdet = np.linalg.slogdet(s)
-    return -0.5 * (y @ (s_inv @ y) + logdet + m * math.log(2.0 * math.pi))
+    x += smallmat.matvec(gain, y)
+    p -= smallmat.matmul_bt(smallmat.matmul(gain, s), gain)
+    return -0.5 * (smallmat.dot(y, smallmat.matvec(s_inv, y))
+                   + smallmat.logdet_from_cholesky(low) + m * math.log(2.0 * math.pi))
 
 
 @numba.njit(cache=True)

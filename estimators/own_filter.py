@@ -16,8 +16,10 @@ the same steps, in the same order, in two numba kernels:
 The heading-jump rule and the measurement set are the model's (Python, shared
 by both). Before the first predict, the points are zeros, as filterpy's
 are: the first update then leaves the estimate as it is, as the reference's
-does. Cholesky and inverse are LAPACK's in both; sums run in another order
-than BLAS's, so the two agree to rounding (1e-12 over 300 steps, tested).
+does. Cholesky, inverse and products are `comms.smallmat`'s here (a fixed
+order, the same bits whatever BLAS kernel the machine picks) and LAPACK's and
+BLAS's in the reference, so the two agree to rounding (1e-12 over 300 steps,
+tested).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import time
 import numba
 import numpy as np
 
+from comms import smallmat
 from comms.angles import wrap_angle_one
 from comms.geometry import unicycle_step_one
 from estimators.neighbour_bank import sigma_points_into
@@ -150,15 +153,15 @@ def _update(x, p, sig, z, r, rows, angle: int, wm, wc):
     _covariance(dz, dz, wc, s)
     for j in range(k):
         s[j, j] += r[j]
-    si = np.linalg.inv(s)
+    si = smallmat.spd_inverse(s)
     dx = _residuals(sig, x, PHI)
     pxz = np.zeros((x.shape[0], k))
     _covariance(dx, dz, wc, pxz)
-    gain = pxz @ si
+    gain = smallmat.matmul(pxz, si)
     y = z - zp
     if angle >= 0:
         y[angle] = wrap_angle_one(y[angle])
-    return x + gain @ y, p - gain @ (s @ gain.T)
+    return x + smallmat.matvec(gain, y), p - smallmat.matmul(gain, smallmat.matmul_bt(s, gain))
 
 
 def warm_up() -> float:

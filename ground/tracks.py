@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
+from comms import smallmat
 from comms.codec import DecodeStats
 
 
@@ -50,22 +48,8 @@ class VehicleTrack:
 
 def nees_of(errors: list[tuple[float, float, float]], covariances: list) -> list[float]:
     """e^T C^-1 e of each (x, y, heading) error against its covariance (SWARM_ESTIMATE's
-    upper triangle), the solves in one LAPACK call (the same solve per matrix as one call
-    each: the figures are the same to the bit); inf for a singular covariance."""
+    upper triangle), all of a tick's at once in closed form (`comms.smallmat`: the same bits
+    on every machine, where a LAPACK solve is not); inf for a singular covariance."""
     if not errors:
         return []
-    c = np.array(covariances, dtype=float)
-    covs = c[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
-    err = np.array(errors, dtype=float)
-    try:
-        sol = np.linalg.solve(covs, err[:, :, None])[:, :, 0]
-    except np.linalg.LinAlgError:  # one is singular: solve them one by one
-        return [nees_one(e, cov) for e, cov in zip(err, covs, strict=True)]
-    return [float(e @ x) for e, x in zip(err, sol, strict=True)]
-
-
-def nees_one(err: np.ndarray, cov: np.ndarray) -> float:
-    try:
-        return float(err @ np.linalg.solve(cov, err))
-    except np.linalg.LinAlgError:
-        return math.inf
+    return smallmat.sym3_inverse_quadratic(covariances, errors).tolist()

@@ -123,3 +123,21 @@ def test_an_input_delay_eats_the_phase_margin():
     x0, lead = start(3)
     assert simulate(tree, A, B, K, x0, lead, t_end_s=40.0, delay_s=0.1).converged()
     assert not simulate(tree, A, B, K, x0, lead, t_end_s=40.0, delay_s=1.5).converged()
+
+
+def test_the_fixed_order_riccati_solution_is_scipys_to_rounding():
+    from scipy import linalg
+
+    from controllers.cooperative import lqr_gain
+
+    rng = np.random.default_rng(21)
+    for _ in range(20):
+        n, m = rng.integers(1, 5), rng.integers(1, 3)
+        a, b = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+        qq, rr = rng.normal(size=(n, n)), rng.normal(size=(m, m))
+        q, r = qq @ qq.T + 0.1 * np.eye(n), rr @ rr.T + 0.5 * np.eye(m)
+        k, p = lqr_gain(a, b, q, r)
+        ref = linalg.solve_continuous_are(a, b, q, r)
+        assert np.allclose(p, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+        assert np.allclose(k, np.linalg.solve(r, b.T @ ref), rtol=1e-8, atol=1e-9)
+        assert np.array_equal(p, p.T)

@@ -115,3 +115,17 @@ def test_matrix_outputs():
 def test_degenerate_inputs_raise_clear_errors(bad):
     with pytest.raises(MpcmError):
         bad()
+
+
+def test_tridiagonal_eigen_matches_lapack_and_keeps_unit_first_components():
+    from estimators.mpcm import tridiagonal_eigen
+
+    rng = np.random.default_rng(12)
+    for n in range(1, 10):
+        for scale in (1.0, 1e-3, 1e-9):  # nearly decoupled blocks too
+            d, e = rng.normal(size=n), scale * rng.normal(size=n - 1)
+            values, first = tridiagonal_eigen(d, e)
+            ref_values, ref_vectors = np.linalg.eigh(np.diag(d) + np.diag(e, 1) + np.diag(e, -1))
+            assert np.allclose(values, ref_values, atol=1e-13 * max(1.0, np.abs(d).max()))
+            assert np.allclose(first**2, ref_vectors[0] ** 2, atol=1e-12)
+            assert abs((first**2).sum() - 1.0) < 1e-13

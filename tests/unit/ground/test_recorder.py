@@ -50,7 +50,7 @@ def test_rows_collisions_losses_and_metrics_from_truth_alone(tmp_path):
     assert metrics["airspace"]["collision_steps"] == 3  # ticks 5, 6 and 7
 
 
-def test_nees_of_a_batch_equals_each_solve_and_a_singular_covariance_is_inf():
+def test_nees_of_a_batch_equals_each_alone_and_a_solve_and_a_singular_covariance_is_inf():
     from ground.tracks import nees_of
 
     rng = np.random.default_rng(9)
@@ -62,7 +62,10 @@ def test_nees_of_a_batch_equals_each_solve_and_a_singular_covariance_is_inf():
         errors.append(tuple(e))
         covs.append([cov[0, 0], cov[0, 1], cov[0, 2], cov[1, 1], cov[1, 2], cov[2, 2]])
         expected.append(float(e @ np.linalg.solve(cov, e)))
-    assert nees_of(errors, covs) == expected  # to the bit
+    batch = nees_of(errors, covs)
+    assert batch == [nees_of([e], [c])[0] for e, c in zip(errors, covs, strict=True)]  # bits
+    assert batch == pytest.approx(expected, rel=1e-10)  # LAPACK's solve, to rounding
+    expected = batch
     covs[3] = [0.0] * 6
     out = nees_of(errors, covs)
     assert out[3] == math.inf and out[:3] + out[4:] == expected[:3] + expected[4:]

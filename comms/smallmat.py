@@ -1,0 +1,427 @@
+"""Small dense linear algebra in a fixed order of operations: the same bits on every machine.
+
+numpy's ``@``, ``dot`` and ``linalg`` (and numba's, which call the same
+libraries) hand even a 2 x 2 product to OpenBLAS, which picks a kernel for the
+CPU at run time (or as ``OPENBLAS_CORETYPE`` says). The kernels sum in
+different orders, with or without fused multiply-adds, so the last bit of a
+result depends on the machine; a filter or a learner that runs for minutes
+then amplifies it into different estimates, plans and metrics for the same
+seed. The onboard path's matrices are 2 x 2 to 5 x 5, where a library call
+buys nothing, so it uses these instead:
+
+* products: ``c_ij = sum_k a_ik b_kj`` summed over k in increasing order;
+* Cholesky (Cholesky-Banachiewicz, row by row): for a symmetric positive
+  definite A = L L^T,
+
+      L_jj = sqrt(A_jj - sum_{k<j} L_jk^2),
+      L_ij = (A_ij - sum_{k<j} L_ik L_jk) / L_jj     (i > j);
+
+* solves by forward and back substitution on L; the inverse of an SPD matrix
+  as L^-T L^-1 (column by column); log det A = 2 sum_j log L_jj.
+
+Every sum runs in index order and every operation is a single IEEE-754
+multiply, add, divide or square root, which round the same everywhere (numba
+compiles them without fast-math, so nothing is reordered or fused). Each
+function is plain Python on numpy arrays when called from Python and is
+compiled into the numba kernels that call it (``register_jitable``), so the
+compiled path and the reference path do the same arithmetic.
+
+A matrix that is not positive definite raises ``np.linalg.LinAlgError`` as
+numpy's ``cholesky`` does.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba.extending import register_jitable
+
+
+@register_jitable
+def dot(a, b) -> float:
+    """sum_k a_k b_k of two vectors, in index order."""
+    acc = 0.0
+    for k in range(a.shape[0]):
+        acc += a[k] * b[k]
+    return acc
+
+
+@register_jitable
+def matmul(a, b):
+    """A B of two 2-D arrays (m x n and n x p)."""
+    m, n = a.shape
+    p = b.shape[1]
+    out = np.empty((m, p))
+    for i in range(m):
+        for j in range(p):
+            acc = 0.0
+            for k in range(n):
+                acc += a[i, k] * b[k, j]
+            out[i, j] = acc
+    return out
+
+
+@register_jitable
+def matmul_bt(a, b):
+    """A B^T of two 2-D arrays (m x n and p x n), without forming B^T."""
+    m, n = a.shape
+    p = b.shape[0]
+    out = np.empty((m, p))
+    for i in range(m):
+        for j in range(p):
+            acc = 0.0
+            for k in range(n):
+                acc += a[i, k] * b[j, k]
+            out[i, j] = acc
+    return out
+
+
+@register_jitable
+def matvec(a, x):
+    """A x of a 2-D array and a vector."""
+    m, n = a.shape
+    out = np.empty(m)
+    for i in range(m):
+        acc = 0.0
+        for k in range(n):
+            acc += a[i, k] * x[k]
+        out[i] = acc
+    return out
+
+
+@register_jitable
+def cholesky(a):
+    """The lower factor L of a symmetric positive definite A = L L^T (A's lower half is read)."""
+    n = a.shape[0]
+    low = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            acc = a[i, j]
+            for k in range(j):
+                acc -= low[i, k] * low[j, k]
+            if i == j:
+                if not acc > 0.0:  # also NaN
+                    raise np.linalg.LinAlgError("Matrix is not positive definite")
+                low[i, i] = math.sqrt(acc)
+            else:
+                low[i, j] = acc / low[j, j]
+    return low
+
+
+@register_jitable
+def solve_lower(low, b):
+    """x with L x = b (forward substitution); b a vector."""
+    n = low.shape[0]
+    x = np.empty(n)
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= low[i, k] * x[k]
+        x[i] = acc / low[i, i]
+    return x
+
+
+@register_jitable
+def solve_upper_t(low, b):
+    """x with L^T x = b (back substitution on the lower factor); b a vector."""
+    n = low.shape[0]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for k in range(i + 1, n):
+            acc -= low[k, i] * x[k]
+        x[i] = acc / low[i, i]
+    return x
+
+
+@register_jitable
+def cho_solve(low, b):
+    """x with A x = b, given A's lower Cholesky factor; b a vector."""
+    return solve_upper_t(low, solve_lower(low, b))
+
+
+@register_jitable
+def spd_inverse(a):
+    """A^-1 of a symmetric positive definite A (`cho_inverse` of its Cholesky factor)."""
+    return cho_inverse(cholesky(a))
+
+
+@register_jitable
+def cho_inverse(low):
+    """A^-1 from A's lower Cholesky factor, column by column (symmetric to the bit: the upper
+    half is the lower half's mirror)."""
+    n = low.shape[0]
+    inv = np.empty((n, n))
+    e = np.zeros(n)
+    for j in range(n):
+        e[j] = 1.0
+        col = cho_solve(low, e)
+        e[j] = 0.0
+        for i in range(n):
+            inv[i, j] = col[i]
+    for i in range(n):
+        for j in range(i):
+            inv[j, i] = inv[i, j]
+    return inv
+
+
+@register_jitable
+def lu(a):
+    """LU with partial pivoting of a square A (Doolittle, column by column, the largest
+    |pivot| and the first of equals): (the factors packed in one array, the row order,
+    the permutation's sign). A zero pivot raises ``np.linalg.LinAlgError`` (singular)."""
+    n = a.shape[0]
+    f = a.copy()
+    order = np.arange(n)
+    sign = 1.0
+    for k in range(n):
+        best = k
+        for i in range(k + 1, n):
+            if abs(f[i, k]) > abs(f[best, k]):
+                best = i
+        if f[best, k] == 0.0:
+            raise np.linalg.LinAlgError("Singular matrix")
+        if best != k:
+            for j in range(n):
+                f[k, j], f[best, j] = f[best, j], f[k, j]
+            order[k], order[best] = order[best], order[k]
+            sign = -sign
+        for i in range(k + 1, n):
+            f[i, k] /= f[k, k]
+            for j in range(k + 1, n):
+                f[i, j] -= f[i, k] * f[k, j]
+    return f, order, sign
+
+
+@register_jitable
+def lu_solve(f, order, b):
+    """x with A x = b from `lu`'s factors; b a vector."""
+    n = f.shape[0]
+    y = np.empty(n)
+    for i in range(n):
+        acc = b[order[i]]
+        for k in range(i):
+            acc -= f[i, k] * y[k]
+        y[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= f[i, k] * y[k]
+        y[i] = acc / f[i, i]
+    return y
+
+
+@register_jitable
+def inverse(a):
+    """A^-1 of a square A through `lu`, column by column."""
+    n = a.shape[0]
+    f, order, _sign = lu(a)
+    inv = np.empty((n, n))
+    e = np.zeros(n)
+    for j in range(n):
+        e[j] = 1.0
+        col = lu_solve(f, order, e)
+        e[j] = 0.0
+        for i in range(n):
+            inv[i, j] = col[i]
+    return inv
+
+
+@register_jitable
+def abs_det(a) -> float:
+    """|det A| through `lu` (0 for a singular A)."""
+    try:
+        f, _order, _sign = lu(a)
+    except np.linalg.LinAlgError:
+        return 0.0
+    acc = 1.0
+    for i in range(a.shape[0]):
+        acc *= abs(f[i, i])
+    return acc
+
+
+@register_jitable
+def logdet_from_cholesky(low) -> float:
+    """log det A = 2 sum_j log L_jj."""
+    acc = 0.0
+    for j in range(low.shape[0]):
+        acc += math.log(low[j, j])
+    return 2.0 * acc
+
+
+def sym3_inverse_quadratic(upper, vec) -> np.ndarray:
+    """e^T C^-1 e for a stack of symmetric 3 x 3 matrices C, each given by its upper triangle
+    (c00, c01, c02, c11, c12, c22), shape (B, 6), and vectors e, (B, 3): in closed form,
+    e^T adj(C) e / det C, elementwise over the stack (numpy's elementwise operations round
+    the same on every machine; a batched ``np.linalg.solve`` is LAPACK's). inf where
+    det C = 0."""
+    c = np.asarray(upper, dtype=float)
+    e = np.asarray(vec, dtype=float)
+    a, b, cc, d, f, g = (c[:, k] for k in range(6))  # [[a b cc] [b d f] [cc f g]]
+    x, y, z = e[:, 0], e[:, 1], e[:, 2]
+    adj00, adj01, adj02 = d * g - f * f, cc * f - b * g, b * f - cc * d
+    adj11, adj12, adj22 = a * g - cc * cc, b * cc - a * f, a * d - b * b
+    det = a * adj00 + b * adj01 + cc * adj02
+    quad = (x * x * adj00 + y * y * adj11 + z * z * adj22
+            + 2.0 * (x * y * adj01 + x * z * adj02 + y * z * adj12))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = quad / det
+    out[det == 0.0] = math.inf
+    return out
+
+
+def eigvals(a) -> np.ndarray:
+    """The eigenvalues of a small real square matrix (complex, in no particular order), in a
+    fixed order of operations: reduction to upper Hessenberg form by stabilised elementary
+    similarity transforms, then the shifted QR algorithm with Francis double steps (EISPACK's
+    ``elmhes`` and ``hqr``; Press et al., Numerical Recipes, 2nd ed., sections 11.5-11.6),
+    on Python floats. ``np.linalg.eigvals`` is LAPACK's ``dgeev``, whose BLAS calls round
+    differently on different CPUs. For the graph matrices of a formation (tens of agents)."""
+    m = np.array(a, dtype=float)
+    n = m.shape[0]
+    if m.shape != (n, n):
+        raise ValueError(f"eigvals: expected a square matrix, found shape {m.shape}")
+    # 1-based, as the references write it: row and column 0 unused
+    h = [[0.0] * (n + 1)] + [[0.0] + [float(v) for v in row] for row in m]
+    _elmhes(h, n)
+    for i in range(3, n + 1):  # the multipliers elmhes leaves below the subdiagonal
+        for j in range(1, i - 1):
+            h[i][j] = 0.0
+    wr, wi = _hqr(h, n)
+    return np.array([complex(wr[i], wi[i]) for i in range(1, n + 1)])
+
+
+def _elmhes(a: list[list[float]], n: int) -> None:
+    for m in range(2, n):
+        x, i = 0.0, m
+        for j in range(m, n + 1):
+            if abs(a[j][m - 1]) > abs(x):
+                x, i = a[j][m - 1], j
+        if i != m:
+            for j in range(m - 1, n + 1):
+                a[i][j], a[m][j] = a[m][j], a[i][j]
+            for j in range(1, n + 1):
+                a[j][i], a[j][m] = a[j][m], a[j][i]
+        if x != 0.0:
+            for i in range(m + 1, n + 1):
+                y = a[i][m - 1]
+                if y != 0.0:
+                    y /= x
+                    a[i][m - 1] = y
+                    for j in range(m, n + 1):
+                        a[i][j] -= y * a[m][j]
+                    for j in range(1, n + 1):
+                        a[j][m] += y * a[j][i]
+
+
+def _hqr(a: list[list[float]], n: int, max_iterations: int = 60):
+    wr, wi = [0.0] * (n + 1), [0.0] * (n + 1)
+    anorm = sum(abs(a[i][j]) for i in range(1, n + 1) for j in range(max(i - 1, 1), n + 1))
+    nn, t = n, 0.0
+    while nn >= 1:
+        its = 0
+        while True:
+            l = nn  # noqa: E741 (the references' name)
+            while l >= 2:
+                s = abs(a[l - 1][l - 1]) + abs(a[l][l])
+                if s == 0.0:
+                    s = anorm
+                if abs(a[l][l - 1]) + s == s:
+                    a[l][l - 1] = 0.0
+                    break
+                l -= 1  # noqa: E741
+            x = a[nn][nn]
+            if l == nn:  # one root found
+                wr[nn], wi[nn] = x + t, 0.0
+                nn -= 1
+            else:
+                y = a[nn - 1][nn - 1]
+                w = a[nn][nn - 1] * a[nn - 1][nn]
+                if l == nn - 1:  # two roots found
+                    p = 0.5 * (y - x)
+                    q = p * p + w
+                    z = math.sqrt(abs(q))
+                    x += t
+                    if q >= 0.0:
+                        z = p + math.copysign(z, p)
+                        wr[nn - 1] = wr[nn] = x + z
+                        if z != 0.0:
+                            wr[nn] = x - w / z
+                        wi[nn - 1] = wi[nn] = 0.0
+                    else:
+                        wr[nn - 1] = wr[nn] = x + p
+                        wi[nn - 1], wi[nn] = -z, z
+                    nn -= 2
+                else:
+                    if its == max_iterations:
+                        raise np.linalg.LinAlgError("eigvals: no convergence")
+                    if its in (10, 20):  # exceptional shift
+                        t += x
+                        for i in range(1, nn + 1):
+                            a[i][i] -= x
+                        s = abs(a[nn][nn - 1]) + abs(a[nn - 1][nn - 2])
+                        y = x = 0.75 * s
+                        w = -0.4375 * s * s
+                    its += 1
+                    _francis_step(a, l, nn, x, y, w)
+            if not l < nn - 1:
+                break
+    return wr, wi
+
+
+def _francis_step(a: list[list[float]], l: int, nn: int, x: float, y: float,  # noqa: E741
+                  w: float) -> None:
+    """One double-shift QR step on rows and columns l..nn (Numerical Recipes' ``hqr``)."""
+    m = nn - 2
+    while m >= l:
+        z = a[m][m]
+        r, s = x - z, y - z
+        p = (r * s - w) / a[m + 1][m] + a[m][m + 1]
+        q = a[m + 1][m + 1] - z - r - s
+        r = a[m + 2][m + 1]
+        s = abs(p) + abs(q) + abs(r)
+        p, q, r = p / s, q / s, r / s
+        if m == l:
+            break
+        u = abs(a[m][m - 1]) * (abs(q) + abs(r))
+        v = abs(p) * (abs(a[m - 1][m - 1]) + abs(z) + abs(a[m + 1][m + 1]))
+        if u + v == v:
+            break
+        m -= 1
+    for i in range(m + 2, nn + 1):
+        a[i][i - 2] = 0.0
+        if i != m + 2:
+            a[i][i - 3] = 0.0
+    for k in range(m, nn):
+        if k != m:
+            p, q = a[k][k - 1], a[k + 1][k - 1]
+            r = a[k + 2][k - 1] if k != nn - 1 else 0.0
+            x = abs(p) + abs(q) + abs(r)
+            if x != 0.0:
+                p, q, r = p / x, q / x, r / x
+        s = math.copysign(math.sqrt(p * p + q * q + r * r), p)
+        if s == 0.0:
+            continue
+        if k == m:
+            if l != m:
+                a[k][k - 1] = -a[k][k - 1]
+        else:
+            a[k][k - 1] = -s * x
+        p += s
+        x, y, z = p / s, q / s, r / s
+        q, r = q / p, r / p
+        for j in range(k, nn + 1):
+            p = a[k][j] + q * a[k + 1][j]
+            if k != nn - 1:
+                p += r * a[k + 2][j]
+                a[k + 2][j] -= p * z
+            a[k + 1][j] -= p * y
+            a[k][j] -= p * x
+        for i in range(l, min(nn, k + 3) + 1):
+            p = x * a[i][k] + y * a[i][k + 1]
+            if k != nn - 1:
+                p += z * a[i][k + 2]
+                a[i][k + 2] -= p * r
+            a[i][k + 1] -= p * q
+            a[i][k] -= p

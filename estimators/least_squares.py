@@ -1,0 +1,191 @@
+"""Bounded nonlinear least squares for a few parameters, in a fixed order of operations.
+
+    minimise  C(p) = 1/2 ||r(p)||^2   subject to   lower <= p <= upper
+
+for residuals r: R^n -> R^m with n small (the RSSI learner's n = 3) and m up to a
+few hundred. It stands in for scipy's ``least_squares(method="trf")``, whose SVDs
+and products run in OpenBLAS and so round differently on different CPUs; here
+every sum is a numpy pairwise sum over the m rows (elementwise products, then
+``np.sum``: the same bits on every machine) or a `comms.smallmat` loop.
+
+The method is Levenberg-Marquardt with the step's box solved exactly:
+
+* Jacobian J by central differences, h_i = eps^(1/3) max(1, |p_i|) (both points
+  kept inside the box: a one-sided difference at a bound);
+* the step d minimises the model 1/2 ||r + J d||^2 + lambda/2 ||d / s||^2 (s the
+  parameters' characteristic scales, ``x_scale``) over lower <= p + d <= upper.
+  The model is a strictly convex quadratic in d, so its box-constrained minimum
+  is the best of the unconstrained minima over the faces of the box: every
+  assignment of each parameter to "free", "at its lower bound" or "at its upper
+  bound" (3^n of them) fixes some parameters and solves for the rest by
+  Cholesky; the feasible one with the least model value is the step (exact,
+  and deterministic; n <= 4 here);
+* the step is taken when it lowers C; lambda then shrinks by
+  max(1/3, 1 - (2 rho - 1)^3) with rho the ratio of actual to predicted decrease
+  (Nielsen's rule), and otherwise grows by nu (2, 4, 8, ...) until a step lowers C;
+* it stops when the projected gradient is below ``gtol`` (status 1), the
+  decrease is below ``ftol`` C (status 2), the step below ``xtol`` (||p|| +
+  xtol) (status 3), or after ``max_iterations`` (status 0). Status codes are
+  scipy's, so a status > 0 is a solution.
+
+The result's ``jac`` is J at the solution, for the caller's covariance.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from comms import smallmat
+
+EPS_CBRT = np.finfo(float).eps ** (1.0 / 3.0)
+
+
+class LeastSquaresError(ValueError):
+    """Inputs the solver cannot take."""
+
+
+@dataclass(frozen=True)
+class Solution:
+    x: np.ndarray
+    fun: np.ndarray  # r(x)
+    jac: np.ndarray  # J(x), (m, n)
+    cost: float  # 1/2 ||r(x)||^2
+    status: int  # 1 gtol, 2 ftol, 3 xtol, 0 iterations exhausted (scipy's codes)
+    evaluations: int
+
+    @property
+    def success(self) -> bool:
+        return self.status > 0
+
+
+def gram(jac: np.ndarray) -> np.ndarray:
+    """J^T J, each entry a pairwise sum over the rows."""
+    n = jac.shape[1]
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            out[i, j] = out[j, i] = np.sum(jac[:, i] * jac[:, j])
+    return out
+
+
+def project(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """J^T r, each entry a pairwise sum over the rows."""
+    return np.array([np.sum(jac[:, i] * r) for i in range(jac.shape[1])])
+
+
+def apply(jac: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """J p, the columns added in order."""
+    out = jac[:, 0] * p[0]
+    for i in range(1, jac.shape[1]):
+        out = out + jac[:, i] * p[i]
+    return out
+
+
+def jacobian(fun: Callable[[np.ndarray], np.ndarray], p: np.ndarray, lower: np.ndarray,
+             upper: np.ndarray, f0: np.ndarray | None = None) -> np.ndarray:
+    """Central differences of ``fun`` at ``p``, one-sided where a bound is nearer than the
+    step (``f0``: fun(p), needed only then)."""
+    cols = []
+    for i in range(len(p)):
+        h = EPS_CBRT * max(1.0, abs(float(p[i])))
+        up, down = p.copy(), p.copy()
+        up[i] = min(p[i] + h, upper[i])
+        down[i] = max(p[i] - h, lower[i])
+        f_up = fun(up) if up[i] > p[i] else (fun(p) if f0 is None else f0)
+        f_down = fun(down) if down[i] < p[i] else (fun(p) if f0 is None else f0)
+        cols.append((f_up - f_down) / (up[i] - down[i]))
+    return np.stack(cols, axis=1)
+
+
+def _box_step(a: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """argmin_d g.d + 1/2 d^T A d over lo <= d <= hi, A positive definite (see the module)."""
+    n = len(g)
+    best, best_value = None, math.inf
+    for faces in itertools.product((0, -1, 1), repeat=n):  # free, at lo, at hi
+        d = np.array([0.0 if f == 0 else (lo[i] if f < 0 else hi[i])
+                      for i, f in enumerate(faces)])
+        free = [i for i, f in enumerate(faces) if f == 0]
+        if free:
+            fixed = [i for i, f in enumerate(faces) if f != 0]
+            rhs = np.array([-g[i] - sum(a[i, j] * d[j] for j in fixed) for i in free])
+            try:
+                low = smallmat.cholesky(a[np.ix_(free, free)])
+            except np.linalg.LinAlgError:
+                continue
+            d[free] = smallmat.cho_solve(low, rhs)
+            if any(d[i] < lo[i] or d[i] > hi[i] for i in free):
+                continue
+        value = smallmat.dot(g, d) + 0.5 * smallmat.dot(d, smallmat.matvec(a, d))
+        if value < best_value:
+            best, best_value = d, value
+    return np.zeros(n) if best is None else best
+
+
+def bounded_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[float],
+                          lower: Sequence[float], upper: Sequence[float], *,
+                          x_scale: Sequence[float] | None = None, max_iterations: int = 100,
+                          ftol: float = 1e-8, xtol: float = 1e-8,
+                          gtol: float = 1e-8) -> Solution:
+    """Minimise 1/2 ||fun(p)||^2 over the box [lower, upper] from ``x0`` (see the module)."""
+    lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    x = np.asarray(x0, dtype=float).copy()
+    n = len(x)
+    if not (1 <= n <= 4 and lo.shape == hi.shape == x.shape):
+        raise LeastSquaresError(f"bounded_least_squares: expected 1 to 4 parameters with one "
+                                f"lower and upper bound each, found x0 {x.shape}, lower "
+                                f"{lo.shape}, upper {hi.shape}")
+    if np.any(lo >= hi) or np.any(x < lo) or np.any(x > hi):
+        raise LeastSquaresError(f"bounded_least_squares: expected lower < upper and x0 inside "
+                                f"the box, found lower {lo}, upper {hi}, x0 {x}")
+    scale = np.ones(n) if x_scale is None else np.asarray(x_scale, dtype=float)
+    r = np.asarray(fun(x), dtype=float)
+    cost = 0.5 * float(np.sum(r * r))
+    evaluations, lam, status = 1, None, 0
+    for _ in range(max_iterations):
+        jac = jacobian(fun, x, lo, hi, r)
+        evaluations += 2 * n
+        a, g = gram(jac), project(jac, r)
+        # first-order optimality: the gradient projected on the box
+        projected = np.where((x <= lo) & (g > 0) | (x >= hi) & (g < 0), 0.0, g)
+        if float(np.max(np.abs(projected))) < gtol:
+            status = 1
+            break
+        if lam is None:
+            lam = 1e-3 * float(np.max(np.diag(a) * scale * scale))
+            lam = lam if lam > 0.0 else 1e-3
+        nu, taken = 2.0, False
+        while lam < 1e16:
+            damped = a + np.diag(lam / (scale * scale))
+            d = _box_step(damped, g, lo - x, hi - x)
+            x_new = np.clip(x + d, lo, hi)
+            r_new = np.asarray(fun(x_new), dtype=float)
+            evaluations += 1
+            cost_new = 0.5 * float(np.sum(r_new * r_new))
+            predicted = -(smallmat.dot(g, d) + 0.5 * smallmat.dot(d, smallmat.matvec(a, d)))
+            if cost_new < cost and predicted > 0.0:
+                rho = (cost - cost_new) / predicted
+                lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                taken = True
+                break
+            lam *= nu
+            nu *= 2.0
+        if not taken:  # no step lowers the cost: x is a minimum to rounding
+            status = 2
+            break
+        step = float(np.sqrt(np.sum((x_new - x) ** 2)))
+        decrease = cost - cost_new
+        x, r, cost = x_new, r_new, cost_new
+        if decrease < ftol * cost:
+            status = 2
+            break
+        if step < xtol * (xtol + float(np.sqrt(np.sum(x * x)))):
+            status = 3
+            break
+    jac = jacobian(fun, x, lo, hi, r)
+    evaluations += 2 * n
+    return Solution(x, r, jac, cost, status, evaluations)

@@ -1,0 +1,101 @@
+"""comms.smallmat: fixed-order small linear algebra against numpy's LAPACK (to rounding), the
+same bits compiled and in plain Python, and singular or indefinite input refused."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import pytest
+
+from comms import smallmat
+
+
+def spd(rng, n):
+    a = rng.normal(size=(n, n))
+    return a @ a.T + 0.1 * np.eye(n)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_products_and_factorisations_agree_with_numpy_to_rounding(n):
+    rng = np.random.default_rng(n)
+    a, b, x = rng.normal(size=(n, n + 1)), rng.normal(size=(n + 1, 3)), rng.normal(size=n + 1)
+    assert np.allclose(smallmat.matmul(a, b), a @ b, rtol=1e-14, atol=1e-14)
+    assert np.allclose(smallmat.matmul_bt(a, b.T), a @ b, rtol=1e-14, atol=1e-14)
+    assert np.allclose(smallmat.matvec(a, x), a @ x, rtol=1e-14, atol=1e-14)
+    assert smallmat.dot(x, x) == pytest.approx(float(x @ x), rel=1e-14)
+    s = spd(rng, n)
+    low = smallmat.cholesky(s)
+    assert np.allclose(low, np.linalg.cholesky(s), rtol=1e-12, atol=1e-12)
+    assert np.array_equal(low, np.tril(low))
+    inv = smallmat.spd_inverse(s)
+    assert np.allclose(inv, np.linalg.inv(s), rtol=1e-10, atol=1e-10)
+    assert np.array_equal(inv, inv.T)  # symmetric to the bit
+    assert smallmat.logdet_from_cholesky(low) == pytest.approx(np.linalg.slogdet(s)[1],
+                                                               rel=1e-12, abs=1e-12)
+    rhs = rng.normal(size=n)
+    assert np.allclose(smallmat.cho_solve(low, rhs), np.linalg.solve(s, rhs), rtol=1e-10)
+    g = rng.normal(size=(n, n)) + n * np.eye(n)
+    assert np.allclose(smallmat.inverse(g), np.linalg.inv(g), rtol=1e-10, atol=1e-12)
+    assert smallmat.abs_det(g) == pytest.approx(abs(np.linalg.det(g)), rel=1e-12)
+
+
+def test_compiled_and_plain_python_give_the_same_bits():
+    @numba.njit
+    def compiled(s, pxz, y):
+        low = smallmat.cholesky(s)
+        inv = smallmat.cho_inverse(low)
+        gain = smallmat.matmul(pxz, inv)
+        return smallmat.matvec(gain, y), smallmat.logdet_from_cholesky(low), smallmat.inverse(s)
+
+    rng = np.random.default_rng(4)
+    s, pxz, y = spd(rng, 3), rng.normal(size=(5, 3)), rng.normal(size=3)
+    low = smallmat.cholesky(s)
+    plain = (smallmat.matvec(smallmat.matmul(pxz, smallmat.cho_inverse(low)), y),
+             smallmat.logdet_from_cholesky(low), smallmat.inverse(s))
+    fast = compiled(s, pxz, y)
+    assert np.array_equal(fast[0], plain[0]) and fast[1] == plain[1]
+    assert np.array_equal(fast[2], plain[2])
+
+
+def test_not_positive_definite_and_singular_are_refused():
+    with pytest.raises(np.linalg.LinAlgError):
+        smallmat.cholesky(np.array([[1.0, 2.0], [2.0, 1.0]]))
+    with pytest.raises(np.linalg.LinAlgError):
+        smallmat.cholesky(np.array([[math.nan]]))
+    with pytest.raises(np.linalg.LinAlgError):
+        smallmat.inverse(np.array([[1.0, 2.0], [2.0, 4.0]]))
+    assert smallmat.abs_det(np.zeros((2, 2))) == 0.0
+
+
+def test_the_closed_form_nees_equals_a_solve_and_a_singular_covariance_is_inf():
+    rng = np.random.default_rng(9)
+    covs, errs = [], []
+    for _ in range(50):
+        c = spd(rng, 3)
+        covs.append([c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2]])
+        errs.append(rng.normal(size=3))
+    covs.append([0.0] * 6)
+    errs.append(np.ones(3))
+    out = smallmat.sym3_inverse_quadratic(covs, errs)
+    for u, e, got in zip(covs[:-1], errs[:-1], out[:-1], strict=True):
+        c = np.array([[u[0], u[1], u[2]], [u[1], u[3], u[4]], [u[2], u[4], u[5]]])
+        assert got == pytest.approx(float(e @ np.linalg.solve(c, e)), rel=1e-10)
+    assert out[-1] == math.inf
+
+
+def test_eigvals_match_lapack_on_general_and_graph_matrices():
+    rng = np.random.default_rng(5)
+    for n in range(1, 13):
+        a = rng.normal(size=(n, n))
+        ours, ref = np.sort_complex(smallmat.eigvals(a)), np.sort_complex(np.linalg.eigvals(a))
+        assert np.allclose(ours, ref, atol=1e-12 * max(1.0, np.abs(ref).max()))
+    # L + G of a pinned directed ring of 6 (distinct eigenvalues 2 - e^(2 pi i k / 6))
+    lap = 2.0 * np.eye(6) - np.roll(np.eye(6), 1, axis=1)
+    expected = 2.0 - np.exp(2j * np.pi * np.arange(6) / 6)
+    assert np.allclose(np.sort_complex(smallmat.eigvals(lap)), np.sort_complex(expected),
+                       atol=1e-12)
+    # a triangular matrix: its diagonal, exactly
+    tri = np.triu(rng.normal(size=(5, 5)))
+    assert sorted(smallmat.eigvals(tri).real) == sorted(np.diag(tri))
