@@ -3,13 +3,18 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# every runtime and test dependency at an exact version with its hashes: the environment the
+# stored digests were made with (`make lock` re-resolves it; uv runs in a venv of its own)
+LOCK := requirements.lock
+UV := $(VENV)/lock-tool/bin/uv
+UV_VERSION := 0.13.15
 
-.PHONY: demo test test-slow test-view soak bench lint dialect clean
+.PHONY: demo test test-slow test-view soak bench lint dialect lock digests determinism clean
 
-$(STAMP): pyproject.toml comms/dialect/swarmlink.py
+$(STAMP): pyproject.toml $(LOCK) comms/dialect/swarmlink.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --require-hashes -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(BIN)/python -m compileall -q comms vehicles estimators controllers ground
 	touch $(STAMP)
 
@@ -52,6 +57,25 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+
+# Re-resolve requirements.lock: the newest versions pyproject.toml allows, with their hashes.
+# If results change with them, regenerate the stored digests (`make digests`) in the same commit.
+lock:
+	test -x $(UV) || ($(PY) -m venv $(VENV)/lock-tool && \
+		$(VENV)/lock-tool/bin/python -m pip install --quiet uv==$(UV_VERSION))
+	$(UV) pip compile pyproject.toml --extra dev --generate-hashes --upgrade --no-header \
+		--no-annotate --python-version 3.11 --python-platform x86_64-manylinux_2_28 -o $(LOCK).new
+	{ sed -n '1,/^[a-z]/p' $(LOCK) | sed '$$d'; cat $(LOCK).new; } > $(LOCK).tmp
+	rm $(LOCK).new && mv $(LOCK).tmp $(LOCK)
+
+# The built-ins' stored digests, for a change that is meant to alter results (say so in its
+# commit message)
+digests: $(STAMP)
+	$(BIN)/python -m tests.unit.ground.test_builtin_digests
+
+# The built-ins' digests under every OpenBLAS kernel this CPU runs (by hand: never in tests)
+determinism: $(STAMP)
+	$(BIN)/python benchmarks/bench_determinism.py
 
 # Regenerate the project MAVLink dialect module from comms/dialect/swarmlink.xml.
 dialect: $(STAMP)
