@@ -54,6 +54,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_hosts.py
 	$(BIN)/python benchmarks/bench_recorder.py
 	$(BIN)/python benchmarks/bench_rerun_columns.py
+	$(BIN)/python benchmarks/bench_determinism.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
