@@ -15,7 +15,8 @@ The method is Levenberg-Marquardt with the step's box solved exactly:
 * the step d minimises the model 1/2 ||r + J d||^2 + lambda/2 ||d / s||^2 (s the
   parameters' characteristic scales, ``x_scale``) over lower <= p + d <= upper.
   The model is a strictly convex quadratic in d, so its box-constrained minimum
-  is the best of the unconstrained minima over the faces of the box: every
+  is its unconstrained minimum when that lies in the box, and otherwise the best
+  of the unconstrained minima over the faces of the box: every
   assignment of each parameter to "free", "at its lower bound" or "at its upper
   bound" (3^n of them) fixes some parameters and solves for the rest by
   Cholesky; the feasible one with the least model value is the step (exact,
@@ -105,6 +106,12 @@ def jacobian(fun: Callable[[np.ndarray], np.ndarray], p: np.ndarray, lower: np.n
 def _box_step(a: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """argmin_d g.d + 1/2 d^T A d over lo <= d <= hi, A positive definite (see the module)."""
     n = len(g)
+    try:  # the unconstrained minimum, when it is inside the box, is the box's minimum too
+        d = smallmat.cho_solve(smallmat.cholesky(a), -g)
+        if all(lo[i] <= d[i] <= hi[i] for i in range(n)):
+            return d
+    except np.linalg.LinAlgError:
+        pass
     best, best_value = None, math.inf
     for faces in itertools.product((0, -1, 1), repeat=n):  # free, at lo, at hi
         d = np.array([0.0 if f == 0 else (lo[i] if f < 0 else hi[i])
