@@ -1,7 +1,7 @@
 """Airspace engine benchmark: vehicle-steps per second, vectorised engine against a Python loop.
 
 Both run the same model (random direction on a torus, sense-and-stop, scoring
-collisions each step): the engine through `ground.airspace.simulate` over
+collisions each step): the engine through `ground.studies.airspace.engine.simulate` over
 many fleets at once, the loop one vehicle at a time in plain Python, in the
 same run. Prints vehicle-steps per second of each and the ratio; writes
 ``benchmarks/results/bench_airspace.json``.
@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from ground.airspace import AirspaceParams, simulate  # noqa: E402
+from ground.studies.airspace.engine import AirspaceParams, simulate  # noqa: E402
 
 
 def wrap(d: float, b: float) -> float:

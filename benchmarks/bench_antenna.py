@@ -35,7 +35,7 @@ from controllers.pointing import NeighbourBelief, OwnPath, PointingController  #
 from controllers.rssi_learning import RssiLearner, Sample  # noqa: E402
 from estimators.neighbour import ManeuverPrior  # noqa: E402
 from estimators.rssi_model import RssiModel  # noqa: E402
-from ground.inprocess import InProcessRun  # noqa: E402
+from ground.run.inprocess import InProcessRun  # noqa: E402
 
 DATASHEET = RssiModel(Pattern(8, 0.1), 20.0, 5.8e9, 13.0, -10.0, 0.0, 13.0, 1.0)
 TRUE = DATASHEET.learned(11.5, -12.0, math.radians(12.0), 1.0)

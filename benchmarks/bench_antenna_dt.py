@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 from comms.radio import Pattern  # noqa: E402
 from comms.scenario import load_scenario  # noqa: E402
 from comms.scenario.generate import shifted_pair  # noqa: E402
-from ground.inprocess import run_inprocess  # noqa: E402
+from ground.start import run_inprocess  # noqa: E402
 
 LINKS = ("1->2", "2->1")
 

@@ -1,7 +1,7 @@
 """One companion's CPU per tick, batched against the per-neighbour reference, on the same
 recorded inputs in the same run (issue 17).
 
-For each case it records a companion's inputs in process (`ground.replay`), then
+For each case it records a companion's inputs in process (`ground.run.replay`), then
 replays them through a fresh `controllers.node.CompanionNode` of each
 implementation, ``--rounds`` times alternating (so drift of this machine's speed
 hits both alike), and prints per implementation the median and mean thread CPU
@@ -33,8 +33,8 @@ from comms.keys import Keys, companion_node  # noqa: E402
 from comms.scenario import load_scenario  # noqa: E402
 from comms.scenario.generate import ring  # noqa: E402
 from controllers.node import CompanionNode  # noqa: E402
-from ground.inprocess import PREFIX  # noqa: E402
-from ground.replay import record_inputs  # noqa: E402
+from ground.run.inprocess import PREFIX  # noqa: E402
+from ground.run.replay import record_inputs  # noqa: E402
 
 
 def cases(duration_s: float):

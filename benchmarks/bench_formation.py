@@ -8,7 +8,7 @@ A run is *in* formation when the worst follower's mean formation error over the 
 the delay, and for a low gain (which the continuous loop tolerates down to 0) a
 follower too slow for the turning leader. Printed per perturbation:
 
-* ``guarantee``: MODELS.md 8.1 for lambda_R = 1 (+-60 deg, gain down to 1/2);
+* ``guarantee``: docs/models.md 8.1 for lambda_R = 1 (+-60 deg, gain down to 1/2);
 * ``continuous``: the exact boundary of the continuous network (eigenvalues of the
   closed loop, `controllers.cooperative.converges`; the delay from the phase margin
   at the crossover frequency);
@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT))
 from comms.scenario import parse_scenario, read_raw, resolve_path  # noqa: E402
 from controllers.cooperative import converges, lqr_gain, margins  # noqa: E402
 from controllers.formation import designed_graph, weights  # noqa: E402
-from ground.inprocess import run_inprocess  # noqa: E402
+from ground.start import run_inprocess  # noqa: E402
 
 PHASES_DEG = (0.0, 30.0, 40.0, 45.0, 50.0, 55.0, 60.0, 65.0, 70.0)
 GAINS = (0.5, 0.25, 0.1, 0.05)  # continuous: stable for any gain > 0

@@ -53,7 +53,7 @@ from comms.scenario import load_scenario  # noqa: E402
 from comms.scenario.generate import ring  # noqa: E402
 from controllers.implementation import IMPLEMENTATION_ENV  # noqa: E402
 from ground import children  # noqa: E402
-from ground.launcher import launch  # noqa: E402
+from ground.start import launch  # noqa: E402
 
 STAGE_LINE = re.compile(r"stage CPU per step: (.*)$")
 

@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from comms.scenario.generate import ring  # noqa: E402
-from ground.certs import make_certs  # noqa: E402
+from ground.live.certs import make_certs  # noqa: E402
 from tests.netns import A_ADDR, NetnsUnavailable, two_hosts  # noqa: E402
 
 SWARMLINK = str(Path(sys.executable).with_name("swarmlink"))

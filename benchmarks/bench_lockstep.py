@@ -44,8 +44,9 @@ from comms.keys import Keys  # noqa: E402
 from comms.lockstep import ClockMessage, Mode, Phase, encode_ack  # noqa: E402
 from comms.scenario import parse_scenario  # noqa: E402
 from comms.shell import NodeShell  # noqa: E402
-from ground.clock import Master  # noqa: E402
-from ground.launcher import NODE_MODE, endpoint, free_port, launch  # noqa: E402
+from ground.live.clock import Master  # noqa: E402
+from ground.live.launcher import NODE_MODE, endpoint, free_port  # noqa: E402
+from ground.start import launch  # noqa: E402
 
 
 def swarm(n: int, duration_s: float, companions: bool = False) -> dict:

@@ -1,7 +1,7 @@
-"""MPCM against Monte Carlo for the expected smooth-turn state (MODELS.md section 4).
+"""MPCM against Monte Carlo for the expected smooth-turn state (docs/models.md section 4).
 
 The map: the state (x, y, phi) of a smooth-turn UAV after n steps of dt = 1 s
-of the discrete dynamics of MODELS.md 1.1, from the origin heading East, as a
+of the discrete dynamics of docs/models.md 1.1, from the origin heading East, as a
 function of the maneuver drawn at the start, v ~ U(10, 15) m/s and
 kappa ~ N(0, 0.01^2) /m (omega = v kappa). Asked: E[state] after 1 and 10 steps.
 

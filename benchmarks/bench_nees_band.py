@@ -7,7 +7,7 @@ filter needs a shrinkage kernel, which adds spread of its own, so it does not se
 whether an *exact* posterior would pass. This script settles it on a model where the
 exact posterior can be computed: the smooth turn's switching reduced to one axis.
 
-Model (MODELS.md 5.2 on a line): position and velocity; at each step, with
+Model (docs/models.md 5.2 on a line): position and velocity; at each step, with
 probability p = 1 - exp(-dt / hold), the velocity is redrawn from its prior
 N(v_mean, v_var) before the step; otherwise it is kept; then x += v dt. The truth has
 no other noise. Fixes z = x + N(0, sigma^2) every step.

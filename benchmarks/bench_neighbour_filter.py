@@ -56,7 +56,7 @@ class ToldSwitches(NeighbourUkf):
 
 class ParticleReference:
     """A bootstrap particle filter on the IMM's own model, as a near-exact reference (issue 16):
-    the switching of MODELS.md 5.2 (a switch redraws speed and curvature from the prior
+    the switching of docs/models.md 5.2 (a switch redraws speed and curvature from the prior
     before the step, with probability 1 - exp(-dt / hold)), the unicycle, and the IMM's
     process noise as random walks on position, heading, speed and turn rate. With enough
     particles its posterior is the Bayesian one for that model, non-Gaussian after a switch

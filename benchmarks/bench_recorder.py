@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from comms.scenario import parse_scenario  # noqa: E402
-from ground.launcher import LiveRun  # noqa: E402
+from ground.live.launcher import LiveRun  # noqa: E402
 
 
 def main() -> int:

@@ -1,7 +1,7 @@
 """The Rerun recorder's cost per tick: columns (send_columns batches) against a log call a row.
 
 It runs a scenario in process for ``--ticks`` ticks, keeps every payload the
-Rerun recorder would receive, then replays them through `ground.rerun_node.
+Rerun recorder would receive, then replays them through `ground.rerun.node.
 RerunRecorder` twice in the same run, into a file each:
 
 * columns: the recorder as it is (rows batched per entity, ``send_columns``
@@ -32,8 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import rerun as rr  # noqa: E402
 
 from comms.scenario import load_scenario  # noqa: E402
-from ground.inprocess import InProcessRun  # noqa: E402
-from ground.rerun_node import RerunRecorder  # noqa: E402
+from ground.rerun.node import RerunRecorder  # noqa: E402
+from ground.run.inprocess import InProcessRun  # noqa: E402
 
 
 def rss_mb() -> float:

@@ -1,10 +1,10 @@
 """The message bus: a Zenoh session factory and an in-memory fake with the same shape.
 
 Every process opens exactly one `ZenohBus` with ``with``. Defaults follow the
-facts measured on these machines (../shared/DESIGN.md): listen only on
+facts measured on these machines (docs/architecture.md): listen only on
 explicit 127.0.0.1 endpoints, multicast scouting off, gossip off, reliable
 delivery with congestion control BLOCK on every publisher. The launcher's
-session is a router; the nodes connect to it (see `ground.launcher.NODE_MODE`
+session is a router; the nodes connect to it (see `ground.live.launcher.NODE_MODE`
 for why they are clients rather than peers).
 
 `MemoryBus` delivers synchronously inside one process, for unit tests of node

@@ -117,3 +117,4 @@ def companion_node(sysid: int) -> str:
 
 
 COMMS_NODE = "comms"
+RECORDER_NODE = "recorder"  # the Rerun recorder (ground.rerun.node)

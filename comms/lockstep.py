@@ -11,7 +11,7 @@ participants are run:
 2. ``CHANNEL``: the comms model delivers frames and RSSI for t_k;
 3. ``DECIDE``: companions publish commands computed from data of t_k.
 
-(The "act" and "sense" phases of DESIGN.md are one phase here: acting on tick
+(The "act" and "sense" phases of docs/architecture.md are one phase here: acting on tick
 k-1's commands and sensing at t_k have no participant in between.)
 
 The master publishes a `ClockMessage` for each phase and waits for one ack per

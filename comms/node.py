@@ -130,7 +130,7 @@ class CommsNode:
     def _traffic(self, truths: dict[int, VehicleTruth], per_rx: dict[int, list[bytes]],
                  us: int) -> None:
         """ADSB_VEHICLE reports of every vehicle within the sensing range of each receiver."""
-        box = self.scn.world.airspace.size_m if self.scn.world.airspace.kind == "torus" else None
+        box = self.scn.world.airspace.torus_m
         flags = (mav.ADSB_FLAGS_VALID_COORDS | mav.ADSB_FLAGS_VALID_ALTITUDE
                  | mav.ADSB_FLAGS_VALID_HEADING | mav.ADSB_FLAGS_SIMULATED)
         ids = list(truths)

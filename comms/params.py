@@ -4,7 +4,7 @@
 environment (degrees clockwise, dBi); ``BLOCK<i>_ON`` switches blockage zone i
 (value >= 0.5: on); ``ANT<sysid>_<peer>_LOSS`` attenuates the antenna of ``sysid``
 that serves ``peer`` by that many dB, both ways (an obstruction on the antenna; 0
-removes it). Scripts (`ground.script`) build the names, the channel
+removes it). Scripts (`ground.run.script`) build the names, the channel
 (`comms.node`) parses them: both through this module.
 """
 

@@ -1,4 +1,4 @@
-"""The air-to-air channel of MODELS.md section 3.2, vectorised over all directed links.
+"""The air-to-air channel of docs/models.md section 3.2, vectorised over all directed links.
 
 For transmitter t and receiver r (Friis free space plus both antenna gains):
 

@@ -1,4 +1,4 @@
-"""Sense-and-avoid protocols of MODELS.md section 7, vectorised over fleets.
+"""Sense-and-avoid protocols of docs/models.md section 7, vectorised over fleets.
 
 While every other UAV is beyond the sensing distance d_o a UAV follows its
 mobility model. When some j is within d_o and i is to the *left* of j (the
@@ -19,14 +19,13 @@ it sensed and takes its own row. Only positions go in: no truth.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from comms.angles import wrap_angle
-from comms.geometry import torus_delta
+from comms.geometry import pairs_of, pairwise_deltas
 
 PROTOCOLS = ("none", "stop", "turn", "reverse")
 FOLLOW, STOP, STEER = 0, 1, 2
@@ -38,26 +37,6 @@ class Decision:
     action: np.ndarray  # (R, N): FOLLOW, STOP or STEER
     heading_rad: np.ndarray  # (R, N): heading to fly when STEER (ENU, CCW from East)
     intruder: np.ndarray  # (R, N): index of the intruder reacted to, -1 if none
-
-
-def pairwise(pos_m: np.ndarray, box_m: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """dx, dy shaped (R, N, N): [r, i, j] = position of j minus position of i (wrapped)."""
-    x, y = pos_m[..., 0], pos_m[..., 1]
-    return (torus_delta(x[:, None, :] - x[:, :, None], box_m),
-            torus_delta(y[:, None, :] - y[:, :, None], box_m))
-
-
-@functools.cache
-def pairs_of(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The pairs i < j of n UAVs (``np.triu_indices(n, 1)``), computed once per n."""
-    return np.triu_indices(n, 1)
-
-
-def pair_deltas(pos_m: np.ndarray, box_m: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """dx, dy shaped (R, n (n - 1) / 2) for the pairs i < j of `pairs_of`: j - i."""
-    i, j = pairs_of(pos_m.shape[1])
-    return (torus_delta(pos_m[:, j, 0] - pos_m[:, i, 0], box_m),
-            torus_delta(pos_m[:, j, 1] - pos_m[:, i, 1], box_m))
 
 
 def stop_actions(pairs: tuple[np.ndarray, np.ndarray], n: int, sense_m: float,
@@ -99,7 +78,7 @@ def decide(protocol: str, pos_m: np.ndarray, sense_m: float, box_m: float | None
     none = Decision(np.zeros((r, n), dtype=int), np.zeros((r, n)), np.full((r, n), -1))
     if protocol == "none" or n < 2:
         return none
-    dx, dy = deltas if deltas is not None else pairwise(pos_m, box_m)  # [r, i, j]: j - i
+    dx, dy = deltas if deltas is not None else pairwise_deltas(pos_m, box_m)  # [r, i, j]: j - i
     diag = np.arange(n)
     if np.count_nonzero(dx == 0.0) > r * n:  # exact ties besides the diagonal: jitter them
         ties = dx == 0.0

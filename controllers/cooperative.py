@@ -1,6 +1,6 @@
 """Cooperative tracking over a communication graph: local LQR gains and guaranteed margins.
 
-MODELS.md section 8. Agents i = 1..N with x_i' = A x_i + B u_i track a leader
+docs/models.md section 8. Agents i = 1..N with x_i' = A x_i + B u_i track a leader
 x_0' = A x_0 over a directed graph: ``a_ij > 0`` when i receives j's state (edge
 j -> i), ``g_i > 0`` when i receives the leader's. With the Laplacian
 L = D - A_adj and G = diag(g), the neighbourhood error is
@@ -21,7 +21,7 @@ agent), the guaranteed margins are
 
 Graphical game (8.2): agent i's Riccati equation carries its in-degree and
 pinning, A^T P_i + P_i A + Q_i - (d_i + g_i)^2 P_i B R_i^-1 B^T P_i = 0, and its
-distributed policy is u_i = (d_i + g_i) R_i^-1 B^T P_i eps_i (MODELS.md writes
+distributed policy is u_i = (d_i + g_i) R_i^-1 B^T P_i eps_i (docs/models.md writes
 -(d_i + g_i) R_i^-1 B^T P_i delta_i with delta_i = -eps_i): one gain per agent.
 The cross-weights Q~_ij and Q^_ij that decouple the coupled HJ equations are
 returned with the design. Every function that takes a gain takes either one K
@@ -201,7 +201,7 @@ class Margins:
 
 
 def margins(graph: Graph) -> Margins:
-    """lambda_R of L + G and the margins MODELS.md 8.1 guarantees (none without a tree)."""
+    """lambda_R of L + G and the margins docs/models.md 8.1 guarantees (none without a tree)."""
     eig = smallmat.eigvals(graph.lg)  # fixed order: lambda_R goes into formation.csv and metrics
     eig = eig[np.lexsort((eig.imag, eig.real))]
     lam = float(eig.real.min())
@@ -214,7 +214,7 @@ def margins(graph: Graph) -> Margins:
 
 @dataclass(frozen=True)
 class GameDesign:
-    """The graphical game's solution (MODELS.md 8.2), agents in ``graph.labels`` order."""
+    """The graphical game's solution (docs/models.md 8.2), agents in ``graph.labels`` order."""
 
     graph: Graph
     riccati: np.ndarray  # (N, n, n): P_i
@@ -225,7 +225,7 @@ class GameDesign:
 
 def graphical_game(graph: Graph, a: np.ndarray, b: np.ndarray, q, r,
                    r_cross=None) -> GameDesign:
-    """Per-agent Riccati solutions, distributed gains and cross-weights of MODELS.md 8.2.
+    """Per-agent Riccati solutions, distributed gains and cross-weights of docs/models.md 8.2.
 
     ``q`` and ``r``: one matrix for every agent, or a sequence of one per agent;
     ``r_cross`` (R_ij, only in the cross-weight Q^_ij): one matrix, a mapping from (i, j)
@@ -271,7 +271,7 @@ def game_cost(design: GameDesign, a: np.ndarray, b: np.ndarray, q, r, agent: int
     error e(0) = ``delta0`` (N, n) (x_i - x_0): the integral to infinity, exactly, from the
     Lyapunov equation of the closed loop (inf when it is not Hurwitz).
 
-    The integrand is MODELS.md 8.2's, with delta_ij = (delta_i, delta_j) weighted by
+    The integrand is docs/models.md 8.2's, with delta_ij = (delta_i, delta_j) weighted by
     Q_ij = [[Q_i / N_i, Q~_ij / N_i], [Q~_ij^T / N_i, Q^_ij]], i.e.
 
         delta_i^T Q_i delta_i + u_i^T R_i u_i

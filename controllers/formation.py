@@ -1,4 +1,4 @@
-"""Cooperative tracking in the loop (MODELS.md 8.3): the designed graph and gains, the live
+"""Cooperative tracking in the loop (docs/models.md 8.3): the designed graph and gains, the live
 graph of delivering links, and one follower's controller.
 
 The scenario's ``[cooperative]`` section names a leader and its followers, and for each
@@ -143,7 +143,7 @@ class FollowerControl:
         offsets[coop.leader] = (0.0, 0.0)
         self.offset = offsets
         airspace = scn.world.airspace
-        self.box_m = airspace.size_m if airspace.kind == "torus" else None
+        self.box_m = airspace.torus_m
         # each neighbour relays its GPS_RAW_INT: this many reports per tick when all arrive
         every = interval_ticks(scn.telemetry.rate_hz("GPS_RAW_INT"), self.dt)
         self.expected_per_tick = 1.0 / every if every else 0.0

@@ -70,7 +70,7 @@ class CompanionNode:
         if scn.onboard.avoidance != "none":
             mob = scn.vehicle(sysid).mobility
             speed = mob.speed_mps if mob.model == "random_direction" else mob.speed_max_mps
-            box = scn.world.airspace.size_m if scn.world.airspace.kind == "torus" else None
+            box = scn.world.airspace.torus_m
             self.avoid = SenseAndAvoid(scn.onboard.avoidance, scn.onboard.sense_m, speed, box)
         self.formation = FollowerControl(scn, sysid) \
             if scn.cooperative.follower(sysid) is not None else None

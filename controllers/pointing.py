@@ -1,4 +1,4 @@
-"""Antenna pointing: MPCM policy iteration and the GPS-alignment baseline (MODELS.md 6.2-6.3).
+"""Antenna pointing: MPCM policy iteration and the GPS-alignment baseline (docs/models.md 6.2-6.3).
 
 The pointing controller of one antenna chooses the plate rates
 ``u_0 .. u_{N-1}`` (relative to the body, ``|u| <= rate_max``) that maximise the
@@ -59,7 +59,7 @@ class NeighbourBelief:
 def _fly(x, y, phi, v, w, steps: int, dt: float) -> np.ndarray:
     """Positions after 1..steps steps of the unicycle, (..., steps, 2).
 
-    The Euler steps of MODELS.md 1.1 (`comms.geometry.unicycle_step`) in closed form:
+    The Euler steps of docs/models.md 1.1 (`comms.geometry.unicycle_step`) in closed form:
     the heading before step m is phi + m w dt, so x_k = x + v dt sum_{m<k} cos(phi + m w dt),
     one cumulative sum instead of a Python loop over the steps (the same positions to
     rounding; checked against the stepped path in the tests).

@@ -1,4 +1,4 @@
-"""Learning the environment-specific RSSI model of the own antenna (MODELS.md section 6.1).
+"""Learning the environment-specific RSSI model of the own antenna (docs/models.md section 6.1).
 
 Unknowns of the own receiving side: G_max, G_min and the shift angle
 theta_env. Each sample is an RSSI reading with the geometry it was taken in:

@@ -1,4 +1,4 @@
-"""Online intention estimation for a smooth-turn neighbour (MODELS.md section 5.3).
+"""Online intention estimation for a smooth-turn neighbour (docs/models.md section 5.3).
 
 Input, each step: the neighbour filter's estimate of the maneuver it flies
 (speed v and turn rate omega, from its kept mode K). Per-step estimates
@@ -14,7 +14,7 @@ three times too large), so this works per maneuver *segment*:
   part (after ``settle_s``, when the filter has caught up with the switch);
   kappa = omega / v;
 * the segment values update the pdf parameters recursively (no stored
-  history), with MODELS.md's formulas:
+  history), with docs/models.md's formulas:
 
       mu[k]  = (k-1)/k mu[k-1] + x[k]/k
       var[k] = (k-2)/(k-1) var[k-1] + (x[k] - mu[k-1])^2 / k     (exact; see RunningStats)
@@ -70,9 +70,9 @@ CALIBRATION_SAMPLES = 30  # detector noise samples (3 s at 10 Hz) before any swi
 
 
 class RunningStats:
-    """Recursive mean and unbiased variance of a scalar (MODELS.md 5.3).
+    """Recursive mean and unbiased variance of a scalar (docs/models.md 5.3).
 
-    MODELS.md writes the variance step with the new mean, ``(x - mu[k])^2 / (k-1)``,
+    docs/models.md writes the variance step with the new mean, ``(x - mu[k])^2 / (k-1)``,
     which is short by a factor (k-1)/k; with the previous mean (Welford's form,
     ``(x - mu[k-1])^2 / k``) it is the exact sample variance, still without history.
     """

@@ -1,4 +1,4 @@
-"""Multivariate probabilistic collocation (MPCM), MODELS.md section 4: a public library API.
+"""Multivariate probabilistic collocation (MPCM), docs/models.md section 4: a public library API.
 
 For independent inputs a_1..a_m with densities f_p, the n_p collocation points
 of input p are the roots of its orthonormal polynomial h_p^{n_p} (three-term

@@ -1,4 +1,4 @@
-"""UKF + MPCM in an IMM for a neighbour whose maneuver switches at random (MODELS.md 5.2).
+"""UKF + MPCM in an IMM for a neighbour whose maneuver switches at random (docs/models.md 5.2).
 
 State ``(x, y, phi, v, omega)``: the neighbour's pose and the maneuver it is
 flying. Carrying the maneuver in the state is how the no-switch branch gets

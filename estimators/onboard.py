@@ -90,7 +90,7 @@ class OnboardEstimators:
         start = scn.vehicle(sysid).start
         gps_sigma = max(scn.gps.sigma_m, GPS_SIGMA_FLOOR_M)
         airspace = scn.world.airspace
-        self.torus_m = airspace.size_m if airspace.kind == "torus" else None
+        self.torus_m = airspace.torus_m
         if compiled:
             own_filter = OwnStateFilter
         else:  # imported here: filterpy brings scipy.stats, which companions need not load

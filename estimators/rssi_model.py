@@ -1,4 +1,4 @@
-"""What onboard software believes about a link's RSSI (MODELS.md section 3.2).
+"""What onboard software believes about a link's RSSI (docs/models.md section 3.2).
 
 The receiving side of UAV i pointing its antenna at ``theta_r`` towards a
 neighbour at distance d:
@@ -7,7 +7,7 @@ neighbour at distance d:
 
 with ``gamma_r`` the line of sight turned by the own side's environment shift.
 The transmitter's term ``G_peer`` is taken as the peer's peak gain: the
-decentralised assumption of MODELS.md 6.2 that the neighbour points at us
+decentralised assumption of docs/models.md 6.2 that the neighbour points at us
 optimally. The own side's ``gain_max``, ``gain_min`` and ``shift`` start at the
 datasheet values (shift 0) and are replaced by learned ones (the antenna
 control issue) through `RssiModel.learned`: every consumer (the RSSI-only and

@@ -1,4 +1,4 @@
-"""UKF building blocks (MODELS.md section 5.1) and the own-state filter's model.
+"""UKF building blocks (docs/models.md section 5.1) and the own-state filter's model.
 
 The state of every filter here starts with ``(x, y, phi)`` in the ENU plane
 (``phi`` from East, counter-clockwise). Angles cannot be averaged or subtracted
@@ -8,7 +8,7 @@ be negative: Julier's centre point) and every residual is wrapped to (-pi, pi].
 
 The own-state filter knows its own maneuver: the flight controller reports the
 speed it flies (GLOBAL_POSITION_INT vx, vy) and its turn rate (ATTITUDE), so
-the prediction is the unicycle step of MODELS.md section 1 with those inputs,
+the prediction is the unicycle step of docs/models.md section 1 with those inputs,
 and GPS (x, y) plus the compass heading (ATTITUDE yaw) update it. Its model
 (`OwnFilterModel`) has one home here; it runs in two implementations:
 `estimators.own_ukf.OwnStateUkf` (filterpy's UKF, the reference) and
@@ -65,7 +65,7 @@ def state_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def unicycle(states: np.ndarray, speed, turn_rate, dt_s: float) -> np.ndarray:
-    """The discrete dynamics of MODELS.md 1.1 for states (..., >= 3); heading wrapped."""
+    """The discrete dynamics of docs/models.md 1.1 for states (..., >= 3); heading wrapped."""
     out = np.array(states, dtype=float, copy=True)
     out[..., 0], out[..., 1], out[..., PHI] = unicycle_step(
         out[..., 0], out[..., 1], out[..., PHI], speed, turn_rate, dt_s)
@@ -81,7 +81,7 @@ def upper_cholesky(a: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class JulierPoints:
-    """The classic 2L+1 sigma-point set of MODELS.md 5.1: x, x + row k of U, x - row k,
+    """The classic 2L+1 sigma-point set of docs/models.md 5.1: x, x + row k of U, x - row k,
     U^T U = (L + kappa) P; weights kappa / (L + kappa) for x and 1 / (2 (L + kappa)) for the
     rest, the same for mean and covariance (filterpy's ``JulierSigmaPoints``, tested)."""
 
@@ -98,7 +98,7 @@ class JulierPoints:
 
 
 def julier_points(dim: int) -> JulierPoints:
-    """The set with kappa = 3 - L (MODELS.md 5.1).
+    """The set with kappa = 3 - L (docs/models.md 5.1).
 
     Sigma points are x +- columns of a matrix square root: a heading beyond pi
     is harmless there (the dynamics wrap it), so plain subtraction is used.

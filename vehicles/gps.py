@@ -1,4 +1,4 @@
-"""GPS sensor of MODELS.md section 3.1: ``z = [x, y] + w``, ``w ~ N(0, sigma^2 I)``.
+"""GPS sensor of docs/models.md section 3.1: ``z = [x, y] + w``, ``w ~ N(0, sigma^2 I)``.
 
 A denied GPS produces no fix (``None``; fix_type 0 on the wire), never a zero.
 The vertical channel gets the same sigma. Noise is drawn only when a fix is

@@ -1,4 +1,4 @@
-"""Unicycle kinematics of MODELS.md section 1 (ENU, heading from East counter-clockwise).
+"""Unicycle kinematics of docs/models.md section 1 (ENU, heading from East counter-clockwise).
 
     x[k+1]   = x[k] + v cos(phi[k]) dt
     y[k+1]   = y[k] + v sin(phi[k]) dt

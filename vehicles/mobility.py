@@ -1,4 +1,4 @@
-"""Random mobility models: the intent a UAV's autopilot is asked to fly (MODELS.md section 1).
+"""Random mobility models: the intent a UAV's autopilot is asked to fly (docs/models.md section 1).
 
 Each model is a pair of pure functions on a frozen state: ``initial(cfg, rng)``
 and ``step(cfg, state, rng, dt_s) -> (state, Maneuver)``. Draw order is fixed

@@ -1,4 +1,4 @@
-"""Antenna plates: yaw-only gimbals turned by a rate-limited motor (MODELS.md section 2).
+"""Antenna plates: yaw-only gimbals turned by a rate-limited motor (docs/models.md section 2).
 
 World-frame boresight ``theta = phi + yaw_body``; the plate rate
 ``omega_plate`` is limited to ``|omega_plate| <= omega_max``, so

@@ -1,4 +1,4 @@
-"""The scenario file (../shared/INTERFACES.md): TOML into frozen dataclasses, validated at once.
+"""The scenario file (docs/interfaces.md): TOML into frozen dataclasses, validated at once.
 
 Every process of a run reads the same resolved scenario, so the schema lives in
 the base package. `load_scenario` reads a file or a built-in name, applies

@@ -62,6 +62,12 @@ class Airspace:
     kind: str = "open"
     size_m: float = bounded(0.0, 0.0, 1e6)
 
+    @property
+    def torus_m(self) -> float | None:
+        """The side of the torus the vehicles wrap around in; None for open airspace (what
+        `comms.geometry.torus_delta` and every pairwise distance take)."""
+        return self.size_m if self.kind == "torus" else None
+
 
 @dataclass(frozen=True)
 class WorldConfig:
@@ -248,7 +254,7 @@ class Perturbation:
     """What is injected on every follower's input: u -> gain * R(phase) u, delay_s late.
 
     In the plane, with identical axes, a rotation of the acceleration vector by phase is
-    exactly the complex phase e^{j phase} of the margin theorem (MODELS.md 8.1).
+    exactly the complex phase e^{j phase} of the margin theorem (docs/models.md 8.1).
     """
 
     gain: float = bounded(1.0, 0.0, 100.0)
@@ -258,7 +264,7 @@ class Perturbation:
 
 @dataclass(frozen=True)
 class CooperativeConfig:
-    """Cooperative tracking (MODELS.md 8): followers track the leader over the live graph."""
+    """Cooperative tracking (docs/models.md 8): followers track the leader over the live graph."""
 
     leader: int = bounded(0, 0, MAX_VEHICLES)  # 0 (and no followers): no cooperative tracking
     design: str = "lqr"

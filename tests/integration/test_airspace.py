@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 
 from comms.scenario import load_scenario
-from ground.airspace import AirspaceParams, simulate
-from ground.inprocess import run_inprocess
-from ground.launcher import launch
+from ground.start import launch, run_inprocess
+from ground.studies.airspace.engine import AirspaceParams, simulate
 
 pytestmark = pytest.mark.integration
 

@@ -7,8 +7,8 @@ import re
 import pytest
 
 from comms.scenario import load_scenario
-from ground.batch import run_batch
-from ground.launcher import launch
+from ground.start import launch
+from ground.studies.batch import run_batch
 
 pytestmark = pytest.mark.integration
 

@@ -9,8 +9,7 @@ import pytest
 
 from comms.radio import free_space_dbm
 from comms.scenario import load_scenario
-from ground.inprocess import run_inprocess
-from ground.launcher import launch
+from ground.start import launch, run_inprocess
 
 pytestmark = pytest.mark.integration
 

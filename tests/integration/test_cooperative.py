@@ -17,9 +17,8 @@ import numpy as np
 import pytest
 
 from comms.scenario import load_scenario, parse_scenario, read_raw, resolve_path
-from ground.batch import numeric_leaves
-from ground.inprocess import run_inprocess
-from ground.launcher import launch
+from ground.start import launch, run_inprocess
+from ground.studies.batch import numeric_leaves
 from tests.integration.test_recording import read_by_tick
 
 pytestmark = pytest.mark.integration

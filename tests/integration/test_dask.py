@@ -14,8 +14,8 @@ import threading
 import pytest
 
 from comms.scenario import load_scenario
-from ground import cli
-from ground.batch import run_batch
+from ground.cli import main as cli
+from ground.studies.batch import run_batch
 
 pytestmark = pytest.mark.integration
 

@@ -8,8 +8,7 @@ import math
 import pytest
 
 from comms.scenario import load_scenario
-from ground.inprocess import run_inprocess
-from ground.launcher import launch
+from ground.start import launch, run_inprocess
 
 pytestmark = pytest.mark.integration
 

@@ -72,7 +72,7 @@ def fuzz_through_the_ground_station_port(tmp_path, fuzz_ticks: int):
     import socket
 
     from comms.scenario import load_scenario
-    from ground.launcher import LiveRun
+    from ground.live.launcher import LiveRun
 
     duration = fuzz_ticks * 0.1 + 5.0
     scn = load_scenario("swarm_small", (f"run.duration_s={duration}", "run.mode=realtime",

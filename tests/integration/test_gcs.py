@@ -10,7 +10,7 @@ import time
 import pytest
 
 from comms.scenario import load_scenario
-from ground.launcher import launch
+from ground.start import launch
 
 pytestmark = pytest.mark.integration
 
@@ -167,7 +167,7 @@ def test_standalone_bridge_joins_a_running_swarm(tmp_path):
     try:
         deadline = time.monotonic() + 30
         assert ticking.wait(30)  # running: bus.json was written before the first tick
-        bridge = subprocess.Popen([sys.executable, "-m", "ground.cli", "bridge", str(tmp_path),
+        bridge = subprocess.Popen([sys.executable, "-m", "ground.cli.main", "bridge", str(tmp_path),
                                    "--gcs", f"udp:127.0.0.1:{port}", "--per-vehicle"],
                                   stdout=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
         assert "bridging" in bridge.stdout.readline()

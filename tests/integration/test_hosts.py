@@ -18,8 +18,8 @@ import tomli_w
 
 from comms.bus import BusConfig, ZenohBus
 from comms.scenario import read_raw, resolve_path
-from ground.certs import make_certs
-from ground.inprocess import run_inprocess
+from ground.live.certs import make_certs
+from ground.start import run_inprocess
 from tests.netns import A_ADDR, NetnsUnavailable, ip, kill_all, two_hosts
 
 pytestmark = pytest.mark.integration
@@ -151,7 +151,7 @@ def free_loopback_port() -> int:
 
 def launch_with_loopback_agent(scn, name: str, port: int, tmp_path: Path):
     """``scn`` launched here, with agent ``name`` on this host (plain TCP on loopback)."""
-    from ground.launcher import launch
+    from ground.start import launch
 
     agent = subprocess.Popen([SWARMLINK, "agent", "--connect", f"tcp/127.0.0.1:{port}", "--name",
                               name, "--logs", str(tmp_path / "agent-logs"), "--join-timeout-s",

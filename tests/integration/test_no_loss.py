@@ -13,13 +13,15 @@ import psutil
 import pytest
 
 from comms.scenario import load_scenario
-from ground.launcher import LiveRun, launch
+from ground.live.launcher import LiveRun
+from ground.start import launch
 
 pytestmark = pytest.mark.integration
 
 
 def start_cli(out, *overrides: str) -> subprocess.Popen:
-    argv = [sys.executable, "-m", "ground.cli", "run", "swarm_small", "--quiet", "--out", str(out)]
+    argv = [sys.executable, "-m", "ground.cli.main", "run", "swarm_small", "--quiet",
+            "--out", str(out)]
     for o in overrides:
         argv += ["--set", o]
     return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from comms.scenario import load_scenario
-from ground.launcher import RECORDER_DRAIN_S, LiveRun, launch
+from ground.live.launcher import RECORDER_DRAIN_S, LiveRun
+from ground.start import launch
 
 pytestmark = pytest.mark.integration
 
@@ -85,7 +86,7 @@ def test_a_links_rssi_series_is_what_metrics_summarises(recorded):
 
 def test_the_recording_is_complete_after_sigint(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "ground.cli", "run", "acda_pair", "--duration-s", "3000",
+    cmd = [sys.executable, "-m", "ground.cli.main", "run", "acda_pair", "--duration-s", "3000",
            "--out", str(out), "--mode", "realtime"]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
                             stdin=subprocess.DEVNULL, env=ENV)

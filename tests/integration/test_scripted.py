@@ -9,8 +9,8 @@ import pytest
 
 from comms.dialect import swarmlink as mav
 from comms.scenario import load_scenario
-from ground.cli import main
-from ground.inprocess import InProcessRun
+from ground.cli.main import main
+from ground.run.inprocess import InProcessRun
 
 pytestmark = pytest.mark.integration
 
@@ -113,7 +113,7 @@ def test_swarmlink_test_over_the_builtins_passes_and_writes_junit(tmp_path, caps
 
 
 def test_freeze_and_pause_actions_in_both_runners(tmp_path):
-    from ground.launcher import launch
+    from ground.start import launch
 
     scn = load_scenario("swarm_small", (
         "run.duration_s=6", "run.ack_timeout_s=1.0",

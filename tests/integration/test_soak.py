@@ -22,7 +22,7 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 
 def soak(out, scenario: str, duration_s: float, *overrides: str) -> dict:
-    argv = [sys.executable, "-m", "ground.cli", "run", scenario, "--quiet", "--out", str(out),
+    argv = [sys.executable, "-m", "ground.cli.main", "run", scenario, "--quiet", "--out", str(out),
             "--duration-s", str(duration_s), "--set", "expect=[]"]
     for o in overrides:
         argv += ["--set", o]
@@ -37,7 +37,7 @@ def soak(out, scenario: str, duration_s: float, *overrides: str) -> dict:
         while not done.wait(2.0):
             t += 2.0
             try:
-                rec = [c for c in launcher.children() if "ground.rerun_node" in " ".join(
+                rec = [c for c in launcher.children() if "ground.rerun.node" in " ".join(
                     c.cmdline())]
                 samples.append((t, launcher.memory_info().rss,
                                 rec[0].memory_info().rss if rec else 0))

@@ -18,7 +18,7 @@ from scipy import stats
 
 from comms.scenario import load_scenario
 from comms.scenario.generate import shifted_pair
-from ground.inprocess import run_inprocess
+from ground.start import run_inprocess
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 

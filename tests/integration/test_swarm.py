@@ -13,9 +13,8 @@ import psutil
 import pytest
 
 from comms.scenario import load_scenario
-from ground.batch import numeric_leaves
-from ground.inprocess import run_inprocess
-from ground.launcher import launch
+from ground.start import launch, run_inprocess
+from ground.studies.batch import numeric_leaves
 
 pytestmark = pytest.mark.integration
 
@@ -119,7 +118,7 @@ def test_nothing_listens_beyond_loopback(tmp_path):
 def test_sigint_to_the_launcher_ends_every_child_within_5_s(tmp_path):
     """Every node, the recorder and the fork server (whose forks the nodes are) are gone."""
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "ground.cli", "run", "swarm_small", "--duration-s", "3000",
+    cmd = [sys.executable, "-m", "ground.cli.main", "run", "swarm_small", "--duration-s", "3000",
            "--out", str(out), "--mode", "realtime"]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                             stdin=subprocess.DEVNULL)
@@ -134,11 +133,11 @@ def test_sigint_to_the_launcher_ends_every_child_within_5_s(tmp_path):
     try:
         assert started.wait(60), "the run never started"
         children = psutil.Process(proc.pid).children(recursive=True)
-        from ground.nodes import node_specs
+        from ground.run.nodes import node_specs
 
         # the launcher's one child is the fork server; every node is a fork of it
         server = [c for c in children if c.ppid() == proc.pid]
-        assert len(server) == 1 and "ground.forkserver" in " ".join(server[0].cmdline())
+        assert len(server) == 1 and "ground.live.forkserver" in " ".join(server[0].cmdline())
         nodes = node_specs(load_scenario("swarm_small"))  # vehicles, companions, the channel
         forks = [c for c in children if c.ppid() == server[0].pid]
         assert len(forks) == len(children) - 1 == len(nodes) + 1  # and the Rerun recorder

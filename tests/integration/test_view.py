@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from comms.scenario import load_scenario
-from ground import cli
-from ground.launcher import launch
-from ground.rerun_style import uav_colour
+from ground.cli import main as cli
+from ground.rerun.style import uav_colour
+from ground.start import launch
 
 ICDS = glob.glob("/usr/share/vulkan/icd.d/*.json") + glob.glob("/etc/vulkan/icd.d/*.json")
 pytestmark = [

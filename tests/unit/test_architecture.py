@@ -1,4 +1,4 @@
-"""The architecture DESIGN.md draws, checked on the source: no import runs back up the
+"""The architecture docs/architecture.md draws, checked on the source: no import runs back up the
 package order, and onboard code (estimators, controllers) never reaches simulation truth."""
 
 from __future__ import annotations
@@ -61,3 +61,73 @@ def test_the_rules_see_a_violation():
     tree = ast.parse("from comms.truth import decode_truth\nx = keys.truth(1)\n")
     assert "comms.truth" in imported(tree)
     assert any(isinstance(n, ast.Attribute) and n.attr == "truth" for n in ast.walk(tree))
+
+
+def module_graph(root: Path = ROOT) -> dict[str, set[str]]:
+    """Every module of ours (dotted name) and the modules of ours it imports, at any depth
+    of its code (a function-level import is an edge too: it is how a circle hides)."""
+    paths = {}
+    for package in ALLOWED:
+        for path in sorted((root / package).rglob("*.py")):
+            if "dialect" in path.parts:
+                continue
+            parts = path.relative_to(root).with_suffix("").parts
+            paths[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    graph = {}
+    for name, path in paths.items():
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                edges |= {a.name for a in node.names if a.name in paths}
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                subs = {f"{node.module}.{a.name}" for a in node.names} & set(paths)
+                edges |= subs or ({node.module} & set(paths))
+        graph[name] = edges - {name}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_circle_between_modules():
+    found = cycles(module_graph())
+    assert found == [], "import circles:\n" + "\n".join(" <-> ".join(c) for c in found)
+
+
+def test_the_circle_check_finds_a_circle_through_a_function_level_import(tmp_path):
+    (tmp_path / "ground").mkdir()
+    (tmp_path / "ground" / "__init__.py").write_text("")
+    (tmp_path / "ground" / "a.py").write_text("from ground.b import x\n")
+    (tmp_path / "ground" / "b.py").write_text("def x():\n    from ground import c\n")
+    (tmp_path / "ground" / "c.py").write_text("import ground.a\n")
+    for package in set(ALLOWED) - {"ground"}:
+        (tmp_path / package).mkdir()
+    assert cycles(module_graph(tmp_path)) == [["ground.a", "ground.b", "ground.c"]]

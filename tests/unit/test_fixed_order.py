@@ -34,7 +34,7 @@ CHECKED = {
     "controllers/formation.py": ("FollowerControl", "gains"),
     "controllers/cooperative.py": ("lqr_gain", "care", "_r_inv_bt_p", "margins"),
     "estimators/mpcm.py": ("tridiagonal_eigen", "Input", "Uniform", "Normal", "collocate"),
-    "ground/tracks.py": ("nees_of",),
+    "ground/record/tracks.py": ("nees_of",),
 }
 BLAS_CALLS = {"dot", "vdot", "inner", "outer", "matmul", "tensordot", "kron", "linalg",
               "optimize"}

@@ -1,7 +1,8 @@
 """One home per piece of maths (the house-in-order issue): a second helper fails this test.
 
-Angle wrapping lives in `comms.angles.wrap_angle`; torus differences and the
-unicycle step in `comms.geometry`; free-space loss in `comms.radio`; truth
+Angle wrapping lives in `comms.angles.wrap_angle`; torus differences, pairwise
+differences and pair indices and the unicycle step in `comms.geometry`; the torus's
+side (None for open airspace) in `Airspace.torus_m`; free-space loss in `comms.radio`; truth
 decoding in `comms.truth`. The patterns below are the shapes the copies that
 were removed had; a new module that writes one of them again fails here.
 """
@@ -23,8 +24,14 @@ RULES = {
                               r"|def wrap(_pi|_to_pi|_angle)\b"), "comms/angles.py"),
     "torus difference": (re.compile(r"\b(\w+) \* np\.(round|rint)\([^)]*/ \1\)"
                                     r"|% (box|size)\w* - (box|size)\w* / 2"
+                                    r"|\+ (\w+) / 2\.?0?\) % \5 - \5 / 2"
                                     r"|math\.remainder\([^,]+, (b|box\w*|size\w*)\)"),
                          "comms/geometry.py"),
+    "pairwise differences": (re.compile(r"torus_delta\(\w+\[[^\]]+\] - \w+\[[^\]]+\]"
+                                        r"|np\.triu_indices\("),
+                             "comms/geometry.py"),
+    "the torus's side": (re.compile(r"kind == \"torus\" else None"),
+                         "comms/scenario/records.py"),
     "free-space loss": (re.compile(r"log10\(4\.0 \* math\.pi\)|/ \(4\.0 \* math\.pi\)"),
                         "comms/radio.py"),
     "truth decoding": (re.compile(r"MAVLINK_MSG_ID_SWARM_TRUTH\b|== \"SWARM_TRUTH\""),
@@ -55,7 +62,12 @@ def test_the_rules_catch_the_copies_that_were_removed():
                               "def wrap_pi(angle_rad):"],
                "torus difference": ["d -= b * np.round(d / b)",
                                     "dx = (dx + box / 2) % box - box / 2",
+                                    "dx, dy = (dx + b / 2) % b - b / 2, (dy + b / 2) % b - b / 2",
                                     "ex = math.remainder(ex, b)"],
+               "pairwise differences": ["dx = torus_delta(xy[None, :, 0] - xy[:, None, 0], box_m)",
+                                        "return (torus_delta(x[:, None, :] - x[:, :, None], b),",
+                                        "return np.triu_indices(n, 1)"],
+               "the torus's side": ['box = a.size_m if a.kind == "torus" else None'],
                "free-space loss": ["p = tx - 20.0 * math.log10(4.0 * math.pi)"],
                "truth decoding": ['if msg.get_type() == "SWARM_TRUTH":']}
     for what, lines in removed.items():

@@ -9,7 +9,7 @@ import pytest
 from comms.bus import BusConfig, MemoryBus, ZenohBus, key_matches, zenoh_config
 from comms.keys import Keys
 from comms.lockstep import ClockMessage, Mode, Phase, decode_stamp, encode_stamp, expected_stamp
-from ground.launcher import endpoint, free_port
+from ground.live.launcher import endpoint, free_port
 
 
 @pytest.mark.parametrize("expr,key,ok", [

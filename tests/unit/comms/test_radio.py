@@ -1,4 +1,4 @@
-"""The radio model of MODELS.md section 3.2 against its closed forms and a scalar reference."""
+"""The radio model of docs/models.md section 3.2 against its closed forms and a scalar reference."""
 
 from __future__ import annotations
 

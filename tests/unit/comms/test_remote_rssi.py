@@ -6,7 +6,7 @@ from __future__ import annotations
 from comms.codec import frames
 from comms.keys import Keys
 from comms.scenario import load_scenario
-from ground.inprocess import PREFIX, InProcessRun
+from ground.run.inprocess import PREFIX, InProcessRun
 
 
 def test_each_transmitter_gets_its_neighbours_reading_when_the_reverse_link_delivered():

@@ -16,7 +16,7 @@ from comms.scenario import (
     load_scenario,
     parse_scenario,
 )
-from ground.cli import main
+from ground.cli.main import main
 from tests.conftest import BASE
 
 

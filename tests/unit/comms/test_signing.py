@@ -92,7 +92,7 @@ def test_bad_keys_are_refused_at_validation():
 
 def test_with_a_key_every_sender_of_the_swarm_signs_scripts_and_companions_included():
     from comms.scenario import load_scenario
-    from ground.inprocess import InProcessRun
+    from ground.run.inprocess import InProcessRun
 
     run = InProcessRun(load_scenario("scripted_swarm", (f"gcs.signing_key='{KEY_HEX}'",)))
     res = run.run_all()

@@ -1,4 +1,4 @@
-"""Sense-and-avoid decisions on hand-made geometries (MODELS.md section 7)."""
+"""Sense-and-avoid decisions on hand-made geometries (docs/models.md section 7)."""
 
 from __future__ import annotations
 

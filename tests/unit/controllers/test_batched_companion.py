@@ -31,8 +31,8 @@ from comms.keys import Keys, companion_node
 from comms.scenario import load_scenario
 from comms.scenario.generate import ring
 from controllers.node import CompanionNode
-from ground.inprocess import PREFIX
-from ground.replay import record_inputs, replay
+from ground.run.inprocess import PREFIX
+from ground.run.replay import record_inputs, replay
 
 TOL = {"x": 5e-6, "P": 5e-6, "means": 5e-6, "covs": 5e-6, "mu": 5e-6, "policy": 1e-3,
        "value": 3e-3, "sweeps": 0.0, "model": 5e-3}

@@ -1,4 +1,4 @@
-"""Local LQR cooperative tracking (MODELS.md 8.1): gains, lambda_R, margins, the theorem."""
+"""Local LQR cooperative tracking (docs/models.md 8.1): gains, lambda_R, margins, the theorem."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The graphical game of MODELS.md 8.2: per-agent Riccati solutions, distributed gains,
+"""The graphical game of docs/models.md 8.2: per-agent Riccati solutions, distributed gains,
 cross-weights, and a network that synchronises."""
 
 from __future__ import annotations

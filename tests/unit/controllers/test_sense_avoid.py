@@ -7,7 +7,7 @@ import csv
 import numpy as np
 
 from controllers.sense_avoid import SenseAndAvoid
-from ground.inprocess import InProcessRun
+from ground.run.inprocess import InProcessRun
 from tests.conftest import make_scenario
 
 RNG = np.random.default_rng(0)

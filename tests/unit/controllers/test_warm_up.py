@@ -12,7 +12,7 @@ from comms.scenario import load_scenario
 from controllers import node as companion
 from controllers import pointing_bank
 from estimators import neighbour_bank, own_filter
-from ground.replay import record_inputs
+from ground.run.replay import record_inputs
 
 
 def signatures() -> dict[str, list]:

@@ -12,8 +12,8 @@ import pytest
 from comms.scenario import load_scenario
 from estimators.mpcm import Uniform, collocate
 from estimators.neighbour import ManeuverPrior, maneuver_grid
-from ground.cli import main
-from ground.inprocess import InProcessRun
+from ground.cli.main import main
+from ground.run.inprocess import InProcessRun
 
 KEY = "ab" * 32
 

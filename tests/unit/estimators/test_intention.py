@@ -1,4 +1,4 @@
-"""Online intention estimation on a 10-minute smooth-turn run (MODELS.md 5.3)."""
+"""Online intention estimation on a 10-minute smooth-turn run (docs/models.md 5.3)."""
 
 from __future__ import annotations
 

@@ -7,8 +7,8 @@ import math
 import pytest
 from scipy import integrate
 
-from ground import airspace_theory as th
-from ground.airspace import AirspaceParams, simulate
+from ground.studies.airspace import theory as th
+from ground.studies.airspace.engine import AirspaceParams, simulate
 
 B = 20.0
 

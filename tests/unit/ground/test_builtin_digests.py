@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from comms.scenario import builtin_names, load_scenario
-from ground.inprocess import InProcessRun
+from ground.run.inprocess import InProcessRun
 
 STORED = Path(__file__).resolve().parents[2] / "data" / "builtin_digests.json"
 FILES = ("truth.csv", "plates.csv", "estimates.csv")

@@ -7,7 +7,7 @@ import stat
 import pytest
 from cryptography import x509
 
-from ground import cli
+from ground.cli import main as cli
 
 
 def test_certs_make_a_ca_the_router_and_each_agent(tmp_path, capsys):

@@ -9,8 +9,8 @@ import socket
 
 import pytest
 
-from ground import cli
-from ground.inputs import BadInput, output_folder
+from ground.cli import main as cli
+from ground.cli.inputs import BadInput, output_folder
 
 
 def run_cli(capsys, *argv: str) -> tuple[int, list[str]]:

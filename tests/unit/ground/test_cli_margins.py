@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from ground import cli
+from ground.cli import main as cli
 
 
 def test_json_of_a_tree_pinned_at_its_root(capsys):

@@ -41,7 +41,7 @@ class Consumer:
 
 
 def make_master(bus, participants, ticks, **kw):
-    from ground.clock import Master
+    from ground.live.clock import Master
 
     return Master(bus, KEYS, {p.name: p.phases for p in participants}, dt_s=0.1, ticks=ticks,
                   mode=kw.pop("mode", Mode.LOCKSTEP), ack_timeout_s=kw.pop("ack_timeout_s", 1.0),

@@ -7,7 +7,7 @@ import signal
 import psutil
 import pytest
 
-from ground.children import ForkServer, NodeProcess, wait_stopped
+from ground.live.processes import ForkServer, NodeProcess, wait_stopped
 
 PROBE = "tests.unit.ground.forkserver_probe"
 

@@ -11,9 +11,9 @@ from comms.keys import Keys
 from comms.lockstep import Mode, decode_stamp
 from comms.scenario import load_scenario
 from comms.shell import NodeShell
-from ground.clock import Master
-from ground.inprocess import PREFIX, InProcessRun
-from ground.nodes import node_specs
+from ground.live.clock import Master
+from ground.run.inprocess import PREFIX, InProcessRun
+from ground.run.nodes import node_specs
 
 
 @pytest.mark.parametrize("name", ["acda_pair", "airspace_rd"])  # antennas; sense-and-avoid

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ground.outputs import csv_stream, format_row
+from ground.record.outputs import csv_stream, format_row
 
 
 def sorted_at_the_end(columns, rows) -> str:
@@ -44,7 +44,7 @@ def test_final_rows_are_on_disk_before_the_close(tmp_path):
 def test_events_streamed_in_the_order_a_stable_sort_by_time_gives(tmp_path):
     import json
 
-    from ground.outputs import events_stream
+    from ground.record.outputs import events_stream
 
     rng = np.random.default_rng(9)
     stream, events = events_stream(tmp_path / "events.jsonl", window_s=1.0), []

@@ -12,7 +12,7 @@ import pytest
 from comms.codec import Encoder
 from comms.dialect import swarmlink as mav
 from comms.keys import Keys
-from ground.recorder import Recorder
+from ground.record.recorder import Recorder
 from tests.conftest import make_scenario
 
 KEYS = Keys("t")
@@ -51,7 +51,7 @@ def test_rows_collisions_losses_and_metrics_from_truth_alone(tmp_path):
 
 
 def test_nees_of_a_batch_equals_each_alone_and_a_solve_and_a_singular_covariance_is_inf():
-    from ground.tracks import nees_of
+    from ground.record.tracks import nees_of
 
     rng = np.random.default_rng(9)
     errors, covs, expected = [], [], []

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
-from ground.rerun_columns import ColumnBatcher, packed, sim_time
+from ground.rerun.columns import ColumnBatcher, packed, sim_time
 
 
 def test_sim_times_round_as_reruns_own_conversion_of_float_seconds():

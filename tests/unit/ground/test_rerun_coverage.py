@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ground.rerun_coverage import Coverage, ranges
+from ground.rerun.coverage import Coverage, ranges
 
 
 def test_ranges_compress_runs():

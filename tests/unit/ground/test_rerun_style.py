@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from comms.scenario import load_scenario
-from ground.rerun_style import (
+from ground.rerun.style import (
     GPS_DENIED,
     PALETTE,
     break_at_wraps,

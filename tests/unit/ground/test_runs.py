@@ -7,8 +7,9 @@ import math
 import pytest
 
 from comms.scenario import load_scenario
-from ground.batch import mean_ci95, numeric_leaves, run_batch
-from ground.inprocess import InProcessRun, run_inprocess
+from ground.run.inprocess import InProcessRun
+from ground.start import run_inprocess
+from ground.studies.batch import mean_ci95, numeric_leaves, run_batch
 from tests.conftest import make_scenario
 
 

@@ -1,4 +1,4 @@
-"""Statistics of the mobility models, kinematics and plates (MODELS.md sections 1-2)."""
+"""Statistics of the mobility models, kinematics and plates (docs/models.md sections 1-2)."""
 
 from __future__ import annotations
 

@@ -1,0 +1,392 @@
+"""The ``swarmlink`` command line (docs/interfaces.md).
+
+Exit codes: 0 success, 1 the run failed or was interrupted, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from comms.scenario import (
+    ScenarioError,
+    builtin_names,
+    load_scenario,
+    read_raw,
+    resolve_path,
+)
+from controllers.implementation import batched_by_default
+from ground import GroundError
+from ground.cli.inputs import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_OK,
+    BadInput,
+    output_folder,
+    router_reachable,
+    udp_endpoint,
+)
+from ground.cli.tools import (
+    cmd_agent,
+    cmd_airspace,
+    cmd_bridge,
+    cmd_certs,
+    cmd_margins,
+    cmd_view,
+)
+
+MAX_ERRORS_SHOWN = 20  # a scenario with thousands of errors prints these, then "and N more"
+
+log = logging.getLogger("swarmlink")
+
+
+def _load(args) -> object:
+    overrides = list(getattr(args, "set", None) or [])
+    if getattr(args, "mode", None):
+        overrides.append(f"run.mode={args.mode}")
+    if getattr(args, "duration_s", None) is not None:
+        overrides.append(f"run.duration_s={args.duration_s}")
+    for item in (h.strip() for h in (getattr(args, "hosts", None) or "").split(",")):
+        if not item:
+            continue
+        name, eq, sysids = item.partition("=")
+        if not eq or not name.strip():
+            raise BadInput(f"--hosts: expected NAME=SYSIDS such as b=17-32, found {item!r}")
+        overrides.append(f'hosts.{name.strip()}.sysids="{sysids.strip()}"')
+    return load_scenario(args.scenario, tuple(overrides), seed=getattr(args, "seed", None))
+
+
+def _out_dir(args, name: str) -> Path:
+    """The checked, empty output folder: ``--out`` or ``runs/<name>-<UTC time>`` (made now)."""
+    overwrite = getattr(args, "overwrite", False)
+    if args.out is not None:
+        return output_folder(args.out, overwrite)
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    base = Path("runs") / f"{name}-{stamp}"
+    path, n = base, 1
+    while path.exists():  # two runs in the same second
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return output_folder(str(path))
+
+
+def _point_latest(out_dir: Path) -> None:
+    latest = out_dir.parent / "latest"
+    try:
+        if latest.is_symlink() or latest.exists():
+            latest.unlink()
+        latest.symlink_to(out_dir.name)
+    except OSError as exc:
+        log.warning("could not point %s at %s: %s", latest, out_dir, exc)
+
+
+def _summary(metrics: dict) -> str:
+    rows = [("vehicle", "lost", "distance_m", "mean_speed_mps", "gps_fix_ratio", "telemetry")]
+    for sysid, v in metrics["vehicles"].items():
+        frames = metrics.get("telemetry", {}).get(sysid, {}).get("frames", 0)
+        rows.append((sysid, "yes" if v["lost"] else "no", f"{v['distance_m']:.1f}",
+                     f"{v['mean_speed_mps']:.2f}", f"{v['gps_fix_ratio']:.3f}", str(frames)))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    head = (f"{metrics['scenario']} seed {metrics['seed']} {metrics['mode']}: "
+            f"{metrics['ticks']} ticks, {metrics['sim_s']:.1f} s sim in "
+            f"{metrics['wall_s']:.2f} s wall (RTF {metrics['real_time_factor']:.1f}x)")
+    return "\n".join([head, *lines, *_cooperative_summary(metrics)])
+
+
+def _cooperative_summary(metrics: dict) -> list[str]:
+    coop = metrics.get("cooperative")
+    if coop is None:
+        return []
+    fmt = "{:.2f}".format
+    errors = ", ".join(f"{s}: {fmt(f['mean_error_m'])}/{fmt(f['max_error_m'])}/"
+                       f"{fmt(f['final_error_m'])}" for s, f in coop["followers"].items()
+                       if f["samples"])
+    lam = coop["lambda_r"]
+    ratio = coop["margin_guaranteed_ratio"]
+    return [f"formation ({coop['design']}, leader {coop['leader']}) error mean/max/final m: "
+            f"{errors}",
+            f"live graph: lambda_R mean {fmt(lam['mean'] or 0.0)} min {fmt(lam['min'] or 0.0)}"
+            f"; margin guaranteed {100 * (ratio or 0.0):.0f} % of the time, no spanning tree "
+            f"{coop['no_spanning_tree_s']:.1f} s"]
+
+
+def cmd_run(args) -> int:
+    from ground.live.launcher import LaunchError
+    from ground.start import launch
+
+    scn = _load(args)
+    gcs = udp_endpoint(args.gcs) if args.gcs is not None else None
+    router_reachable(scn.bus.zenoh_connect)
+    out_dir = _out_dir(args, scn.run.name)
+    stop = threading.Event()  # from here on, a signal ends the run with a complete folder
+
+    def on_signal(signum, _frame):
+        log.warning("signal %d: stopping the run", signum)
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        result = launch(scn, out_dir, show_progress=not args.quiet, stop=stop,
+                        viewer=args.viewer, gcs=gcs, gcs_per_vehicle=args.gcs_per_vehicle)
+    except LaunchError as exc:
+        print(f"swarmlink run: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    if not args.out:
+        _point_latest(out_dir)
+    print(_summary(result.metrics))
+    for o in result.metrics.get("expectations", []):
+        print(f"{'ok  ' if o['passed'] else 'FAIL'} {o['expect']}: found {o['found']!r}")
+    for name in result.lost:
+        host = scn.host_of(name)
+        where = out_dir / "logs" / f"{name}.log" if host is None else \
+            f"its log on agent {host}'s host"
+        print(f"lost: {name} (see {where})")
+    print(f"output: {out_dir}")
+    return result.exit_code
+
+
+def cmd_check(args) -> int:
+    from ground.cli.inputs import scenario_warnings
+
+    scn = _load(args)
+    print(f"{scn.source}: ok ({len(scn.vehicles)} vehicles, {scn.run.ticks} ticks)")
+    for line in scenario_warnings(scn):
+        print(f"{scn.source}: warning: {line}", file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_scenarios(_args) -> int:
+    for name in builtin_names():
+        path = resolve_path(name)
+        first = path.read_text().splitlines()[0].lstrip("# ").strip()
+        raw = read_raw(path)
+        print(f"{name:<16} {len(raw.get('vehicle', []))} UAVs  {first}")
+    return EXIT_OK
+
+
+def _at_least(option: str, value: int, minimum: int, maximum: int | None = None) -> None:
+    if value < minimum or (maximum is not None and value > maximum):
+        upper = f" and at most {maximum}" if maximum is not None else ""
+        raise BadInput(f"{option}: expected a whole number of at least {minimum}{upper}, "
+                       f"found {value}")
+
+
+def cmd_batch(args) -> int:
+    from ground.studies.batch import run_batch
+
+    _at_least("--runs", args.runs, 1, 100_000)
+    _at_least("--jobs", args.jobs, 1, 256)
+    from ground.studies.sweep import check_scheduler, stderr_progress
+
+    scheduler = check_scheduler(args.scheduler) if args.scheduler else None
+    scn = _load(args)
+    out_dir = _out_dir(args, f"{scn.run.name}-batch")
+    summary = run_batch(scn, args.runs, jobs=args.jobs, out_dir=out_dir, scheduler=scheduler,
+                        progress=None if args.quiet else stderr_progress("batch"))
+    print(summary.table())
+    print(f"output: {out_dir / 'batch.json'}")
+    return EXIT_OK
+
+
+def cmd_test(args) -> int:
+    from ground.testing.scenario_tests import collect, junit, run_all, table
+
+    scenarios = collect(args.targets)
+    if not scenarios:
+        print("swarmlink test: no scenario with [[expect]] found in "
+              + ", ".join(args.targets), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    _at_least("--jobs", args.jobs, 1, 256)
+    out = _out_dir(args, "test")
+    results = run_all(scenarios, out, inprocess=args.inprocess, jobs=args.jobs)
+    print(table(results))
+    if args.junit:
+        junit(results, Path(args.junit))
+        print(f"wrote {args.junit}")
+    return EXIT_OK if all(r.passed for r in results) else EXIT_FAILED
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="swarmlink", description=__doc__.splitlines()[0])
+    p.add_argument("-v", "--verbose", action="store_true")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def scenario_args(sp, run_options: bool = True):
+        sp.add_argument("scenario", help="a TOML file or a built-in scenario name")
+        sp.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
+                        help="override a scenario value (repeatable)")
+        if run_options:
+            sp.add_argument("--seed", type=int)
+            out_options(sp)
+
+    def out_options(sp, default: str = "runs/<name>-<UTC time>"):
+        sp.add_argument("--out", help=f"output folder (default {default}); must be new or empty")
+        sp.add_argument("--overwrite", action="store_true",
+                        help="clear --out first (only a previous swarmlink output)")
+
+    run = sub.add_parser("run", help="launch the multi-process co-simulation")
+    scenario_args(run)
+    run.add_argument("--mode", choices=("lockstep", "realtime"))
+    run.add_argument("--duration-s", type=float, dest="duration_s")
+    run.add_argument("--quiet", action="store_true", help="no progress line")
+    run.add_argument("--hosts", metavar="NAME=SYSIDS[,NAME=SYSIDS]",
+                     help="run those vehicles and their companions on agent NAME "
+                          "(`swarmlink agent --name NAME` on that host; see [hosts])")
+    run.add_argument("--viewer", action="store_true",
+                     help="also stream the recording to a Rerun viewer it spawns")
+    run.add_argument("--gcs", metavar="udp:HOST:PORT",
+                     help="send every vehicle's MAVLink there "
+                          "(QGroundControl: udp:127.0.0.1:14550)")
+    run.add_argument("--gcs-per-vehicle", action="store_true", dest="gcs_per_vehicle",
+                     help="one local UDP port per vehicle instead of one for all")
+    run.set_defaults(func=cmd_run)
+
+    check = sub.add_parser("check", help="validate a scenario only")
+    scenario_args(check, run_options=False)
+    check.set_defaults(func=cmd_check)
+
+    scen = sub.add_parser("scenarios", help="list the built-in scenarios")
+    scen.set_defaults(func=cmd_scenarios)
+
+    batch = sub.add_parser("batch", help="repeat a scenario in-process over N seeds")
+    scenario_args(batch)
+    batch.add_argument("--runs", type=int, required=True)
+    batch.add_argument("--jobs", type=int, default=1, help="local processes")
+    batch.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                       help="run on this Dask distributed scheduler's workers instead")
+    batch.add_argument("--quiet", action="store_true", help="no progress lines")
+    batch.set_defaults(func=cmd_batch)
+    test = sub.add_parser("test", help="run scenarios with expectations, report pass/fail")
+    test.add_argument("targets", nargs="+", metavar="PATH_OR_NAME",
+                      help="scenario files, folders of them, built-in names, or 'builtins'")
+    test.add_argument("--jobs", type=int, default=1)
+    test.add_argument("--junit", help="write JUnit XML here")
+    test.add_argument("--inprocess", action="store_true", help="run without processes")
+    out_options(test, "runs/test-<UTC time>")
+    test.set_defaults(func=cmd_test)
+
+    bridge = sub.add_parser("bridge", help="connect ground stations to a running swarm")
+    bridge.add_argument("run", help="the output folder of a running `swarmlink run`")
+    bridge.add_argument("--gcs", required=True, metavar="udp:HOST:PORT")
+    bridge.add_argument("--per-vehicle", action="store_true", dest="per_vehicle")
+    bridge.set_defaults(func=cmd_bridge)
+
+    view = sub.add_parser("view", help="a run's recording in the Rerun viewer, or screenshots")
+    view.add_argument("run", help="the output folder of a `swarmlink run`")
+    view.add_argument("--web", action="store_true",
+                      help="serve the web viewer on 127.0.0.1 and print its URL")
+    view.add_argument("--screenshot", metavar="DIR",
+                      help="render PNGs headless into DIR instead of opening a window")
+    view.add_argument("--at", default="10,30", metavar="S,...",
+                      help="sim times of the screenshots, in seconds (default 10,30)")
+    view.set_defaults(func=cmd_view)
+
+    marg = sub.add_parser("margins", help="lambda_R and the stability margins of a "
+                                          "cooperative-tracking graph (docs/models.md 8.1)")
+    marg.add_argument("--edges", default="", metavar="J-I,...",
+                      help="directed edges: J-I means agent I receives J's state")
+    marg.add_argument("--pinned", default="", metavar="I,...",
+                      help="the agents that receive the leader's state")
+    marg.add_argument("--scenario", metavar="NAME|FILE",
+                      help="the designed graph of a scenario's [cooperative] section instead "
+                           "(and, with --simulate, its weights and design)")
+    marg.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                      help="override a --scenario value (repeatable)")
+    marg.add_argument("--json", action="store_true", help="one JSON object instead of text")
+    marg.add_argument("--simulate", action="store_true",
+                      help="also simulate the double-integrator network (LQR) and write "
+                           "margins.json and sync_errors.png")
+    marg.add_argument("--gain", type=float, default=1.0, help="input gain on every channel")
+    marg.add_argument("--design", choices=("lqr", "graphical_game"), default=None,
+                      help="--simulate's gains: one local LQR gain (the default), or the "
+                           "graphical game's one per agent (docs/models.md 8.2)")
+    marg.add_argument("--delay-s", type=float, default=0.0, dest="delay_s",
+                      help="input delay (s, 0-60)")
+    marg.add_argument("--t-end-s", type=float, default=30.0, dest="t_end_s")
+    marg.add_argument("--q", type=float, default=1.0, help="LQR state weight: Q = q I")
+    marg.add_argument("--r", type=float, default=1.0, help="LQR input weight: R = r I")
+    marg.add_argument("--seed", type=int, default=1, help="initial states")
+    out_options(marg, "runs/margins, replaced each time")
+    marg.set_defaults(func=cmd_margins)
+
+    agent = sub.add_parser("agent", help="on another host: run the nodes a launcher assigns")
+    agent.add_argument("--connect", required=True, metavar="tls/HOST:PORT",
+                       help="the launcher's router endpoint (its [bus] listen)")
+    agent.add_argument("--name", required=True, help="this host's name in [hosts]")
+    agent.add_argument("--certs", metavar="DIR",
+                       help="mutual TLS from DIR/ca.pem and DIR/<name>.pem, <name>.key "
+                            "(`swarmlink certs`)")
+    agent.add_argument("--logs", default="agent-logs", help="where the nodes' logs are kept")
+    agent.add_argument("--join-timeout-s", type=float, default=3600.0, dest="join_timeout_s",
+                       help="give up if no run is assigned within this long")
+    agent.add_argument("--lease-s", type=float, default=10.0, dest="lease_s",
+                       help="the transport lease: a host silent this long is lost")
+    agent.set_defaults(func=cmd_agent)
+
+    certs = sub.add_parser("certs", help="a test CA and certificates for mutual TLS")
+    certs.add_argument("dir", help="where to write ca.pem, router.pem, <agent>.pem and keys")
+    certs.add_argument("--host", default="", metavar="ADDR,...",
+                       help="addresses or names agents reach the router at (with "
+                            "localhost and 127.0.0.1)")
+    certs.add_argument("--agents", default="", metavar="NAME,...", help="one certificate each")
+    certs.add_argument("--days", type=int, default=30)
+    certs.set_defaults(func=cmd_certs)
+
+    air = sub.add_parser("airspace", help="airspace statistics: theory beside simulation")
+    air.add_argument("--protocol", default="none,stop,turn,reverse")
+    air.add_argument("--vehicles", default="2,4,6,8")
+    air.add_argument("--box-m", type=float, default=20.0, dest="box_m")
+    air.add_argument("--speed-mps", type=float, default=1.0, dest="speed_mps",
+                     help="metres per step (steps are 1 s)")
+    air.add_argument("--sense-m", type=float, default=2.0, dest="sense_m")
+    air.add_argument("--collide-m", type=float, default=1.0, dest="collide_m")
+    air.add_argument("--steps", type=int, default=200_000, help="scored steps per fleet size")
+    air.add_argument("--travel-steps", type=int, default=1, dest="travel_steps")
+    air.add_argument("--threshold", type=float, default=0.05)
+    air.add_argument("--seed", type=int, default=1)
+    air.add_argument("--jobs", type=int, default=1, help="local processes")
+    air.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                     help="run on this Dask distributed scheduler's workers instead")
+    out_options(air, "runs/airspace, replaced each time")
+    air.set_defaults(func=cmd_airspace)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse exits 2 on bad options, 0 on --help
+        return int(exc.code or 0)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        batched_by_default()  # a bad SWARMLINK_COMPANION fails here, not in every node
+    except ValueError as exc:
+        print(f"swarmlink {args.command}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        return args.func(args)
+    except ScenarioError as exc:
+        for line in exc.errors[:MAX_ERRORS_SHOWN]:
+            print(line, file=sys.stderr)
+        if len(exc.errors) > MAX_ERRORS_SHOWN:
+            print(f"and {len(exc.errors) - MAX_ERRORS_SHOWN} more", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BadInput as exc:
+        print(f"swarmlink {args.command}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except GroundError as exc:
+        print(f"swarmlink: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

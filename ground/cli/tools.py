@@ -1,0 +1,334 @@
+"""The ``swarmlink`` subcommands that are tools beside the run: airspace statistics,
+cooperative-tracking margins, and the ground-station bridge to a running swarm.
+
+Each takes the parsed arguments and returns an exit code; bad input raises
+`ground.cli.inputs.BadInput` (exit 2, one line), as in `ground.cli.main`.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from ground.cli.inputs import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_OK,
+    BadInput,
+    output_folder,
+    router_reachable,
+    udp_endpoint,
+)
+from ground.record.outputs import write_json_atomic
+
+
+def _csv(option: str, kind, text: str) -> list:
+    try:
+        return [kind(v) for v in text.split(",") if v]
+    except ValueError:
+        what = "whole numbers" if kind is int else "names"
+        raise BadInput(f"{option}: expected a comma-separated list of {what}, "
+                       f"found {text!r}") from None
+
+
+def cmd_airspace(args) -> int:
+    from controllers.avoidance import PROTOCOLS
+    from ground.studies.airspace.engine import AirspaceParams
+    from ground.studies.airspace.report import run_airspace, table, write
+
+    protocols = _csv("--protocol", str, args.protocol)
+    bad = [p for p in protocols if p not in PROTOCOLS]
+    fleet = _csv("--vehicles", int, args.vehicles)
+    errors = []
+    if not protocols:
+        errors.append(f"--protocol: expected some of {', '.join(PROTOCOLS)}, found none")
+    if fleet and max(fleet) > 10_000:
+        errors.append(f"--vehicles: expected fleet sizes <= 10000, found {max(fleet)}")
+    for name, hi in (("steps", 100_000_000), ("travel_steps", 1_000_000)):
+        value = getattr(args, name)
+        if not 1 <= value <= hi:
+            errors.append(f"--{name.replace('_', '-')}: expected a whole number in 1-{hi}, "
+                          f"found {value}")
+    if bad:
+        errors.append(f"--protocol: expected some of {', '.join(PROTOCOLS)}, found {bad}")
+    if not fleet or min(fleet) < 2:
+        errors.append(f"--vehicles: expected fleet sizes >= 2, found {args.vehicles!r}")
+    for name in ("box_m", "speed_mps", "sense_m", "collide_m"):
+        value = getattr(args, name)
+        if not 0 < value <= 1e6:  # also false for nan
+            errors.append(f"--{name.replace('_', '-')}: expected a number in (0, 1e6], "
+                          f"found {value}")
+    if not 1 <= args.jobs <= 256:
+        errors.append(f"--jobs: expected a whole number in 1-256, found {args.jobs}")
+    if not 0 < args.threshold < 1:
+        errors.append(f"--threshold: expected a probability in (0, 1), found {args.threshold}")
+    if args.collide_m >= args.sense_m:
+        errors.append(f"--collide-m: expected below --sense-m = {args.sense_m}, "
+                      f"found {args.collide_m}")
+    if errors:
+        for e in errors:
+            print(f"swarmlink airspace: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    params = AirspaceParams(box_m=args.box_m, speed_mps=args.speed_mps, sense_m=args.sense_m,
+                            collide_m=args.collide_m, steps=args.steps,
+                            travel_steps=args.travel_steps, seed=args.seed,
+                            steps_per_replica=min(args.steps, 4000),
+                            burn_in=min(1000, args.steps))
+    out = output_folder("runs/airspace", overwrite=True) if args.out is None \
+        else output_folder(args.out, args.overwrite)
+    from ground.studies.sweep import check_scheduler, stderr_progress
+
+    scheduler = check_scheduler(args.scheduler) if args.scheduler else None
+    report, results = run_airspace(protocols, fleet, params, args.threshold,
+                                   scheduler=scheduler, jobs=args.jobs,
+                                   progress=stderr_progress("airspace") if scheduler else None)
+    print(table(report))
+    for path in write(report, results, params, out):
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+def cmd_bridge(args) -> int:
+    from comms.bus import BusConfig, ZenohBus
+    from comms.keys import Keys
+    from ground.live.bridge import Bridge
+
+    gcs = udp_endpoint(args.gcs)
+    info = _bus_info(Path(args.run))
+    router_reachable((info["router"],), f"{args.run}/bus.json: router")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    keys = Keys(info["prefix"])
+    with ZenohBus(BusConfig(info["prefix"], mode="client", connect=(info["router"],))) as bus:
+        publishers: dict = {}
+
+        def send(key: str, frames: bytes) -> None:
+            if key not in publishers:
+                publishers[key] = bus.publisher(key)
+            publishers[key].put(frames)
+
+        bridge = Bridge(keys, tuple(info["sysids"]), gcs, send, per_vehicle=args.per_vehicle)
+        print(f"bridging {info['prefix']} to udp:{gcs[0]}:{gcs[1]} from 127.0.0.1 port(s) "
+              + ", ".join(map(str, bridge.ports)), flush=True)
+        try:
+            bridge.serve(bus, stop)
+        finally:
+            bridge.close()
+    return EXIT_OK
+
+
+def _bus_info(run: Path) -> dict:
+    """A running run's bus.json: its prefix, router endpoint and sysids."""
+    path = run / "bus.json"
+    try:
+        info = json.loads(path.read_text())
+    except OSError as exc:
+        raise BadInput(f"{path}: expected a running run's folder with bus.json, found "
+                       f"{exc.strerror}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BadInput(f"{path}: expected the JSON written by swarmlink run, found {exc}") \
+            from None
+    ok = (isinstance(info, dict) and isinstance(info.get("prefix"), str)
+          and isinstance(info.get("router"), str) and isinstance(info.get("sysids"), list)
+          and all(isinstance(s, int) for s in info["sysids"]))
+    if not ok:
+        raise BadInput(f"{path}: expected keys prefix (string), router (string) and sysids "
+                       f"(integers), found {json.dumps(info)[:80]}")
+    return info
+
+
+def _ids(option: str, text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise BadInput(f"{option}: expected a comma-separated list of agent ids, "
+                       f"found {text!r}") from None
+
+
+def _margins_graph(args):
+    """The graph of ``--edges``/``--pinned``, or of ``--scenario``'s [cooperative] section."""
+    from controllers.cooperative import CooperativeError, Graph
+
+    if args.scenario is not None:
+        if args.edges or args.pinned:
+            raise BadInput("--scenario: expected either a scenario or --edges/--pinned, "
+                           "found both")
+        from comms.scenario import load_scenario
+        from controllers.formation import designed_graph
+
+        scn = load_scenario(args.scenario, tuple(args.set))
+        if not scn.cooperative.enabled:
+            raise BadInput(f"--scenario: expected a scenario with a [cooperative] section, "
+                           f"found none in {scn.source}")
+        return designed_graph(scn.cooperative), scn.cooperative
+    edges = []
+    for item in (e.strip() for e in args.edges.split(",") if e.strip()):
+        parts = item.split("-")
+        if len(parts) != 2 or not all(x.strip().isdigit() for x in parts):
+            raise BadInput(f"--edges: expected J-I pairs (I receives J's state) such as 1-2, "
+                           f"found {item!r}")
+        edges.append((int(parts[0]), int(parts[1])))
+    pinned = _ids("--pinned", args.pinned)
+    if not pinned:
+        raise BadInput("--pinned: expected the agents that receive the leader's state, "
+                       "found none")
+    try:
+        return Graph.from_edges(edges, pinned), None
+    except CooperativeError as exc:
+        raise BadInput(f"--edges: {exc}") from None
+
+
+def cmd_margins(args) -> int:
+    from controllers.cooperative import margins
+
+    graph, coop = _margins_graph(args)
+    m = margins(graph)
+    if args.simulate:
+        _simulate_margins(args, graph, m, coop)
+    if args.json:
+        print(json.dumps(m.to_json(), sort_keys=True))
+        return EXIT_OK
+    eig = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" if abs(z.imag) > 1e-12 else f"{z.real:.4g}"
+                    for z in m.eigenvalues)
+    print(f"lambda_R {m.lambda_r:.6g}  spanning tree {'yes' if m.spanning_tree else 'no'}")
+    print("phase margin " + (f"+-{m.phase_margin_deg:.2f} deg" if m.phase_margin_deg is not None
+                             else "none guaranteed"))
+    print("gain margin " + (f"[{m.gain_margin_low:.4g}, inf)" if m.gain_margin_low is not None
+                            else "none guaranteed"))
+    print(f"eigenvalues of L + G: {eig}")
+    return EXIT_OK
+
+
+def _simulate_margins(args, graph, m, coop=None) -> None:
+    """Simulate the double-integrator network (Q = q I, R = r I, or a scenario's weights;
+    local LQR or the graphical game's gains) under the given gain and delay; write
+    margins.json and sync_errors.png."""
+    import numpy as np
+
+    from controllers.cooperative import (
+        CooperativeError,
+        double_integrator,
+        graphical_game,
+        lqr_gain,
+        simulate,
+    )
+
+    for name, value, ok in (("--gain", args.gain, abs(args.gain) <= 1e3),
+                            ("--delay-s", args.delay_s, 0.0 <= args.delay_s <= 60.0),
+                            ("--t-end-s", args.t_end_s, 0.0 < args.t_end_s <= 3600.0),
+                            ("--q", args.q, 0.0 < args.q <= 1e6),
+                            ("--r", args.r, 0.0 < args.r <= 1e6)):
+        if not ok:  # also false for nan
+            raise BadInput(f"{name}: expected a value in its range (see --help), found {value}")
+    a, b = double_integrator(2)
+    q, r = args.q * np.eye(4), args.r * np.eye(2)
+    design = args.design or "lqr"
+    if coop is not None:  # the scenario's weights, and its design unless --design says
+        from controllers.formation import weights
+
+        _, _, q, r = weights(coop)
+        design = args.design or coop.design
+    try:
+        k = (graphical_game(graph, a, b, q, r).gains if design == "graphical_game"
+             else lqr_gain(a, b, q, r)[0])
+    except CooperativeError as exc:
+        raise BadInput(f"--design {design}: {exc}") from None
+    out = output_folder(args.out if args.out is not None else "runs/margins",
+                        overwrite=args.out is None or args.overwrite)
+    rng = np.random.default_rng(args.seed)
+    x0 = rng.normal(0.0, 10.0, (len(graph.labels), 4))
+    run = simulate(graph, a, b, k, x0, np.array([0.0, 0.0, 2.0, -1.0]), t_end_s=args.t_end_s,
+                   gain=args.gain, delay_s=args.delay_s)
+    report = {**m.to_json(), "simulation": {
+        "design": design, "gain": args.gain, "delay_s": args.delay_s,
+        "t_end_s": args.t_end_s, "seed": args.seed,
+        "q": np.diag(q).tolist(), "r": np.diag(r).tolist(), "converged": run.converged(),
+        "final_errors": {str(a_): float(e) for a_, e in zip(graph.labels, run.errors[-1],
+                                                             strict=True)}}}
+    write_json_atomic(out / "margins.json", report)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, label in enumerate(graph.labels):
+        ax.semilogy(run.t_s, np.maximum(run.errors[:, i], 1e-12), label=f"agent {label}")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("|x_i - x_0| (m, m/s)")
+    ax.set_title(f"synchronisation error ({design}): gain {args.gain:g}, delay "
+                 f"{args.delay_s:g} s, "
+                 f"lambda_R {m.lambda_r:.3g}")
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out / "sync_errors.png", dpi=100)
+    plt.close(fig)
+    print(f"simulated {args.t_end_s:g} s: {'converged' if run.converged() else 'did not converge'}"
+          f"; wrote {out / 'margins.json'} and {out / 'sync_errors.png'}")
+
+
+def cmd_view(args) -> int:
+    from ground.rerun.view import open_viewer, parse_times, recording, screenshots
+
+    rrd, last_tick = recording(args.run)
+    if args.screenshot is None:
+        return open_viewer(rrd, args.web)
+    times = parse_times(args.at)
+    try:
+        written = screenshots(rrd, last_tick, Path(args.screenshot), times)
+    except RuntimeError as exc:
+        print(f"view: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    for path in written:
+        print(path)
+    return EXIT_OK
+
+
+def cmd_agent(args) -> int:
+    from comms.scenario.parse import ENDPOINT, is_loopback
+    from ground.live.agent import serve_agent
+
+    if ENDPOINT.fullmatch(args.connect) is None:
+        raise BadInput(f"--connect: expected a Zenoh endpoint such as tls/192.0.2.1:7447, "
+                       f"found {args.connect!r}")
+    for option, value, lo, hi in (("--lease-s", args.lease_s, 0.5, 3600.0),
+                                  ("--join-timeout-s", args.join_timeout_s, 1.0, 1e6)):
+        if not lo <= value <= hi:  # also false for nan
+            raise BadInput(f"{option}: expected {lo:g}-{hi:g} s, found {value}")
+    tls = None
+    if args.certs is not None:
+        d = Path(args.certs)
+        tls = (str(d / "ca.pem"), str(d / f"{args.name}.pem"), str(d / f"{args.name}.key"))
+        missing = [p for p in tls if not Path(p).is_file()]
+        if missing:
+            raise BadInput(f"--certs: expected {', '.join(missing)}, found no such file "
+                           f"(make them with `swarmlink certs DIR --agents {args.name}`)")
+    elif args.connect.startswith(("tls/", "quic/")):
+        raise BadInput("--certs: expected the certificates for a tls/ endpoint, found none")
+    elif not is_loopback(args.connect):
+        print(f"swarmlink agent: warning: {args.connect} is plain text off loopback",
+              file=sys.stderr)
+    import logging as _logging
+
+    _logging.getLogger().setLevel(_logging.INFO)
+    return serve_agent(args.connect, args.name, tls, Path(args.logs), args.join_timeout_s,
+                       args.lease_s)
+
+
+def cmd_certs(args) -> int:
+    from ground.live.certs import make_certs
+
+    names = [n.strip() for n in args.agents.split(",") if n.strip()]
+    bad = [n for n in names if not n.replace("-", "").replace("_", "").isalnum()
+           or n in ("ca", "router")]
+    if bad or not 1 <= args.days <= 3650:
+        raise BadInput(f"--agents/--days: expected agent names of letters, digits, '-', '_' "
+                       f"(not ca or router) and 1-3650 days, found {bad or args.days}")
+    hosts = [h.strip() for h in args.host.split(",") if h.strip()]
+    for path in make_certs(Path(args.dir), hosts, names, args.days):
+        print(path)
+    return EXIT_OK
