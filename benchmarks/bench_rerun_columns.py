@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import rerun as rr  # noqa: E402
 
 from comms.scenario import load_scenario  # noqa: E402
-from ground.rerun.node import RerunRecorder  # noqa: E402
+from ground.rerun.scene import RerunRecorder  # noqa: E402
 from ground.run.inprocess import InProcessRun  # noqa: E402
 
 

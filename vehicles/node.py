@@ -3,7 +3,7 @@
 `VehicleNode` is the participant logic, free of any bus: at each SENSE phase
 it decodes the commands that reached ``fc/rx``, applies them, integrates one
 step, and returns its telemetry (``fc/tx``) and truth (``truth``). The same
-object runs inside the process (through `comms.lockstep.NodeShell`) and in the
+object runs inside the process (through `comms.shell.NodeShell`) and in the
 in-process runner, which is why both give the same truth.
 """
 

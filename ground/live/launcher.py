@@ -1,8 +1,10 @@
 """The launcher and supervisor: one OS process per node, one clock, one output folder.
 
-`launch` opens the launcher's own bus session (a Zenoh router on a loopback
-port it picks), spawns every node as ``python -m <module>`` (spawn, never
-fork), waits until all have joined, runs the clock master, and shuts
+`LiveRun` opens the launcher's own bus session (a Zenoh router on a loopback
+port it picks), has the fork server (`ground.live.forkserver`: one process that
+imports the node modules once) fork every local node before the node opens its
+own Zenoh session (no session crosses a fork), asks agents on other hosts for
+theirs, waits until all have joined, runs the clock master, and shuts
 everything down: the stop message, then SIGTERM, then SIGKILL, within 5 s.
 It watches the children all along: a child that exits or whose liveliness
 token disappears is dropped from the barrier and reported.

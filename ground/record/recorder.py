@@ -397,6 +397,7 @@ class Recorder:
             stream.close()
 
 
-def wall_clock_fields() -> tuple[str, ...]:
-    """Fields of metrics.json that depend on the wall clock (excluded when comparing runs)."""
-    return ("wall_s", "real_time_factor", "late_acks", "late_ticks")
+#: the fields of metrics.json that depend on the wall clock, the recorder's and the
+#: launcher's (left out wherever runs are compared: digests, batch statistics, parity tests)
+WALL_CLOCK_FIELDS = ("wall_s", "real_time_factor", "startup_s", "barrier", "late_acks",
+                     "late_ticks")

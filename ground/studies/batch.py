@@ -16,7 +16,7 @@ from scipy import stats
 
 from comms.scenario import Scenario
 from ground.record.outputs import write_json_atomic
-from ground.record.recorder import wall_clock_fields
+from ground.record.recorder import WALL_CLOCK_FIELDS
 from ground.start import run_inprocess
 from ground.studies.sweep import Progress, run_map
 
@@ -26,7 +26,7 @@ def numeric_leaves(tree: Any, prefix: str = "") -> dict[str, float]:
     out: dict[str, float] = {}
     if isinstance(tree, dict):
         for key, value in tree.items():
-            if not prefix and key in wall_clock_fields():
+            if not prefix and key in WALL_CLOCK_FIELDS:
                 continue
             out.update(numeric_leaves(value, f"{prefix}.{key}" if prefix else str(key)))
     elif isinstance(tree, bool):

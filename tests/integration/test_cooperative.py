@@ -17,13 +17,14 @@ import numpy as np
 import pytest
 
 from comms.scenario import load_scenario, parse_scenario, read_raw, resolve_path
+from ground.record.recorder import WALL_CLOCK_FIELDS
 from ground.start import launch, run_inprocess
 from ground.studies.batch import numeric_leaves
 from tests.integration.test_recording import read_by_tick
 
 pytestmark = pytest.mark.integration
 
-WALL_CLOCK = ("wall_s", "real_time_factor", "startup_s", "barrier", "late_acks", "mode")
+WALL_CLOCK = (*WALL_CLOCK_FIELDS, "mode")  # and the runner
 
 
 def comparable(metrics: dict) -> dict:

@@ -13,12 +13,13 @@ import psutil
 import pytest
 
 from comms.scenario import load_scenario
+from ground.record.recorder import WALL_CLOCK_FIELDS
 from ground.start import launch, run_inprocess
 from ground.studies.batch import numeric_leaves
 
 pytestmark = pytest.mark.integration
 
-DETERMINISTIC_EXCLUDED = ("wall_s", "real_time_factor", "startup_s", "barrier", "late_acks")
+DETERMINISTIC_EXCLUDED = WALL_CLOCK_FIELDS
 
 
 def comparable(metrics: dict) -> dict:

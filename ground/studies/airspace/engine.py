@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from controllers.avoidance import STEER, STOP, decide, pair_deltas, stop_actions
+from comms.geometry import pair_deltas
+from controllers.avoidance import STEER, STOP, decide, stop_actions
 
 
 @dataclass(frozen=True)

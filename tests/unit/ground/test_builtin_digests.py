@@ -17,11 +17,12 @@ from pathlib import Path
 import pytest
 
 from comms.scenario import builtin_names, load_scenario
+from ground.record.recorder import WALL_CLOCK_FIELDS
 from ground.run.inprocess import InProcessRun
 
 STORED = Path(__file__).resolve().parents[2] / "data" / "builtin_digests.json"
 FILES = ("truth.csv", "plates.csv", "estimates.csv")
-WALL_CLOCK = ("wall_s", "real_time_factor", "startup_s", "barrier", "late_acks")
+WALL_CLOCK = WALL_CLOCK_FIELDS
 
 
 def digests(name: str, ticks: int) -> dict[str, str]:
