@@ -44,6 +44,7 @@ import numpy as np
 from scipy import linalg
 
 from comms import smallmat
+from comms.timebase import tick_at
 
 
 class CooperativeError(ValueError):
@@ -399,7 +400,7 @@ def simulate(graph: Graph, a: np.ndarray, b: np.ndarray, k: np.ndarray, x0: np.n
     e = linalg.expm(aug)
     phi, gamma = e[:nx, :nx], e[:nx, nx:]
     gains = np.broadcast_to(np.asarray(gain, dtype=float), (n,))
-    steps, lag = int(round(t_end_s / dt_s)), int(round(delay_s / dt_s))
+    steps, lag = tick_at(t_end_s, dt_s), tick_at(delay_s, dt_s)
     pending = [np.zeros((n, nu)) for _ in range(lag)]  # inputs in flight (delay)
     lg = graph.lg
     errors = np.empty((steps + 1, n))

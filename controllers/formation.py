@@ -29,8 +29,8 @@ import numpy as np
 from comms import smallmat
 from comms.geometry import torus_delta
 from comms.scenario import CooperativeConfig, Scenario
+from comms.timebase import interval_ticks, ticks_in
 from controllers.cooperative import Graph, double_integrator, graphical_game, lqr_gain
-from vehicles.gps import interval_ticks
 
 
 def designed_graph(coop: CooperativeConfig) -> Graph:
@@ -101,7 +101,7 @@ class DeliveryWindow:
 
 
 def window_ticks(scn: Scenario) -> int:
-    return max(1, int(round(scn.cooperative.window_s / scn.run.dt_s)))
+    return ticks_in(scn.cooperative.window_s, scn.run.dt_s)
 
 
 @dataclass(frozen=True)
@@ -152,7 +152,7 @@ class FollowerControl:
         phase = math.radians(p.phase_deg)
         c, s = math.cos(phase), math.sin(phase)
         self.perturb = p.gain * np.array([[c, -s], [s, c]])  # u -> gain R(phase) u
-        lag = int(round(p.delay_s / self.dt))
+        lag = ticks_in(p.delay_s, self.dt, minimum=0)
         self.in_flight: deque[np.ndarray] = deque([np.zeros(2)] * lag)
 
     def live(self, j: int) -> bool:

@@ -28,6 +28,7 @@ from comms.scenario import Scenario
 from comms.shell import node_main
 from comms.signing import Signer, parse_key
 from comms.stages import Stages
+from comms.timebase import ticks_in
 from controllers import pointing_bank, wire
 from controllers.antenna import AntennaControl
 from controllers.formation import AgentState, FollowerControl
@@ -59,7 +60,7 @@ class CompanionNode:
         self.ticks = 0
         self.neighbours: dict[int, Neighbour] = {}
         self.acks = Acks()
-        self.heartbeat_every = max(1, int(round(1.0 / scn.run.dt_s)))
+        self.heartbeat_every = ticks_in(1.0, scn.run.dt_s)
         self.home = Home(scn.world.home_lat_deg, scn.world.home_lon_deg, scn.world.home_alt_m)
         self.rng = streams.stream(scn.run.seed, sysid, streams.ONBOARD)
         self.own_xy: tuple[float, float] | None = None  # the last navigation solution

@@ -7,7 +7,6 @@ produced, from the vehicle's own GPS stream.
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -25,14 +24,6 @@ class GpsFix(NamedTuple):
 
 def is_denied(cfg: GpsConfig, t_s: float, sysid: int) -> bool:
     return any(w.covers(t_s, sysid) for w in cfg.denied)
-
-
-@functools.lru_cache(maxsize=64)
-def interval_ticks(rate_hz: float, dt_s: float) -> int:
-    """Ticks between samples of a stream at ``rate_hz`` (at least one); 0 when disabled."""
-    if rate_hz <= 0.0:
-        return 0
-    return max(1, int(round(1.0 / (rate_hz * dt_s))))
 
 
 def sample(cfg: GpsConfig, pose: Pose, t_s: float, sysid: int,

@@ -20,8 +20,8 @@ from comms.lockstep import Phase
 from comms.scenario import Scenario
 from comms.shell import node_main
 from comms.signing import Verifier, parse_key
+from comms.timebase import interval_ticks, ticks_in
 from vehicles import params, sim, wire
-from vehicles.gps import interval_ticks
 
 log = logging.getLogger(__name__)
 
@@ -102,7 +102,7 @@ class VehicleNode:
             if every and tick % every == 0:
                 out.append(wire.telemetry(self.sim_scn, self.state, name, enc))
         # the refused-frame count goes out with the heartbeat, or once a second without one
-        report_every = self.intervals.get("HEARTBEAT") or max(1, round(1.0 / self.scn.run.dt_s))
+        report_every = self.intervals.get("HEARTBEAT") or ticks_in(1.0, self.scn.run.dt_s)
         if self.verifier is not None and tick % report_every == 0:
             out.append(enc.pack(wire.mav.MAVLink_named_value_int_message(
                 int(round(t_s * 1000)) & 0xFFFFFFFF, b"sig_rej", self.verifier.total_rejected)))

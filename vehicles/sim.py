@@ -17,8 +17,9 @@ import numpy as np
 
 from comms.angles import body_cw_deg_to_ccw_rad, compass_deg_to_enu_rad
 from comms.scenario import Scenario, VehicleConfig
+from comms.timebase import interval_ticks
 from vehicles import mobility, plates
-from vehicles.gps import GpsFix, interval_ticks, sample
+from vehicles.gps import GpsFix, sample
 from vehicles.kinematics import Pose, apply_heading, integrate
 from vehicles.mobility import Maneuver, MobilityState
 from vehicles.plates import Plate

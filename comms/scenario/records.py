@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 from comms.scenario.actions import Expect, ScriptAction
 from comms.scenario.schema import bounded
+from comms.timebase import tick_at
 
 MOBILITY_MODELS = ("smooth_turn", "random_direction", "hold")
 ESTIMATORS = ("gps", "rssi", "fusion")
@@ -54,7 +55,7 @@ class RunConfig:
 
     @property
     def ticks(self) -> int:
-        return int(round(self.duration_s / self.dt_s))
+        return tick_at(self.duration_s, self.dt_s)
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from comms.dialect import swarmlink as mav
 from comms.geometry import pair_deltas, pairs_of, torus_delta
 from comms.scenario import Scenario
 from comms.scenario.actions import SeriesExpect
+from comms.timebase import tick_at
 from comms.truth import decode_truth
 from ground.record import formation
 from ground.record.expect import Outcome, check_all
@@ -231,7 +232,7 @@ class Recorder:
         box = self.scn.world.airspace.torus_m
         judged = []  # (observer, msg, at, truth, error, gps error)
         for _received, observer, msg in self._estimates:
-            at = int(round(msg.time_usec * 1e-6 / dt))
+            at = tick_at(msg.time_usec * 1e-6, dt)
             truth = self._truth_hist.get(at, {}).get(msg.target_sysid)
             if truth is None:
                 continue  # before the first truth sample, or a vehicle already lost

@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from comms.timebase import ticks_in
+
 FLUSH_S = 20.0  # sim seconds per batch when writing a file
 FLUSH_LIVE_S = 1.0  # ... when a viewer watches live
 
@@ -79,7 +81,7 @@ class ColumnBatcher:
 
     def __init__(self, rr, rec, dt_s: float, flush_s: float = FLUSH_S) -> None:
         self.rr, self.rec, self.dt_s = rr, rec, dt_s
-        self.flush_ticks = max(1, round(flush_s / dt_s))
+        self.flush_ticks = ticks_in(flush_s, dt_s)
         self._rows: dict[tuple[str, type], _Columns] = {}
         self._slots: dict[int, list[tuple[str, type]]] = defaultdict(list)
 

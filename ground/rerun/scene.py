@@ -21,6 +21,7 @@ from comms.channel import table_from_bytes
 from comms.codec import values
 from comms.dialect import swarmlink as mav
 from comms.scenario import Scenario
+from comms.timebase import tick_at, ticks_in
 from comms.truth import decode_truth
 from ground.record.formation import FormationMonitor
 from ground.rerun.columns import FLUSH_LIVE_S, FLUSH_S, ColumnBatcher
@@ -68,7 +69,7 @@ class RerunRecorder:
         self.positions: dict[int, dict[int, tuple]] = defaultdict(dict)  # tick -> sysid -> xyz
         self.pending_links: dict[int, np.ndarray] = {}  # tick -> link table awaiting positions
         self.expected = set(scn.sysids)  # vehicles whose positions a tick's strips wait for
-        self.link_lag_ticks = max(5, int(round(LINK_LAG_S / scn.run.dt_s)))
+        self.link_lag_ticks = ticks_in(LINK_LAG_S, scn.run.dt_s, minimum=5)
         self.latest: dict[int, tuple] = {}
         airspace = scn.world.airspace
         self.box_m = airspace.torus_m
@@ -102,7 +103,7 @@ class RerunRecorder:
                     rr.SeriesLines(names=[names[k] for k in idx]), static=True)
             rec.log(f"plots/links/pointing_error_deg{suffix}",
                     rr.SeriesLines(names=[names[k] for k in steer]), static=True)
-        window = max(1, int(round(1.0 / scn.run.dt_s)))  # ticks in the sliding second
+        window = ticks_in(1.0, scn.run.dt_s)  # ticks in the sliding second
         self.delivery = deque(maxlen=window)  # (delivered, dropped) arrays of the last second
         airspace = scn.world.airspace
         if airspace.kind == "torus":  # the box the UAVs wrap around in
@@ -265,7 +266,7 @@ class RerunRecorder:
         rr = self.rr
         add = self.columns.add
         for _, m in values(payload, ids=_ESTIMATE):
-            tick = int(round(m.time_usec * 1e-6 / self.dt))
+            tick = tick_at(m.time_usec * 1e-6, self.dt)
             c = m.covariance
             z = self.latest.get(m.target_sysid, (0.0, 0.0, 0.0))[2]
             ring = sigma_ellipse(m.x_m, m.y_m, z, c[0], c[1], c[3], self.unit_circle)
@@ -289,7 +290,7 @@ class RerunRecorder:
 
     def event(self, event: dict) -> None:
         rr = self.rr
-        tick = int(round(event["t_s"] / self.dt))
+        tick = tick_at(event["t_s"], self.dt)
         level = "WARN" if event["kind"] in ("vehicle_lost", "node_lost", "collision",
                                             "link_down") else "INFO"
         with self.lock:

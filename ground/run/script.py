@@ -5,8 +5,9 @@ identity (system 255, component 190), unstamped, on the keys any ground
 station uses: PARAM_SET or COMMAND_LONG on a vehicle's ``fc/rx``, PARAM_SET to
 the channel (system 250) on ``<prefix>/channel/rx``. Process actions are
 signals (SIGKILL for ``kill``, SIGSTOP for ``freeze``). Actions at ``at_s``
-are sent before the clock message of tick ``ceil(at_s / dt)``, on the same
-ordered link, so they take effect at exactly that tick.
+are sent before the clock message of the first tick at or after ``at_s``
+(`comms.timebase.first_tick_from`), on the same ordered link, so they take effect
+at exactly that tick.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from comms.scenario.actions import (
     SetParam,
 )
 from comms.signing import Signer, parse_key
+from comms.timebase import first_tick_from
 from vehicles.params import GPS_DISABLE
 
 GCS_SYSID = 255
@@ -49,7 +51,7 @@ class Step:
 
 
 def tick_of(scn: Scenario, at_s: float) -> int:
-    return int(math.ceil(at_s / scn.run.dt_s - 1e-9))
+    return first_tick_from(at_s, scn.run.dt_s)
 
 
 def _param_set(target: int, comp: int, name: str, value: float) -> mav.MAVLink_message:

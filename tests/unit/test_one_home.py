@@ -2,7 +2,8 @@
 
 Angle wrapping lives in `comms.angles.wrap_angle`; torus differences, pairwise
 differences and pair indices and the unicycle step in `comms.geometry`; the torus's
-side (None for open airspace) in `Airspace.torus_m`; free-space loss in `comms.radio`; truth
+side (None for open airspace) in `Airspace.torus_m`; durations, rates and
+stamps turned into ticks in `comms.timebase`; free-space loss in `comms.radio`; truth
 decoding in `comms.truth`. The patterns below are the shapes the copies that
 were removed had; a new module that writes one of them again fails here.
 """
@@ -32,6 +33,8 @@ RULES = {
                              "comms/geometry.py"),
     "the torus's side": (re.compile(r"kind == \"torus\" else None"),
                          "comms/scenario/records.py"),
+    "durations to ticks": (re.compile(r"round\(.*/ ?[\w.]*dt(_s)?\)|ceil\(.*/ ?[\w.]*dt"
+                                      r"|round\(1\.0 / \("), "comms/timebase.py"),
     "free-space loss": (re.compile(r"log10\(4\.0 \* math\.pi\)|/ \(4\.0 \* math\.pi\)"),
                         "comms/radio.py"),
     "truth decoding": (re.compile(r"MAVLINK_MSG_ID_SWARM_TRUTH\b|== \"SWARM_TRUTH\""),
@@ -68,6 +71,12 @@ def test_the_rules_catch_the_copies_that_were_removed():
                                         "return (torus_delta(x[:, None, :] - x[:, :, None], b),",
                                         "return np.triu_indices(n, 1)"],
                "the torus's side": ['box = a.size_m if a.kind == "torus" else None'],
+               "durations to ticks": [
+                   "self.heartbeat_every = max(1, int(round(1.0 / scn.run.dt_s)))",
+                   "at = int(round(msg.time_usec * 1e-6 / dt))",
+                   "return int(math.ceil(at_s / scn.run.dt_s - 1e-9))",
+                   "return max(1, int(round(1.0 / (rate_hz * dt_s))))",
+                   "self.flush_ticks = max(1, round(flush_s / dt_s))"],
                "free-space loss": ["p = tx - 20.0 * math.log10(4.0 * math.pi)"],
                "truth decoding": ['if msg.get_type() == "SWARM_TRUTH":']}
     for what, lines in removed.items():
