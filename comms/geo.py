@@ -14,6 +14,13 @@ from dataclasses import dataclass
 EARTH_RADIUS_M = 6_378_137.0
 
 
+@functools.lru_cache(maxsize=16)
+def home_of(world) -> Home:
+    """The scenario's home point (`comms.scenario.WorldConfig`'s ``home_*``), built once per
+    world (telemetry asks for it every tick)."""
+    return Home(world.home_lat_deg, world.home_lon_deg, world.home_alt_m)
+
+
 @dataclass(frozen=True)
 class Home:
     lat_deg: float

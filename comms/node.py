@@ -21,11 +21,10 @@ from collections.abc import Mapping
 import numpy as np
 
 from comms import params, streams
-from comms.angles import enu_rad_to_compass_deg
 from comms.channel import Channel, VehicleTruth
 from comms.codec import DecodeStats, Encoder, decode, scan
 from comms.dialect import swarmlink as mav
-from comms.geo import Home
+from comms.geo import home_of
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
 from comms.lockstep import MASTER_NODE, Phase
 from comms.params import CHANNEL_SYSID
@@ -33,6 +32,7 @@ from comms.scenario import Scenario
 from comms.shell import node_main
 from comms.traffic import sensed_pairs
 from comms.truth import decode_truth
+from comms.units import cm_s, compass_cdeg, deg_e7, mm, param_text, usec
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +67,7 @@ class CommsNode:
                         + (keys.links,)}
         self.encoder = Encoder(CHANNEL_SYSID, mav.MAV_COMP_ID_TELEMETRY_RADIO)
         self.stats = DecodeStats()
-        self.home = Home(scn.world.home_lat_deg, scn.world.home_lon_deg, scn.world.home_alt_m)
+        self.home = home_of(scn.world)
         self.antenna_id = {(v.sysid, m.peer): i + 1 for v in scn.vehicles
                            for i, m in enumerate(v.antennas)}
 
@@ -82,7 +82,7 @@ class CommsNode:
         sent = {s: [raw for _id, raw in scan(inputs.get(keys.radio_tx(s), b""), self.stats)]
                 for s in self.scn.sysids}
         table, masks = self.channel.step(truths, {s: len(f) for s, f in sent.items()}, self.rng)
-        us = int(round(t_s * 1e6))
+        us = usec(t_s)
         per_rx: dict[int, list[bytes]] = {s: [] for s in self.scn.sysids}
         remote: dict[int, list[bytes]] = {s: [] for s in self.scn.sysids}
         for k in range(self.channel.n):
@@ -111,7 +111,7 @@ class CommsNode:
         """PARAM_SET addressed to the channel (`comms.params`)."""
         if msg.get_type() != "PARAM_SET" or msg.target_system not in (0, CHANNEL_SYSID):
             return
-        name = params.param_id(msg.param_id)
+        name = param_text(msg.param_id)
         change = params.parse(name, msg.param_value)
         if change is None:
             log.warning("channel: unknown parameter %r", name)
@@ -141,11 +141,10 @@ class CommsNode:
             if s not in adsb:
                 ts = truths[s]
                 lat, lon, alt = self.home.to_geodetic(*ts.xyz_m)
-                hdg = int(round(enu_rad_to_compass_deg(ts.heading_rad) * 100.0)) % 36000
+                hdg = compass_cdeg(ts.heading_rad)
                 adsb[s] = self.encoder.pack(mav.MAVLink_adsb_vehicle_message(
-                    s, int(round(lat * 1e7)), int(round(lon * 1e7)),
-                    mav.ADSB_ALTITUDE_TYPE_GEOMETRIC, int(round(alt * 1000.0)), hdg,
-                    min(65535, int(round(ts.speed_mps * 100.0))), 0,
+                    s, deg_e7(lat), deg_e7(lon), mav.ADSB_ALTITUDE_TYPE_GEOMETRIC, mm(alt), hdg,
+                    min(65535, cm_s(ts.speed_mps)), 0,
                     f"UAV{s}".encode(), mav.ADSB_EMITTER_TYPE_UAV, 1, flags, 0))
             per_rx[ids[i]].append(adsb[s])
 

@@ -52,12 +52,6 @@ class BlockageSet:
     enabled: bool
 
 
-def param_id(raw) -> str:
-    """A PARAM_SET's ``param_id`` as text (pymavlink gives str or bytes, NUL-padded)."""
-    text = raw if isinstance(raw, str) else raw.decode(errors="replace")
-    return text.split("\x00", 1)[0]
-
-
 def parse(name: str, value: float) -> EnvironmentSet | BlockageSet | AntennaLossSet | None:
     """What a channel parameter asks for, or None if the name is not one of the channel's."""
     m = _NAME.fullmatch(name)

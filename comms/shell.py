@@ -26,6 +26,7 @@ from comms.lockstep import (
     encode_ack,
     encode_stamp,
 )
+from comms.units import usec
 
 log = logging.getLogger(__name__)
 
@@ -123,7 +124,7 @@ class NodeShell:
         outputs = self.p.step(msg.tick, msg.phase, msg.t_s, inputs)
         took = time.perf_counter() - started
         self.step_s += took
-        step_us = int(min(2**32 - 1, took * 1e6))
+        step_us = min(2**32 - 1, usec(took))
         stamp = encode_stamp(msg.tick, msg.phase)
         for key, put in self._puts[msg.phase]:
             put(outputs.get(key, b""), stamp)

@@ -21,7 +21,7 @@ from collections.abc import Mapping
 from comms import streams
 from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, DecodeStats, Encoder, views
 from comms.dialect import swarmlink as mav
-from comms.geo import Home
+from comms.geo import home_of
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
 from comms.lockstep import Phase
 from comms.scenario import Scenario
@@ -61,7 +61,7 @@ class CompanionNode:
         self.neighbours: dict[int, Neighbour] = {}
         self.acks = Acks()
         self.heartbeat_every = ticks_in(1.0, scn.run.dt_s)
-        self.home = Home(scn.world.home_lat_deg, scn.world.home_lon_deg, scn.world.home_alt_m)
+        self.home = home_of(scn.world)
         self.rng = streams.stream(scn.run.seed, sysid, streams.ONBOARD)
         self.own_xy: tuple[float, float] | None = None  # the last navigation solution
         # the companion holds the key too: its commands must pass the vehicle's check

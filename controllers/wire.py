@@ -14,8 +14,10 @@ from dataclasses import dataclass, field
 
 from comms.angles import enu_rad_to_compass_deg, ned_yaw_to_enu_rad
 from comms.codec import Frame
+from comms.commands import VELOCITY_ONLY, pause_continue
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
+from comms.units import msec32, seconds, usec
 from controllers.sense_avoid import Command
 from estimators.onboard import OwnInputs
 
@@ -160,17 +162,8 @@ def read_radio(frames: Iterable[Frame], own_sysid: int, home: Home,
             nb.gps_reports += 1
             x, y, z = enu_of(home, msg.lat, msg.lon, msg.alt)
             h = out.heard.setdefault(src, Heard())
-            h.gps_xy, h.gps_time_s, h.altitude_m = (x, y), msg.time_usec * 1e-6, z
+            h.gps_xy, h.gps_time_s, h.altitude_m = (x, y), seconds(msg.time_usec), z
     return out
-
-
-def usec(t_s: float) -> int:
-    return int(round(t_s * 1e6))
-
-
-def msec32(t_s: float) -> int:
-    """A MAVLink ``time_boot_ms``: milliseconds, wrapped to 32 bits."""
-    return int(round(t_s * 1000)) & 0xFFFFFFFF
 
 
 def heartbeat():
@@ -217,13 +210,6 @@ def plate_command(sysid: int, plate_id: int, heading_enu_rad: float):
         mav.GIMBAL_MANAGER_FLAGS_YAW_IN_EARTH_FRAME, 0, plate_id)
 
 
-VELOCITY_ONLY = (mav.POSITION_TARGET_TYPEMASK_X_IGNORE | mav.POSITION_TARGET_TYPEMASK_Y_IGNORE
-                 | mav.POSITION_TARGET_TYPEMASK_Z_IGNORE | mav.POSITION_TARGET_TYPEMASK_AX_IGNORE
-                 | mav.POSITION_TARGET_TYPEMASK_AY_IGNORE | mav.POSITION_TARGET_TYPEMASK_AZ_IGNORE
-                 | mav.POSITION_TARGET_TYPEMASK_YAW_IGNORE
-                 | mav.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
-
-
 def velocity_setpoint(sysid: int, vx_east_mps: float, vy_north_mps: float, t_s: float):
     """SET_POSITION_TARGET_LOCAL_NED with only the velocity (NED: north first)."""
     return mav.MAVLink_set_position_target_local_ned_message(
@@ -234,9 +220,7 @@ def velocity_setpoint(sysid: int, vx_east_mps: float, vy_north_mps: float, t_s: 
 def avoidance_command(sysid: int, cmd: Command, t_s: float):
     """A sense-and-avoid command: hold / resume (DO_PAUSE_CONTINUE) or a velocity setpoint."""
     if cmd.kind in ("hold", "resume"):
-        return mav.MAVLink_command_long_message(
-            sysid, mav.MAV_COMP_ID_AUTOPILOT1, mav.MAV_CMD_DO_PAUSE_CONTINUE, 0,
-            0.0 if cmd.kind == "hold" else 1.0, 0, 0, 0, 0, 0, 0)
+        return pause_continue(sysid, resume=cmd.kind == "resume")
     return velocity_setpoint(sysid, cmd.vx_east_mps, cmd.vy_north_mps, t_s)
 
 

@@ -21,6 +21,7 @@ from comms.scenario import Scenario
 from comms.shell import node_main
 from comms.signing import Verifier, parse_key
 from comms.timebase import interval_ticks, ticks_in
+from comms.units import msec32
 from vehicles import params, sim, wire
 
 log = logging.getLogger(__name__)
@@ -105,7 +106,7 @@ class VehicleNode:
         report_every = self.intervals.get("HEARTBEAT") or ticks_in(1.0, self.scn.run.dt_s)
         if self.verifier is not None and tick % report_every == 0:
             out.append(enc.pack(wire.mav.MAVLink_named_value_int_message(
-                int(round(t_s * 1000)) & 0xFFFFFFFF, b"sig_rej", self.verifier.total_rejected)))
+                msec32(t_s), b"sig_rej", self.verifier.total_rejected)))
         return {self.tx_key: b"".join(out),
                 self.truth_key: wire.truth(self.state, self.truth_encoder)}
 

@@ -1,20 +1,21 @@
 """The MAVLink boundary of the flight controller: state -> telemetry, commands -> state.
 
 Conversion only; units change here and nowhere else (SI ENU inside, MAVLink
-NED, degrees * 1e7, millimetres and centidegrees outside).
+NED, degrees * 1e7, millimetres and centidegrees outside, through `comms.units`).
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 
-from comms.angles import enu_rad_to_compass_deg, enu_to_ned_yaw_rad, wrap_angle
+from comms.angles import enu_to_ned_yaw_rad, wrap_angle
 from comms.codec import Encoder
+from comms.commands import POSITION_IGNORED
 from comms.dialect import swarmlink as mav
-from comms.geo import Home
+from comms.geo import home_of
 from comms.scenario import Scenario
+from comms.units import cm_s, compass_cdeg, deg_e7, interval_hz, mm, msec32, param_text, usec
 from vehicles import params, plates
 from vehicles.sim import VehicleState, command_hold, command_plate, command_velocity
 
@@ -46,26 +47,8 @@ _GIMBAL_FLAGS = (mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME | mav.GIMBAL_DEVIC
                  | mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK)
 
 
-def home_of(scn: Scenario) -> Home:
-    w = scn.world
-    return _home(w.home_lat_deg, w.home_lon_deg, w.home_alt_m)
-
-
-@functools.lru_cache(maxsize=16)
-def _home(lat_deg: float, lon_deg: float, alt_m: float) -> Home:  # telemetry asks every tick
-    return Home(lat_deg, lon_deg, alt_m)
-
-
 def _yaw_quaternion(yaw_ned_rad: float) -> list[float]:
     return [math.cos(yaw_ned_rad / 2.0), 0.0, 0.0, math.sin(yaw_ned_rad / 2.0)]
-
-
-def _ms(t_s: float) -> int:
-    return int(round(t_s * 1000.0)) & 0xFFFFFFFF
-
-
-def _us(t_s: float) -> int:
-    return int(round(t_s * 1e6))
 
 
 def vehicle_type(scn: Scenario, sysid: int) -> int:
@@ -90,41 +73,41 @@ def _gps_raw_int(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
     if s.fix is None:
         if s.nav.gps_ok:
             return b""  # between samples of a slower GPS: nothing new to report
-        return enc.frame(mav.MAVLink_gps_raw_int_message, _us(s.t_s), mav.GPS_FIX_TYPE_NO_GPS,
+        return enc.frame(mav.MAVLink_gps_raw_int_message, usec(s.t_s), mav.GPS_FIX_TYPE_NO_GPS,
                          0, 0, 0, UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, 0,
                          0, 0, 0, 0, 0, 0)
-    lat, lon, alt = home_of(scn).to_geodetic(s.fix.x_m, s.fix.y_m, s.fix.z_m)
-    sigma_mm = int(round(scn.gps.sigma_m * 1000.0))
-    return enc.frame(mav.MAVLink_gps_raw_int_message, _us(s.t_s), mav.GPS_FIX_TYPE_3D_FIX,
-                     int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
+    lat, lon, alt = home_of(scn.world).to_geodetic(s.fix.x_m, s.fix.y_m, s.fix.z_m)
+    sigma_mm = mm(scn.gps.sigma_m)
+    return enc.frame(mav.MAVLink_gps_raw_int_message, usec(s.t_s), mav.GPS_FIX_TYPE_3D_FIX,
+                     deg_e7(lat), deg_e7(lon), mm(alt),
                      100, 100, UINT16_MAX, UINT16_MAX, 12,
                      0, sigma_mm, sigma_mm, 0, 0, 0)  # alt_ellipsoid, h/v_acc, vel/hdg_acc, yaw
 
 
 def _global_position_int(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
     n = s.nav
-    lat, lon, alt = home_of(scn).to_geodetic(n.x_m, n.y_m, n.z_m)
-    hdg = int(round(enu_rad_to_compass_deg(s.pose.heading_rad) * 100.0)) % 36000
-    return enc.frame(mav.MAVLink_global_position_int_message, _ms(s.t_s), int(round(lat * 1e7)),
-                     int(round(lon * 1e7)), int(round(alt * 1000.0)), int(round(n.z_m * 1000.0)),
-                     int(round(n.vy_mps * 100.0)), int(round(n.vx_mps * 100.0)), 0, hdg)
+    lat, lon, alt = home_of(scn.world).to_geodetic(n.x_m, n.y_m, n.z_m)
+    hdg = compass_cdeg(s.pose.heading_rad)
+    return enc.frame(mav.MAVLink_global_position_int_message, msec32(s.t_s), deg_e7(lat),
+                     deg_e7(lon), mm(alt), mm(n.z_m),
+                     cm_s(n.vy_mps), cm_s(n.vx_mps), 0, hdg)
 
 
 def _local_position_ned(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
     n = s.nav
-    return enc.frame(mav.MAVLink_local_position_ned_message, _ms(s.t_s), n.y_m, n.x_m, -n.z_m,
+    return enc.frame(mav.MAVLink_local_position_ned_message, msec32(s.t_s), n.y_m, n.x_m, -n.z_m,
                      n.vy_mps, n.vx_mps, 0.0)
 
 
 def _attitude(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
     m = s.maneuver
     roll = -math.atan2(m.speed_mps * m.turn_rate_rps, GRAVITY_MPS2)  # coordinated turn
-    return enc.frame(mav.MAVLink_attitude_message, _ms(s.t_s), roll, 0.0,
+    return enc.frame(mav.MAVLink_attitude_message, msec32(s.t_s), roll, 0.0,
                      enu_to_ned_yaw_rad(s.pose.heading_rad), 0.0, 0.0, -m.turn_rate_rps)
 
 
 def _gimbal_device_attitude_status(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
-    ms = _ms(s.t_s)
+    ms = msec32(s.t_s)
     return b"".join(enc.frame(
         mav.MAVLink_gimbal_device_attitude_status_message, 0, 0, ms, _GIMBAL_FLAGS,
         _yaw_quaternion(-p.yaw_body_rad), math.nan, math.nan, -p.last_rate_rps, 0, 0.0, 0.0,
@@ -139,17 +122,17 @@ def _autopilot_version(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
 
 
 def _home_position(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
-    home = home_of(scn)
-    return enc.frame(mav.MAVLink_home_position_message, int(round(home.lat_deg * 1e7)),
-                     int(round(home.lon_deg * 1e7)), int(round(home.alt_m * 1000.0)),
-                     0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, _us(s.t_s))
+    home = home_of(scn.world)
+    return enc.frame(mav.MAVLink_home_position_message, deg_e7(home.lat_deg),
+                     deg_e7(home.lon_deg), mm(home.alt_m),
+                     0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, usec(s.t_s))
 
 
 def _gimbal_manager_information(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
     # the FC manages every plate: yaw only
     caps = (mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_AXIS | mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_FOLLOW
             | mav.GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_LOCK)
-    ms = _ms(s.t_s)
+    ms = msec32(s.t_s)
     return b"".join(enc.frame(mav.MAVLink_gimbal_manager_information_message, ms, caps,
                               p.plate_id, 0.0, 0.0, 0.0, 0.0, -math.pi, math.pi)
                     for p in s.plates)
@@ -186,7 +169,7 @@ def telemetry(scn: Scenario, s: VehicleState, name: str, enc: Encoder) -> bytes:
 
 def truth(s: VehicleState, enc: Encoder) -> bytes:
     """SWARM_TRUTH and one SWARM_PLATE_TRUTH per plate, framed: for the truth key only."""
-    us = _us(s.t_s)
+    us = usec(s.t_s)
     pose = s.pose
     out = [enc.frame(mav.MAVLink_swarm_truth_message, us, pose.x_m, pose.y_m, pose.z_m,
                      pose.heading_rad, s.maneuver.speed_mps, s.maneuver.turn_rate_rps, s.sysid,
@@ -266,7 +249,7 @@ def _command_long(res: CommandResult, msg, scn: Scenario) -> None:
         elif interval_us == 0:
             rate = scn.telemetry.rate_hz(name)
         elif interval_us > 0:
-            rate = 1e6 / interval_us
+            rate = interval_hz(interval_us)
         else:
             res.replies += _ack(msg, mav.MAV_RESULT_DENIED, "interval must be -1, 0 or > 0")
             return
@@ -307,18 +290,10 @@ def _command_long(res: CommandResult, msg, scn: Scenario) -> None:
         res.replies += _ack(msg, mav.MAV_RESULT_UNSUPPORTED)
 
 
-_VELOCITY_ONLY = (mav.POSITION_TARGET_TYPEMASK_X_IGNORE | mav.POSITION_TARGET_TYPEMASK_Y_IGNORE
-                  | mav.POSITION_TARGET_TYPEMASK_Z_IGNORE)
-
 
 def param_value(name: str, value: float, index: int, count: int) -> mav.MAVLink_message:
     return mav.MAVLink_param_value_message(name.encode(), value, mav.MAV_PARAM_TYPE_REAL32,
                                            count, index)
-
-
-def _param_id(raw) -> str:
-    text = raw.decode(errors="replace") if isinstance(raw, bytes) else str(raw)
-    return text.split("\x00", 1)[0]
 
 
 def _param(res: CommandResult, msg, values: dict[str, float]) -> None:
@@ -327,7 +302,7 @@ def _param(res: CommandResult, msg, values: dict[str, float]) -> None:
         res.param_reads.extend(p.name for p in params.SPECS)
         return
     if kind == "PARAM_REQUEST_READ":
-        name = _param_id(msg.param_id) if msg.param_index < 0 else (
+        name = param_text(msg.param_id) if msg.param_index < 0 else (
             params.SPECS[msg.param_index].name if msg.param_index < len(params.SPECS) else "")
         if name in params.BY_NAME:
             res.param_reads.append(name)
@@ -335,7 +310,7 @@ def _param(res: CommandResult, msg, values: dict[str, float]) -> None:
             res.replies.append(mav.MAVLink_statustext_message(
                 mav.MAV_SEVERITY_WARNING, f"no parameter {name or msg.param_index}"[:50].encode()))
         return
-    name = _param_id(msg.param_id)
+    name = param_text(msg.param_id)
     problem = params.check(name, float(msg.param_value))
     if problem is not None:
         res.replies.append(mav.MAVLink_statustext_message(mav.MAV_SEVERITY_WARNING,
@@ -367,7 +342,7 @@ def handle(scn: Scenario, state: VehicleState, msgs: list,
             if not _addressed_to(msg, state.sysid, {0, mav.MAV_COMP_ID_AUTOPILOT1}):
                 continue
             if msg.coordinate_frame != mav.MAV_FRAME_LOCAL_NED or \
-                    (msg.type_mask & _VELOCITY_ONLY) != _VELOCITY_ONLY:
+                    (msg.type_mask & POSITION_IGNORED) != POSITION_IGNORED:
                 res.replies.append(mav.MAVLink_statustext_message(
                     mav.MAV_SEVERITY_WARNING, b"only LOCAL_NED velocity setpoints"))
                 continue

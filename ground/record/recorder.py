@@ -26,6 +26,7 @@ from comms.scenario import Scenario
 from comms.scenario.actions import SeriesExpect
 from comms.timebase import tick_at
 from comms.truth import decode_truth
+from comms.units import seconds
 from ground.record import formation
 from ground.record.expect import Outcome, check_all
 from ground.record.linkstats import LinkStats
@@ -232,7 +233,7 @@ class Recorder:
         box = self.scn.world.airspace.torus_m
         judged = []  # (observer, msg, at, truth, error, gps error)
         for _received, observer, msg in self._estimates:
-            at = tick_at(msg.time_usec * 1e-6, dt)
+            at = tick_at(seconds(msg.time_usec), dt)
             truth = self._truth_hist.get(at, {}).get(msg.target_sysid)
             if truth is None:
                 continue  # before the first truth sample, or a vehicle already lost

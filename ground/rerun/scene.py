@@ -23,6 +23,7 @@ from comms.dialect import swarmlink as mav
 from comms.scenario import Scenario
 from comms.timebase import tick_at, ticks_in
 from comms.truth import decode_truth
+from comms.units import seconds
 from ground.record.formation import FormationMonitor
 from ground.rerun.columns import FLUSH_LIVE_S, FLUSH_S, ColumnBatcher
 from ground.rerun.coverage import Coverage
@@ -266,7 +267,7 @@ class RerunRecorder:
         rr = self.rr
         add = self.columns.add
         for _, m in values(payload, ids=_ESTIMATE):
-            tick = tick_at(m.time_usec * 1e-6, self.dt)
+            tick = tick_at(seconds(m.time_usec), self.dt)
             c = m.covariance
             z = self.latest.get(m.target_sysid, (0.0, 0.0, 0.0))[2]
             ring = sigma_ellipse(m.x_m, m.y_m, z, c[0], c[1], c[3], self.unit_circle)

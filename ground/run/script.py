@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 from comms import params
 from comms.codec import Encoder
+from comms.commands import pause_continue
 from comms.dialect import swarmlink as mav
 from comms.keys import Keys, vehicle_node
 from comms.params import CHANNEL_SYSID
@@ -72,8 +73,7 @@ def messages(a: ScriptAction) -> list[tuple[int | None, mav.MAVLink_message]]:
             value = 1.0 if isinstance(a, GpsDeny) else 0.0
             return [(s, _param_set(s, ap, GPS_DISABLE, value)) for s in a.sysids]
         case Hold() | Resume():
-            go = 0.0 if isinstance(a, Hold) else 1
-            return [(s, _command(s, mav.MAV_CMD_DO_PAUSE_CONTINUE, go)) for s in a.sysids]
+            return [(s, pause_continue(s, resume=isinstance(a, Resume))) for s in a.sysids]
         case PlateYaw():
             return [(s, _command(s, mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, 0.0, a.yaw_deg,
                                  math.nan, math.nan, 0.0, 0.0, float(a.plate)))

@@ -3,7 +3,9 @@
 Angle wrapping lives in `comms.angles.wrap_angle`; torus differences, pairwise
 differences and pair indices and the unicycle step in `comms.geometry`; the torus's
 side (None for open airspace) in `Airspace.torus_m`; durations, rates and
-stamps turned into ticks in `comms.timebase`; free-space loss in `comms.radio`; truth
+stamps turned into ticks in `comms.timebase`; MAVLink's units in `comms.units`, the
+scenario's home point in `comms.geo.home_of`, the commands and masks more than one
+side builds in `comms.commands`; free-space loss in `comms.radio`; truth
 decoding in `comms.truth`. The patterns below are the shapes the copies that
 were removed had; a new module that writes one of them again fails here.
 """
@@ -35,6 +37,13 @@ RULES = {
                          "comms/scenario/records.py"),
     "durations to ticks": (re.compile(r"round\(.*/ ?[\w.]*dt(_s)?\)|ceil\(.*/ ?[\w.]*dt"
                                       r"|round\(1\.0 / \("), "comms/timebase.py"),
+    "MAVLink units": (re.compile(r"time_usec \* 1e-6|\* 1e6\)|& 0xFFFFFFFF|% 36000|\* 1e7\)"
+                                 r"|\* 1000\.0\)\)|\* 100\.0\)\)|1e6 / \w+|split\(\"\\x00\""),
+                      "comms/units.py"),
+    "the scenario's home point": (re.compile(r"Home\(\w+(\.world)?\.home_lat_deg"), "comms/geo.py"),
+    "shared MAVLink commands": (re.compile(r"POSITION_TARGET_TYPEMASK_X_IGNORE"
+                                           r"|MAV_CMD_DO_PAUSE_CONTINUE, (0,|go\))"),
+                                "comms/commands.py"),
     "free-space loss": (re.compile(r"log10\(4\.0 \* math\.pi\)|/ \(4\.0 \* math\.pi\)"),
                         "comms/radio.py"),
     "truth decoding": (re.compile(r"MAVLINK_MSG_ID_SWARM_TRUTH\b|== \"SWARM_TRUTH\""),
@@ -77,6 +86,20 @@ def test_the_rules_catch_the_copies_that_were_removed():
                    "return int(math.ceil(at_s / scn.run.dt_s - 1e-9))",
                    "return max(1, int(round(1.0 / (rate_hz * dt_s))))",
                    "self.flush_ticks = max(1, round(flush_s / dt_s))"],
+               "MAVLink units": ["return int(round(t_s * 1000)) & 0xFFFFFFFF",
+                                 "us = int(round(t_s * 1e6))",
+                                 "h.gps_time_s = msg.time_usec * 1e-6",
+                                 "hdg = int(round(enu_rad_to_compass_deg(h) * 100.0)) % 36000",
+                                 "s, int(round(lat * 1e7)), int(round(lon * 1e7)),",
+                                 "rate = 1e6 / interval_us",
+                                 'return text.split("\\x00", 1)[0]'],
+               "the scenario's home point": [
+                   "self.home = Home(scn.world.home_lat_deg, scn.world.home_lon_deg, h)",
+                   "return Home(w.home_lat_deg, w.home_lon_deg, w.home_alt_m)"],
+               "shared MAVLink commands": [
+                   "_VELOCITY_ONLY = (mav.POSITION_TARGET_TYPEMASK_X_IGNORE | y",
+                   "sysid, mav.MAV_COMP_ID_AUTOPILOT1, mav.MAV_CMD_DO_PAUSE_CONTINUE, 0,",
+                   "return [(s, _command(s, mav.MAV_CMD_DO_PAUSE_CONTINUE, go)) for s in a]"],
                "free-space loss": ["p = tx - 20.0 * math.log10(4.0 * math.pi)"],
                "truth decoding": ['if msg.get_type() == "SWARM_TRUTH":']}
     for what, lines in removed.items():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from comms import params
+from comms.units import param_text
 
 
 @pytest.mark.parametrize("field", sorted(params.ENV_FIELDS.values()))
@@ -17,7 +18,7 @@ def test_blockage_switch_and_unknown_names():
     assert params.parse(params.blockage_param(2), 1.0) == params.BlockageSet(2, True)
     assert params.parse("BLOCK2_ON", 0.4) == params.BlockageSet(2, False)
     assert params.parse("ENV1_COLOUR", 1.0) is None
-    assert params.param_id(b"ENV3_SHIFT\x00\x00\x00\x00\x00\x00") == "ENV3_SHIFT"
+    assert param_text(b"ENV3_SHIFT\x00\x00\x00\x00\x00\x00") == "ENV3_SHIFT"
 
 
 def test_antenna_loss_names_round_trip():

@@ -9,6 +9,7 @@ import pytest
 
 from comms.scenario import DenialWindow, GpsConfig
 from comms.streams import GPS, MOBILITY, stream
+from comms.timebase import interval_ticks
 from tests.conftest import make_scenario
 from vehicles import gps, sim
 from vehicles.kinematics import Pose
@@ -39,9 +40,9 @@ def test_denied_gps_gives_no_fix_only_inside_the_window_and_for_named_sysids():
 
 
 def test_interval_ticks():
-    assert gps.interval_ticks(10.0, 0.1) == 1
-    assert gps.interval_ticks(1.0, 0.1) == 10
-    assert gps.interval_ticks(0.0, 0.1) == 0
+    assert interval_ticks(10.0, 0.1) == 1
+    assert interval_ticks(1.0, 0.1) == 10
+    assert interval_ticks(0.0, 0.1) == 0
 
 
 def _streams(scn, sysid):
