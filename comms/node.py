@@ -2,14 +2,13 @@
 
 In the CHANNEL phase of tick k it reads every vehicle's truth of tick k and
 every companion's ``radio/tx`` of tick k-1 (what it transmitted after
-deciding), and publishes to each receiver's ``radio/rx``, per linked
-neighbour in sysid order: a LINK_RSSI report, then the neighbour's frames that
-got through; then LINK_REMOTE_RSSI, per neighbour whose frames got through: the
-RSSI at which that neighbour received this vehicle this tick, as a telemetry
-radio returns it (RADIO_STATUS.remrssi); then ADSB_VEHICLE for the traffic
-within ``onboard.sense_m``. It
-also publishes the true link table on ``<prefix>/links`` for the recorder.
-Only links of the scenario topology exist.
+deciding), steps the channel's model (`comms.channel`: every link's RSSI and
+which frames get through), and publishes to each receiver's ``radio/rx`` what
+its radio delivered (`comms.channel_wire`: LINK_RSSI, the delivered frames,
+LINK_REMOTE_RSSI, ADSB_VEHICLE), and the true link table on ``<prefix>/links``
+for the recorder. Scripted PARAM_SETs on ``<prefix>/channel/rx`` change the
+channel's environment, blockage and antenna losses (`comms.params`). Only links of
+the scenario topology exist.
 """
 
 from __future__ import annotations
@@ -18,10 +17,8 @@ import argparse
 import logging
 from collections.abc import Mapping
 
-import numpy as np
-
-from comms import params, streams
-from comms.channel import Channel, VehicleTruth
+from comms import channel_wire, params, streams
+from comms.channel import Channel
 from comms.codec import DecodeStats, Encoder, decode, scan
 from comms.dialect import swarmlink as mav
 from comms.geo import home_of
@@ -30,23 +27,9 @@ from comms.lockstep import MASTER_NODE, Phase
 from comms.params import CHANNEL_SYSID
 from comms.scenario import Scenario
 from comms.shell import node_main
-from comms.traffic import sensed_pairs
-from comms.truth import decode_truth
-from comms.units import cm_s, compass_cdeg, deg_e7, mm, param_text, usec
+from comms.units import param_text
 
 log = logging.getLogger(__name__)
-
-
-def truths_from(payloads: Mapping[int, bytes], stats: DecodeStats) -> dict[int, VehicleTruth]:
-    out: dict[int, VehicleTruth] = {}
-    for sysid, payload in sorted(payloads.items()):
-        truth = decode_truth(payload, stats)
-        if truth is not None:
-            b = truth.body
-            out[sysid] = VehicleTruth(sysid, (b.x_m, b.y_m, b.z_m), b.heading_rad,
-                                      {p.peer_sysid: p.heading_rad for p in truth.plates},
-                                      b.speed_mps)
-    return out
 
 
 class CommsNode:
@@ -76,33 +59,18 @@ class CommsNode:
         keys = self.keys
         for msg in decode(inputs.get(keys.channel_rx, b""), self.stats):
             self._control(msg)
-        truths = truths_from({s: inputs.get(keys.truth(s), b"") for s in self.scn.sysids},
-                             self.stats)
+        truths = channel_wire.truths_from(
+            {s: inputs.get(keys.truth(s), b"") for s in self.scn.sysids}, self.stats)
         # a radio forwards bytes: the frames are only delimited and checked, not decoded
         sent = {s: [raw for _id, raw in scan(inputs.get(keys.radio_tx(s), b""), self.stats)]
                 for s in self.scn.sysids}
         table, masks = self.channel.step(truths, {s: len(f) for s, f in sent.items()}, self.rng)
-        us = usec(t_s)
-        per_rx: dict[int, list[bytes]] = {s: [] for s in self.scn.sysids}
-        remote: dict[int, list[bytes]] = {s: [] for s in self.scn.sysids}
-        for k in range(self.channel.n):
-            if not table.active[k]:
-                continue
-            t, r = int(table.tx[k]), int(table.rx[k])
-            per_rx[r].append(self.encoder.frame(
-                mav.MAVLink_link_rssi_message, us, float(table.rssi_dbm[k]), t,
-                self.antenna_id.get((r, t), 0), min(255, int(table.delivered[k])),
-                min(255, int(table.dropped[k]))))
-            per_rx[r].extend(f for f, ok in zip(sent[t], masks[k], strict=True) if ok)
-            # the receiver's radio returns what it measured in its own frames: it reaches
-            # the transmitter when the reverse link delivered one this tick
-            if table.delivered[self.channel.rev[k]] > 0:
-                remote[t].append(self.encoder.frame(
-                    mav.MAVLink_link_remote_rssi_message, us, float(table.rssi_dbm[k]), r,
-                    self.antenna_id.get((t, r), 0)))
-        for s in self.scn.sysids:
-            per_rx[s].extend(remote[s])
-        self._traffic(truths, per_rx, us)
+        per_rx = channel_wire.deliveries(table, sent, masks, self.channel.rev, self.antenna_id,
+                                         self.encoder, t_s, self.scn.sysids)
+        for rx, frame in channel_wire.traffic_reports(truths, self.scn.onboard.sense_m,
+                                                      self.scn.world.airspace.torus_m,
+                                                      self.home, self.encoder):
+            per_rx[rx].append(frame)
         out = {keys.radio_rx(s): b"".join(per_rx[s]) for s in self.scn.sysids}
         out[keys.links] = table.to_bytes()
         return out
@@ -126,27 +94,6 @@ class CommsNode:
         else:
             self.channel.set_environment(change.sysid, **{change.field: change.value})
             log.info("channel: %s = %g", name, change.value)
-
-    def _traffic(self, truths: dict[int, VehicleTruth], per_rx: dict[int, list[bytes]],
-                 us: int) -> None:
-        """ADSB_VEHICLE reports of every vehicle within the sensing range of each receiver."""
-        box = self.scn.world.airspace.torus_m
-        flags = (mav.ADSB_FLAGS_VALID_COORDS | mav.ADSB_FLAGS_VALID_ALTITUDE
-                 | mav.ADSB_FLAGS_VALID_HEADING | mav.ADSB_FLAGS_SIMULATED)
-        ids = list(truths)
-        xy = np.array([truths[s].xyz_m[:2] for s in ids]).reshape(-1, 2)
-        adsb: dict[int, bytes] = {}  # one report per sensed vehicle, built once
-        for i, j in zip(*sensed_pairs(xy, self.scn.onboard.sense_m, box), strict=True):
-            s = ids[j]
-            if s not in adsb:
-                ts = truths[s]
-                lat, lon, alt = self.home.to_geodetic(*ts.xyz_m)
-                hdg = compass_cdeg(ts.heading_rad)
-                adsb[s] = self.encoder.pack(mav.MAVLink_adsb_vehicle_message(
-                    s, deg_e7(lat), deg_e7(lon), mav.ADSB_ALTITUDE_TYPE_GEOMETRIC, mm(alt), hdg,
-                    min(65535, cm_s(ts.speed_mps)), 0,
-                    f"UAV{s}".encode(), mav.ADSB_EMITTER_TYPE_UAV, 1, flags, 0))
-            per_rx[ids[i]].append(adsb[s])
 
 
 def main(argv: list[str] | None = None) -> int:
