@@ -21,8 +21,8 @@ from comms.scenario import Scenario
 from comms.shell import node_main
 from comms.signing import Verifier, parse_key
 from comms.timebase import interval_ticks, ticks_in
-from comms.units import msec32
 from vehicles import params, sim, wire
+from vehicles.failsafe import GcsFailsafe
 
 log = logging.getLogger(__name__)
 
@@ -52,26 +52,11 @@ class VehicleNode:
         self.sim_scn = params.effective(scn, sysid, self.params)  # the scenario as params make it
         self.state: sim.VehicleState | None = None
         self.verifier = Verifier(parse_key(scn.gcs.signing_key)) if scn.gcs.signing_key else None
-        self.last_gcs_s: float | None = None  # sim time of the last ground-station HEARTBEAT
-        self.failsafe = False
+        self.failsafe = GcsFailsafe(scn.gcs.heartbeat_timeout_s, scn.gcs.failsafe == "hold")
 
     def external_input_key(self) -> str:
         """Where ground stations and scripts send commands (unstamped frames are accepted)."""
         return self.rx_key
-
-    def _gcs_failsafe(self, res, msgs, t_s: float):
-        """Hold when a ground station that was there stops sending heartbeats (if so set)."""
-        if any(m.get_type() == "HEARTBEAT" and m.type == wire.mav.MAV_TYPE_GCS for m in msgs):
-            self.last_gcs_s = t_s
-            self.failsafe = False
-        gcs = self.scn.gcs
-        lost = self.last_gcs_s is not None and t_s - self.last_gcs_s > gcs.heartbeat_timeout_s
-        if lost and not self.failsafe and gcs.failsafe == "hold":
-            self.failsafe = True
-            res.replies.append(wire.mav.MAVLink_statustext_message(
-                wire.mav.MAV_SEVERITY_CRITICAL, b"failsafe: GCS heartbeat lost, holding"))
-            return sim.command_hold(res.state, True)
-        return res.state
 
     def step(self, tick: int, phase: Phase, t_s: float,
              inputs: Mapping[str, bytes]) -> dict[str, bytes]:
@@ -82,7 +67,9 @@ class VehicleNode:
         if first:
             self.state = sim.initial_state(self.sim_scn, self.sysid, self.streams)
         res = wire.handle(self.scn, self.state, msgs, self.params)
-        res.state = self._gcs_failsafe(res, msgs, t_s)
+        if self.failsafe.step(t_s, wire.gcs_heartbeat_in(msgs)):
+            res.replies.append(wire.failsafe_text())
+            res.state = sim.command_hold(res.state, True)
         if res.params:
             self.params.update(res.params)
             self.sim_scn = params.effective(self.scn, self.sysid, self.params)
@@ -105,8 +92,7 @@ class VehicleNode:
         # the refused-frame count goes out with the heartbeat, or once a second without one
         report_every = self.intervals.get("HEARTBEAT") or ticks_in(1.0, self.scn.run.dt_s)
         if self.verifier is not None and tick % report_every == 0:
-            out.append(enc.pack(wire.mav.MAVLink_named_value_int_message(
-                msec32(t_s), b"sig_rej", self.verifier.total_rejected)))
+            out.append(enc.pack(wire.signing_report(t_s, self.verifier.total_rejected)))
         return {self.tx_key: b"".join(out),
                 self.truth_key: wire.truth(self.state, self.truth_encoder)}
 
@@ -119,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--companion", action="store_true", help="a companion commands it")
     args = parser.parse_args(argv)
     return node_main(args.scenario, args.bus,
-                 lambda scn, keys: VehicleNode(scn, args.sysid, keys, args.companion))
+                     lambda scn, keys: VehicleNode(scn, args.sysid, keys, args.companion))
 
 
 if __name__ == "__main__":

@@ -350,3 +350,19 @@ def handle(scn: Scenario, state: VehicleState, msgs: list,
                 res.state = command_velocity(res.state, msg.vy, msg.vx,
                                              VELOCITY_SETPOINT_TIMEOUT_S)
     return res
+
+
+def gcs_heartbeat_in(msgs) -> bool:
+    """Whether a ground station's HEARTBEAT (MAV_TYPE_GCS) is among the decoded ``msgs``."""
+    return any(m.get_type() == "HEARTBEAT" and m.type == mav.MAV_TYPE_GCS for m in msgs)
+
+
+def failsafe_text() -> mav.MAVLink_statustext_message:
+    """What the flight controller says when the ground-station failsafe holds it."""
+    return mav.MAVLink_statustext_message(mav.MAV_SEVERITY_CRITICAL,
+                                          b"failsafe: GCS heartbeat lost, holding")
+
+
+def signing_report(t_s: float, rejected: int) -> mav.MAVLink_named_value_int_message:
+    """NAMED_VALUE_INT ``sig_rej``: the frames the signing check has refused so far."""
+    return mav.MAVLink_named_value_int_message(msec32(t_s), b"sig_rej", rejected)

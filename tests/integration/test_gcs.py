@@ -90,7 +90,7 @@ def test_gcs_heartbeat_loss_failsafe_holds_in_sim_time():
         texts += [m.text for m in decode(out[keys.fc_tx(1)]) if m.get_type() == "STATUSTEXT"]
         if tick == 14:
             assert not node.state.hold  # 1.0 s without heartbeat is not yet lost
-    assert node.state.hold and node.failsafe
+    assert node.state.hold and node.failsafe.active
     assert any("GCS heartbeat lost" in t for t in texts)
 
 
