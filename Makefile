@@ -72,7 +72,7 @@ lock:
 # The built-ins' stored digests, for a change that is meant to alter results (say so in its
 # commit message)
 digests: $(STAMP)
-	$(BIN)/python -m tests.unit.ground.test_builtin_digests
+	$(BIN)/python -m tests.scenarios.test_builtin_digests
 
 # The built-ins' digests under every OpenBLAS kernel this CPU runs (by hand: never in tests)
 determinism: $(STAMP)

@@ -6,7 +6,7 @@ misbehave on them). numpy picks SIMD loops by CPU feature
 (``NPY_DISABLE_CPU_FEATURES`` turns some off) and numba compiles for the host
 CPU (``NUMBA_CPU_NAME=generic``: for none in particular). Each variant here is
 one child process with that one variable set, computing the digests of every
-built-in as ``tests/unit/ground/test_builtin_digests.py`` does; the table says
+built-in as ``tests/scenarios/test_builtin_digests.py`` does; the table says
 which kernel actually ran (threadpoolctl) and whether the digests equal the
 stored ones. The tests never set these variables: this is the by-hand check.
 
@@ -31,7 +31,7 @@ CHILD = """
 import json, sys
 sys.path.insert(0, {root!r})
 import threadpoolctl
-from tests.unit.ground.test_builtin_digests import STORE, digests
+from tests.scenarios.test_builtin_digests import STORE, digests
 kernel = sorted({{i.get("architecture") for i in threadpoolctl.threadpool_info()
                  if i.get("internal_api") == "openblas"}})
 out = {{n: digests(n, STORE["ticks"]) for n in sorted(STORE["digests"])}}

@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 
 from comms.scenario.generate import ring  # noqa: E402
 from ground.live.certs import make_certs  # noqa: E402
-from tests.netns import A_ADDR, NetnsUnavailable, two_hosts  # noqa: E402
+from tests.helpers.netns import A_ADDR, NetnsUnavailable, two_hosts  # noqa: E402
 
 SWARMLINK = str(Path(sys.executable).with_name("swarmlink"))
 

@@ -38,7 +38,7 @@ from comms.angles import wrap_angle  # noqa: E402
 from comms.geometry import unicycle_step  # noqa: E402
 from estimators.consistency import average_band  # noqa: E402
 from estimators.neighbour import J, ManeuverPrior, NeighbourUkf  # noqa: E402
-from tests.unit.estimators.paths import smooth_turn  # noqa: E402
+from tests.helpers.paths import smooth_turn  # noqa: E402
 
 PRIOR = ManeuverPrior(10.0, 15.0, 0.0, 0.01**2, 20.0)
 

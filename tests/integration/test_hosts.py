@@ -20,7 +20,7 @@ from comms.bus import BusConfig, ZenohBus
 from comms.scenario import read_raw, resolve_path
 from ground.live.certs import make_certs
 from ground.start import run_inprocess
-from tests.netns import A_ADDR, NetnsUnavailable, ip, kill_all, two_hosts
+from tests.helpers.netns import A_ADDR, NetnsUnavailable, ip, kill_all, two_hosts
 
 pytestmark = pytest.mark.integration
 

@@ -21,7 +21,7 @@ from estimators.ukf import (
     julier_points,
     state_mean,
 )
-from tests.unit.estimators.paths import smooth_turn
+from tests.helpers.paths import smooth_turn
 
 PRIOR = ManeuverPrior(10.0, 15.0, 0.0, 0.01**2, 20.0)
 

@@ -9,7 +9,7 @@ import pytest
 
 from estimators.intention import IntentionEstimator, RunningStats
 from estimators.neighbour import ManeuverPrior, NeighbourUkf
-from tests.unit.estimators.paths import smooth_turn
+from tests.helpers.paths import smooth_turn
 
 
 def test_running_stats_match_numpy():

@@ -21,7 +21,7 @@ from comms.radio import Pattern
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement
 from estimators.neighbour_bank import step_all
 from estimators.rssi_model import RssiModel
-from tests.unit.estimators.paths import smooth_turn
+from tests.helpers.paths import smooth_turn
 
 TOL = 1e-9
 PRIOR = ManeuverPrior(10.0, 15.0, 0.0, 0.01**2, 20.0)

@@ -2,7 +2,7 @@
 
 The digests in ``tests/data/builtin_digests.json`` were made by this module's
 ``digests()`` on the code before a refactor; a change that is meant to alter
-results regenerates them (``python -m tests.unit.ground.test_builtin_digests``)
+results regenerates them (``python -m tests.scenarios.test_builtin_digests``)
 and says so in its commit message.
 """
 
@@ -20,7 +20,7 @@ from comms.scenario import builtin_names, load_scenario
 from ground.record.recorder import WALL_CLOCK_FIELDS
 from ground.run.inprocess import InProcessRun
 
-STORED = Path(__file__).resolve().parents[2] / "data" / "builtin_digests.json"
+STORED = Path(__file__).resolve().parents[1] / "data" / "builtin_digests.json"
 FILES = ("truth.csv", "plates.csv", "estimates.csv")
 WALL_CLOCK = WALL_CLOCK_FIELDS
 

@@ -9,7 +9,7 @@ import pytest
 
 from ground.live.processes import ForkServer, NodeProcess, wait_stopped
 
-PROBE = "tests.unit.ground.forkserver_probe"
+PROBE = "tests.helpers.forkserver_probe"
 
 
 @pytest.fixture
