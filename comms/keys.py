@@ -26,9 +26,25 @@ itself is plain MAVLink v2, so any MAVLink tool can read a capture.
 
 from __future__ import annotations
 
+import functools
+import re
 from dataclasses import dataclass
 
 AGENTS_ROOT = "swarmlink/agents"  # agents wait here, before any run prefix exists
+_UAV_KEY = re.compile(r"(?:.*/)?uav/(\d+)/(fc/tx|fc/rx|radio/tx|radio/rx|onboard|truth)")
+
+
+@functools.lru_cache(maxsize=4096)
+def uav_of(key: str) -> tuple[int, str] | None:
+    """(sysid, leaf) of a ``<prefix>/uav/<sysid>/<leaf>`` key (leaf ``fc/tx``, ``truth``,
+    ...), None for any other key; cached, since the same keys come every tick."""
+    m = _UAV_KEY.fullmatch(key)
+    return None if m is None else (int(m.group(1)), m.group(2))
+
+
+def node_of(key: str) -> str:
+    """The node of a ``<prefix>/ack/<node>`` or ``<prefix>/alive/<node>`` key."""
+    return key.rsplit("/", 1)[-1]
 
 
 def agent_alive(name: str) -> str:

@@ -30,8 +30,8 @@ for all agents or an (N, m, n) array, one per agent.
 A pure library: numpy and scipy, values in, values out; usable without the
 simulator, like `estimators.mpcm`. What the companions fly with (the Riccati
 solutions and the gains) and the margins the recorder reports are computed in a
-fixed order (`care`, `comms.smallmat`), so they are the same on every machine;
-the other analyses (costs, simulations, robustness sweeps) use LAPACK.
+fixed order (`controllers.riccati`, `comms.eigen`), so they are the same on every
+machine; the other analyses (costs, simulations, robustness sweeps) use LAPACK.
 """
 
 from __future__ import annotations
@@ -43,97 +43,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg
 
-from comms import smallmat
+from comms.eigen import eigvals
 from comms.timebase import tick_at
-
-
-class CooperativeError(ValueError):
-    """A graph or a design that is ill-posed; the message says what was expected."""
+from controllers.riccati import CooperativeError, lqr_gain, r_inv_bt_p
 
 
 def double_integrator(dims: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """A, B of a double integrator per axis: x = (p, v), u the acceleration."""
     z, i = np.zeros((dims, dims)), np.eye(dims)
     return np.block([[z, i], [z, z]]), np.vstack([z, i])
-
-
-def lqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray,
-             r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """K = R^-1 B^T P and P, from A^T P + P A + Q - P B R^-1 B^T P = 0."""
-    a, b, q, r = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (a, b, q, r))
-    n, m = b.shape
-    for name, mat, shape in (("A", a, (n, n)), ("Q", q, (n, n)), ("R", r, (m, m))):
-        if mat.shape != shape:
-            raise CooperativeError(f"lqr_gain: expected {name} of shape {shape} (B is {b.shape}), "
-                                   f"found {mat.shape}")
-    _check_weights(q, r)
-    r_chol = smallmat.cholesky(0.5 * (r + r.T))
-    r_inv_bt = np.stack([smallmat.cho_solve(r_chol, col) for col in b], axis=1)  # R^-1 B^T
-    p = care(a, smallmat.matmul(b, r_inv_bt), q)
-    return smallmat.matmul(r_inv_bt, p), p
-
-
-def _check_weights(q: np.ndarray, r: np.ndarray) -> None:
-    """R positive definite and Q positive semi-definite, or a CooperativeError (a check:
-    LAPACK's eigenvalues decide only whether to go on)."""
-    if np.any(np.linalg.eigvalsh(0.5 * (r + r.T)) <= 0):
-        raise CooperativeError("lqr_gain: expected R positive definite, found an eigenvalue <= 0")
-    if np.any(np.linalg.eigvalsh(0.5 * (q + q.T)) < -1e-12):
-        raise CooperativeError("lqr_gain: expected Q positive semi-definite, found a negative "
-                               "eigenvalue")
-
-
-def _hurwitz(m: np.ndarray) -> bool:
-    """Every eigenvalue of m in the open left half-plane (a check, as `_check_weights`)."""
-    return bool(np.linalg.eigvals(m).real.max() < 0)
-
-
-def care(a: np.ndarray, g: np.ndarray, q: np.ndarray, *, tol: float = 1e-13,
-         max_iterations: int = 100) -> np.ndarray:
-    """The stabilising P of A^T P + P A - P G P + Q = 0 (G = B R^-1 B^T), by the matrix sign
-    function of the Hamiltonian (Roberts 1971; Byers 1987, determinant scaling):
-
-        H = [[A, -G], [-Q, -A^T]],   Z <- (c Z + (c Z)^-1) / 2,   c = |det Z|^(-1 / 2n),
-
-    from Z = H to W = sign(H); [I; P] spans H's stable subspace, the null space of W + I,
-    so [W12; W22 + I] P = -[W11 + I; W21], solved in the least-squares sense. Every step
-    is `comms.smallmat`'s fixed-order arithmetic, so a design is the same bits on every
-    machine (scipy's ``solve_continuous_are`` runs in LAPACK and BLAS, whose kernels round
-    differently on different CPUs: measured, formation5's gains differed in the last
-    bit between OpenBLAS's SkylakeX and Haswell kernels)."""
-    n = a.shape[0]
-    z = np.block([[a, -g], [-q, -a.T]])
-    try:
-        for _ in range(max_iterations):
-            c = smallmat.abs_det(z) ** (-1.0 / (2 * n))
-            nxt = 0.5 * (c * z + smallmat.inverse(c * z))
-            change = np.abs(nxt - z).sum(axis=0).max()
-            z = nxt
-            if change <= tol * np.abs(z).sum(axis=0).max():
-                break
-        else:
-            raise np.linalg.LinAlgError("the sign iteration did not converge")
-        eye = np.eye(n)
-        m = np.vstack([z[:n, n:], z[n:, n:] + eye])
-        rhs = -np.vstack([z[:n, :n] + eye, z[n:, :n]])
-        normal = smallmat.matmul(m.T, m)
-        f, order, _sign = smallmat.lu(normal)
-        mt_rhs = smallmat.matmul(m.T, rhs)
-        p = np.stack([smallmat.lu_solve(f, order, col) for col in mt_rhs.T], axis=1)
-    except (np.linalg.LinAlgError, ZeroDivisionError, OverflowError) as exc:
-        raise CooperativeError(f"lqr_gain: expected (A, B) stabilisable and (A, Q) "
-                               f"detectable, found no stabilising Riccati solution ({exc})"
-                               ) from None
-    p = 0.5 * (p + p.T)
-    closed = a - smallmat.matmul(g, p)
-    residual = smallmat.matmul(a.T, p) + smallmat.matmul(p, a) - smallmat.matmul(
-        p, smallmat.matmul(g, p)) + q
-    scale = max(1.0, float(np.abs(q).max()), float(np.abs(p).max()))
-    if (not np.isfinite(p).all() or not _hurwitz(closed)
-            or np.abs(residual).max() > 1e-8 * scale):
-        raise CooperativeError("lqr_gain: expected (A, B) stabilisable and (A, Q) detectable, "
-                               "found no stabilising Riccati solution")
-    return p
 
 
 @dataclass(frozen=True)
@@ -203,7 +121,7 @@ class Margins:
 
 def margins(graph: Graph) -> Margins:
     """lambda_R of L + G and the margins docs/models.md 8.1 guarantees (none without a tree)."""
-    eig = smallmat.eigvals(graph.lg)  # fixed order: lambda_R goes into formation.csv and metrics
+    eig = eigvals(graph.lg)  # fixed order: lambda_R goes into formation.csv and the metrics
     eig = eig[np.lexsort((eig.imag, eig.real))]
     lam = float(eig.real.min())
     tree = graph.spanning_tree()
@@ -246,24 +164,17 @@ def graphical_game(graph: Graph, a: np.ndarray, b: np.ndarray, q, r,
     for i in range(n_agents):
         _, p_i = lqr_gain(a, b, qs[i], rs[i] / weight[i] ** 2)
         riccati.append(p_i)
-        gains.append(weight[i] * _r_inv_bt_p(rs[i], b, p_i))
+        gains.append(weight[i] * r_inv_bt_p(rs[i], b, p_i))
     neighbours = (graph.adjacency > 0).sum(axis=1)
     q_tilde, q_hat = {}, {}
     for i, j in zip(*np.nonzero(graph.adjacency), strict=True):
         a_ij, w_j = graph.adjacency[i, j], weight[j]
-        r_j_inv_bt_pj = _r_inv_bt_p(rs[j], b, riccati[j])
+        r_j_inv_bt_pj = r_inv_bt_p(rs[j], b, riccati[j])
         key = (labels[i], labels[j])
         r_ij = _cross(r_cross, key, rs[j])
         q_tilde[key] = -neighbours[i] * a_ij * w_j * riccati[i] @ b @ r_j_inv_bt_pj
         q_hat[key] = -a_ij * w_j**2 * r_j_inv_bt_pj.T @ r_ij @ r_j_inv_bt_pj
     return GameDesign(graph, np.array(riccati), np.array(gains), q_tilde, q_hat)
-
-
-def _r_inv_bt_p(r: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """R^-1 B^T P in a fixed order (`comms.smallmat`; R symmetric positive definite)."""
-    low = smallmat.cholesky(np.atleast_2d(0.5 * (r + r.T)))
-    bt_p = smallmat.matmul(np.ascontiguousarray(b.T), p)
-    return np.stack([smallmat.cho_solve(low, col) for col in bt_p.T], axis=1)
 
 
 def game_cost(design: GameDesign, a: np.ndarray, b: np.ndarray, q, r, agent: int,

@@ -32,6 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
+from comms.eigen import tridiagonal_eigen
+
 
 class MpcmError(ValueError):
     """A degenerate input or a request the inputs cannot support."""
@@ -71,71 +73,6 @@ class Input(abc.ABC):
             h[:, k + 1] = ((x - alpha[k]) * h[:, k] - math.sqrt(beta[k]) * h[:, k - 1]) \
                 / math.sqrt(beta[k + 1])
         return h
-
-
-def _pythag(a: float, b: float) -> float:
-    """sqrt(a^2 + b^2) without overflow or underflow."""
-    a, b = abs(a), abs(b)
-    if a > b:
-        return a * math.sqrt(1.0 + (b / a) ** 2)
-    return 0.0 if b == 0.0 else b * math.sqrt(1.0 + (a / b) ** 2)
-
-
-def tridiagonal_eigen(diagonal, off_diagonal, max_sweeps: int = 60):
-    """Eigenvalues (ascending) of the symmetric tridiagonal matrix with ``diagonal`` (n) and
-    ``off_diagonal`` (n - 1), and the first component of each unit eigenvector.
-
-    The implicit QL algorithm with Wilkinson shifts (EISPACK's ``imtql2``; Press et al.,
-    Numerical Recipes, section 11.3, ``tqli``), on Python floats: every operation is one
-    IEEE-754 operation in a fixed order, so the Gauss points are the same bits on every
-    machine (``np.linalg.eigh`` hands even a 3 x 3 matrix to LAPACK and BLAS, whose
-    kernels round differently on different CPUs). Golub-Welsch needs only the first row
-    of the eigenvectors, so only that row of the accumulated rotations is kept.
-    """
-    d = [float(v) for v in diagonal]
-    n = len(d)
-    e = [float(v) for v in off_diagonal] + [0.0]
-    z = [1.0] + [0.0] * (n - 1)  # the first row of the accumulated rotations
-    eps = np.finfo(float).eps
-    for low in range(n):
-        for sweep in range(max_sweeps + 1):
-            m = low
-            while m < n - 1 and abs(e[m]) > eps * (abs(d[m]) + abs(d[m + 1])):
-                m += 1
-            if m == low:
-                break
-            if sweep == max_sweeps:
-                raise MpcmError(f"tridiagonal_eigen: no convergence in {max_sweeps} sweeps "
-                                f"(diagonal {d}, off-diagonal {e[:-1]})")
-            g = (d[low + 1] - d[low]) / (2.0 * e[low])
-            r = _pythag(g, 1.0)
-            g = d[m] - d[low] + e[low] / (g + math.copysign(r, g))
-            s = c = 1.0
-            p = 0.0
-            i = m - 1
-            while i >= low:
-                f, b = s * e[i], c * e[i]
-                r = _pythag(f, g)
-                e[i + 1] = r
-                if r == 0.0:  # underflow: deflate and start again
-                    d[i + 1] -= p
-                    e[m] = 0.0
-                    break
-                s, c = f / r, g / r
-                g = d[i + 1] - p
-                r = (d[i] - g) * s + 2.0 * c * b
-                p = s * r
-                d[i + 1] = g + p
-                g = c * r - b
-                z[i], z[i + 1] = c * z[i] - s * z[i + 1], s * z[i] + c * z[i + 1]
-                i -= 1
-            if r == 0.0 and i >= low:
-                continue
-            d[low] -= p
-            e[low] = g
-            e[m] = 0.0
-    order = sorted(range(n), key=lambda k: d[k])
-    return np.array([d[k] for k in order]), np.array([z[k] for k in order])
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ import threading
 from collections.abc import Callable
 
 from comms.codec import DecodeStats, frames
-from comms.keys import Keys
+from comms.keys import Keys, uav_of
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +53,7 @@ class Bridge:
         """A listener for stamped payloads: forwards fc/tx frames to the ground station."""
         if not key.endswith("/fc/tx"):
             return
-        sysid = int(key.split("/")[-3])
+        sysid = uav_of(key)[0]
         sock = self.socket_of.get(sysid)
         if sock is None:
             return

@@ -19,7 +19,7 @@ from collections import defaultdict
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
-from comms.keys import Keys
+from comms.keys import Keys, node_of
 from comms.lockstep import MASTER_NODE, ClockMessage, Mode, Phase, decode_ack
 
 log = logging.getLogger(__name__)
@@ -94,7 +94,7 @@ class Master:
         stamp = decode_ack(payload)
         if stamp is None:
             return
-        name = key.rsplit("/", 1)[-1]
+        name = node_of(key)
         key = (stamp[0], int(stamp[1]))
         with self._lock:
             acked = self._acks[key]
@@ -106,7 +106,7 @@ class Master:
                 self._cv.notify_all()
 
     def _on_alive(self, key: str, alive: bool) -> None:
-        name = key.rsplit("/", 1)[-1]
+        name = node_of(key)
         with self._lock:
             if alive:
                 self._alive.add(name)

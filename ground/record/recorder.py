@@ -7,9 +7,7 @@ writes depends only on the payloads, never on their arrival order.
 
 from __future__ import annotations
 
-import functools
 import math
-import re
 import threading
 from collections import defaultdict
 from pathlib import Path
@@ -22,6 +20,7 @@ from comms.channel import LINK_DTYPE, table_from_bytes
 from comms.codec import decode, scan, values
 from comms.dialect import swarmlink as mav
 from comms.geometry import pair_deltas, pairs_of, torus_delta
+from comms.keys import uav_of
 from comms.scenario import Scenario
 from comms.scenario.actions import SeriesExpect
 from comms.timebase import tick_at
@@ -36,18 +35,16 @@ from ground.record.tracks import EstimationTrack, VehicleTrack, nees_of
 #: what the recorder reads of a companion's onboard report
 _ONBOARD_IDS = frozenset((mav.MAVLINK_MSG_ID_SWARM_ESTIMATE, mav.MAVLINK_MSG_ID_SWARM_LEARNED_MODEL,
                           mav.MAVLINK_MSG_ID_SWARM_INTENTION, mav.MAVLINK_MSG_ID_NAMED_VALUE_INT))
-_UAV_KEY = re.compile(r".*/uav/(\d+)/(fc/tx|truth|onboard)$")
-_LINKS_KEY = re.compile(r".*/links$")
+_READ = ("fc/tx", "truth", "onboard")
 
 
-@functools.lru_cache(maxsize=4096)
 def _route(key: str) -> tuple[int, str] | None:
     """(sysid, leaf) of a vehicle key the recorder reads, (0, "links") for the channel's
-    table, None for anything else; cached, since the same keys come every tick."""
-    if _LINKS_KEY.match(key):
+    table, None for anything else."""
+    if key.endswith("/links"):
         return 0, "links"
-    m = _UAV_KEY.match(key)
-    return None if m is None else (int(m.group(1)), m.group(2))
+    route = uav_of(key)
+    return route if route is not None and route[1] in _READ else None
 
 
 
@@ -330,26 +327,9 @@ class Recorder:
         run = self.scn.run
         ticks = self.ticks_closed
         sim_s = ticks * run.dt_s
-        vehicles: dict[str, Any] = {}
-        telemetry: dict[str, Any] = {}
-        for sysid, tr in sorted(self.tracks.items()):
-            vehicles[str(sysid)] = {
-                "lost": tr.lost_at_s is not None,
-                **({"lost_at_s": tr.lost_at_s} if tr.lost_at_s is not None else {}),
-                "samples": tr.samples,
-                "distance_m": tr.distance_m,
-                "mean_speed_mps": tr.speed_sum_mps / tr.samples if tr.samples else 0.0,
-                "gps_fix_ratio": tr.gps_fix_ticks / tr.samples if tr.samples else 0.0,
-            }
-            active_s = tr.samples * run.dt_s
-            telemetry[str(sysid)] = {
-                "messages": {name: {"count": n, "rate_hz": n / active_s if active_s else 0.0}
-                             for name, n in sorted(tr.telemetry.items())},
-                "frames": tr.decode.frames,
-                "bad_frames": tr.decode.bad_frames,
-                **({"signing_rejected": tr.signing_rejected}
-                   if tr.signing_rejected is not None else {}),
-            }
+        tracks = sorted(self.tracks.items())
+        vehicles = {str(sysid): tr.metrics() for sysid, tr in tracks}
+        telemetry = {str(sysid): tr.telemetry_metrics(run.dt_s) for sysid, tr in tracks}
         out: dict[str, Any] = {
             "scenario": run.name, "seed": run.seed, "mode": mode, "dt_s": run.dt_s,
             "duration_s": run.duration_s, "ticks": ticks, "sim_s": sim_s,

@@ -45,6 +45,25 @@ class VehicleTrack:
     telemetry: dict[str, int] = field(default_factory=lambda: defaultdict(int))
     decode: DecodeStats = field(default_factory=DecodeStats)
 
+    def metrics(self) -> dict[str, Any]:
+        """metrics.json's ``vehicles.<sysid>``."""
+        n = self.samples
+        return {"lost": self.lost_at_s is not None,
+                **({"lost_at_s": self.lost_at_s} if self.lost_at_s is not None else {}),
+                "samples": n, "distance_m": self.distance_m,
+                "mean_speed_mps": self.speed_sum_mps / n if n else 0.0,
+                "gps_fix_ratio": self.gps_fix_ticks / n if n else 0.0}
+
+    def telemetry_metrics(self, dt_s: float) -> dict[str, Any]:
+        """metrics.json's ``telemetry.<sysid>``: each message's count and rate over the
+        ticks the vehicle was there, and its frames."""
+        active_s = self.samples * dt_s
+        return {"messages": {name: {"count": k, "rate_hz": k / active_s if active_s else 0.0}
+                             for name, k in sorted(self.telemetry.items())},
+                "frames": self.decode.frames, "bad_frames": self.decode.bad_frames,
+                **({"signing_rejected": self.signing_rejected}
+                   if self.signing_rejected is not None else {})}
+
 
 def nees_of(errors: list[tuple[float, float, float]], covariances: list) -> list[float]:
     """e^T C^-1 e of each (x, y, heading) error against its covariance (SWARM_ESTIMATE's

@@ -46,7 +46,7 @@ import time
 from collections import deque
 
 from comms.bus import BusConfig, ZenohBus
-from comms.keys import RECORDER_NODE, Keys, companion_node
+from comms.keys import RECORDER_NODE, Keys, companion_node, node_of, uav_of
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
 from comms.scenario import load_scenario
 from ground.rerun.scene import RerunRecorder
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     def on_truth(key: str, payload: bytes, att: bytes | None) -> None:
         stamp = decode_stamp(att)
         if stamp is not None:
-            recorder.truth(int(key.split("/")[-2]), stamp[0], payload)
+            recorder.truth(uav_of(key)[0], stamp[0], payload)
 
     def on_links(_key: str, payload: bytes, att: bytes | None) -> None:
         stamp = decode_stamp(att)
@@ -100,12 +100,12 @@ def main(argv: list[str] | None = None) -> int:
             recorder.link_table(stamp[0], payload)
 
     def on_onboard(key: str, payload: bytes, _att: bytes | None) -> None:
-        recorder.onboard(int(key.split("/")[-2]), payload)
+        recorder.onboard(uav_of(key)[0], payload)
 
     def on_ack(key: str, payload: bytes, _att: bytes | None) -> None:
         ack = decode_ack(payload)
         if ack is not None:
-            recorder.step_time(key.rsplit("/", 1)[-1], ack[0], ack[2])
+            recorder.step_time(node_of(key), ack[0], ack[2])
 
     def on_event(_key: str, payload: bytes, _att: bytes | None) -> None:
         recorder.event(json.loads(payload))

@@ -59,8 +59,9 @@ class Swarm:
         if not key.endswith("/fc/tx"):
             return
         from comms.codec import decode
+        from comms.keys import uav_of
 
-        sysid = int(key.split("/")[-3])
+        sysid = uav_of(key)[0]
         for msg in decode(payload):
             self._telemetry[sysid].append(msg)
             self._latest[(sysid, msg.get_type())] = msg

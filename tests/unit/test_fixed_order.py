@@ -22,7 +22,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 # module -> the functions or classes checked (None: the whole module); the checks beside them
-# (cooperative's _check_weights and _hurwitz) only decide whether to go on
+# (riccati's _check_weights and _hurwitz) only decide whether to go on
 CHECKED = {
     "comms/smallmat.py": None,
     "comms/channel.py": None,
@@ -32,8 +32,10 @@ CHECKED = {
     "controllers/pointing_bank.py": None,
     "controllers/rssi_learning.py": None,
     "controllers/formation.py": ("FollowerControl", "gains"),
-    "controllers/cooperative.py": ("lqr_gain", "care", "_r_inv_bt_p", "margins"),
-    "estimators/mpcm.py": ("tridiagonal_eigen", "Input", "Uniform", "Normal", "collocate"),
+    "controllers/riccati.py": ("lqr_gain", "care", "r_inv_bt_p"),  # not their checks
+    "controllers/cooperative.py": ("margins",),
+    "comms/eigen.py": None,
+    "estimators/mpcm.py": ("Input", "Uniform", "Normal", "collocate"),
     "ground/record/tracks.py": ("nees_of",),
 }
 BLAS_CALLS = {"dot", "vdot", "inner", "outer", "matmul", "tensordot", "kron", "linalg",

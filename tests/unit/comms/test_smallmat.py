@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from comms import smallmat
+from comms.eigen import eigvals
 
 
 def spd(rng, n):
@@ -89,13 +90,13 @@ def test_eigvals_match_lapack_on_general_and_graph_matrices():
     rng = np.random.default_rng(5)
     for n in range(1, 13):
         a = rng.normal(size=(n, n))
-        ours, ref = np.sort_complex(smallmat.eigvals(a)), np.sort_complex(np.linalg.eigvals(a))
+        ours, ref = np.sort_complex(eigvals(a)), np.sort_complex(np.linalg.eigvals(a))
         assert np.allclose(ours, ref, atol=1e-12 * max(1.0, np.abs(ref).max()))
     # L + G of a pinned directed ring of 6 (distinct eigenvalues 2 - e^(2 pi i k / 6))
     lap = 2.0 * np.eye(6) - np.roll(np.eye(6), 1, axis=1)
     expected = 2.0 - np.exp(2j * np.pi * np.arange(6) / 6)
-    assert np.allclose(np.sort_complex(smallmat.eigvals(lap)), np.sort_complex(expected),
+    assert np.allclose(np.sort_complex(eigvals(lap)), np.sort_complex(expected),
                        atol=1e-12)
     # a triangular matrix: its diagonal, exactly
     tri = np.triu(rng.normal(size=(5, 5)))
-    assert sorted(smallmat.eigvals(tri).real) == sorted(np.diag(tri))
+    assert sorted(eigvals(tri).real) == sorted(np.diag(tri))

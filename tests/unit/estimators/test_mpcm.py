@@ -118,7 +118,7 @@ def test_degenerate_inputs_raise_clear_errors(bad):
 
 
 def test_tridiagonal_eigen_matches_lapack_and_keeps_unit_first_components():
-    from estimators.mpcm import tridiagonal_eigen
+    from comms.eigen import tridiagonal_eigen
 
     rng = np.random.default_rng(12)
     for n in range(1, 10):
