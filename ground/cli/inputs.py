@@ -30,6 +30,18 @@ class BadInput(GroundError):
     """An input the user must change; the CLI exits 2 with this one line."""
 
 
+def comma_list(option: str, text: str | None, kind=str, expected: str = "names") -> list:
+    """The items of a comma-separated option, each stripped (empty ones dropped) and
+    converted by ``kind``; a BadInput naming the option, what it expects and what it found
+    (the one home of the command line's list parsing)."""
+    items = [v.strip() for v in (text or "").split(",") if v.strip()]
+    try:
+        return [kind(v) for v in items]
+    except ValueError:
+        raise BadInput(f"{option}: expected a comma-separated list of {expected}, found "
+                       f"{text!r}") from None
+
+
 def _oserror(exc: OSError) -> str:
     return exc.strerror or errno.errorcode.get(exc.errno or 0, str(exc))
 

@@ -27,6 +27,7 @@ from ground.cli.inputs import (
     EXIT_FAILED,
     EXIT_OK,
     BadInput,
+    comma_list,
     output_folder,
     router_reachable,
     udp_endpoint,
@@ -51,9 +52,7 @@ def _load(args) -> object:
         overrides.append(f"run.mode={args.mode}")
     if getattr(args, "duration_s", None) is not None:
         overrides.append(f"run.duration_s={args.duration_s}")
-    for item in (h.strip() for h in (getattr(args, "hosts", None) or "").split(",")):
-        if not item:
-            continue
+    for item in comma_list("--hosts", getattr(args, "hosts", None)):
         name, eq, sysids = item.partition("=")
         if not eq or not name.strip():
             raise BadInput(f"--hosts: expected NAME=SYSIDS such as b=17-32, found {item!r}")

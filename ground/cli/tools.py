@@ -18,6 +18,7 @@ from ground.cli.inputs import (
     EXIT_FAILED,
     EXIT_OK,
     BadInput,
+    comma_list,
     output_folder,
     router_reachable,
     udp_endpoint,
@@ -26,12 +27,7 @@ from ground.record.outputs import write_json_atomic
 
 
 def _csv(option: str, kind, text: str) -> list:
-    try:
-        return [kind(v) for v in text.split(",") if v]
-    except ValueError:
-        what = "whole numbers" if kind is int else "names"
-        raise BadInput(f"{option}: expected a comma-separated list of {what}, "
-                       f"found {text!r}") from None
+    return comma_list(option, text, kind, "whole numbers" if kind is int else "names")
 
 
 def cmd_airspace(args) -> int:
@@ -142,11 +138,7 @@ def _bus_info(run: Path) -> dict:
 
 
 def _ids(option: str, text: str) -> list[int]:
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise BadInput(f"{option}: expected a comma-separated list of agent ids, "
-                       f"found {text!r}") from None
+    return comma_list(option, text, int, "agent ids")
 
 
 def _margins_graph(args):
@@ -166,12 +158,15 @@ def _margins_graph(args):
                            f"found none in {scn.source}")
         return designed_graph(scn.cooperative), scn.cooperative
     edges = []
-    for item in (e.strip() for e in args.edges.split(",") if e.strip()):
+    for item in comma_list("--edges", args.edges):
         parts = item.split("-")
-        if len(parts) != 2 or not all(x.strip().isdigit() for x in parts):
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            edges.append((int(parts[0]), int(parts[1])))
+        except ValueError:  # int() takes only decimal digits: not a superscript
             raise BadInput(f"--edges: expected J-I pairs (I receives J's state) such as 1-2, "
-                           f"found {item!r}")
-        edges.append((int(parts[0]), int(parts[1])))
+                           f"found {item!r}") from None
     pinned = _ids("--pinned", args.pinned)
     if not pinned:
         raise BadInput("--pinned: expected the agents that receive the leader's state, "
@@ -322,13 +317,13 @@ def cmd_agent(args) -> int:
 def cmd_certs(args) -> int:
     from ground.live.certs import make_certs
 
-    names = [n.strip() for n in args.agents.split(",") if n.strip()]
+    names = comma_list("--agents", args.agents)
     bad = [n for n in names if not n.replace("-", "").replace("_", "").isalnum()
            or n in ("ca", "router")]
     if bad or not 1 <= args.days <= 3650:
         raise BadInput(f"--agents/--days: expected agent names of letters, digits, '-', '_' "
                        f"(not ca or router) and 1-3650 days, found {bad or args.days}")
-    hosts = [h.strip() for h in args.host.split(",") if h.strip()]
+    hosts = comma_list("--host", args.host)
     for path in make_certs(Path(args.dir), hosts, names, args.days):
         print(path)
     return EXIT_OK

@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from ground.cli.inputs import BadInput
+from ground.cli.inputs import BadInput, comma_list
 
 LOAD_TIMEOUT_S = 120.0
 #: where the Vulkan loader looks for drivers (ICD manifests) when no variable names them
@@ -75,11 +75,7 @@ def recording(run_dir: str) -> tuple[Path, int]:
 
 
 def parse_times(text: str) -> list[float]:
-    try:
-        times = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise BadInput(f"--at: expected sim times in seconds such as 10,30, found {text!r}") \
-            from None
+    times = comma_list("--at", text, float, "sim times in seconds such as 10,30")
     if not times or any(not (t >= 0.0) for t in times):
         raise BadInput(f"--at: expected one or more sim times >= 0 s, found {text!r}")
     return times

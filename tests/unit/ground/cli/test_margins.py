@@ -25,6 +25,7 @@ def test_no_spanning_tree_prints_no_guarantee(capsys):
 
 
 @pytest.mark.parametrize("argv,needle", [
+    (["--edges", "\u00b2-1", "--pinned", "1"], "--edges: expected J-I pairs"),  # no traceback
     (["--edges", "1x2", "--pinned", "1"], "--edges: expected J-I pairs"),
     (["--edges", "1-1", "--pinned", "1"], "edges between two agents"),
     (["--edges", "1-2", "--pinned", "a"], "--pinned: expected a comma-separated list"),
