@@ -51,7 +51,7 @@ sys.path.insert(0, str(ROOT))
 
 from comms.scenario import load_scenario  # noqa: E402
 from comms.scenario.generate import ring  # noqa: E402
-from controllers.implementation import IMPLEMENTATION_ENV  # noqa: E402
+from controllers.variant import IMPLEMENTATION_ENV  # noqa: E402
 from ground import children  # noqa: E402
 from ground.start import launch  # noqa: E402
 

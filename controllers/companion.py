@@ -34,7 +34,7 @@ from comms import streams
 from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, Encoder
 from comms.scenario import Scenario
 from comms.signing import Signer, parse_key
-from comms.stages import Stages
+from comms.stage_timing import Stages
 from controllers import wire
 from controllers.antenna import AntennaControl
 from controllers.formation import AgentState, FollowerControl

@@ -25,7 +25,7 @@ from comms.shell import node_main
 from comms.timebase import ticks_in
 from controllers import pointing_bank, wire
 from controllers.companion import Companion, Tick
-from controllers.implementation import batched_by_default
+from controllers.variant import batched_by_default
 from controllers.wire import Neighbour, OwnTelemetry
 from estimators import neighbour_bank, own_filter
 

@@ -20,7 +20,7 @@ from comms.scenario import (
     read_raw,
     resolve_path,
 )
-from controllers.implementation import batched_by_default
+from controllers.variant import batched_by_default
 from ground import GroundError
 from ground.cli.inputs import (
     EXIT_BAD_INPUT,

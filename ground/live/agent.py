@@ -32,7 +32,7 @@ from comms.keys import AGENTS_ROOT, Keys, agent_alive, agent_assign
 from comms.lockstep import MASTER_NODE, ClockMessage
 from ground import GroundError
 from ground.live.processes import Children
-from ground.run.nodes import NodeSpec
+from ground.run.node_specs import NodeSpec
 
 log = logging.getLogger(__name__)
 

@@ -162,7 +162,7 @@ class Server:
         os.waitpid(pid, 0)
         result = pickle.loads(data) if data else ("failed", "the helper died")  # noqa: S301
         if result[0] == "ok":
-            from ground.run.nodes import node_specs
+            from ground.run.node_specs import node_specs
 
             prefix, recorded = result[1], result[2]
             self.rehearsal = (prefix, {s.name: (s, recorded[s.name]) for s in node_specs(scn)
@@ -240,10 +240,10 @@ class Server:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m ground.live.forkserver [--preload a,b]``: the node modules to import before
-    forking (default `ground.run.nodes.PRELOAD`; a run without companions has no use for
+    forking (default `ground.run.node_specs.PRELOAD`; a run without companions has no use for
     their kernels)."""
     argv = sys.argv[1:] if argv is None else argv
-    from ground.run.nodes import PRELOAD
+    from ground.run.node_specs import PRELOAD
 
     preload = PRELOAD
     if argv[:1] == ["--preload"] and len(argv) == 2:

@@ -35,7 +35,7 @@ from ground.live.clock import Master
 from ground.live.processes import SHUTDOWN_GRACE_S, Children
 from ground.live.progress import Progress
 from ground.record.outputs import write_text_atomic
-from ground.run.nodes import PRELOAD, NodeSpec, node_specs
+from ground.run.node_specs import PRELOAD, NodeSpec, node_specs
 from ground.run.runner import Runner, RunResult
 
 log = logging.getLogger(__name__)

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from comms.bus import BusConfig
-from ground.run.nodes import NodeSpec
+from ground.run.node_specs import NodeSpec
 
 log = logging.getLogger(__name__)
 

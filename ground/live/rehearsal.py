@@ -43,7 +43,7 @@ def record(scn: Scenario, ticks: int = TICKS) -> tuple[str, dict[str, bytes]]:
 
 
 def rehearse(build: Callable[[Keys], Participant], prefix: str, recorded: bytes) -> int:
-    """Step a participant made by ``build`` (its `ground.run.nodes.NodeSpec`'s, keys under
+    """Step a participant made by ``build`` (its `ground.run.node_specs.NodeSpec`'s, keys under
     ``prefix`` as recorded) through ``recorded`` and drop it; the steps taken."""
     steps = pickle.loads(recorded)  # noqa: S301 - our own helper's, for this very run
     node = build(Keys(prefix))

@@ -26,7 +26,7 @@ from comms.scenario.actions import SeriesExpect
 from comms.timebase import tick_at
 from comms.truth import decode_truth
 from comms.units import seconds
-from ground.record import formation
+from ground.record import formation_monitor
 from ground.record.expect import Outcome, check_all
 from ground.record.linkstats import LinkStats
 from ground.record.outputs import csv_stream, events_stream, write_json_atomic
@@ -82,10 +82,12 @@ class Recorder:
         self.late: dict[str, int] = {}  # realtime: late acks per node
         self.late_ticks = 0  # realtime: ticks in which some node acked late
         self.link_stats = LinkStats(scn)
-        self.formation = formation.FormationMonitor(scn) if scn.cooperative.enabled else None
+        self.formation = formation_monitor.FormationMonitor(scn) \
+            if scn.cooperative.enabled else None
         self._followers = [f.sysid for f in scn.cooperative.followers]
         self.formation_csv = csv_stream(
-            csv("formation.csv") if self.formation else None, formation.columns(self._followers))
+            csv("formation.csv") if self.formation else None,
+            formation_monitor.columns(self._followers))
         self._tick_xy: dict[int, dict[int, tuple[float, float]]] = {}
         self._colliding: set[tuple[int, int]] = set()
         self._avoiding: dict[int, bool] = {}
@@ -157,7 +159,7 @@ class Recorder:
                     self._telemetry(sysid, payload)
             if self.formation is not None:
                 view, events = self.formation.step(t, table, self._tick_xy.get(t, {}))
-                self.formation_csv.add(formation.row(t, self.scn.run.dt_s, view,
+                self.formation_csv.add(formation_monitor.row(t, self.scn.run.dt_s, view,
                                                      self._followers))
                 for e in events:
                     self._record(e)
@@ -169,7 +171,7 @@ class Recorder:
         self.events_file.closed(tick * self.scn.run.dt_s)
         self.ticks_closed = max(self.ticks_closed, tick + 1)
 
-    def _formation_samples(self, tick: int, view: formation.FormationTick) -> None:
+    def _formation_samples(self, tick: int, view: formation_monitor.FormationTick) -> None:
         t_s = tick * self.scn.run.dt_s
         for path in self._formation_series:
             leaf = path.rsplit(".", 1)[1]

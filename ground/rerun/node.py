@@ -30,7 +30,7 @@ colours mean),
 ``[cooperative]`` section also ``world/formation`` (the live graph's edges j -> i as
 arrows at that tick's positions, from the leader in its colour),
 ``plots/formation/error_m`` (one series per follower, from truth) and
-``plots/formation/lambda_r`` (`ground.record.formation`, the same numbers as formation.csv).
+``plots/formation/lambda_r`` (`ground.record.formation_monitor`, the same numbers as formation.csv).
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ from comms.scenario import Scenario
 from comms.timebase import tick_at, ticks_in
 from comms.truth import decode_truth
 from comms.units import seconds
-from ground.record.formation import FormationMonitor
+from ground.record.formation_monitor import FormationMonitor
 from ground.rerun.columns import FLUSH_LIVE_S, FLUSH_S, ColumnBatcher
 from ground.rerun.coverage import Coverage
 from ground.rerun.style import (

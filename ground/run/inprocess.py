@@ -1,6 +1,6 @@
 """The in-process runner: the same participants, in the same order, without Zenoh.
 
-It drives exactly the objects the node processes run (`ground.run.nodes`), passes
+It drives exactly the objects the node processes run (`ground.run.node_specs`), passes
 their stamped payloads through a dictionary with the inputs each node's
 `comms.lockstep.InputPlan` names (the rule a `NodeShell` follows over the bus),
 and feeds the same `Recorder`. For the same scenario and seed it therefore
@@ -17,7 +17,7 @@ from comms.keys import Keys
 from comms.lockstep import InputPlan, Phase
 from comms.scenario import Scenario, dump_scenario
 from ground.record.outputs import write_text_atomic
-from ground.run.nodes import node_specs
+from ground.run.node_specs import node_specs
 from ground.run.runner import Runner, RunResult
 
 PREFIX = "swarmlink/inprocess"

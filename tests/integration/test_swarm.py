@@ -134,7 +134,7 @@ def test_sigint_to_the_launcher_ends_every_child_within_5_s(tmp_path):
     try:
         assert started.wait(60), "the run never started"
         children = psutil.Process(proc.pid).children(recursive=True)
-        from ground.run.nodes import node_specs
+        from ground.run.node_specs import node_specs
 
         # the launcher's one child is the fork server; every node is a fork of it
         server = [c for c in children if c.ppid() == proc.pid]

@@ -10,7 +10,7 @@ from pathlib import Path
 from comms.scenario import load_scenario
 from ground.live.rehearsal import record, rehearse
 from ground.run.inprocess import InProcessRun
-from ground.run.nodes import node_specs
+from ground.run.node_specs import node_specs
 
 
 def test_every_node_gets_its_first_ticks_and_steps_a_throwaway_through_them():

@@ -13,7 +13,7 @@ from comms.scenario import load_scenario
 from comms.shell import NodeShell
 from ground.live.clock import Master
 from ground.run.inprocess import PREFIX, InProcessRun
-from ground.run.nodes import node_specs
+from ground.run.node_specs import node_specs
 
 
 @pytest.mark.parametrize("name", ["acda_pair", "airspace_rd"])  # antennas; sense-and-avoid

@@ -1,5 +1,6 @@
-"""The ground's live graph (ground.record.formation): edges from the link table's delivered ratio,
-lambda_R and the margins per tick, the margin events, and formation errors from truth."""
+"""The ground's live graph (ground.record.formation_monitor): edges from the link table's
+delivered ratio, lambda_R and the margins per tick, the margin events, and formation errors
+from truth."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import pytest
 from comms.channel import LINK_DTYPE
 from comms.scenario import load_scenario
 from controllers.cooperative import Graph, margins
-from ground.record.formation import FormationMonitor, columns, row
+from ground.record.formation_monitor import FormationMonitor, columns, row
 
 
 def table(scn, down=(), half=()):
