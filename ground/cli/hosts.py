@@ -1,0 +1,114 @@
+"""The commands for other hosts and other programs: ``bridge`` (ground stations to a running
+swarm), ``agent`` (run the nodes a launcher assigns), ``certs`` (mutual TLS)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from ground.cli.inputs import (
+    EXIT_OK,
+    BadInput,
+    comma_list,
+    router_reachable,
+    udp_endpoint,
+)
+
+
+def cmd_bridge(args) -> int:
+    from comms.bus import BusConfig, ZenohBus
+    from comms.keys import Keys
+    from ground.live.bridge import Bridge
+
+    gcs = udp_endpoint(args.gcs)
+    info = _bus_info(Path(args.run))
+    router_reachable((info["router"],), f"{args.run}/bus.json: router")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    keys = Keys(info["prefix"])
+    with ZenohBus(BusConfig(info["prefix"], mode="client", connect=(info["router"],))) as bus:
+        publishers: dict = {}
+
+        def send(key: str, frames: bytes) -> None:
+            if key not in publishers:
+                publishers[key] = bus.publisher(key)
+            publishers[key].put(frames)
+
+        bridge = Bridge(keys, tuple(info["sysids"]), gcs, send, per_vehicle=args.per_vehicle)
+        print(f"bridging {info['prefix']} to udp:{gcs[0]}:{gcs[1]} from 127.0.0.1 port(s) "
+              + ", ".join(map(str, bridge.ports)), flush=True)
+        try:
+            bridge.serve(bus, stop)
+        finally:
+            bridge.close()
+    return EXIT_OK
+
+
+def _bus_info(run: Path) -> dict:
+    """A running run's bus.json: its prefix, router endpoint and sysids."""
+    path = run / "bus.json"
+    try:
+        info = json.loads(path.read_text())
+    except OSError as exc:
+        raise BadInput(f"{path}: expected a running run's folder with bus.json, found "
+                       f"{exc.strerror}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BadInput(f"{path}: expected the JSON written by swarmlink run, found {exc}") \
+            from None
+    ok = (isinstance(info, dict) and isinstance(info.get("prefix"), str)
+          and isinstance(info.get("router"), str) and isinstance(info.get("sysids"), list)
+          and all(isinstance(s, int) for s in info["sysids"]))
+    if not ok:
+        raise BadInput(f"{path}: expected keys prefix (string), router (string) and sysids "
+                       f"(integers), found {json.dumps(info)[:80]}")
+    return info
+
+
+def cmd_agent(args) -> int:
+    from comms.scenario.parse import ENDPOINT, is_loopback
+    from ground.live.agent import serve_agent
+
+    if ENDPOINT.fullmatch(args.connect) is None:
+        raise BadInput(f"--connect: expected a Zenoh endpoint such as tls/192.0.2.1:7447, "
+                       f"found {args.connect!r}")
+    for option, value, lo, hi in (("--lease-s", args.lease_s, 0.5, 3600.0),
+                                  ("--join-timeout-s", args.join_timeout_s, 1.0, 1e6)):
+        if not lo <= value <= hi:  # also false for nan
+            raise BadInput(f"{option}: expected {lo:g}-{hi:g} s, found {value}")
+    tls = None
+    if args.certs is not None:
+        d = Path(args.certs)
+        tls = (str(d / "ca.pem"), str(d / f"{args.name}.pem"), str(d / f"{args.name}.key"))
+        missing = [p for p in tls if not Path(p).is_file()]
+        if missing:
+            raise BadInput(f"--certs: expected {', '.join(missing)}, found no such file "
+                           f"(make them with `swarmlink certs DIR --agents {args.name}`)")
+    elif args.connect.startswith(("tls/", "quic/")):
+        raise BadInput("--certs: expected the certificates for a tls/ endpoint, found none")
+    elif not is_loopback(args.connect):
+        print(f"swarmlink agent: warning: {args.connect} is plain text off loopback",
+              file=sys.stderr)
+    import logging as _logging
+
+    _logging.getLogger().setLevel(_logging.INFO)
+    return serve_agent(args.connect, args.name, tls, Path(args.logs), args.join_timeout_s,
+                       args.lease_s)
+
+
+def cmd_certs(args) -> int:
+    from ground.live.certs import make_certs
+
+    names = comma_list("--agents", args.agents)
+    bad = [n for n in names if not n.replace("-", "").replace("_", "").isalnum()
+           or n in ("ca", "router")]
+    if bad or not 1 <= args.days <= 3650:
+        raise BadInput(f"--agents/--days: expected agent names of letters, digits, '-', '_' "
+                       f"(not ca or router) and 1-3650 days, found {bad or args.days}")
+    hosts = comma_list("--host", args.host)
+    for path in make_certs(Path(args.dir), hosts, names, args.days):
+        print(path)
+    return EXIT_OK
