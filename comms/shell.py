@@ -132,12 +132,7 @@ class NodeShell:
         self.steps += 1
 
     def install_signal_handlers(self) -> None:
-        def handler(signum, _frame):
-            log.info("signal %d: stopping", signum)
-            self.stop.set()
-
-        signal.signal(signal.SIGTERM, handler)
-        signal.signal(signal.SIGINT, handler)
+        stop_on_signals(self.stop)
 
     def join(self) -> None:
         """Declare the publishers and subscriptions, then the liveliness token."""
@@ -194,23 +189,45 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def node_main(scenario_path: str, bus_json: str, build, after=None) -> int:
-    """The body of every node process: log to stderr, read the resolved scenario, open the
-    Zenoh bus, `serve` ``build(scenario, keys)`` on it until stopped.
+LOG_FORMAT = "%(asctime)s %(name)s %(levelname)s %(message)s"  # every node's log
 
-    ``after(participant)``, if given, runs once the bus is closed (a last log line).
-    """
+
+def stop_on_signals(stop: threading.Event, what: str = "stopping") -> None:
+    """SIGTERM and SIGINT set ``stop`` (and say so in the log): how every process ends
+    cleanly."""
+    def handler(signum, _frame):
+        log.info("signal %d: %s", signum, what)
+        stop.set()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+def process_start(scenario_path: str, bus_json: str):
+    """What every node process does first (the lockstep nodes' `node_main` and the Rerun
+    recorder's): log to stderr, read the resolved scenario and the bus configuration.
+    Returns (scenario, `comms.bus.BusConfig`, `comms.keys.Keys`)."""
     import sys
 
-    from comms.bus import BusConfig, ZenohBus
+    from comms.bus import BusConfig
     from comms.keys import Keys
     from comms.scenario import load_scenario
 
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format=LOG_FORMAT)
     scn = load_scenario(scenario_path)
     cfg = BusConfig.from_json(bus_json)
-    keys = Keys(cfg.prefix)
+    return scn, cfg, Keys(cfg.prefix)
+
+
+def node_main(scenario_path: str, bus_json: str, build, after=None) -> int:
+    """The body of every lockstep node process: `process_start`, then `serve`
+    ``build(scenario, keys)`` on the Zenoh bus until stopped.
+
+    ``after(participant)``, if given, runs once the bus is closed (a last log line).
+    """
+    from comms.bus import ZenohBus
+
+    scn, cfg, keys = process_start(scenario_path, bus_json)
     participant = build(scn, keys)
     with ZenohBus(cfg) as bus:
         code = serve(scn, keys, bus, participant)

@@ -39,16 +39,14 @@ import argparse
 import gc
 import json
 import logging
-import signal
-import sys
 import threading
 import time
 from collections import deque
 
-from comms.bus import BusConfig, ZenohBus
-from comms.keys import RECORDER_NODE, Keys, companion_node, node_of, uav_of
+from comms.bus import ZenohBus
+from comms.keys import RECORDER_NODE, companion_node, node_of, uav_of
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
-from comms.scenario import load_scenario
+from comms.shell import process_start, stop_on_signals
 from ground.rerun.scene import RerunRecorder
 from ground.rerun.style import blueprint
 
@@ -64,14 +62,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rrd", required=True, help="the .rrd file to write")
     parser.add_argument("--viewer", action="store_true", help="also stream to a Rerun viewer")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    scn, cfg, keys = process_start(args.scenario, args.bus)
     import rerun as rr
     import rerun.blueprint as rrb
 
-    scn = load_scenario(args.scenario)
-    cfg = BusConfig.from_json(args.bus)
-    keys = Keys(cfg.prefix)
     rec = rr.RecordingStream("swarmlink", recording_id=cfg.prefix.replace("/", "-"))
     if args.viewer:
         rec.spawn(default_blueprint=blueprint(rrb, scn))
@@ -162,12 +156,7 @@ def main(argv: list[str] | None = None) -> int:
                     and all(t >= last for s, t in recorder.last_estimate.items()
                             if companion_node(s) not in final["lost"]))
 
-    def on_signal(signum, _frame):
-        log.info("signal %d: closing the recording", signum)
-        stop.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop_on_signals(stop, "closing the recording")
     with ZenohBus(cfg) as bus:
         bus.subscribe(keys.uav_all("truth"), queued(on_truth))
         bus.subscribe(keys.links, queued(on_links))
