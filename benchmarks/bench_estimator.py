@@ -34,7 +34,7 @@ from estimators.neighbour import (  # noqa: E402
     RssiMeasurement,
     maneuver_grid,
 )
-from estimators.own_ukf import OwnStateUkf  # noqa: E402
+from estimators.own_filter import OwnStateUkf  # noqa: E402
 from estimators.rssi_model import RssiModel  # noqa: E402
 from estimators.ukf import state_mean, state_residual  # noqa: E402
 from estimators.ukf import unicycle as fly  # noqa: E402

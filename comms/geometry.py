@@ -73,8 +73,8 @@ def unicycle_step(x_m, y_m, heading_rad, speed_mps, turn_rate_rps, dt_s: float):
 def unicycle_step_one(x_m: float, y_m: float, heading_rad: float, speed_mps: float,
                       turn_rate_rps: float, dt_s: float) -> tuple[float, float, float]:
     """`unicycle_step`'s array arithmetic on floats (the heading wrapped as arrays are, by
-    `wrap_angle_one`): the form compiled kernels use (`estimators.neighbour_bank`,
-    `estimators.own_filter`)."""
+    `wrap_angle_one`): the form compiled kernels use (`estimators.neighbour_compiled`,
+    `estimators.own_filter_compiled`)."""
     x = x_m + speed_mps * math.cos(heading_rad) * dt_s
     y = y_m + speed_mps * math.sin(heading_rad) * dt_s
     return x, y, wrap_angle_one(heading_rad + turn_rate_rps * dt_s)

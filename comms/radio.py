@@ -118,7 +118,7 @@ def free_space_offset_db(tx_power_dbm: float, frequency_hz: float) -> float:
 
 # Scalar forms of the formulas above, step for step the arithmetic of the array code, for
 # compiled kernels: plain Python when called from Python, compiled by numba into a kernel
-# that calls them (`controllers.pointing_bank`, `estimators.neighbour_bank`); tests check
+# that calls them (`controllers.pointing_compiled`, `estimators.neighbour_compiled`); tests check
 # them against the array code.
 @register_jitable
 def free_space_one(offset_db: float, distance_sq_m2: float) -> float:

@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 
 from comms.scenario import Scenario
-from controllers import pointing_bank
+from controllers import pointing_compiled
 from controllers.pointing import NeighbourBelief, OwnPath, PointingController, gps_align_heading
 from controllers.rssi_learning import RssiLearner, Sample
 from estimators.onboard import OnboardEstimators
@@ -98,7 +98,7 @@ class AntennaControl:
         ctrls = [self.controllers[peer] for _, peer, _ in plans]
         if self.batched:
             theta0, belief, model, dither, dz = zip(*(plan for *_, plan in plans), strict=True)
-            headings = pointing_bank.step_all(ctrls, theta0, own, belief, model, dither, dz)
+            headings = pointing_compiled.step_all(ctrls, theta0, own, belief, model, dither, dz)
         else:  # the reference: one antenna at a time
             headings = [c.step(plan[0], own, *plan[1:]) for c, (*_, plan) in zip(ctrls, plans,
                                                                                   strict=True)]

@@ -23,11 +23,11 @@ from comms.lockstep import Phase
 from comms.scenario import Scenario
 from comms.shell import node_main
 from comms.timebase import ticks_in
-from controllers import pointing_bank, wire
+from controllers import pointing_compiled, wire
 from controllers.companion import Companion, Tick
 from controllers.variant import batched_by_default
 from controllers.wire import Neighbour, OwnTelemetry
-from estimators import neighbour_bank, own_filter
+from estimators import neighbour_compiled, own_filter_compiled
 
 log = logging.getLogger(__name__)
 
@@ -101,9 +101,9 @@ def warm_up() -> None:
     """Compile the batched companion's kernels (or load them from numba's cache). The fork
     server calls this once before it forks the companions; a companion started on its own
     calls it before it joins (in a fork it returns at once)."""
-    pointing_bank.warm_up()
-    neighbour_bank.warm_up()
-    own_filter.warm_up()
+    pointing_compiled.warm_up()
+    neighbour_compiled.warm_up()
+    own_filter_compiled.warm_up()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -78,7 +78,7 @@ def fly_into(out, x: float, y: float, phi: float, v: float, w: float, skip: int,
              dt: float) -> None:
     """`_fly`'s positions after steps skip+1 .. skip+len(out), into ``out`` (len, 2): the same
     sums in the same order on scalars, the form compiled kernels use
-    (`controllers.pointing_bank`)."""
+    (`controllers.pointing_compiled`)."""
     cx = cy = 0.0
     step = v * dt
     for m in range(skip + len(out)):

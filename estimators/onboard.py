@@ -26,10 +26,10 @@ from dataclasses import dataclass, field
 from comms.angles import compass_deg_to_enu_rad, wrap_angle
 from comms.geometry import torus_delta
 from comms.scenario import Scenario
-from estimators import neighbour_bank
+from estimators import neighbour_compiled
 from estimators.intention import IntentionEstimate, IntentionEstimator
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement, StepResult
-from estimators.own_filter import OwnStateFilter
+from estimators.own_filter_compiled import OwnStateFilter
 from estimators.rssi_model import RssiModel
 
 log = logging.getLogger(__name__)
@@ -94,7 +94,7 @@ class OnboardEstimators:
         if compiled:
             own_filter = OwnStateFilter
         else:  # imported here: filterpy brings scipy.stats, which companions need not load
-            from estimators.own_ukf import OwnStateUkf as own_filter
+            from estimators.own_filter import OwnStateUkf as own_filter
         self.own = own_filter((start.x_m, start.y_m, compass_deg_to_enu_rad(start.heading_deg)),
                               self.dt_s, gps_sigma)
         self.own_t_s: float | None = None
@@ -169,13 +169,13 @@ class OnboardEstimators:
     def neighbours_step(self, t_s: float, heard: Mapping[int, NeighbourInputs]
                         ) -> dict[int, StepResult | None]:
         """`neighbour_step` for every track, with all due filters in one batched step
-        (`estimators.neighbour_bank`); a track missing from ``heard`` heard nothing."""
+        (`estimators.neighbour_compiled`); a track missing from ``heard`` heard nothing."""
         due = []
         for peer, tr in sorted(self.tracks.items()):
             h = heard.get(peer, NeighbourInputs())
             if self._due(tr, t_s, h.altitude_m):
                 due.append((tr, self._fix(t_s, h.gps_xy, h.gps_time_s)))
-        steps = neighbour_bank.step_all([tr.ukf for tr, _ in due],
+        steps = neighbour_compiled.step_all([tr.ukf for tr, _ in due],
                                         [self._nearest_image(g, tr.ukf.x) for tr, g in due],
                                         [tr.pending_rssi for tr, _ in due],
                                         [tr.intention.current_prior() for tr, _ in due])

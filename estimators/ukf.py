@@ -11,8 +11,8 @@ speed it flies (GLOBAL_POSITION_INT vx, vy) and its turn rate (ATTITUDE), so
 the prediction is the unicycle step of docs/models.md section 1 with those inputs,
 and GPS (x, y) plus the compass heading (ATTITUDE yaw) update it. Its model
 (`OwnFilterModel`) has one home here; it runs in two implementations:
-`estimators.own_ukf.OwnStateUkf` (filterpy's UKF, the reference) and
-`estimators.own_filter.OwnStateFilter` (compiled, what companions run).
+`estimators.own_filter.OwnStateUkf` (filterpy's UKF, the reference) and
+`estimators.own_filter_compiled.OwnStateFilter` (compiled, what companions run).
 
 Nothing here imports filterpy: its package imports every subpackage, scipy.stats
 among them (17 MB and 0.5 s per process), and the node processes do not need it.

@@ -26,10 +26,10 @@ ROOT = Path(__file__).resolve().parents[2]
 CHECKED = {
     "comms/smallmat.py": None,
     "comms/channel.py": None,
-    "estimators/own_filter.py": None,
-    "estimators/neighbour_bank.py": None,
+    "estimators/own_filter_compiled.py": None,
+    "estimators/neighbour_compiled.py": None,
     "estimators/least_squares.py": None,
-    "controllers/pointing_bank.py": None,
+    "controllers/pointing_compiled.py": None,
     "controllers/rssi_learning.py": None,
     "controllers/formation.py": ("FollowerControl", "gains"),
     "controllers/riccati.py": ("lqr_gain", "care", "r_inv_bt_p"),  # not their checks

@@ -1,6 +1,6 @@
 """The scalar forms of the formulas (for compiled kernels) against their array forms.
 
-`controllers.pointing_bank` compiles these with numba; if one drifted from the
+`controllers.pointing_compiled` compiles these with numba; if one drifted from the
 array code, the batched companion would drift from the reference. Both the
 plain Python function and its numba compilation are checked, on random inputs
 covering every branch (multiples of 2 pi, the -pi edge; 1 to 8 elements; the

@@ -3,7 +3,7 @@ policy iteration in another) against the per-neighbour reference code, replayed 
 same recorded inputs for whole runs (issue 17).
 
 Per step the two implementations agree to 1e-9 (`tests/unit/estimators/
-test_neighbour_bank.py`, `test_pointing_bank.py`: the same operations, sums in
+test_neighbour_compiled.py`, `test_pointing_compiled.py`: the same operations, sums in
 another order). Over a run the differences do not stay at rounding: the RSSI
 learner's least-squares fit (scipy's trust region, stopping at its own
 tolerances) moves by about 1e-6 when its samples move by 1e-10, and the learned

@@ -10,14 +10,14 @@ import numba
 from comms.keys import companion_node
 from comms.scenario import load_scenario
 from controllers import node as companion
-from controllers import pointing_bank
-from estimators import neighbour_bank, own_filter
+from controllers import pointing_compiled
+from estimators import neighbour_compiled, own_filter_compiled
 from ground.run.replay import record_inputs
 
 
 def signatures() -> dict[str, list]:
     return {f"{mod.__name__}.{name}": list(f.signatures)
-            for mod in (neighbour_bank, own_filter, pointing_bank)
+            for mod in (neighbour_compiled, own_filter_compiled, pointing_compiled)
             for name, f in vars(mod).items()
             if isinstance(f, numba.core.registry.CPUDispatcher)}
 
@@ -25,7 +25,8 @@ def signatures() -> dict[str, list]:
 def test_a_runs_kernel_calls_are_the_ones_warm_up_compiled():
     companion.warm_up()
     warm = signatures()
-    assert warm["estimators.neighbour_bank._steps"] and warm["estimators.own_filter._update"]
+    assert warm["estimators.neighbour_compiled._steps"]
+    assert warm["estimators.own_filter_compiled._update"]
     scn = load_scenario("acda_network5", ("run.duration_s=3",))  # three antennas, GPS and RSSI
     record_inputs(scn, [companion_node(s) for s in scn.sysids])  # every companion steps
     assert signatures() == warm

@@ -13,7 +13,7 @@ from comms.radio import Pattern
 from estimators.consistency import average_band
 from estimators.imm import moment_match
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement
-from estimators.own_ukf import OwnStateUkf
+from estimators.own_filter import OwnStateUkf
 from estimators.rssi_model import RssiModel
 from estimators.ukf import (
     batch_sigma_points,
@@ -238,7 +238,7 @@ def test_the_compiled_own_filter_is_the_reference_to_rounding():
     headings across +-pi, and commanded heading jumps (the reset and redrawn points).
     Estimates and covariances agree to 1e-12 at every step (sums in another order: a
     deliberate error in any one term of the kernels is far larger)."""
-    from estimators.own_filter import OwnStateFilter
+    from estimators.own_filter_compiled import OwnStateFilter
 
     rng = np.random.default_rng(8)
     ref = OwnStateUkf((5.0, -3.0, 3.1), 0.1, 1.5)

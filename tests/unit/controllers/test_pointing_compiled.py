@@ -1,4 +1,4 @@
-"""The compiled policy iteration (`controllers.pointing_bank.step_all`) against the reference
+"""The compiled policy iteration (`controllers.pointing_compiled.step_all`) against the reference
 `PointingController.step`, step by step on the same controller states (issue 17).
 
 Three antennas of one UAV at once, each with its own neighbour (a switching
@@ -21,7 +21,7 @@ import numpy as np
 from comms.angles import wrap_angle
 from comms.radio import Pattern
 from controllers.pointing import NeighbourBelief, OwnPath, PointingController
-from controllers.pointing_bank import step_all
+from controllers.pointing_compiled import step_all
 from estimators.neighbour import ManeuverPrior
 from estimators.rssi_model import RssiModel
 

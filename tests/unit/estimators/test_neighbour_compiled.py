@@ -1,4 +1,4 @@
-"""The compiled neighbour step (`estimators.neighbour_bank.step_all`) against the reference
+"""The compiled neighbour step (`estimators.neighbour_compiled.step_all`) against the reference
 `NeighbourUkf.step`, step by step on the same filter states (issue 17).
 
 Three filters at once, one per measurement mode (GPS, RSSI, fusion), on seeded
@@ -19,7 +19,7 @@ import numpy as np
 
 from comms.radio import Pattern
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement
-from estimators.neighbour_bank import step_all
+from estimators.neighbour_compiled import step_all
 from estimators.rssi_model import RssiModel
 from tests.helpers.paths import smooth_turn
 
