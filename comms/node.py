@@ -17,7 +17,7 @@ import argparse
 import logging
 from collections.abc import Mapping
 
-from comms import channel_wire, params, streams
+from comms import channel_wire, params, random_streams
 from comms.channel import Channel
 from comms.codec import DecodeStats, Encoder, decode, scan
 from comms.dialect import swarmlink as mav
@@ -40,7 +40,7 @@ class CommsNode:
         self.keys = keys
         self.name = COMMS_NODE
         self.channel = Channel(scn)
-        self.rng = streams.stream(scn.run.seed, 0, streams.CHANNEL)
+        self.rng = random_streams.stream(scn.run.seed, 0, random_streams.CHANNEL)
         self.inputs = {}
         for s in scn.sysids:
             self.inputs[keys.truth(s)] = (vehicle_node(s), Phase.SENSE)

@@ -30,7 +30,7 @@ import logging
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from comms import streams
+from comms import random_streams
 from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, Encoder
 from comms.scenario import Scenario
 from comms.signing import Signer, parse_key
@@ -77,7 +77,7 @@ class Companion:
     def __init__(self, scn: Scenario, sysid: int, batched: bool) -> None:
         self.scn, self.sysid, self.batched = scn, sysid, batched
         self.encoder = Encoder(sysid, MAV_COMP_ID_ONBOARD_COMPUTER)
-        self.rng = streams.stream(scn.run.seed, sysid, streams.ONBOARD)
+        self.rng = random_streams.stream(scn.run.seed, sysid, random_streams.ONBOARD)
         # the companion holds the key too: its commands must pass the vehicle's check
         self.signer = Signer(parse_key(scn.gcs.signing_key), link_id=1) \
             if scn.gcs.signing_key else None

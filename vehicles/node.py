@@ -13,7 +13,7 @@ import argparse
 import logging
 from collections.abc import Mapping
 
-from comms import streams
+from comms import random_streams
 from comms.codec import MAV_COMP_ID_AUTOPILOT1, DecodeStats, Encoder, frames
 from comms.keys import Keys, companion_node, vehicle_node
 from comms.lockstep import Phase
@@ -44,8 +44,9 @@ class VehicleNode:
         self.encoder = Encoder(sysid, MAV_COMP_ID_AUTOPILOT1)
         self.truth_encoder = Encoder(sysid, MAV_COMP_ID_AUTOPILOT1)
         self.rx_stats = DecodeStats()
-        self.streams = sim.Streams(streams.stream(scn.run.seed, sysid, streams.MOBILITY),
-                                   streams.stream(scn.run.seed, sysid, streams.GPS))
+        seed = scn.run.seed
+        self.streams = sim.Streams(random_streams.stream(seed, sysid, random_streams.MOBILITY),
+                                   random_streams.stream(seed, sysid, random_streams.GPS))
         self.intervals = {name: interval_ticks(rate, scn.run.dt_s)
                           for name, rate in scn.telemetry.rates_hz}
         self.params = params.defaults(scn)

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from comms.random_streams import GPS, MOBILITY, stream
 from comms.scenario import DenialWindow, GpsConfig
-from comms.streams import GPS, MOBILITY, stream
 from comms.timebase import interval_ticks
 from tests.conftest import make_scenario
 from vehicles import gps, sim
