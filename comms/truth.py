@@ -1,7 +1,7 @@
 """Simulation truth as the vehicles publish it (``<prefix>/uav/<sysid>/truth``), decoded once.
 
 A truth payload holds one SWARM_TRUTH and one SWARM_PLATE_TRUTH per antenna
-plate (framed by `vehicles.wire`). The channel, the recorder and the Rerun
+plate (framed by `vehicles.fc_wire`). The channel, the recorder and the Rerun
 recorder all read it through `decode_truth`: field values as named tuples
 (`comms.codec.unpack`), no message objects. Onboard code never reads it.
 """

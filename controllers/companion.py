@@ -1,8 +1,8 @@
 """One companion computer's onboard software: a pipeline of stages, pure of any bus.
 
 Each tick the process shell (`controllers.node`) decodes what arrived, the own
-flight controller's telemetry (`controllers.wire.OwnTelemetry`) and what the radio
-delivered (`controllers.wire.RadioTick`), and hands it to `Companion.step`, which
+flight controller's telemetry (`controllers.companion_wire.OwnTelemetry`) and what the radio
+delivered (`controllers.companion_wire.RadioTick`), and hands it to `Companion.step`, which
 runs its stages in order on one `Tick` and collects what they emit:
 
 1. ``estimator``: the own-state filter, then every neighbour's UKF + MPCM and
@@ -35,11 +35,11 @@ from comms.codec import MAV_COMP_ID_ONBOARD_COMPUTER, Encoder
 from comms.scenario import Scenario
 from comms.signing import Signer, parse_key
 from comms.stage_timing import Stages
-from controllers import wire
+from controllers import companion_wire as wire
 from controllers.antenna import AntennaControl
+from controllers.companion_wire import Acks, Heard, OwnTelemetry, RadioTick
 from controllers.formation import AgentState, FollowerControl
 from controllers.sense_avoid import SenseAndAvoid
-from controllers.wire import Acks, Heard, OwnTelemetry, RadioTick
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
 
 log = logging.getLogger(__name__)

@@ -2,7 +2,7 @@
 
 It sees only what a real UAV would: its own flight controller's telemetry on
 ``fc/tx`` and what the channel delivered on ``radio/rx``. Each tick it decodes
-them (`controllers.wire`), relays its own GPS report and heartbeat over the air
+them (`controllers.companion_wire`), relays its own GPS report and heartbeat over the air
 (``radio/tx``), and steps the onboard software (`controllers.companion`: the
 estimators, sense-and-avoid, the formation law and the antenna control, as a
 pipeline of stages), whose commands go to the flight controller (``fc/rx``) and
@@ -23,10 +23,11 @@ from comms.lockstep import Phase
 from comms.scenario import Scenario
 from comms.shell import node_main
 from comms.timebase import ticks_in
-from controllers import pointing_compiled, wire
+from controllers import companion_wire as wire
+from controllers import pointing_compiled
 from controllers.companion import Companion, Tick
+from controllers.companion_wire import Neighbour, OwnTelemetry
 from controllers.variant import batched_by_default
-from controllers.wire import Neighbour, OwnTelemetry
 from estimators import neighbour_compiled, own_filter_compiled
 
 log = logging.getLogger(__name__)

@@ -57,7 +57,7 @@ class OwnInputs:
 class NeighbourInputs:
     """What arrived from one neighbour at a tick (None: nothing of that kind); what
     `OnboardEstimators.neighbours_step` reads (the companion passes its
-    ``controllers.wire.Heard``, which has the same fields)."""
+    ``controllers.companion_wire.Heard``, which has the same fields)."""
 
     gps_xy: tuple[float, float] | None = None
     gps_time_s: float | None = None

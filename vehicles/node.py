@@ -21,7 +21,8 @@ from comms.scenario import Scenario
 from comms.shell import node_main
 from comms.signing import Verifier, parse_key
 from comms.timebase import interval_ticks, ticks_in
-from vehicles import params, sim, wire
+from vehicles import fc_wire as wire
+from vehicles import params, sim
 from vehicles.failsafe import GcsFailsafe
 
 log = logging.getLogger(__name__)

@@ -6,7 +6,7 @@ from comms.codec import decode
 from comms.dialect import swarmlink as mav
 from comms.scenario import load_scenario
 from controllers.companion import Companion, Emitted, Tick
-from controllers.wire import OwnTelemetry, RadioTick
+from controllers.companion_wire import OwnTelemetry, RadioTick
 
 
 def ids(frames: list[bytes]) -> list[int]:

@@ -10,7 +10,7 @@ import pytest
 from comms.codec import Encoder, decode, views
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
-from controllers import wire
+from controllers import companion_wire as wire
 from controllers.sense_avoid import Command
 from estimators.rssi_model import RssiModel
 from tests.conftest import make_scenario

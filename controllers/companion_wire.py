@@ -1,7 +1,7 @@
 """The companion's MAVLink boundary: frames in, model values out, and back.
 
 Plain functions and records, no bus and no state beyond what a record holds,
-so each conversion is tested on its own (the shape of `vehicles.wire`). Units
+so each conversion is tested on its own (the shape of `vehicles.fc_wire`). Units
 change here only: MAVLink's 1e-7 degrees, millimetres, centimetres per second,
 NED yaw and compass degrees in; SI, ENU headings and radians out.
 """
