@@ -5,7 +5,9 @@ differences and pair indices and the unicycle step in `comms.geometry`; the toru
 side (None for open airspace) in `Airspace.torus_m`; durations, rates and
 stamps turned into ticks in `comms.timebase`; MAVLink's units in `comms.units`, the
 scenario's home point in `comms.geo.home_of`, the commands and masks more than one
-side builds in `comms.commands`; free-space loss in `comms.radio`; truth
+side builds in `comms.commands`; bus keys parsed in `comms.keys`; the command line's
+lists in `ground.cli.inputs.comma_list`; the wall-clock metrics in
+`ground.record.recorder.WALL_CLOCK_FIELDS`; free-space loss in `comms.radio`; truth
 decoding in `comms.truth`. The patterns below are the shapes the copies that
 were removed had; a new module that writes one of them again fails here.
 """
@@ -44,6 +46,13 @@ RULES = {
     "shared MAVLink commands": (re.compile(r"POSITION_TARGET_TYPEMASK_X_IGNORE"
                                            r"|MAV_CMD_DO_PAUSE_CONTINUE, (0,|go\))"),
                                 "comms/commands.py"),
+    "bus keys by position": (re.compile(r"int\(\w+\.r?split\(\"/\"\)|\.rsplit\(\"/\", 1\)\[-1\]"),
+                             "comms/keys.py"),
+    "the command line's lists": (re.compile(r"args\.\w+\.split\(\",\"\)|\btext\.split\(\",\"\)"
+                                            r"|\"hosts\", None\) or \"\"\)\.split"),
+                                 "ground/cli/inputs.py"),
+    "the wall-clock metrics": (re.compile(r"\"wall_s\", \"real_time_factor\""),
+                               "ground/record/recorder.py"),
     "free-space loss": (re.compile(r"log10\(4\.0 \* math\.pi\)|/ \(4\.0 \* math\.pi\)"),
                         "comms/radio.py"),
     "truth decoding": (re.compile(r"MAVLINK_MSG_ID_SWARM_TRUTH\b|== \"SWARM_TRUTH\""),
@@ -100,6 +109,16 @@ def test_the_rules_catch_the_copies_that_were_removed():
                    "_VELOCITY_ONLY = (mav.POSITION_TARGET_TYPEMASK_X_IGNORE | y",
                    "sysid, mav.MAV_COMP_ID_AUTOPILOT1, mav.MAV_CMD_DO_PAUSE_CONTINUE, 0,",
                    "return [(s, _command(s, mav.MAV_CMD_DO_PAUSE_CONTINUE, go)) for s in a]"],
+               "bus keys by position": ['sysid = int(key.split("/")[-3])',
+                                        'recorder.truth(int(key.split("/")[-2]), t, payload)',
+                                        'name = key.rsplit("/", 1)[-1]'],
+               "the command line's lists": [
+                   'for item in (e.strip() for e in args.edges.split(",") if e.strip()):',
+                   'return [kind(v) for v in text.split(",") if v]',
+                   'for item in (h.strip() for h in (getattr(args, "hosts", None) or "")'
+                   '.split(","))'],
+               "the wall-clock metrics": [
+                   'WALL_CLOCK = ("wall_s", "real_time_factor", "startup_s", "barrier")'],
                "free-space loss": ["p = tx - 20.0 * math.log10(4.0 * math.pi)"],
                "truth decoding": ['if msg.get_type() == "SWARM_TRUTH":']}
     for what, lines in removed.items():
