@@ -55,10 +55,13 @@ class Input(abc.ABC):
     def nodes_weights(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Gauss points and weights (summing to 1) by Golub-Welsch: the eigenvalues of the
         Jacobi matrix (alpha on the diagonal, sqrt(beta_k) beside it) and the squared first
-        components of its unit eigenvectors (`tridiagonal_eigen`)."""
+        components of its unit eigenvectors (`comms.eigen.tridiagonal_eigen`)."""
         _check_degree(n)
         alpha, beta = self.recurrence(n)
-        nodes, first = tridiagonal_eigen(alpha, np.sqrt(beta[1:]))
+        try:
+            nodes, first = tridiagonal_eigen(alpha, np.sqrt(beta[1:]))
+        except np.linalg.LinAlgError as exc:
+            raise MpcmError(f"nodes_weights: {exc}") from None
         return nodes, first**2
 
     def orthonormal(self, x: np.ndarray, n: int) -> np.ndarray:
