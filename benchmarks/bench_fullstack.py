@@ -52,7 +52,7 @@ sys.path.insert(0, str(ROOT))
 from comms.scenario import load_scenario  # noqa: E402
 from comms.scenario.generate import ring  # noqa: E402
 from controllers.variant import IMPLEMENTATION_ENV  # noqa: E402
-from ground import children  # noqa: E402
+from ground.live import processes as children  # noqa: E402
 from ground.start import launch  # noqa: E402
 
 STAGE_LINE = re.compile(r"stage CPU per step: (.*)$")
