@@ -18,7 +18,7 @@ once, as plain functions in their homes (`comms.angles.wrap_angle_one`,
 `controllers.pointing.fly_into`; numba's ``register_jitable``: plain Python when
 called from Python), each tested against its array form. So the policies, values
 and headings are the reference's to rounding: the replay test
-(`tests/unit/controllers/test_batched_companion.py`) compares them to 1e-9.
+(`tests/scenarios/test_batched_companion.py`) compares them to 1e-9.
 One saving beyond the calls: a candidate differs from the current policy in one
 step l, so its expected RSSI before l is the current policy's (kept, not
 recomputed).

@@ -27,7 +27,7 @@ The same operations on the same numbers, so the estimates and covariances are
 the reference's to rounding (the reference's Cholesky, inverse and determinant
 are LAPACK's; the kernel's are `comms.smallmat`'s, in a fixed order, so its
 results do not depend on the BLAS kernel the machine picks): the replay test
-(`tests/unit/controllers/test_batched_companion.py`) compares every estimate,
+(`tests/scenarios/test_batched_companion.py`) compares every estimate,
 covariance and mode probability to 1e-9. numba caches the compiled kernel beside
 this file; the fork server calls `warm_up`.
 """
