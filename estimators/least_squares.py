@@ -113,7 +113,8 @@ def _box_step(a: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> n
     except np.linalg.LinAlgError:
         pass
     best, best_value = None, math.inf
-    for faces in itertools.product((0, -1, 1), repeat=n):  # free, at lo, at hi
+    # every other face (each parameter free, at lo or at hi); the first, all free, is above
+    for faces in itertools.islice(itertools.product((0, -1, 1), repeat=n), 1, None):
         d = np.array([0.0 if f == 0 else (lo[i] if f < 0 else hi[i])
                       for i, f in enumerate(faces)])
         free = [i for i, f in enumerate(faces) if f == 0]
@@ -153,6 +154,7 @@ def bounded_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[
     r = np.asarray(fun(x), dtype=float)
     cost = 0.5 * float(np.sum(r * r))
     evaluations, lam, status = 1, None, 0
+    jac = None  # J at x, None once x has moved
     for _ in range(max_iterations):
         jac = jacobian(fun, x, lo, hi, r)
         evaluations += 2 * n
@@ -186,13 +188,14 @@ def bounded_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[
             break
         step = float(np.sqrt(np.sum((x_new - x) ** 2)))
         decrease = cost - cost_new
-        x, r, cost = x_new, r_new, cost_new
+        x, r, cost, jac = x_new, r_new, cost_new, None
         if decrease < ftol * cost:
             status = 2
             break
         if step < xtol * (xtol + float(np.sqrt(np.sum(x * x)))):
             status = 3
             break
-    jac = jacobian(fun, x, lo, hi, r)
-    evaluations += 2 * n
+    if jac is None:  # the last step moved x: the caller's covariance needs J there
+        jac = jacobian(fun, x, lo, hi, r)
+        evaluations += 2 * n
     return Solution(x, r, jac, cost, status, evaluations)
