@@ -154,7 +154,6 @@ class DecodeStats:
     errors: list[str] = field(default_factory=list)
 
 
-
 def decode(payload: bytes, stats: DecodeStats | None = None) -> list[mavlink.MAVLink_message]:
     """Decode every valid MAVLink v2 frame in ``payload``; never raises on bad input."""
     return [msg for msg, _raw in frames(payload, stats)]

@@ -8,6 +8,7 @@ process (``python -m vehicles.node`` and the others).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import signal
 import threading
@@ -192,15 +193,29 @@ def peak_rss_mb() -> float:
 LOG_FORMAT = "%(asctime)s %(name)s %(levelname)s %(message)s"  # every node's log
 
 
-def stop_on_signals(stop: threading.Event, what: str = "stopping") -> None:
-    """SIGTERM and SIGINT set ``stop`` (and say so in the log): how every process ends
-    cleanly."""
+def stop_on_signals(stop: threading.Event, what: str = "stopping",
+                    level: int = logging.INFO) -> dict:
+    """SIGTERM and SIGINT set ``stop`` (and say so in the log at ``level``): how every
+    process ends cleanly. Returns the handlers they replaced (for `stopping_on_signals`)."""
     def handler(signum, _frame):
-        log.info("signal %d: %s", signum, what)
+        log.log(level, "signal %d: %s", signum, what)
         stop.set()
 
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
+    return {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+
+
+@contextlib.contextmanager
+def stopping_on_signals(stop: threading.Event, what: str = "stopping",
+                        level: int = logging.INFO):
+    """`stop_on_signals` for a stretch of code, then the handlers from before again: for
+    commands that may run inside another program (the CLI called from a test), which must
+    not be left deaf to its own SIGTERM."""
+    previous = stop_on_signals(stop, what, level)
+    try:
+        yield stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def process_start(scenario_path: str, bus_json: str):

@@ -290,7 +290,6 @@ def _command_long(res: CommandResult, msg, scn: Scenario) -> None:
         res.replies += _ack(msg, mav.MAV_RESULT_UNSUPPORTED)
 
 
-
 def param_value(name: str, value: float, index: int, count: int) -> mav.MAVLink_message:
     return mav.MAVLink_param_value_message(name.encode(), value, mav.MAV_PARAM_TYPE_REAL32,
                                            count, index)

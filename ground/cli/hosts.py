@@ -4,11 +4,11 @@ swarm), ``agent`` (run the nodes a launcher assigns), ``certs`` (mutual TLS)."""
 from __future__ import annotations
 
 import json
-import signal
 import sys
 import threading
 from pathlib import Path
 
+from comms.shell import stopping_on_signals
 from ground.cli.inputs import (
     EXIT_OK,
     BadInput,
@@ -26,11 +26,9 @@ def cmd_bridge(args) -> int:
     gcs = udp_endpoint(args.gcs)
     info = _bus_info(Path(args.run))
     router_reachable((info["router"],), f"{args.run}/bus.json: router")
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     keys = Keys(info["prefix"])
-    with ZenohBus(BusConfig(info["prefix"], mode="client", connect=(info["router"],))) as bus:
+    with stopping_on_signals(threading.Event(), "closing the bridge") as stop, \
+            ZenohBus(BusConfig(info["prefix"], mode="client", connect=(info["router"],))) as bus:
         publishers: dict = {}
 
         def send(key: str, frames: bytes) -> None:

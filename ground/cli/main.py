@@ -28,28 +28,6 @@ MAX_ERRORS_SHOWN = 20  # a scenario with thousands of errors prints these, then 
 log = logging.getLogger("swarmlink")
 
 
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarmlink", description=__doc__.splitlines()[0])
     p.add_argument("-v", "--verbose", action="store_true")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import datetime as dt
 import logging
-import signal
 import sys
 import threading
 from pathlib import Path
@@ -15,6 +14,7 @@ from comms.scenario import (
     read_raw,
     resolve_path,
 )
+from comms.shell import stopping_on_signals
 from ground.cli.inputs import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
@@ -106,17 +106,11 @@ def cmd_run(args) -> int:
     gcs = udp_endpoint(args.gcs) if args.gcs is not None else None
     router_reachable(scn.bus.zenoh_connect)
     out_dir = _out_dir(args, scn.run.name)
-    stop = threading.Event()  # from here on, a signal ends the run with a complete folder
-
-    def on_signal(signum, _frame):
-        log.warning("signal %d: stopping the run", signum)
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    # from here on, a signal ends the run with a complete folder
     try:
-        result = launch(scn, out_dir, show_progress=not args.quiet, stop=stop,
-                        viewer=args.viewer, gcs=gcs, gcs_per_vehicle=args.gcs_per_vehicle)
+        with stopping_on_signals(threading.Event(), "stopping the run", logging.WARNING) as stop:
+            result = launch(scn, out_dir, show_progress=not args.quiet, stop=stop,
+                            viewer=args.viewer, gcs=gcs, gcs_per_vehicle=args.gcs_per_vehicle)
     except LaunchError as exc:
         print(f"swarmlink run: {exc}", file=sys.stderr)
         return EXIT_FAILED

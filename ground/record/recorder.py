@@ -47,7 +47,6 @@ def _route(key: str) -> tuple[int, str] | None:
     return route if route is not None and route[1] in _READ else None
 
 
-
 TRUTH_COLUMNS = ("tick", "t_s", "sysid", "x_m", "y_m", "z_m", "heading_rad", "speed_mps",
                  "turn_rate_rps", "control_mode", "gps_fix")
 PLATE_COLUMNS = ("tick", "t_s", "sysid", "plate_id", "peer_sysid", "heading_rad",

@@ -92,7 +92,7 @@ class RerunRecorder:
         # "pointing error" is noise over +-180 deg, so they are left out of that plot
         mounted = {(v.sysid, m.peer) for v in scn.vehicles for m in v.antennas}
         self.steerable = np.array([(b, a) in mounted for a, b in self.links], dtype=bool)
-        # more than a few links: one plot per receiving UAV (`rerun_style.link_groups`)
+        # more than a few links: one plot per receiving UAV (`ground.rerun.style.link_groups`)
         self.groups = [(suffix, np.array(idx, dtype=int),
                         np.array([k for k in idx if self.steerable[k]], dtype=int))
                        for suffix, idx in link_groups(self.links).items()]
