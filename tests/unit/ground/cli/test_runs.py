@@ -47,7 +47,7 @@ def test_the_default_output_folder_is_new_even_for_two_runs_in_one_second(tmp_pa
     second = runs._out_dir(args(), "acda_pair")
     assert first.parent.resolve() == second.parent.resolve() == (tmp_path / "runs").resolve()
     assert first != second and first.is_dir() and second.is_dir()
-    assert first.name.startswith("acda_pair-") and first.name == "acda_pair-20261221T010203Z" and second.name == f"{first.name}-2"
+    assert first.name == "acda_pair-20261221T010203Z" and second.name == f"{first.name}-2"
     runs._point_latest(second)
     assert (second.parent / "latest").resolve() == second.resolve()
     runs._point_latest(first)  # the link moves
@@ -86,8 +86,8 @@ def test_batch_and_test_counts_out_of_range_are_one_line_and_exit_2(capsys, tmp_
     for argv, expected in (
             (["batch", "acda_pair", "--runs", "0"], "--runs: expected a whole number of at "
                                                     "least 1 and at most 100000, found 0"),
-            (["batch", "acda_pair", "--runs", "1", "--jobs", "999"], "--jobs: expected a whole number of at "
-                                                      "least 1 and at most 256, found 999")):
+            (["batch", "acda_pair", "--runs", "1", "--jobs", "999"],
+             "--jobs: expected a whole number of at least 1 and at most 256, found 999")):
         assert cli.main(argv) == 2
         assert capsys.readouterr().err.strip() == f"swarmlink batch: {expected}"
     empty = tmp_path / "none"
