@@ -54,6 +54,9 @@ class BusConfig:
     lease_s: float = 10.0
     gossip: bool = False
     tls: tuple[str, str, str] | None = None  # (CA, certificate, key) PEM paths: mutual TLS
+    #: the router's Zenoh ``access_control`` section as JSON (`ground.live.access`), or "";
+    #: the launcher's router only, so it is not part of what nodes are given
+    access_control: str = ""
 
     def to_json(self) -> str:
         return json.dumps({
@@ -93,6 +96,8 @@ def zenoh_config(cfg: BusConfig) -> zenoh.Config:
                             ("listen_private_key", key), ("connect_certificate", cert),
                             ("connect_private_key", key), ("enable_mtls", True)):
             conf.insert_json5(f"transport/link/tls/{name}", json.dumps(value))
+    if cfg.access_control:
+        conf.insert_json5("access_control", cfg.access_control)
     return conf
 
 

@@ -31,6 +31,10 @@ import re
 from dataclasses import dataclass
 
 AGENTS_ROOT = "swarmlink/agents"  # agents wait here, before any run prefix exists
+#: an agent's (a host's) name: one key segment, so never a Zenoh wildcard (``*``, ``$*``), a
+#: ``/`` or ``..``, and short enough for a certificate's common name (the TLS identity)
+AGENT_NAME = re.compile(r"[A-Za-z0-9_-]{1,63}")
+AGENT_NAME_RULE = "a name of 1-63 letters, digits, '-' and '_'"
 _UAV_KEY = re.compile(r"(?:.*/)?uav/(\d+)/(fc/tx|fc/rx|radio/tx|radio/rx|onboard|truth)")
 
 

@@ -54,9 +54,10 @@ def host_checks(s: Scenario, issues: Issues, ids: set[int]) -> None:
     for h in s.hosts:
         unknown = [who for who in h.sysids if who not in ids]
         if unknown:
+            shown = ", ".join(map(str, unknown[:8])) + (f" and {len(unknown) - 8} more"
+                                                       if len(unknown) > 8 else "")
             issues.add(f"hosts.{h.name}.sysids", "sysids of vehicles in the scenario",
-                       f"unknown sysid{'s' if len(unknown) > 1 else ''} "
-                       f"{', '.join(map(str, unknown))}")
+                       f"unknown sysid{'s' if len(unknown) > 1 else ''} {shown}")
         for who in h.sysids:
             if who in unknown:
                 continue

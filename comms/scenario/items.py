@@ -10,6 +10,7 @@ import re
 from dataclasses import replace
 from typing import Any
 
+from comms.keys import AGENT_NAME, AGENT_NAME_RULE
 from comms.scenario.actions import (
     OPS,
     SCRIPT_ACTIONS,
@@ -140,19 +141,24 @@ def cooperative(r: Reader) -> CooperativeConfig:
 
 
 def _sysid_ranges(r: Reader, key: str) -> tuple[int, ...]:
-    """``"17-32,40"`` or ``[17, 18]``: sysids, each bad item reported."""
+    """``"17-32,40"`` or ``[17, 18]``: sysids, each bad item reported. Ranges are checked
+    against MAVLink's 1-255 before they are expanded, so no range is ever large."""
     raw = r.raw(key, "")
     if isinstance(raw, list):
         return sysid_list(r, key)
     out: list[int] = []
     for part in (p.strip() for p in str(raw).split(",") if p.strip()):
         lo, _, hi = part.partition("-")
-        if lo.isdigit() and (hi.isdigit() or not hi) and int(lo) <= int(hi or lo):
-            out.extend(range(int(lo), int(hi or lo) + 1))
+        hi = hi or lo
+        if _SYSID.fullmatch(lo) and _SYSID.fullmatch(hi) and 1 <= int(lo) <= int(hi) <= 255:
+            out.extend(range(int(lo), int(hi) + 1))
         else:
-            r.issues.add(join(r.path, key), "sysids as ranges such as '17-32,40' or an array",
-                         describe(raw))
+            r.issues.add(join(r.path, key), "sysids 1-255 as ranges such as '17-32,40' or an "
+                         "array", describe(raw))
     return tuple(out)
+
+
+_SYSID = re.compile(r"[0-9]{1,3}")  # ASCII digits only: str.isdigit takes '²' too
 
 
 def hosts(r: Reader) -> tuple[HostConfig, ...]:
@@ -160,9 +166,8 @@ def hosts(r: Reader) -> tuple[HostConfig, ...]:
     out = []
     for name in sorted(r.table):
         sub = r.table_of(name, record=HostConfig)
-        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,31}", name):
-            r.issues.add(join(r.path, name), "a host name of letters, digits, '-' and '_'",
-                         describe(name))
+        if not AGENT_NAME.fullmatch(name):
+            r.issues.add(join(r.path, name), f"a host {AGENT_NAME_RULE}", describe(name))
         out.append(HostConfig(name, _sysid_ranges(sub, "sysids"), sub.boolean("channel")))
         sub.finish()
     return tuple(out)

@@ -4,6 +4,7 @@ swarm), ``agent`` (run the nodes a launcher assigns), ``certs`` (mutual TLS)."""
 from __future__ import annotations
 
 import json
+import logging
 import sys
 import threading
 from pathlib import Path
@@ -67,9 +68,13 @@ def _bus_info(run: Path) -> dict:
 
 
 def cmd_agent(args) -> int:
+    from comms.keys import AGENT_NAME, AGENT_NAME_RULE
     from comms.scenario.parse import ENDPOINT, is_loopback
     from ground.live.agent import serve_agent
+    from ground.live.certs import CertError, check_tls
 
+    if not AGENT_NAME.fullmatch(args.name):
+        raise BadInput(f"--name: expected {AGENT_NAME_RULE}, found {args.name!r}")
     if ENDPOINT.fullmatch(args.connect) is None:
         raise BadInput(f"--connect: expected a Zenoh endpoint such as tls/192.0.2.1:7447, "
                        f"found {args.connect!r}")
@@ -85,28 +90,35 @@ def cmd_agent(args) -> int:
         if missing:
             raise BadInput(f"--certs: expected {', '.join(missing)}, found no such file "
                            f"(make them with `swarmlink certs DIR --agents {args.name}`)")
+        try:
+            common = check_tls(*tls, where="--certs")
+        except CertError as exc:
+            raise BadInput(str(exc)) from None
+        if common != args.name:  # the router's access control would refuse it anyway
+            raise BadInput(f"--name: expected the name in {tls[1]} ({common!r}), found "
+                           f"{args.name!r}")
     elif args.connect.startswith(("tls/", "quic/")):
         raise BadInput("--certs: expected the certificates for a tls/ endpoint, found none")
     elif not is_loopback(args.connect):
         print(f"swarmlink agent: warning: {args.connect} is plain text off loopback",
               file=sys.stderr)
-    import logging as _logging
-
-    _logging.getLogger().setLevel(_logging.INFO)
-    return serve_agent(args.connect, args.name, tls, Path(args.logs), args.join_timeout_s,
-                       args.lease_s)
+    logging.getLogger().setLevel(logging.INFO)
+    with stopping_on_signals(threading.Event(), "agent stopping", logging.WARNING) as stop:
+        return serve_agent(args.connect, args.name, tls, Path(args.logs), args.join_timeout_s,
+                           args.lease_s, stop)
 
 
 def cmd_certs(args) -> int:
-    from ground.live.certs import make_certs
+    from ground.live.certs import CertError, make_certs
 
+    if not 1 <= args.days <= 3650:
+        raise BadInput(f"--days: expected 1-3650 days, found {args.days}")
     names = comma_list("--agents", args.agents)
-    bad = [n for n in names if not n.replace("-", "").replace("_", "").isalnum()
-           or n in ("ca", "router")]
-    if bad or not 1 <= args.days <= 3650:
-        raise BadInput(f"--agents/--days: expected agent names of letters, digits, '-', '_' "
-                       f"(not ca or router) and 1-3650 days, found {bad or args.days}")
     hosts = comma_list("--host", args.host)
-    for path in make_certs(Path(args.dir), hosts, names, args.days):
+    try:
+        written = make_certs(Path(args.dir), hosts, names, args.days, add=args.add)
+    except CertError as exc:
+        raise BadInput(str(exc)) from None
+    for path in written:
         print(path)
     return EXIT_OK

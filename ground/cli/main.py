@@ -134,7 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     agent = sub.add_parser("agent", help="on another host: run the nodes a launcher assigns")
     agent.add_argument("--connect", required=True, metavar="tls/HOST:PORT",
                        help="the launcher's router endpoint (its [bus] listen)")
-    agent.add_argument("--name", required=True, help="this host's name in [hosts]")
+    agent.add_argument("--name", required=True,
+                       help="this host's name in [hosts] (with --certs, the common name of "
+                            "its certificate)")
     agent.add_argument("--certs", metavar="DIR",
                        help="mutual TLS from DIR/ca.pem and DIR/<name>.pem, <name>.key "
                             "(`swarmlink certs`)")
@@ -152,6 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "localhost and 127.0.0.1)")
     certs.add_argument("--agents", default="", metavar="NAME,...", help="one certificate each")
     certs.add_argument("--days", type=int, default=30)
+    certs.add_argument("--add", action="store_true",
+                       help="add --agents' certificates to DIR, signed by the CA already "
+                            "there (without it, a folder holding a CA is refused)")
     certs.set_defaults(func=cmd_certs)
 
     air = sub.add_parser("airspace", help="airspace statistics: theory beside simulation")

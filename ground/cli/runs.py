@@ -8,6 +8,7 @@ import sys
 import threading
 from pathlib import Path
 
+from comms.keys import AGENT_NAME, AGENT_NAME_RULE
 from comms.scenario import (
     builtin_names,
     load_scenario,
@@ -35,12 +36,31 @@ def _load(args) -> object:
         overrides.append(f"run.mode={args.mode}")
     if getattr(args, "duration_s", None) is not None:
         overrides.append(f"run.duration_s={args.duration_s}")
+    named: set[str] = set()
     for item in comma_list("--hosts", getattr(args, "hosts", None)):
-        name, eq, sysids = item.partition("=")
-        if not eq or not name.strip():
+        name, eq, sysids = (part.strip() for part in item.partition("="))
+        if not eq or not name:
             raise BadInput(f"--hosts: expected NAME=SYSIDS such as b=17-32, found {item!r}")
-        overrides.append(f'hosts.{name.strip()}.sysids="{sysids.strip()}"')
-    return load_scenario(args.scenario, tuple(overrides), seed=getattr(args, "seed", None))
+        if not AGENT_NAME.fullmatch(name):
+            raise BadInput(f"--hosts: expected {AGENT_NAME_RULE} before '=', found {name!r}")
+        if name in named:  # b=1-2,b=3-4 would quietly keep the last
+            raise BadInput(f"--hosts: expected each host once, found {name} twice (several "
+                           f"ranges for one host go in [hosts]: {name} = {{ sysids = "
+                           f"\"1-2,5\" }})")
+        named.add(name)
+        if '"' in sysids or "\\" in sysids:
+            raise BadInput(f"--hosts: expected sysid ranges such as 17-32, found {sysids!r}")
+        overrides.append(f'hosts.{name}.sysids="{sysids}"')
+    scn = load_scenario(args.scenario, tuple(overrides), seed=getattr(args, "seed", None))
+    tls = scn.bus.tls
+    if tls.given:  # read as the router will, so a bad file is one line before anything runs
+        from ground.live.certs import CertError, check_tls
+
+        try:
+            check_tls(tls.ca, tls.cert, tls.key, where=f"{scn.source}: bus.tls")
+        except CertError as exc:
+            raise BadInput(str(exc)) from None
+    return scn
 
 
 def _out_dir(args, name: str) -> Path:

@@ -170,11 +170,14 @@ class AgentLink:
 
 # --------------------------------------------------------------------------- agent side
 def serve_agent(connect: str, name: str, tls: tuple[str, str, str] | None, logs: Path,
-                join_timeout_s: float = 3600.0, lease_s: float = 10.0) -> int:
+                join_timeout_s: float = 3600.0, lease_s: float = 10.0,
+                stop: threading.Event | None = None) -> int:
     """Run one assignment of the launcher at ``connect``; 0 once its nodes have ended.
 
     ``lease_s``: how long the router waits on a silent agent before its host counts as
-    lost (the transport lease; the scenario's ``[bus] lease_s`` is its nodes')."""
+    lost (the transport lease; the scenario's ``[bus] lease_s`` is its nodes'). ``stop``
+    (set by SIGINT or SIGTERM) ends the wait, or the job with its nodes, and returns 1."""
+    stop = threading.Event() if stop is None else stop
     cfg = BusConfig(AGENTS_ROOT, mode="client", connect=(connect,), tls=tls, lease_s=lease_s)
     got: dict[str, dict] = {}
     arrived = threading.Event()
@@ -184,27 +187,34 @@ def serve_agent(connect: str, name: str, tls: tuple[str, str, str] | None, logs:
             got["job"] = json.loads(payload)
             arrived.set()
 
-    bus = _connect(cfg, time.monotonic() + join_timeout_s)
+    deadline = time.monotonic() + join_timeout_s
+    bus = _connect(cfg, deadline, stop)
     if bus is None:
-        log.error("agent %s: no router answered at %s within %g s", name, connect,
-                  join_timeout_s)
+        if not stop.is_set():
+            log.error("agent %s: no router answered at %s within %g s", name, connect,
+                      join_timeout_s)
         return 1
     with bus:
         bus.subscribe(agent_assign(name), on_assign)
         bus.declare_token(agent_alive(name))
         log.info("agent %s: connected to %s, waiting for a run", name, connect)
-        if not arrived.wait(join_timeout_s):
-            log.error("agent %s: no run assigned within %g s", name, join_timeout_s)
-            return 1
+        while not arrived.wait(min(0.2, max(0.0, deadline - time.monotonic()))):
+            if stop.is_set():
+                log.warning("agent %s: stopped before a run was assigned", name)
+                return 1
+            if time.monotonic() >= deadline:
+                log.error("agent %s: no run assigned within %g s (a router that refuses "
+                          "this certificate's name looks the same)", name, join_timeout_s)
+                return 1
         job = got["job"]
-        return _run_job(bus, job, name, connect, tls, logs)
+        return _run_job(bus, job, name, connect, tls, logs, stop)
 
 
-def _connect(cfg: BusConfig, deadline: float) -> ZenohBus | None:
+def _connect(cfg: BusConfig, deadline: float, stop: threading.Event) -> ZenohBus | None:
     """The agent's session, once the launcher's router answers (it may start first)."""
     import zenoh
 
-    while True:
+    while not stop.is_set():
         bus = ZenohBus(cfg)
         try:
             bus.__enter__()
@@ -213,11 +223,12 @@ def _connect(cfg: BusConfig, deadline: float) -> ZenohBus | None:
             if time.monotonic() >= deadline:
                 return None
             log.info("agent: no router yet (%s); retrying", str(exc).split("!")[0])
-            time.sleep(1.0)  # a router that is not up yet: there is nothing to wait on
+            stop.wait(1.0)  # a router that is not up yet: there is nothing to wait on
+    return None
 
 
 def _run_job(bus: ZenohBus, job: dict, name: str, connect: str,
-             tls: tuple[str, str, str] | None, logs: Path) -> int:
+             tls: tuple[str, str, str] | None, logs: Path, stop: threading.Event) -> int:
     prefix = job["prefix"]
     keys = Keys(prefix)
     run_dir = logs / prefix.replace("/", "_")
@@ -268,15 +279,16 @@ def _run_job(bus: ZenohBus, job: dict, name: str, connect: str,
                 status.put(json.dumps({"node": n, "code": code,
                                        "tail": children.log_tail(n)}).encode())
 
-    while not (stopped.is_set() or launcher_gone.is_set()) \
+    while not (stopped.is_set() or launcher_gone.is_set() or stop.is_set()) \
             and len(reported) < len(children.procs):
         report()
         stopped.wait(0.1)
     children.shutdown()
     report()
     log.info("agent %s: run %s over (%s)", name, prefix,
-             "launcher gone" if launcher_gone.is_set() else "stopped")
+             "launcher gone" if launcher_gone.is_set() else
+             "stopped" if stopped.is_set() else "interrupted")
     # Zenoh sends asynchronously: give the last exit reports a moment before the session
     # closes (a lost report only costs the launcher its wait, which is bounded)
     time.sleep(0.2)
-    return 1 if launcher_gone.is_set() and not stopped.is_set() else 0
+    return 1 if (launcher_gone.is_set() or stop.is_set()) and not stopped.is_set() else 0

@@ -29,6 +29,7 @@ from comms.keys import RECORDER_NODE, Keys
 from comms.lockstep import Mode, decode_stamp
 from comms.scenario import Scenario, dump_scenario
 from ground import GroundError
+from ground.live.access import router_access
 from ground.live.agent import AgentError, AgentLink
 from ground.live.bridge import Bridge
 from ground.live.clock import Master
@@ -109,7 +110,8 @@ class LiveRun(Runner):
         self.bus = ZenohBus(BusConfig(keys.prefix, mode="router",
                                       listen=(endpoint(router_port), *scn.bus.listen),
                                       connect=scn.bus.zenoh_connect, lease_s=scn.bus.lease_s,
-                                      tls=(tls.ca, tls.cert, tls.key) if tls.given else None))
+                                      tls=(tls.ca, tls.cert, tls.key) if tls.given else None,
+                                      access_control=router_access(scn, keys)))
         self.bus.__enter__()
         self.t_wall = time.monotonic()
         # where other tools (`swarmlink bridge`) find this run's bus

@@ -86,6 +86,55 @@ def test_two_hosts_over_tls_give_the_one_host_truth(hosts, certs, tmp_path):
     assert not (tmp_path / "two" / "logs" / "vehicle-3.log").exists()  # kept on its host
 
 
+def test_an_agent_claiming_another_name_is_refused_and_changes_nothing(hosts, tmp_path):
+    """An intruder on host B with a valid certificate for ``c`` that claims ``--name b``
+    (started first, so that it would be the one to take b's assignment): the router's
+    access control drops its token and its subscription, the real b runs vehicles 3-4,
+    and the truth is the one-host truth, byte for byte."""
+    a, b, _ = hosts
+    certs = tmp_path / "certs"
+    make_certs(certs, [A_ADDR], ["b", "c"])
+    path = scenario_file(tmp_path, certs, 10.0)
+    # past the CLI, whose own check (the certificate's name against --name) would stop it
+    intruder_code = (
+        "import logging, sys, threading; from pathlib import Path; "
+        "from comms.shell import stop_on_signals; from ground.live.agent import serve_agent; "
+        "logging.basicConfig(level=logging.INFO); stop = threading.Event(); "
+        f"stop_on_signals(stop); d = Path({str(certs)!r}); "
+        f"sys.exit(serve_agent('tls/{A_ADDR}:7447', 'b', (str(d / 'ca.pem'), "
+        "str(d / 'c.pem'), str(d / 'c.key')), Path('intruder-logs'), 300.0, stop=stop))")
+    out = tmp_path / "intruder.out"
+    intruder = subprocess.Popen(["ip", "netns", "exec", b, sys.executable, "-c", intruder_code],
+                                stdout=out.open("w"), stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, cwd=tmp_path)
+    run = start(a, "run", str(path), "--out", str(tmp_path / "two"), "--quiet",
+                log=tmp_path / "run.out")
+    deadline = time.monotonic() + 60
+    while "waiting for a run" not in out.read_text():  # the intruder is in before b
+        assert time.monotonic() < deadline and intruder.poll() is None, out.read_text()
+        time.sleep(0.1)  # polling its log across the namespace: no event to wait on
+    agent = start(b, "agent", "--connect", f"tls/{A_ADDR}:7447", "--name", "b",
+                  "--certs", str(certs), "--logs", str(tmp_path / "agent-logs"),
+                  "--join-timeout-s", "60", log=tmp_path / "agent.out")
+    try:
+        assert run.wait(timeout=120) == 0, (tmp_path / "run.out").read_text()[-2000:]
+        assert agent.wait(timeout=30) == 0, (tmp_path / "agent.out").read_text()[-2000:]
+        assert intruder.poll() is None  # still waiting: nothing reached it
+        intruder.terminate()  # and SIGTERM ends an agent's wait cleanly
+        assert intruder.wait(timeout=30) == 1
+    finally:
+        intruder.kill()
+    assert "stopped before a run was assigned" in out.read_text()
+    assert not (tmp_path / "intruder-logs").exists()  # it never ran a node
+    from comms.scenario import load_scenario
+
+    run_inprocess(load_scenario(str(path)), tmp_path / "one")
+    assert (tmp_path / "two" / "truth.csv").read_bytes() == \
+        (tmp_path / "one" / "truth.csv").read_bytes()
+    logs = sorted(p.name for p in (tmp_path / "agent-logs").glob("*/*.log"))
+    assert logs == ["companion-3.log", "companion-4.log", "vehicle-3.log", "vehicle-4.log"]
+
+
 def test_a_lost_host_loses_its_nodes_and_the_run_goes_on(hosts, certs, tmp_path):
     a, b, dev = hosts
     path = scenario_file(tmp_path, certs, 20.0)

@@ -8,6 +8,7 @@ import pytest
 from cryptography import x509
 
 from ground.cli import main as cli
+from ground.live.certs import make_certs
 
 
 def test_certs_make_a_ca_the_router_and_each_agent(tmp_path, capsys):
@@ -39,6 +40,21 @@ def test_certs_make_a_ca_the_router_and_each_agent(tmp_path, capsys):
      "--lease-s: expected"),
     (["airspace", "--jobs", "0"], "--jobs: expected"),
     (["run", "swarm_small", "--hosts", "b=3-4"], "bus.listen: expected the endpoint"),
+    # the hardening issue's cases: names checked by one rule, before any join timeout
+    (["agent", "--connect", "tcp/127.0.0.1:7447", "--name", "*"],
+     "--name: expected a name of 1-63 letters, digits, '-' and '_', found '*'"),
+    (["agent", "--connect", "tcp/127.0.0.1:7447", "--name", "a b"], "--name: expected"),
+    (["agent", "--connect", "tcp/127.0.0.1:7447", "--name", ".."], "--name: expected"),
+    (["agent", "--connect", "tcp/127.0.0.1:7447", "--name", "x" * 64], "--name: expected"),
+    (["run", "swarm_small", "--hosts", "b=1-2,b=3-4"], "found b twice"),
+    (["run", "swarm_small", "--hosts", "*=3"], "--hosts: expected a name of 1-63"),
+    (["check", "swarm_small", "--set", 'hosts.b.sysids="1-100000"'], "sysids 1-255"),
+    (["check", "swarm_small", "--set", 'hosts.b.sysids="1-99999999999999999999"'],
+     "sysids 1-255"),
+    (["check", "swarm_small", "--set", 'hosts.b.sysids="²-3"'], "sysids 1-255"),
+    (["certs", "c", "--host", "not a host!!"], "--host: expected IP addresses or DNS names"),
+    (["certs", "c", "--agents", "x" * 300], "(300 characters)"),
+    (["certs", "c", "--days", "0"], "--days: expected 1-3650 days, found 0"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -64,3 +80,53 @@ def test_check_warns_when_the_sampled_formation_design_is_unstable(capsys):
     assert capsys.readouterr().err == ""
     assert cli.main(["check", "formation5", "--set", "run.dt_s=1.0"]) == 0
     assert "spectral radius 1.3 >= 1" in capsys.readouterr().err
+
+
+def test_sysid_ranges_are_checked_before_they_are_expanded(capsys):
+    """A range is bounded by MAVLink's 1-255 first: "1-10000000" took 80 s and 1.3 GB."""
+    argv = ["check", "swarm_small", "--set", 'bus.listen=["tcp/127.0.0.1:7447"]']
+    assert cli.main([*argv, "--set", 'hosts.b.sysids="1-10000000"']) == 2
+    assert "sysids 1-255" in capsys.readouterr().err
+    assert cli.main([*argv, "--set", 'hosts.b.sysids="3-255"']) == 2  # in range, not vehicles
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown sysids 5, 6, 7, 8, 9, 10, 11, 12 and 243 more" in err[0]
+
+
+def test_certs_refuses_a_folder_with_a_ca_and_adds_with_add(tmp_path, capsys):
+    d = str(tmp_path / "c")
+    assert cli.main(["certs", d, "--agents", "b"]) == 0
+    ca = (tmp_path / "c" / "ca.pem").read_bytes()
+    capsys.readouterr()
+    assert cli.main(["certs", d, "--agents", "c"]) == 2
+    assert "expected a folder without a CA" in capsys.readouterr().err
+    assert cli.main(["certs", d, "--agents", "c", "--add"]) == 0
+    assert capsys.readouterr().out.split() == [f"{d}/c.key", f"{d}/c.pem"]
+    assert (tmp_path / "c" / "ca.pem").read_bytes() == ca
+
+
+def test_the_tls_files_are_read_by_check_and_run_and_the_agent_checks_its_name(tmp_path,
+                                                                              capsys):
+    make_certs(tmp_path / "c", [], ["b", "c"])
+    c = tmp_path / "c"
+    (tmp_path / "junk.pem").write_text("junk\n")
+    for ca in (tmp_path / "missing.pem", tmp_path / "junk.pem"):
+        for command in ("check", "run"):
+            argv = [command, "acda_pair", "--set", 'bus.listen=["tls/127.0.0.1:7447"]',
+                    "--set", f'bus.tls.ca="{ca}"', "--set", f'bus.tls.cert="{c / "router.pem"}"',
+                    "--set", f'bus.tls.key="{c / "router.key"}"', "--out", str(tmp_path / "o")]
+            if command == "check":
+                argv.remove("--out")
+                argv.remove(str(tmp_path / "o"))
+            assert cli.main(argv) == 2
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and "bus.tls: expected a" in err[0], err
+    assert not (tmp_path / "o").exists()
+    # an agent's certificate for c, under b's file names: the name in it is not b
+    fake = tmp_path / "fake"
+    fake.mkdir()
+    for src, dst in (("ca.pem", "ca.pem"), ("c.pem", "b.pem"), ("c.key", "b.key")):
+        (fake / dst).write_bytes((c / src).read_bytes())
+    assert cli.main(["agent", "--connect", "tls/127.0.0.1:7447", "--name", "b",
+                     "--certs", str(fake)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"swarmlink agent: --name: expected the name in {fake / 'b.pem'} ('c'), found 'b'")
