@@ -34,7 +34,7 @@ AGENTS_ROOT = "swarmlink/agents"  # agents wait here, before any run prefix exis
 #: an agent's (a host's) name: one key segment, so never a Zenoh wildcard (``*``, ``$*``), a
 #: ``/`` or ``..``, and short enough for a certificate's common name (the TLS identity)
 AGENT_NAME = re.compile(r"[A-Za-z0-9_-]{1,63}")
-AGENT_NAME_RULE = "a name of 1-63 letters, digits, '-' and '_'"
+AGENT_NAME_RULE = "1-63 letters, digits, '-' and '_'"  # as in "a name of ..."
 _UAV_KEY = re.compile(r"(?:.*/)?uav/(\d+)/(fc/tx|fc/rx|radio/tx|radio/rx|onboard|truth)")
 
 

@@ -167,7 +167,7 @@ def hosts(r: Reader) -> tuple[HostConfig, ...]:
     for name in sorted(r.table):
         sub = r.table_of(name, record=HostConfig)
         if not AGENT_NAME.fullmatch(name):
-            r.issues.add(join(r.path, name), f"a host {AGENT_NAME_RULE}", describe(name))
+            r.issues.add(join(r.path, name), f"a host name of {AGENT_NAME_RULE}", describe(name))
         out.append(HostConfig(name, _sysid_ranges(sub, "sysids"), sub.boolean("channel")))
         sub.finish()
     return tuple(out)

@@ -74,7 +74,7 @@ def cmd_agent(args) -> int:
     from ground.live.certs import CertError, check_tls
 
     if not AGENT_NAME.fullmatch(args.name):
-        raise BadInput(f"--name: expected {AGENT_NAME_RULE}, found {args.name!r}")
+        raise BadInput(f"--name: expected a name of {AGENT_NAME_RULE}, found {args.name!r}")
     if ENDPOINT.fullmatch(args.connect) is None:
         raise BadInput(f"--connect: expected a Zenoh endpoint such as tls/192.0.2.1:7447, "
                        f"found {args.connect!r}")

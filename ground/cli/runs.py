@@ -42,7 +42,8 @@ def _load(args) -> object:
         if not eq or not name:
             raise BadInput(f"--hosts: expected NAME=SYSIDS such as b=17-32, found {item!r}")
         if not AGENT_NAME.fullmatch(name):
-            raise BadInput(f"--hosts: expected {AGENT_NAME_RULE} before '=', found {name!r}")
+            raise BadInput(f"--hosts: expected a name of {AGENT_NAME_RULE} before '=', "
+                           f"found {name!r}")
         if name in named:  # b=1-2,b=3-4 would quietly keep the last
             raise BadInput(f"--hosts: expected each host once, found {name} twice (several "
                            f"ranges for one host go in [hosts]: {name} = {{ sysids = "

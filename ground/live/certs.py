@@ -43,7 +43,7 @@ class CertError(ValueError):
 def check_agent_name(name: str) -> None:
     if not AGENT_NAME.fullmatch(name) or name in RESERVED:
         shown = repr(name) if len(name) <= 40 else f"{name[:20]!r}... ({len(name)} characters)"
-        raise CertError(f"--agents: expected {AGENT_NAME_RULE} (not ca or router), "
+        raise CertError(f"--agents: expected a name of {AGENT_NAME_RULE} (not ca or router), "
                         f"found {shown}")
 
 
