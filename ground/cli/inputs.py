@@ -22,7 +22,8 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2  # the CLI's exit codes (docs/int
 NAME_MAX = 255  # bytes in one path component (Linux)
 PATH_MAX = 4096
 #: files whose presence marks a folder as swarmlink output, which --overwrite may clear
-OUTPUT_MARKERS = ("scenario.toml", "metrics.json", "batch.json", "airspace.json", "junit.xml")
+OUTPUT_MARKERS = ("scenario.toml", "metrics.json", "batch.json", "airspace.json", "junit.xml",
+                  "margins.json")
 CONNECT_CHECK_S = 2.0
 
 

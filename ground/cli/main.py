@@ -118,16 +118,21 @@ def build_parser() -> argparse.ArgumentParser:
     marg.add_argument("--simulate", action="store_true",
                       help="also simulate the double-integrator network (LQR) and write "
                            "margins.json and sync_errors.png")
-    marg.add_argument("--gain", type=float, default=1.0, help="input gain on every channel")
+    marg.add_argument("--gain", type=float, help="--simulate: input gain on every channel "
+                                                   "(-1000 to 1000, default 1)")
     marg.add_argument("--design", choices=("lqr", "graphical_game"), default=None,
                       help="--simulate's gains: one local LQR gain (the default), or the "
                            "graphical game's one per agent (docs/models.md 8.2)")
-    marg.add_argument("--delay-s", type=float, default=0.0, dest="delay_s",
-                      help="input delay (s, 0-60)")
-    marg.add_argument("--t-end-s", type=float, default=30.0, dest="t_end_s")
-    marg.add_argument("--q", type=float, default=1.0, help="LQR state weight: Q = q I")
-    marg.add_argument("--r", type=float, default=1.0, help="LQR input weight: R = r I")
-    marg.add_argument("--seed", type=int, default=1, help="initial states")
+    marg.add_argument("--delay-s", type=float, dest="delay_s",
+                      help="--simulate: input delay (0-60 s, default 0)")
+    marg.add_argument("--t-end-s", type=float, dest="t_end_s",
+                      help="--simulate: how long (at most 3600 s, default 30)")
+    marg.add_argument("--q", type=float, help="--simulate: LQR state weight, Q = q I "
+                                              "(above 0, at most 1e6, default 1)")
+    marg.add_argument("--r", type=float, help="--simulate: LQR input weight, R = r I "
+                                              "(above 0, at most 1e6, default 1)")
+    marg.add_argument("--seed", type=int, help="--simulate: the initial states' seed "
+                                               "(default 1)")
     out_options(marg, "runs/margins, replaced each time")
     marg.set_defaults(func=cmd_margins)
 

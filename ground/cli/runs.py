@@ -211,14 +211,24 @@ def cmd_test(args) -> int:
 
 
 def cmd_view(args) -> int:
-    from ground.rerun.view import open_viewer, parse_times, recording, screenshots
+    from ground.rerun.view import (
+        check_readable,
+        open_viewer,
+        parse_times,
+        recording,
+        require_vulkan,
+        screenshot_folder,
+        screenshots,
+    )
 
-    rrd, last_tick = recording(args.run)
+    rrd, last_tick, end_s = recording(args.run)
     if args.screenshot is None:
         return open_viewer(rrd, args.web)
-    times = parse_times(args.at)
+    check_readable(rrd)
+    times = parse_times(args.at, end_s)
     try:
-        written = screenshots(rrd, last_tick, Path(args.screenshot), times)
+        require_vulkan()  # before anything is made: the machine, not the input
+        written = screenshots(rrd, last_tick, screenshot_folder(args.screenshot), times)
     except RuntimeError as exc:
         print(f"view: {exc}", file=sys.stderr)
         return EXIT_FAILED

@@ -97,6 +97,9 @@ def _margins_graph(args):
             raise BadInput(f"--scenario: expected a scenario with a [cooperative] section, "
                            f"found none in {scn.source}")
         return designed_graph(scn.cooperative), scn.cooperative
+    if args.set:
+        raise BadInput(f"--set: expected only with --scenario (it overrides the scenario's "
+                       f"values), found --set {args.set[0]} without it")
     edges = []
     for item in comma_list("--edges", args.edges):
         parts = item.split("-")
@@ -111,15 +114,50 @@ def _margins_graph(args):
     if not pinned:
         raise BadInput("--pinned: expected the agents that receive the leader's state, "
                        "found none")
+    agents = {a for e in edges for a in e}
+    strangers = [p for p in pinned if edges and p not in agents]
+    if strangers:
+        known = ", ".join(map(str, sorted(agents)))
+        raise BadInput(f"--pinned: expected agents of --edges ({known}), found "
+                       f"{', '.join(map(str, strangers))}")
     try:
         return Graph.from_edges(edges, pinned), None
     except CooperativeError as exc:
         raise BadInput(f"--edges: {exc}") from None
 
 
+#: --simulate's options: (default, range text, test); given without --simulate they would be
+#: silently ignored, so they are refused
+SIMULATE_OPTIONS = {
+    "gain": (1.0, "-1000 to 1000", lambda v: abs(v) <= 1e3),
+    "delay_s": (0.0, "0-60 s", lambda v: 0.0 <= v <= 60.0),
+    "t_end_s": (30.0, "above 0 and at most 3600 s", lambda v: 0.0 < v <= 3600.0),
+    "q": (1.0, "above 0 and at most 1e6", lambda v: 0.0 < v <= 1e6),
+    "r": (1.0, "above 0 and at most 1e6", lambda v: 0.0 < v <= 1e6),
+    "seed": (1, "any whole number", lambda v: True),
+    "design": (None, "lqr or graphical_game", lambda v: True),
+}
+
+
+def _simulate_options(args) -> None:
+    """Each --simulate option given only with --simulate and within its range; the defaults
+    filled in (the parser leaves them None, so that a given one can be told apart)."""
+    for name, (default, text, ok) in SIMULATE_OPTIONS.items():
+        option = "--" + name.replace("_", "-")
+        value = getattr(args, name)
+        if value is not None and not args.simulate:
+            raise BadInput(f"{option}: expected only with --simulate (it sets the "
+                           f"simulation), found {option} {value} without it")
+        if value is None:
+            setattr(args, name, default)
+        elif not ok(value):  # also false for nan
+            raise BadInput(f"{option}: expected {text}, found {value}")
+
+
 def cmd_margins(args) -> int:
     from controllers.cooperative import margins
 
+    _simulate_options(args)
     graph, coop = _margins_graph(args)
     m = margins(graph)
     if args.simulate:
@@ -152,13 +190,6 @@ def _simulate_margins(args, graph, m, coop=None) -> None:
         simulate,
     )
 
-    for name, value, ok in (("--gain", args.gain, abs(args.gain) <= 1e3),
-                            ("--delay-s", args.delay_s, 0.0 <= args.delay_s <= 60.0),
-                            ("--t-end-s", args.t_end_s, 0.0 < args.t_end_s <= 3600.0),
-                            ("--q", args.q, 0.0 < args.q <= 1e6),
-                            ("--r", args.r, 0.0 < args.r <= 1e6)):
-        if not ok:  # also false for nan
-            raise BadInput(f"{name}: expected a value in its range (see --help), found {value}")
     a, b = double_integrator(2)
     q, r = args.q * np.eye(4), args.r * np.eye(2)
     design = args.design or "lqr"

@@ -56,29 +56,77 @@ def vulkan_drivers(env: dict[str, str] | None = None,
     return found + sorted(p for d in dirs if Path(d).is_dir() for p in Path(d).glob("*.json"))
 
 
+def require_vulkan() -> None:
+    """A RuntimeError saying what to install if the loader would find no Vulkan driver."""
+    if not vulkan_drivers():
+        raise RuntimeError(NO_VULKAN.format(where=", ".join(VULKAN_ICD_DIRS)))
+
+
 def rerun_binary() -> str:
     return str(Path(sys.executable).with_name("rerun"))
 
 
-def recording(run_dir: str) -> tuple[Path, int]:
-    """The run's ``run.rrd`` and its last tick, or a BadInput naming what is missing."""
+VERIFY_TIMEOUT_S = 60.0  # `rerun rrd verify` reads ~3 MB/s here; past this, the viewer judges
+
+
+def recording(run_dir: str) -> tuple[Path, int, float | None]:
+    """The run's ``run.rrd``, its last tick and that tick's sim time (None if the run left no
+    metrics), or a BadInput naming what is missing."""
     folder = Path(run_dir)
     rrd = folder / "run.rrd"
     if not rrd.is_file():
         raise BadInput(f"RUN: expected a swarmlink output folder with run.rrd, found "
                        f"{'no folder' if not folder.is_dir() else 'no run.rrd'} at {folder}")
     try:
-        ticks = int(json.loads((folder / "metrics.json").read_text())["ticks"])
+        metrics = json.loads((folder / "metrics.json").read_text())
+        ticks, sim_s = int(metrics["ticks"]), float(metrics["sim_s"])
     except (OSError, ValueError, KeyError, TypeError):
-        ticks = 0  # a run cut short: screenshots wait for whatever loads
-    return rrd, ticks - 1
+        return rrd, -1, None  # a run cut short: screenshots wait for whatever loads
+    return rrd, ticks - 1, (ticks - 1) * sim_s / ticks if ticks > 0 else 0.0
 
 
-def parse_times(text: str) -> list[float]:
+def check_readable(rrd: Path) -> None:
+    """A BadInput within seconds if ``rrd`` is not a recording Rerun can read (truncated,
+    or not an .rrd at all), rather than a viewer that waits out its load timeout."""
+    try:
+        done = subprocess.run([rerun_binary(), "rrd", "verify", str(rrd)], capture_output=True,
+                              text=True, timeout=VERIFY_TIMEOUT_S, stdin=subprocess.DEVNULL,
+                              env={**os.environ, "RERUN_ANALYTICS": "0"})
+    except subprocess.TimeoutExpired:
+        return  # a large recording: the viewer's own load decides
+    if done.returncode != 0:
+        said = [ln.strip() for ln in done.stderr.splitlines() if ln.strip()]
+        detail = said[0].split(": ", 1)[-1][:160] if said else f"exit {done.returncode}"
+        raise BadInput(f"RUN: expected a readable recording, found {rrd} is not one "
+                       f"(rerun rrd verify: {detail})")
+
+
+def parse_times(text: str, end_s: float | None = None) -> list[float]:
+    """``--at``'s sim times; past the recording's end (``end_s``), clamped to it with a
+    warning, so that a screenshot is never labelled with a time it does not show."""
     times = comma_list("--at", text, float, "sim times in seconds such as 10,30")
-    if not times or any(not (t >= 0.0) for t in times):
+    if not times or any(not (0.0 <= t < float("inf")) for t in times):
         raise BadInput(f"--at: expected one or more sim times >= 0 s, found {text!r}")
+    if end_s is not None and any(t > end_s for t in times):
+        late = ", ".join(f"{t:g}" for t in times if t > end_s)
+        print(f"swarmlink view: warning: --at {late} s is past the recording's end "
+              f"({end_s:g} s); shown at {end_s:g} s", file=sys.stderr)
+        times = list(dict.fromkeys(min(t, end_s) for t in times))
     return times
+
+
+def screenshot_folder(text: str) -> Path:
+    """``--screenshot``'s folder, made now, or a BadInput if PNGs cannot be written there."""
+    path = Path(text)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".swarmlink-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise BadInput(f"--screenshot: expected a folder the PNGs can be written to, found "
+                       f"{text}: {exc.strerror or exc}") from None
+    return path
 
 
 def _free_port() -> int:
@@ -104,9 +152,7 @@ def screenshots(rrd: Path, last_tick: int, out_dir: Path, times: list[float],
     """PNGs of the whole window and of the swarm view at each sim time; their paths."""
     from rerun.experimental import ViewerClient
 
-    if not vulkan_drivers():
-        raise RuntimeError(NO_VULKAN.format(where=", ".join(VULKAN_ICD_DIRS)))
-    out_dir.mkdir(parents=True, exist_ok=True)
+    require_vulkan()
     port = _free_port()
     viewer = subprocess.Popen(
         [rerun_binary(), "--headless", "--bind", "127.0.0.1", "--port", str(port),

@@ -19,7 +19,7 @@ def test_json_of_a_tree_pinned_at_its_root(capsys):
 
 
 def test_no_spanning_tree_prints_no_guarantee(capsys):
-    assert cli.main(["margins", "--edges", "1-2", "--pinned", "3"]) == 0
+    assert cli.main(["margins", "--edges", "1-2,3-4", "--pinned", "1"]) == 0  # 3, 4 unreached
     text = capsys.readouterr().out
     assert "spanning tree no" in text and "phase margin none guaranteed" in text
 
@@ -29,6 +29,16 @@ def test_no_spanning_tree_prints_no_guarantee(capsys):
     (["--edges", "1x2", "--pinned", "1"], "--edges: expected J-I pairs"),
     (["--edges", "1-1", "--pinned", "1"], "edges between two agents"),
     (["--edges", "1-2", "--pinned", "a"], "--pinned: expected a comma-separated list"),
+    # the hardening issue's cases: margins does what its help says
+    (["--edges", "1-2", "--pinned", "3"], "--pinned: expected agents of --edges (1, 2), found 3"),
+    (["--edges", "1-2", "--pinned", "1", "--gain", "3"], "--gain: expected only with --simulate"),
+    (["--edges", "1-2", "--pinned", "1", "--q", "2"], "--q: expected only with --simulate"),
+    (["--edges", "1-2", "--pinned", "1", "--set", "run.seed=2"],
+     "--set: expected only with --scenario"),
+    (["--edges", "1-2", "--pinned", "1", "--simulate", "--q", "-1"],
+     "--q: expected above 0 and at most 1e6, found -1.0"),
+    (["--edges", "1-2", "--pinned", "1", "--simulate", "--delay-s", "nan"],
+     "--delay-s: expected 0-60 s, found nan"),
     (["--edges", "1-2", "--pinned", ""], "--pinned: expected the agents"),
 ])
 def test_bad_graphs_get_one_line_and_exit_2(capsys, argv, needle):
@@ -91,3 +101,12 @@ def test_the_graph_of_a_scenarios_cooperative_section(capsys, tmp_path):
         assert cli.main(["margins", *argv]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0], err
+
+
+def test_simulate_replaces_its_default_output_as_its_help_says(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    for _ in range(2):
+        assert cli.main(["margins", "--edges", "1-2", "--pinned", "1", "--simulate",
+                         "--t-end-s", "2"]) == 0
+    assert sorted(p.name for p in (tmp_path / "runs" / "margins").iterdir()) == \
+        ["margins.json", "sync_errors.png"]
