@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,6 +37,16 @@ LivelinessCallback = Callable[[str, bool], None]
 
 class BusError(CommsError):
     pass
+
+
+ZError = zenoh.ZError  # what opening a session raises (an endpoint taken, a refusing router)
+_SOURCE_LOCATION = re.compile(r"\s+at /\S+\.rs:\d+\.?")
+
+
+def error_text(exc: Exception) -> str:
+    """A Zenoh error as one line for a user: without the Rust source locations it carries."""
+    text = _SOURCE_LOCATION.sub("", str(exc).splitlines()[0] if str(exc) else repr(exc))
+    return text.replace(".]", "]").strip()
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from comms.keys import AGENT_NAME, AGENT_NAME_RULE
 from comms.scenario import (
+    ScenarioError,
     builtin_names,
     load_scenario,
     read_raw,
@@ -53,6 +54,11 @@ def _load(args) -> object:
             raise BadInput(f"--hosts: expected sysid ranges such as 17-32, found {sysids!r}")
         overrides.append(f'hosts.{name}.sysids="{sysids}"')
     scn = load_scenario(args.scenario, tuple(overrides), seed=getattr(args, "seed", None))
+    from ground.record.expect import expectation_problems
+
+    problems = expectation_problems(scn)
+    if problems:
+        raise ScenarioError([f"{scn.source}: {p}" for p in problems])
     tls = scn.bus.tls
     if tls.given:  # read as the router will, so a bad file is one line before anything runs
         from ground.live.certs import CertError, check_tls
@@ -123,7 +129,11 @@ def cmd_run(args) -> int:
     from ground.live.launcher import LaunchError
     from ground.start import launch
 
+    from ground.cli.inputs import scenario_warnings
+
     scn = _load(args)
+    for line in scenario_warnings(scn):  # what check says, said again where it matters
+        print(f"{scn.source}: warning: {line}", file=sys.stderr)
     gcs = udp_endpoint(args.gcs) if args.gcs is not None else None
     router_reachable(scn.bus.zenoh_connect)
     out_dir = _out_dir(args, scn.run.name)

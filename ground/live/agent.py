@@ -25,6 +25,7 @@ import logging
 import signal
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from comms.bus import BusConfig, ZenohBus
@@ -39,6 +40,7 @@ log = logging.getLogger(__name__)
 HOST_LOST = "host lost"
 ASSIGN_EVERY_S = 0.5
 FREEZE_CONFIRM_S = 5.0
+WAITING_EVERY_S = 10.0  # how often the launcher says it still waits for an agent
 
 
 class AgentError(GroundError):
@@ -138,14 +140,21 @@ class AgentLink:
                 self.tails[msg["node"]] = str(msg.get("tail", ""))
             self.cv.notify_all()
 
-    def start(self, deadline: float, stop: threading.Event) -> None:
-        """Wait for the agent, then send the assignment until it is accepted."""
+    def start(self, deadline: float, stop: threading.Event,
+              waiting: Callable[[float], None] | None = None) -> None:
+        """Wait for the agent, then send the assignment until it is accepted; ``waiting``
+        (seconds waited so far) every `WAITING_EVERY_S` while the agent is not there."""
+        t0 = next_report = time.monotonic()
         with self.cv:
             while not self.alive and not stop.is_set():
-                if time.monotonic() >= deadline:
+                now = time.monotonic()
+                if now >= deadline:
                     raise AgentError(f"agent {self.name} did not join within the join timeout "
                                      f"(start `swarmlink agent --name {self.name} --connect "
                                      f"...` on its host)")
+                if waiting is not None and now >= next_report:
+                    waiting(now - t0)
+                    next_report = now + WAITING_EVERY_S
                 self.cv.wait(0.1)
         while not stop.is_set():
             self._assign.put(self._assignment)

@@ -24,7 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from comms.bus import BusConfig, ZenohBus
+from comms.bus import BusConfig, ZenohBus, ZError, error_text
 from comms.keys import RECORDER_NODE, Keys
 from comms.lockstep import Mode, decode_stamp
 from comms.scenario import Scenario, dump_scenario
@@ -107,13 +107,18 @@ class LiveRun(Runner):
         self.children.rehearse(scenario_path)  # recorded while the launcher sets up
         router_port = free_port()
         tls = scn.bus.tls
+        self.t_wall = time.monotonic()
         self.bus = ZenohBus(BusConfig(keys.prefix, mode="router",
                                       listen=(endpoint(router_port), *scn.bus.listen),
                                       connect=scn.bus.zenoh_connect, lease_s=scn.bus.lease_s,
                                       tls=(tls.ca, tls.cert, tls.key) if tls.given else None,
                                       access_control=router_access(scn, keys)))
-        self.bus.__enter__()
-        self.t_wall = time.monotonic()
+        try:
+            self.bus.__enter__()
+        except ZError as exc:  # a listen endpoint taken, a router refusing us
+            self.children.shutdown(grace_s=0.5)
+            raise self._failed_start(f"the bus did not open: {error_text(exc)}") \
+                from None
         # where other tools (`swarmlink bridge`) find this run's bus
         write_text_atomic(self.out_dir / "bus.json", json.dumps(
             {"prefix": keys.prefix, "router": endpoint(router_port),
@@ -163,13 +168,24 @@ class LiveRun(Runner):
             self._closing.put(None)
             self.bus.close()
             who = failed or missing[0]
-            raise LaunchError(f"{who} did not join within {scn.run.join_timeout_s:g} s "
-                              f"(missing: {', '.join(missing) or 'none'}); its log ends:\n"
-                              f"{self.children.log_tail(who)}")
+            raise self._failed_start(
+                f"{who} did not join within {scn.run.join_timeout_s:g} s "
+                f"(missing: {', '.join(missing) or 'none'})",
+                f"; its log ends:\n{self.children.log_tail(who)}")
         log.info("all %d nodes joined in %.2f s", len(self.specs),
                  time.monotonic() - self.t_wall)
         self.t_run = time.monotonic()
         self.progress.start()
+
+    def _failed_start(self, reason: str, detail: str = "") -> LaunchError:
+        """A start that cannot complete still leaves its record: a ``start_failed`` event
+        and metrics.json with the reason (exit 1). The error to raise, with ``detail``."""
+        self.recorder.event(0.0, "start_failed", reason=reason)
+        metrics = self.recorder.metrics(mode=self.mode, wall_s=time.monotonic() - self.t_wall)
+        metrics["start_failed"] = reason
+        self.recorder.write(metrics)
+        self.result = RunResult(self.out_dir, metrics, 1, [], [])
+        return LaunchError(reason + detail)
 
     def _start_agents(self, scenario_path: Path) -> None:
         """The nodes of ``[hosts]``: wait for each agent, hand it its nodes, supervise them."""
@@ -179,14 +195,16 @@ class LiveRun(Runner):
             specs = [s for s in self.specs if self.scn.host_of(s.name) == host.name]
             link = AgentLink(self.bus, self.keys, host.name, specs, text, self.scn.bus.lease_s)
             self.agents.append(link)
+        limit = self.scn.run.join_timeout_s
         try:
             for link in self.agents:
-                link.start(deadline, self.stop)
+                link.start(deadline, self.stop, lambda waited, name=link.name:
+                           self.progress.waiting(f"agent {name}", waited, limit))
         except AgentError as exc:
             self.children.shutdown(grace_s=0.5)
             self._closing.put(None)
             self.bus.close()
-            raise LaunchError(str(exc)) from None
+            raise self._failed_start(str(exc)) from None
         for link in self.agents:
             for name, proc in link.nodes.items():
                 self.children.adopt(name, proc, link.tails)

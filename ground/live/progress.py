@@ -49,6 +49,13 @@ class Progress:
             self.stream.write(self.line(done) + "\n")
             self.stream.flush()
 
+    def waiting(self, what: str, waited_s: float, limit_s: float) -> None:
+        """A line while the run waits to start (an agent to join), so a silent wait is never
+        mistaken for a hang; printed even without a terminal, every call."""
+        if self.enabled:
+            self.stream.write(f"waiting for {what}: {waited_s:.0f} s of {limit_s:g} s\n")
+            self.stream.flush()
+
     def finish(self) -> None:
         if self.tty:
             self.stream.write("\n")

@@ -10,9 +10,17 @@ import operator
 from dataclasses import dataclass
 from typing import Any
 
-from comms.scenario import Expect
-from comms.scenario.actions import EventExpect, MetricExpect
+from comms.channel import LINK_DTYPE
+from comms.scenario import Expect, Scenario
+from comms.scenario.actions import EventExpect, MetricExpect, SeriesExpect
 
+#: the truth.csv columns a ``vehicles.<sysid>.<column>`` series may name (after tick, t_s,
+#: sysid), in the order the recorder's truth rows have them
+VEHICLE_SERIES = ("x_m", "y_m", "z_m", "heading_rad", "speed_mps", "turn_rate_rps",
+                  "control_mode", "gps_fix")
+SERIES_FORMS = ("links.<tx>-><rx>.<field of the link table>, vehicles.<sysid>.<truth column>, "
+                "cooperative.lambda_r, cooperative.worst_error_m or "
+                "cooperative.error_m.<follower sysid>")
 OPS = {"<": operator.lt, "<=": operator.le, "==": operator.eq, "!=": operator.ne,
        ">=": operator.ge, ">": operator.gt}
 
@@ -80,3 +88,59 @@ def check(x: Expect, metrics: dict[str, Any], events: list[dict[str, Any]],
 
 def check_all(expects, metrics, events, series) -> list[Outcome]:
     return [check(x, metrics, events, series) for x in expects]
+
+
+def series_source(path: str, links: tuple[tuple[int, int], ...], sysids: tuple[int, ...],
+                  followers: tuple[int, ...]) -> tuple[str, Any] | None:
+    """Where the recorder takes series ``path`` from: ("links", (link index, field)),
+    ("vehicles", (sysid, column)) or ("cooperative", path); None if no part of the run
+    records it (the one place that decides, for the recorder and for ``check``)."""
+    kind, _, rest = path.partition(".")
+    who, _, name = rest.rpartition(".")
+    link_index = {f"{a}->{b}": k for k, (a, b) in enumerate(links)}
+    if kind == "links" and who in link_index and name in LINK_DTYPE.names:
+        return "links", (link_index[who], name)
+    if kind == "vehicles" and who.isdigit() and int(who) in sysids and name in VEHICLE_SERIES:
+        return "vehicles", (int(who), name)
+    if kind == "cooperative" and (rest in ("lambda_r", "worst_error_m")
+                                  or (who == "error_m" and name.isdigit()
+                                      and int(name) in followers)):
+        return "cooperative", path
+    return None
+
+
+def _named(scn: Scenario, path: str) -> str | None:
+    """What a metric path names that the scenario does not have (a vehicle or a link)."""
+    kind, _, rest = path.partition(".")
+    who = rest.split(".", 1)[0]
+    if kind in ("vehicles", "telemetry") and who and \
+            not (who.isdigit() and int(who) in scn.sysids):
+        return f"vehicle {who}"
+    if kind == "links" and who and who not in {f"{a}->{b}" for a, b in scn.links()}:
+        return f"link {who}"
+    if kind in ("estimation", "intention", "learning") and who:
+        pair = who.split("/")
+        if len(pair) != 2 or not all(p.isdigit() and int(p) in scn.sysids for p in pair):
+            return f"observer/target pair {who}"
+    return None
+
+
+def expectation_problems(scn: Scenario) -> list[str]:
+    """Each ``[[expect]]`` that names a vehicle, link or series the scenario does not have,
+    as ``expect[i].key: expected ..., found ...`` (before the run, not "no samples" after;
+    an event's sysid is checked with the scenario itself)."""
+    followers = tuple(f.sysid for f in scn.cooperative.followers) \
+        if scn.cooperative.enabled else ()
+    out = []
+    for i, x in enumerate(scn.expect):
+        where = f"expect[{i}]"
+        if isinstance(x, SeriesExpect):
+            if series_source(x.series, scn.links(), scn.sysids, followers) is None:
+                out.append(f"{where}.series: expected {SERIES_FORMS} of this scenario, found "
+                           f"{x.series!r}")
+        elif isinstance(x, MetricExpect):
+            missing = _named(scn, x.metric)
+            if missing:
+                out.append(f"{where}.metric: expected a metric of this scenario's vehicles "
+                           f"and links, found {x.metric!r} (no {missing})")
+    return out

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from comms.angles import wrap_angle
-from comms.channel import LINK_DTYPE, table_from_bytes
+from comms.channel import table_from_bytes
 from comms.codec import decode, scan, values
 from comms.dialect import swarmlink as mav
 from comms.geometry import pair_deltas, pairs_of, torus_delta
@@ -27,7 +27,7 @@ from comms.timebase import tick_at
 from comms.truth import decode_truth
 from comms.units import seconds
 from ground.record import formation_monitor
-from ground.record.expect import Outcome, check_all
+from ground.record.expect import VEHICLE_SERIES, Outcome, check_all, series_source
 from ground.record.linkstats import LinkStats
 from ground.record.outputs import csv_stream, events_stream, write_json_atomic
 from ground.record.tracks import EstimationTrack, VehicleTrack, nees_of
@@ -47,8 +47,7 @@ def _route(key: str) -> tuple[int, str] | None:
     return route if route is not None and route[1] in _READ else None
 
 
-TRUTH_COLUMNS = ("tick", "t_s", "sysid", "x_m", "y_m", "z_m", "heading_rad", "speed_mps",
-                 "turn_rate_rps", "control_mode", "gps_fix")
+TRUTH_COLUMNS = ("tick", "t_s", "sysid", *VEHICLE_SERIES)
 PLATE_COLUMNS = ("tick", "t_s", "sysid", "plate_id", "peer_sysid", "heading_rad",
                  "plate_rate_rps")
 ESTIMATE_COLUMNS = ("tick", "t_s", "observer", "target", "estimator", "x_m", "y_m",
@@ -104,16 +103,18 @@ class Recorder:
         self._vehicle_series = []  # (path, sysid, column index)
         # cooperative.lambda_r, cooperative.worst_error_m, cooperative.error_m.<sysid>
         self._formation_series = []
-        link_index = {f"{a}->{b}": k for k, (a, b) in enumerate(self.link_stats.links)}
+        followers = tuple(f.sysid for f in scn.cooperative.followers) \
+            if scn.cooperative.enabled else ()
         for path in self.series:
-            kind, _, rest = path.partition(".")
-            who, _, name = rest.rpartition(".")
-            if kind == "links" and who in link_index and name in LINK_DTYPE.names:
-                self._link_series.append((path, link_index[who], name))
-            elif kind == "vehicles" and who.isdigit() and name in TRUTH_COLUMNS[3:]:
-                self._vehicle_series.append((path, int(who), TRUTH_COLUMNS.index(name)))
-            elif kind == "cooperative" and (rest in ("lambda_r", "worst_error_m")
-                                            or (who == "error_m" and name.isdigit())):
+            source = series_source(path, self.link_stats.links, scn.sysids, followers)
+            if source is None:
+                continue
+            kind, where = source
+            if kind == "links":
+                self._link_series.append((path, *where))
+            elif kind == "vehicles":
+                self._vehicle_series.append((path, where[0], TRUTH_COLUMNS.index(where[1])))
+            else:
                 self._formation_series.append(path)
 
     # ---------------------------------------------------------------- feeding

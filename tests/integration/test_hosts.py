@@ -258,3 +258,42 @@ def test_kill_and_freeze_reach_the_nodes_on_an_agent(tmp_path):
     assert res.exit_code == 0
     assert (tmp_path / "two" / "truth.csv").read_bytes() == \
         (tmp_path / "one" / "truth.csv").read_bytes()
+
+
+def test_a_run_whose_agent_never_joins_leaves_its_reason(tmp_path, capsys):
+    """No agent comes: the launcher says it waits, then ends with exit 1 and a folder that
+    says why (metrics.json's start_failed and a start_failed event)."""
+    from ground.cli import main as cli
+
+    port = free_loopback_port()
+    code = cli.main(["run", "swarm_small", "--hosts", "b=3-4", "--out", str(tmp_path / "o"),
+                     "--set", f'bus.listen=["tcp/127.0.0.1:{port}"]',
+                     "--set", "run.join_timeout_s=1"])
+    err = capsys.readouterr().err
+    assert code == 1 and "waiting for agent b: 0 s of 1 s" in err
+    assert "swarmlink run: agent b did not join within the join timeout" in err
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert metrics["start_failed"].startswith("agent b did not join") and metrics["ticks"] == 0
+    events = [json.loads(line) for line in
+              (tmp_path / "o" / "events.jsonl").read_text().splitlines()]
+    assert [e["kind"] for e in events] == ["start_failed"]
+
+
+def test_an_agent_ends_cleanly_on_sigint_and_sigterm(tmp_path):
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        agent = subprocess.Popen([SWARMLINK, "agent", "--connect",
+                                  f"tcp/127.0.0.1:{free_loopback_port()}", "--name", "b",
+                                  "--logs", str(tmp_path / "logs")], stderr=subprocess.PIPE,
+                                 stdout=subprocess.DEVNULL, stdin=subprocess.DEVNULL, text=True)
+        try:
+            for line in agent.stderr:  # no router there: it says so, and retries
+                if "no router yet" in line:
+                    break
+            agent.send_signal(sig)
+            rest = agent.stderr.read()
+            assert agent.wait(timeout=30) == 1
+        finally:
+            agent.kill()
+        assert "Traceback" not in rest and "KeyboardInterrupt" not in rest, rest

@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import datetime
 
+import pytest
+
 from comms.scenario import builtin_names
 from ground.cli import main as cli
 from ground.cli import runs
@@ -95,3 +97,32 @@ def test_batch_and_test_counts_out_of_range_are_one_line_and_exit_2(capsys, tmp_
     assert cli.main(["test", str(empty)]) == 2
     assert "no scenario with [[expect]] found in" in capsys.readouterr().err
     assert [p.name for p in tmp_path.iterdir()] == ["none"]  # nothing written
+
+
+def test_check_and_run_refuse_expectations_naming_what_the_scenario_lacks(capsys, tmp_path):
+    bad = ('expect=[{series = "vehicles.9.speed_mps", between_s = [0, 1], op = ">", '
+           'value = 1}]')
+    for argv in (["check", "acda_pair"], ["run", "acda_pair", "--out", str(tmp_path / "o")]):
+        assert cli.main([*argv, "--set", bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "expect[0].series: expected links.<tx>-><rx>" in err[0]
+        assert err[0].endswith("found 'vehicles.9.speed_mps'")
+    assert not (tmp_path / "o").exists()
+
+
+def test_run_repeats_checks_warnings_before_it_starts(capsys, monkeypatch, tmp_path):
+    """formation5 at dt 1 s: check warns that the sampled design diverges; run says it too
+    (the launch itself is stood in for: what is asserted is what run prints first)."""
+    import ground.start
+
+    class Stop(Exception):
+        pass
+
+    def no_launch(*_args, **_kwargs):
+        raise Stop
+
+    monkeypatch.setattr(ground.start, "launch", no_launch)
+    with pytest.raises(Stop):  # it got as far as the launch
+        cli.main(["run", "formation5", "--set", "run.dt_s=1.0", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert "warning: cooperative: the design sampled at run.dt_s = 1 s is unstable" in err

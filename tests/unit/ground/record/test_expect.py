@@ -40,3 +40,31 @@ def test_series_statistics_in_a_window():
                  SERIES).passed
     empty = check(SeriesExpect("rssi", (5.0, 6.0), ">", 0.0), {}, [], SERIES)
     assert not empty.passed and "no samples of rssi" in empty.found
+
+
+def test_names_the_scenario_does_not_have_are_found_before_the_run():
+    from comms.scenario import load_scenario
+    from ground.record.expect import expectation_problems, series_source
+
+    scn = load_scenario("formation5")
+    assert expectation_problems(scn) == []  # the built-in's own expectations all resolve
+    links, sysids, followers = scn.links(), scn.sysids, (2, 3)
+    a, b = links[0]
+    assert series_source(f"links.{a}->{b}.rssi_dbm", links, sysids, followers) == \
+        ("links", (0, "rssi_dbm"))
+    assert series_source("vehicles.2.speed_mps", links, sysids, followers) == \
+        ("vehicles", (2, "speed_mps"))
+    assert series_source("cooperative.error_m.3", links, sysids, followers) == \
+        ("cooperative", "cooperative.error_m.3")
+    for bad in ("vehicles.99.speed_mps", "vehicles.2.speed", "links.1->1.rssi_dbm",
+                f"links.{a}->{b}.rssi", "cooperative.error_m.9", "cooperative.nothing", "x"):
+        assert series_source(bad, links, sysids, followers) is None, bad
+    bad = load_scenario("swarm_small", (
+        'expect=[{series = "vehicles.9.speed_mps", between_s = [0, 1], op = ">", value = 1},'
+        ' {metric = "links.1->7.delivered_ratio", op = ">", value = 0.5},'
+        ' {metric = "estimation.1/8.rmse_m", op = "<", value = 5},'
+        ' {metric = "telemetry.1.messages.HEARTBEAT.rate_hz", op = ">", value = 0.5}]',))
+    problems = expectation_problems(bad)
+    assert [p.split(":")[0] for p in problems] == ["expect[0].series", "expect[1].metric",
+                                                   "expect[2].metric"]
+    assert "(no link 1->7)" in problems[1] and "(no observer/target pair 1/8)" in problems[2]
