@@ -9,7 +9,7 @@ LOCK := requirements.lock
 UV := $(VENV)/lock-tool/bin/uv
 UV_VERSION := 0.13.15
 
-.PHONY: demo test test-slow test-view soak bench lint dialect lock digests determinism clean
+.PHONY: demo test test-slow test-view soak fuzz bench lint dialect lock digests determinism clean
 
 $(STAMP): pyproject.toml $(LOCK) comms/dialect/swarmlink.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -40,6 +40,11 @@ test-view: $(STAMP)
 # long runs with recording on: every tick kept, memory flat (about 15 min on 2 cores)
 soak: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow tests/integration/test_soak.py
+
+# the generated bad-input test with 20,000 command lines instead of make test's 400 (Hypothesis,
+# seeded; about 12 minutes on 2 cores)
+fuzz: $(STAMP)
+	SWARMLINK_FUZZ_EXAMPLES=20000 $(BIN)/python -m pytest -q -s tests/unit/ground/cli/test_generated_inputs.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_channel.py

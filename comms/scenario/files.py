@@ -24,12 +24,21 @@ def builtin_names() -> list[str]:
     return sorted(p.stem for p in builtin_dir().glob("*.toml"))
 
 
+def exists(path: Path) -> bool:
+    """``path.exists()`` that is False, not an OSError, for a name the system cannot look up
+    (a component over 255 bytes: ENAMETOOLONG)."""
+    try:
+        return path.exists()
+    except OSError:
+        return False
+
+
 def resolve_path(name_or_path: str) -> Path:
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists() or "/" in name_or_path:
+    if path.suffix == ".toml" or exists(path) or "/" in name_or_path:
         return path
     candidate = builtin_dir() / f"{name_or_path}.toml"
-    if candidate.exists():
+    if exists(candidate):
         return candidate
     raise ScenarioError([f"{name_or_path}: expected a TOML file or a built-in scenario "
                          f"({', '.join(builtin_names())}), found neither"])

@@ -47,6 +47,25 @@ def _oserror(exc: OSError) -> str:
     return exc.strerror or errno.errorcode.get(exc.errno or 0, str(exc))
 
 
+def path_name(option: str, text: str) -> Path:
+    """``text`` as a path the system can look up: at most 4096 bytes, each name at most
+    255 (past them every lookup is ENAMETOOLONG, an OSError from ``exists`` itself)."""
+    try:
+        encoded = os.fsencode(text)
+    except UnicodeError:
+        raise BadInput(f"{option}: expected a path, found characters that are not "
+                       f"file-name text in {text[:40]!r}") from None
+    if len(encoded) > PATH_MAX or b"\x00" in encoded:
+        raise BadInput(f"{option}: expected a path of at most {PATH_MAX} bytes without NUL, "
+                       f"found {len(encoded)} bytes")
+    path = Path(text)
+    for part in path.parts:
+        if len(os.fsencode(part)) > NAME_MAX:
+            raise BadInput(f"{option}: expected names of at most {NAME_MAX} bytes in the path, "
+                           f"found one of {len(os.fsencode(part))} bytes ({part[:20]}...)")
+    return path
+
+
 def output_folder(text: str, overwrite: bool = False, option: str = "--out") -> Path:
     """A usable, empty output folder at ``text``, made now.
 
@@ -56,14 +75,7 @@ def output_folder(text: str, overwrite: bool = False, option: str = "--out") -> 
     """
     if not text.strip():
         raise BadInput(f"{option}: expected a folder path, found an empty string")
-    path = Path(text)
-    if len(os.fsencode(text)) > PATH_MAX:
-        raise BadInput(f"{option}: expected a path of at most {PATH_MAX} bytes, "
-                       f"found {len(os.fsencode(text))} bytes")
-    for part in path.parts:
-        if len(os.fsencode(part)) > NAME_MAX:
-            raise BadInput(f"{option}: expected folder names of at most {NAME_MAX} bytes, "
-                           f"found one of {len(os.fsencode(part))} bytes ({part[:20]}...)")
+    path = path_name(option, text)
     if path.exists() and not path.is_dir():
         raise BadInput(f"{option}: expected a folder, found a file at {path}")
     if path.is_dir() and any(path.iterdir()):

@@ -19,10 +19,15 @@ from ground.cli.inputs import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
     BadInput,
+    path_name,
 )
 from ground.cli.runs import cmd_batch, cmd_check, cmd_run, cmd_scenarios, cmd_test, cmd_view
 from ground.cli.studies import cmd_airspace, cmd_margins
 
+#: the arguments that name files or folders (attribute, as the user wrote it)
+PATH_ARGUMENTS = (("scenario", "SCENARIO"), ("targets", "PATH_OR_NAME"), ("run", "RUN"),
+                  ("dir", "DIR"), ("out", "--out"), ("screenshot", "--screenshot"),
+                  ("junit", "--junit"), ("certs", "--certs"), ("logs", "--logs"))
 MAX_ERRORS_SHOWN = 20  # a scenario with thousands of errors prints these, then "and N more"
 
 log = logging.getLogger("swarmlink")
@@ -171,7 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
     air.add_argument("--speed-mps", type=float, default=1.0, dest="speed_mps",
                      help="metres per step (steps are 1 s)")
     air.add_argument("--sense-m", type=float, default=2.0, dest="sense_m")
-    air.add_argument("--collide-m", type=float, default=1.0, dest="collide_m")
+    air.add_argument("--collide-m", type=float, dest="collide_m",
+                     help="collision distance (default 1, below --sense-m)")
     air.add_argument("--steps", type=int, default=200_000, help="scored steps per fleet size")
     air.add_argument("--travel-steps", type=int, default=1, dest="travel_steps")
     air.add_argument("--threshold", type=float, default=0.05)
@@ -198,6 +204,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"swarmlink {args.command}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
+        for attr, option in PATH_ARGUMENTS:  # names the system cannot look up, refused once
+            values = getattr(args, attr, None)
+            for value in values if isinstance(values, list) else [values]:
+                if isinstance(value, str):
+                    path_name(option, value)
         return args.func(args)
     except ScenarioError as exc:
         for line in exc.errors[:MAX_ERRORS_SHOWN]:

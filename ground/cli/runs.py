@@ -126,10 +126,9 @@ def _cooperative_summary(metrics: dict) -> list[str]:
 
 
 def cmd_run(args) -> int:
+    from ground.cli.inputs import scenario_warnings
     from ground.live.launcher import LaunchError
     from ground.start import launch
-
-    from ground.cli.inputs import scenario_warnings
 
     scn = _load(args)
     for line in scenario_warnings(scn):  # what check says, said again where it matters
@@ -236,9 +235,10 @@ def cmd_view(args) -> int:
         return open_viewer(rrd, args.web)
     check_readable(rrd)
     times = parse_times(args.at, end_s)
+    out = screenshot_folder(args.screenshot)
     try:
-        require_vulkan()  # before anything is made: the machine, not the input
-        written = screenshots(rrd, last_tick, screenshot_folder(args.screenshot), times)
+        require_vulkan()  # after the inputs, before anything is made: the machine
+        written = screenshots(rrd, last_tick, out, times)
     except RuntimeError as exc:
         print(f"view: {exc}", file=sys.stderr)
         return EXIT_FAILED

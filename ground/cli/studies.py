@@ -15,6 +15,8 @@ from ground.cli.inputs import (
 )
 from ground.record.outputs import write_json_atomic
 
+COLLIDE_M = 1.0  # airspace --collide-m's default
+
 
 def _csv(option: str, kind, text: str) -> list:
     return comma_list(option, text, kind, "whole numbers" if kind is int else "names")
@@ -25,6 +27,9 @@ def cmd_airspace(args) -> int:
     from ground.studies.airspace.engine import AirspaceParams
     from ground.studies.airspace.report import run_airspace, table, write
 
+    args.collide_given = args.collide_m is not None
+    if args.collide_m is None:
+        args.collide_m = COLLIDE_M
     protocols = _csv("--protocol", str, args.protocol)
     bad = [p for p in protocols if p not in PROTOCOLS]
     fleet = _csv("--vehicles", int, args.vehicles)
@@ -51,9 +56,13 @@ def cmd_airspace(args) -> int:
         errors.append(f"--jobs: expected a whole number in 1-256, found {args.jobs}")
     if not 0 < args.threshold < 1:
         errors.append(f"--threshold: expected a probability in (0, 1), found {args.threshold}")
-    if args.collide_m >= args.sense_m:
-        errors.append(f"--collide-m: expected below --sense-m = {args.sense_m}, "
-                      f"found {args.collide_m}")
+    if args.collide_m >= args.sense_m:  # name the one the user wrote, not a default
+        if args.collide_given:
+            errors.append(f"--collide-m: expected below --sense-m = {args.sense_m:g}, "
+                          f"found {args.collide_m:g}")
+        else:
+            errors.append(f"--sense-m: expected above --collide-m's default "
+                          f"{args.collide_m:g}, found {args.sense_m:g}")
     if errors:
         for e in errors:
             print(f"swarmlink airspace: {e}", file=sys.stderr)

@@ -22,6 +22,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -97,8 +98,8 @@ def check_readable(rrd: Path) -> None:
     if done.returncode != 0:
         said = [ln.strip() for ln in done.stderr.splitlines() if ln.strip()]
         detail = said[0].split(": ", 1)[-1][:160] if said else f"exit {done.returncode}"
-        raise BadInput(f"RUN: expected a readable recording, found {rrd} is not one "
-                       f"(rerun rrd verify: {detail})")
+        raise BadInput(f"RUN: expected a readable recording, found {rrd}: not a readable "
+                       f"recording (rerun rrd verify: {detail})")
 
 
 def parse_times(text: str, end_s: float | None = None) -> list[float]:
@@ -116,16 +117,27 @@ def parse_times(text: str, end_s: float | None = None) -> list[float]:
 
 
 def screenshot_folder(text: str) -> Path:
-    """``--screenshot``'s folder, made now, or a BadInput if PNGs cannot be written there."""
+    """``--screenshot``'s folder, checked as a place PNGs can be written (nothing is made
+    yet: `screenshots` makes it once the viewer can run), or a BadInput."""
     path = Path(text)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".swarmlink-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
+    ancestor = path
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    problem = None
+    if path.exists() and not path.is_dir():
+        problem = "a file"
+    elif not ancestor.is_dir():
+        problem = f"{ancestor} is a file"
+    else:
+        try:  # as root, os.access says yes to a read-only file system: try it
+            fd, probe = tempfile.mkstemp(dir=ancestor, prefix=".swarmlink-write-test")
+            os.close(fd)
+            os.unlink(probe)
+        except OSError as exc:
+            problem = exc.strerror or str(exc)
+    if problem is not None:
         raise BadInput(f"--screenshot: expected a folder the PNGs can be written to, found "
-                       f"{text}: {exc.strerror or exc}") from None
+                       f"{text}: {problem}")
     return path
 
 
@@ -153,6 +165,7 @@ def screenshots(rrd: Path, last_tick: int, out_dir: Path, times: list[float],
     from rerun.experimental import ViewerClient
 
     require_vulkan()
+    out_dir.mkdir(parents=True, exist_ok=True)
     port = _free_port()
     viewer = subprocess.Popen(
         [rerun_binary(), "--headless", "--bind", "127.0.0.1", "--port", str(port),

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from comms.scenario import Scenario, ScenarioError, builtin_names, load_scenario
+from comms.scenario.files import exists
 
 
 @dataclass
@@ -31,7 +32,7 @@ def collect(targets: list[str]) -> list[Scenario]:
     paths: list[str] = []
     for t in targets:
         p = Path(t)
-        if p.is_dir():
+        if exists(p) and p.is_dir():
             paths += [str(f) for f in sorted(p.glob("*.toml"))]
         elif t == "builtins":
             paths += builtin_names()

@@ -55,9 +55,18 @@ def test_certs_make_a_ca_the_router_and_each_agent(tmp_path, capsys):
     (["certs", "c", "--host", "not a host!!"], "--host: expected IP addresses or DNS names"),
     (["certs", "c", "--agents", "x" * 300], "(300 characters)"),
     (["certs", "c", "--days", "0"], "--days: expected 1-3650 days, found 0"),
+    (["airspace", "--sense-m", "0.5"], "--sense-m: expected above --collide-m's default 1, "
+                                       "found 0.5"),  # not "found" a value nobody wrote
+    (["airspace", "--sense-m", "0.5", "--collide-m", "2"],
+     "--collide-m: expected below --sense-m = 0.5, found 2"),
+    (["certs", "a-file"], "expected a folder for the certificates, found a file"),
+    (["certs", "a-file/under"], "found Not a directory"),
+    (["certs", "/proc/1/certs"], "expected a folder the certificates can be written to"),
+    (["check", "x" * 300], "expected names of at most 255 bytes in the path"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "a-file").write_text("x")
     assert cli.main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err

@@ -79,7 +79,7 @@ def test_a_damaged_recording_is_named_as_such_at_once(tmp_path, capsys):
         (run / "run.rrd").write_bytes(damaged)
         assert cli.main(["view", str(run), "--screenshot", str(tmp_path / "shots")]) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "expected a readable recording, found" in err[0], err
+        assert len(err) == 1 and "not a readable recording (rerun rrd verify: " in err[0], err
     assert not (tmp_path / "shots").exists()
 
 
@@ -99,5 +99,8 @@ def test_a_screenshot_folder_that_cannot_be_written_is_one_line(tmp_path, capsys
     for where in (tmp_path / "file", tmp_path / "file" / "sub", "/proc/1/shots"):
         with pytest.raises(view.BadInput, match="--screenshot: expected a folder the PNGs"):
             view.screenshot_folder(str(where))
-    assert view.screenshot_folder(str(tmp_path / "new" / "shots")).is_dir()
-    assert run.is_dir()
+    assert view.screenshot_folder(str(tmp_path / "new" / "shots")) == tmp_path / "new" / "shots"
+    assert not (tmp_path / "new").exists()  # checked, not made
+    code = cli.main(["view", str(run), "--screenshot", str(tmp_path / "file" / "x"), "--at", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--screenshot: expected a folder" in err[0]
