@@ -18,3 +18,12 @@ ONBOARD = 4
 
 def stream(seed: int, sysid: int, purpose: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sysid, purpose)))
+
+
+def app_stream(seed: int, sysid: int, app: str) -> np.random.Generator:
+    """An onboard app's own stream, keyed by its name (a CRC: the same on every machine);
+    the avoidance slot's app gets `ONBOARD` itself."""
+    import zlib
+
+    return np.random.default_rng(np.random.SeedSequence(
+        seed, spawn_key=(sysid, ONBOARD, zlib.crc32(app.encode()))))

@@ -60,6 +60,7 @@ class NodeShell:
         self._puts: dict[Phase, list] = {}  # per phase: (key, its publisher's put)
         self._ack = None
         self.missing_inputs = 0
+        self.failure: str | None = None  # the error a step raised (the process fails)
         self.steps = 0
         self.step_s = 0.0  # wall time inside the participant's step
         self._cpu_joined = 0.0  # process CPU time when the first clock message came
@@ -88,11 +89,23 @@ class NodeShell:
             self._busy = True
         try:
             self._handle(msg, wanted, loose)
+        except Exception as exc:  # noqa: BLE001 - on Zenoh's thread: fail the node, loudly
+            self._fail(exc)
         finally:
             with self._lock:
                 self._busy = False
                 if self._queue:  # wake the main thread only when it has work
                     self._cv.notify_all()
+
+    def _fail(self, exc: Exception) -> None:
+        """The participant's step raised: log it and stop, so that the process exits with
+        an error (the launcher reports ``node_crashed`` with the error's line) instead of
+        going silent until its ack times out."""
+        log.error("%s: step failed", self.p.name, exc_info=exc)
+        self.failure = f"{type(exc).__module__}.{type(exc).__name__}: {exc}"
+        self.stop.set()
+        with self._lock:
+            self._cv.notify_all()
 
     def _on_master(self, _key: str, alive: bool) -> None:
         if not alive:
@@ -167,11 +180,13 @@ class NodeShell:
                     self.stop.set()
                     break
                 self._handle(msg, self._wanted(msg), self._loose(msg))
+            except Exception as exc:  # noqa: BLE001 - the same as on the callback path
+                self._fail(exc)
             finally:
                 with self._lock:
                     self._busy = False
                     self._cv.notify_all()
-        return 0
+        return 0 if self.failure is None else 1
 
 
 def serve(scn, keys, bus, participant: Participant, *, signals: bool = True) -> int:
@@ -245,7 +260,11 @@ def node_main(scenario_path: str, bus_json: str, build, after=None) -> int:
     scn, cfg, keys = process_start(scenario_path, bus_json)
     participant = build(scn, keys)
     with ZenohBus(cfg) as bus:
-        code = serve(scn, keys, bus, participant)
+        shell = NodeShell(bus, keys, participant, input_timeout_s=scn.run.ack_timeout_s)
+        shell.install_signal_handlers()
+        code = shell.run()
     if after is not None:
         after(participant)
+    if shell.failure is not None:  # the log's last line: what the launcher reports
+        log.error("%s", shell.failure)
     return code

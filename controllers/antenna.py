@@ -12,19 +12,24 @@
 * ``fixed``: leave the plates where the scenario put them (no commands).
 
 `decide` returns the world-frame heading each plate should reach by the next
-tick; the node turns it into gimbal-protocol commands.
+tick, from the estimator's navigation and neighbour estimates of this tick
+(`controllers.apps`); the companion turns them into gimbal-protocol commands. Each
+learned model that changed is kept in `changed_models` for the estimator's next step.
+It is the built-in ``antenna_controller`` app's core (`controllers.builtin_apps`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from comms.scenario import Scenario
 from controllers import pointing_compiled
+from controllers.apps import Navigation, NeighbourEstimate
 from controllers.pointing import NeighbourBelief, OwnPath, PointingController, gps_align_heading
 from controllers.rssi_learning import RssiLearner, Sample
-from estimators.onboard import OnboardEstimators
+from estimators.rssi_model import RssiModel
 from estimators.ukf import unicycle
 
 CONTROLLERS = ("mpcm_pi", "gps_align", "fixed")
@@ -43,12 +48,13 @@ class PlateCommand:
 
 
 class AntennaControl:
-    def __init__(self, scn: Scenario, sysid: int, estimators: OnboardEstimators,
-                 batched: bool = True) -> None:
+    def __init__(self, scn: Scenario, sysid: int, kind: str, batched: bool = True) -> None:
         self.batched = batched  # all antennas' pointing in one step; False: the reference
-        self.kind = scn.onboard.antenna_controller
+        self.kind = kind
         self.dt = scn.run.dt_s
-        self.est = estimators
+        self.sensitivity_dbm = scn.radio.sensitivity_dbm
+        self.changed_models: dict[int, RssiModel] = {}  # learned this tick, by peer
+        datasheet = RssiModel.datasheet(scn)
         self.plates = {m.peer: i + 1 for i, m in enumerate(scn.vehicle(sysid).antennas)}
         rate = math.radians(scn.antenna.plate_rate_max_dps)
         self.learners: dict[int, RssiLearner] = {}
@@ -56,7 +62,7 @@ class AntennaControl:
         if self.kind == "mpcm_pi":
             slot = scn.sysids.index(sysid)  # dither slots: one UAV at a time (rssi_learning)
             for peer in self.plates:
-                self.learners[peer] = RssiLearner(estimators.rssi_model, self.dt, slot=slot,
+                self.learners[peer] = RssiLearner(datasheet, self.dt, slot=slot,
                                                   slots=len(scn.sysids), settle_s=math.pi / rate,
                                                   noise_db=scn.radio.noise_sigma_db)
                 self.controllers[peer] = PointingController(self.dt, rate)
@@ -69,18 +75,20 @@ class AntennaControl:
 
     def decide(self, t_s: float, own_speed_mps: float, own_turn_rate_rps: float,
                rssi_dbm: dict[int, float], gps_xy: dict[int, tuple[float, float]],
-               remote_rssi_dbm: dict[int, float] | None = None) -> list[PlateCommand]:
+               remote_rssi_dbm: dict[int, float] | None, navigation: Navigation,
+               neighbours: Mapping[int, NeighbourEstimate]) -> list[PlateCommand]:
         """Plate headings for the next tick from this tick's estimates and measurements
         (``remote_rssi_dbm``: at which each neighbour received us this tick, its radio's)."""
+        self.changed_models = {}
         self.last_gps.update(gps_xy)
         self.gps_time.update({p: t_s for p in gps_xy})
         if self.kind == "fixed":
             return []
-        own_x = self.est.own.x
+        own_x = navigation.x
         own_xy = (float(own_x[0]), float(own_x[1]))
         out, plans = [], []
         for peer, plate in sorted(self.plates.items()):
-            theta0 = self.est.own_antenna.get(peer)
+            theta0 = navigation.antenna_headings.get(peer)
             if theta0 is None:
                 continue
             if self.kind == "gps_align":
@@ -89,7 +97,8 @@ class AntennaControl:
                         own_xy, self.last_gps[peer])))
                 continue
             plan = self._plan(t_s, peer, theta0, own_xy, rssi_dbm.get(peer),
-                              (remote_rssi_dbm or {}).get(peer))
+                              (remote_rssi_dbm or {}).get(peer), neighbours.get(peer),
+                              navigation.altitude_m)
             if plan is not None:
                 plans.append((plate, peer, plan))
         if not plans:
@@ -106,34 +115,33 @@ class AntennaControl:
                       for (plate, peer, _), h in zip(plans, headings, strict=True)]
 
     @staticmethod
-    def _bearing_sd(own_xy, track) -> float:
+    def _bearing_sd(own_xy, nb: NeighbourEstimate) -> float:
         """How well the neighbour's bearing is known (its position sd over the range)."""
-        x, p = track.ukf.x, track.ukf.P
+        x, p = nb.x, nb.P
         rng = math.hypot(x[0] - own_xy[0], x[1] - own_xy[1])
         return math.sqrt(max(p[0, 0] + p[1, 1], 0.0)) / max(rng, 1.0)
 
-    def _plan(self, t_s, peer, theta0, own_xy, rssi, remote_rssi):
+    def _plan(self, t_s, peer, theta0, own_xy, rssi, remote_rssi,
+              nb: NeighbourEstimate | None, own_altitude_m: float):
         """Learn from this tick's RSSI, and from the neighbour's reading of ours (the channel
         is reciprocal: the same two gains and path, an independent noise draw, so a second
         sample of the same geometry); what the antenna's pointing step takes, after
         ``theta0``: the belief, the learned model, the dither and the altitude difference
         (None before the neighbour's filter has run)."""
-        track = self.est.tracks.get(peer)
-        if track is None or track.last is None:
+        if nb is None:
             return None
         learner = self.learners[peer]
-        state = track.ukf.x
-        dz = (track.peer_altitude_m or 0.0) - self.est.own_altitude_m
-        if rssi is not None and rssi >= self.est.scn.radio.sensitivity_dbm \
-                and self._bearing_sd(own_xy, track) < LEARN_BEARING_SD_RAD:
+        state = nb.x
+        dz = (nb.altitude_m or 0.0) - own_altitude_m
+        if rssi is not None and rssi >= self.sensitivity_dbm \
+                and self._bearing_sd(own_xy, nb) < LEARN_BEARING_SD_RAD:
             now = unicycle(state[None, :3], state[3], state[4], self.dt)[0]  # t_k - dt -> t_k
             sample = Sample(rssi, own_xy, theta0, (float(now[0]), float(now[1])), dz)
-            if remote_rssi is not None and remote_rssi < self.est.scn.radio.sensitivity_dbm:
+            if remote_rssi is not None and remote_rssi < self.sensitivity_dbm:
                 remote_rssi = None
             if learner.add(sample, t_s, remote_rssi):
-                self.est.set_rssi_model(learner.model, peer)
-        belief = NeighbourBelief(tuple(float(v) for v in state), track.intention.current_prior(),
-                                 lag_steps=1)
+                self.changed_models[peer] = learner.model
+        belief = NeighbourBelief(tuple(float(v) for v in state), nb.intention, lag_steps=1)
         # without the neighbour's GPS only RSSI locates it, and a symmetric beam gives no
         # bearing unless the pointing varies: keep probing while its fixes are missing
         blind = t_s - self.gps_time.get(peer, -math.inf) > BLIND_AFTER_S

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 import logging
+import threading
+import time
 from collections.abc import Mapping
 
 from comms.codec import DecodeStats, views
@@ -107,6 +109,26 @@ def warm_up() -> None:
     own_filter_compiled.warm_up()
 
 
+STUCK_AFTER_S = 1.0  # an app's step running this long (wall time) is logged, by name
+
+
+def watch_steps(node: CompanionNode) -> CompanionNode:
+    """A daemon thread that logs (once per stuck step) an app whose step has run longer
+    than `STUCK_AFTER_S`: the last line of the log then names the app that held the
+    companion, which the launcher adds to the reason when the companion is lost."""
+    def watch() -> None:
+        said = None
+        while True:
+            line = node.onboard.stuck(STUCK_AFTER_S)
+            if line is not None and line.rsplit("(", 1)[1] != said:
+                log.warning("%s", line)
+                said = line.rsplit("(", 1)[1]
+            time.sleep(STUCK_AFTER_S / 2)  # a watchdog's period: nothing to wait on
+
+    threading.Thread(target=watch, name="app-watchdog", daemon=True).start()
+    return node
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="swarmlink companion computer")
     parser.add_argument("--scenario", required=True)
@@ -115,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     warm_up()  # before joining: a first step that compiled would miss its ack deadline
     return node_main(args.scenario, args.bus,
-                     lambda scn, keys: CompanionNode(scn, args.sysid, keys),
+                     lambda scn, keys: watch_steps(CompanionNode(scn, args.sysid, keys)),
                      after=lambda node: log.info("%s; %s", node.summary(),
                                                  node.stages.summary()))
 

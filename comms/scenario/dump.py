@@ -16,6 +16,10 @@ def _clean(value: Any) -> Any:
     return value
 
 
+def _params(params) -> dict[str, dict[str, Any]]:
+    return {app: dict(values) for app, values in params}
+
+
 def to_toml_dict(s: Scenario) -> dict[str, Any]:
     """The fully resolved scenario as a TOML-ready dict."""
     out: dict[str, Any] = {}
@@ -24,6 +28,7 @@ def to_toml_dict(s: Scenario) -> dict[str, Any]:
                       "hosts"):
             continue
         out[f.name] = _clean(asdict(getattr(s, f.name)))
+    out["onboard"]["params"] = _params(s.onboard.params)
     out["script"] = [a.to_toml() for a in s.script]
     out["expect"] = [e.to_toml() for e in s.expect]
     out["telemetry"] = {"rates_hz": dict(s.telemetry.rates_hz)}
@@ -33,6 +38,10 @@ def to_toml_dict(s: Scenario) -> dict[str, Any]:
         model = v.mobility.model
         d["mobility"] = {"model": model,
                          **{k: getattr(v.mobility, k) for k in MOBILITY_KEYS[model]}}
+        del d["onboard"], d["apps"], d["params"]
+        if v.onboard or v.apps or v.params:
+            d["onboard"] = {**dict(v.onboard), **({"apps": list(v.apps)} if v.apps else {}),
+                            **({"params": _params(v.params)} if v.params else {})}
         out["vehicle"].append(d)
     if s.hosts:
         out["hosts"] = {h.name: {"sysids": list(h.sysids), "channel": h.channel}

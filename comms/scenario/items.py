@@ -34,7 +34,12 @@ from comms.scenario.actions import (
     SetParam,
 )
 from comms.scenario.records import (
+    ANTENNA_CONTROLLERS,
+    APP_SLOTS,
+    AVOIDANCE,
     COOPERATIVE_DESIGNS,
+    ESTIMATORS,
+    FORMATION_LAWS,
     MOBILITY_KEYS,
     MOBILITY_MODELS,
     AntennaMount,
@@ -94,19 +99,80 @@ def _environment(r: Reader) -> Environment:
     return Environment(gmax, gmin, r.number("shift_deg"))
 
 
+#: the built-in apps of each slot (`controllers.builtin_apps`)
+BUILTIN_APPS = {"estimator": ESTIMATORS, "avoidance": AVOIDANCE, "formation": FORMATION_LAWS,
+                "antenna_controller": ANTENNA_CONTROLLERS}
+# package.module:attr, or an entry-point name (`controllers.app_loading` resolves both)
+_APP_REFERENCE = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*|[A-Za-z0-9][\w.-]{0,99}")
+
+
+def app_name(r: Reader, slot: str) -> str:
+    """A slot's app: a built-in name, a package.module:attr or an installed app's name
+    (whether it imports is `swarmlink check`'s, with `controllers.app_loading`)."""
+    name = r.string(slot)
+    if name not in BUILTIN_APPS[slot] and not _APP_REFERENCE.fullmatch(name):
+        r.issues.add(join(r.path, slot), "one of " + ", ".join(BUILTIN_APPS[slot])
+                     + ", a package.module:attr or an installed app's name", describe(name))
+    return name
+
+
+def app_names(r: Reader, key: str) -> tuple[str, ...]:
+    """Extra apps (``apps = ["pkg.mod:Logger", ...]``), each a reference or a name."""
+    out = []
+    for i, name in enumerate(r.array(key, [])):
+        if not isinstance(name, str) or not _APP_REFERENCE.fullmatch(name):
+            r.issues.add(join(join(r.path, key), i), "a package.module:attr or an installed "
+                         "app's name", describe(name))
+        else:
+            out.append(name)
+    return tuple(out)
+
+
+def app_params(r: Reader) -> tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]:
+    """``params = { app = { key = value } }``: each app's raw parameters, checked against
+    the app's own ``Params`` by `controllers.app_loading` (only TOML scalars here)."""
+    raw = r.raw("params", {})
+    if not isinstance(raw, dict):
+        r.issues.add(join(r.path, "params"), "a table of apps' parameter tables",
+                     describe(raw))
+        return ()
+    out = []
+    for app, values in sorted(raw.items()):
+        where = join(join(r.path, "params"), app)
+        if not isinstance(values, dict):
+            r.issues.add(where, "a table of parameters", describe(values))
+            continue
+        for key, value in values.items():
+            if isinstance(value, dict | list):
+                r.issues.add(join(where, key), "a number, string or boolean",
+                             describe(value))
+        out.append((app, tuple(sorted(values.items()))))
+    return tuple(out)
+
+
+def _vehicle_onboard(r: Reader) -> tuple[tuple[tuple[str, str], ...], tuple[str, ...],
+                                         tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]]:
+    """``[[vehicle]] onboard = {...}``: this vehicle's slots, extra apps and parameters."""
+    slots = tuple((slot, app_name(r, slot)) for slot in APP_SLOTS if slot in r.table)
+    return slots, app_names(r, "apps"), app_params(r)
+
+
 def vehicle(r: Reader) -> VehicleConfig:
     sysid = r.integer("sysid")
     start = r.table_of("start", record=Start)
     mobility = r.table_of("mobility", record=Mobility)
     environment = r.table_of("environment", record=Environment)
+    onboard = r.table_of("onboard")
+    slots, apps, params = _vehicle_onboard(onboard)
     v = VehicleConfig(
         sysid=sysid,
         start=_start(start),
         mobility=_mobility(mobility),
         antennas=tuple(tables(r, "antennas", _mount, record=AntennaMount)),
         environment=_environment(environment),
+        onboard=slots, apps=apps, params=params,
     )
-    for sub in (start, mobility, environment):
+    for sub in (start, mobility, environment, onboard):
         sub.finish()
     return v
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import tomllib
 from typing import Any
 
@@ -34,16 +35,39 @@ def _vehicle_table(raw: dict[str, Any], path: str, sysid_text: str, source: str)
     return match[0]
 
 
+_SEGMENT = re.compile(r'"([^"]*)"|([^."]+)')
+
+
+def _segments(path: str) -> list[str] | None:
+    """A dotted key path's segments, a segment in double quotes as TOML writes a key with
+    dots in it (``onboard.params."mypkg.ctl:Steer".gain``); None if the quotes do not
+    close."""
+    parts, pos = [], 0
+    while pos <= len(path):
+        m = _SEGMENT.match(path, pos)
+        if m is None:
+            return None if '"' in path[pos:] else parts + [""]
+        parts.append(m.group(1) if m.group(1) is not None else m.group(2))
+        pos = m.end()
+        if pos == len(path):
+            return parts
+        if path[pos] != ".":
+            return None
+        pos += 1
+    return parts + [""]
+
+
 def apply_override(raw: dict[str, Any], assignment: str, source: str = "--set") -> None:
     """Apply ``key.path=value`` to a decoded scenario in place.
 
-    In ``vehicle.N.…`` the segment N is the vehicle's sysid.
+    In ``vehicle.N.…`` the segment N is the vehicle's sysid; a segment in double quotes
+    may hold dots (an app's ``package.module:attr``).
     """
     if "=" not in assignment:
         raise ScenarioError([f"{source}: {assignment}: expected key.path=value, found no '='"])
     path, value_text = assignment.split("=", 1)
-    parts = path.strip().split(".")
-    if not all(parts):
+    parts = _segments(path.strip())
+    if parts is None or not all(parts):
         raise ScenarioError([f"{source}: {path}: expected a dotted key path, found empty parts"])
     node: Any = raw
     walk = parts[:-1]

@@ -15,12 +15,20 @@ from typing import Any
 from comms.scenario.actions import EventExpect, ScriptFields
 from comms.scenario.checks import cooperative_checks, host_checks
 from comms.scenario.errors import ScenarioError
-from comms.scenario.items import cooperative, expect, hosts, script, sysid_list, vehicle
+from comms.scenario.items import (
+    app_name,
+    app_names,
+    app_params,
+    cooperative,
+    expect,
+    hosts,
+    script,
+    sysid_list,
+    vehicle,
+)
 from comms.scenario.records import (
-    ANTENNA_CONTROLLERS,
-    AVOIDANCE,
+    APP_SLOTS,
     DEFAULT_RATES_HZ,
-    ESTIMATORS,
     MAX_TICKS,
     MAX_VEHICLES,
     MODES,
@@ -175,9 +183,8 @@ def _antenna(r: Reader) -> AntennaConfig:
 def _onboard(r: Reader) -> OnboardConfig:
     cfg = OnboardConfig(
         companions=r.boolean("companions"),
-        estimator=r.string("estimator", choices=ESTIMATORS),
-        antenna_controller=r.string("antenna_controller", choices=ANTENNA_CONTROLLERS),
-        avoidance=r.string("avoidance", choices=AVOIDANCE),
+        **{slot: app_name(r, slot) for slot in APP_SLOTS},
+        apps=app_names(r, "apps"), params=app_params(r),
         sense_m=r.number("sense_m"), collide_m=r.number("collide_m"))
     r.check(not cfg.collide_m >= cfg.sense_m, "collide_m",
             f"a distance below sense_m = {cfg.sense_m:g}", describe(cfg.collide_m))

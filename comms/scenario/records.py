@@ -13,15 +13,20 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
+from typing import Any
 
 from comms.scenario.actions import Expect, ScriptAction
 from comms.scenario.schema import bounded
 from comms.timebase import tick_at
 
 MOBILITY_MODELS = ("smooth_turn", "random_direction", "hold")
+# the built-in onboard apps by slot (`controllers.builtin_apps`); a slot also takes a
+# package.module:attr or an installed app's entry-point name (`controllers.app_loading`)
 ESTIMATORS = ("gps", "rssi", "fusion")
 ANTENNA_CONTROLLERS = ("mpcm_pi", "gps_align", "fixed")
 AVOIDANCE = ("none", "stop", "turn", "reverse")
+FORMATION_LAWS = ("cooperative", "none")
+APP_SLOTS = ("estimator", "avoidance", "formation", "antenna_controller")
 MODES = ("lockstep", "realtime")
 COOPERATIVE_DESIGNS = ("lqr", "graphical_game")
 MAX_TICKS = 10_000_000  # a run's tick count (10^6 s at 0.1 s steps): outputs stay plottable
@@ -132,8 +137,18 @@ class OnboardConfig:
     estimator: str = "fusion"
     antenna_controller: str = "mpcm_pi"
     avoidance: str = "none"
+    formation: str = "cooperative"  # a follower's law of [cooperative]
+    apps: tuple[str, ...] = ()  # extra apps after the four slots, in this order
+    #: ``[onboard.params.<app>]``: (app, ((key, value), ...)) per app
+    params: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     sense_m: float = bounded(10.0, 0.0, 1e5, exclusive_minimum=True)
     collide_m: float = bounded(1.0, 0.0, 1e5)
+
+    def slots(self) -> tuple[tuple[str, str], ...]:
+        return tuple((slot, getattr(self, slot)) for slot in APP_SLOTS)
+
+    def params_for(self, app: str) -> dict[str, Any]:
+        return dict(dict(self.params).get(app, ()))
 
 
 @dataclass(frozen=True)
@@ -233,6 +248,14 @@ class VehicleConfig:
     mobility: Mobility = Mobility()
     antennas: tuple[AntennaMount, ...] = ()
     environment: Environment = Environment()
+    #: ``onboard = { antenna_controller = "...", apps = [...], params = { app = {...} } }``:
+    #: this vehicle's slots over ``[onboard]``'s, its extra apps, its apps' parameters
+    onboard: tuple[tuple[str, str], ...] = ()
+    apps: tuple[str, ...] = ()
+    params: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+
+    def params_for(self, app: str) -> dict[str, Any]:
+        return dict(dict(self.params).get(app, ()))
 
 
 @dataclass(frozen=True)

@@ -57,6 +57,10 @@ def _load(args) -> object:
     from ground.record.expect import expectation_problems
 
     problems = expectation_problems(scn)
+    if scn.onboard.companions:  # every app imported and its parameters checked, here
+        from controllers.app_loading import check_scenario
+
+        problems += check_scenario(scn)
     if problems:
         raise ScenarioError([f"{scn.source}: {p}" for p in problems])
     tls = scn.bus.tls

@@ -27,7 +27,7 @@ from typing import Any
 from comms.bus import BusConfig, ZenohBus, ZError, error_text
 from comms.keys import RECORDER_NODE, Keys
 from comms.lockstep import Mode, decode_stamp
-from comms.scenario import Scenario, dump_scenario
+from comms.scenario import Scenario
 from ground import GroundError
 from ground.live.access import router_access
 from ground.live.agent import AgentError, AgentLink
@@ -37,7 +37,7 @@ from ground.live.processes import SHUTDOWN_GRACE_S, Children
 from ground.live.progress import Progress
 from ground.record.outputs import write_text_atomic
 from ground.run.node_specs import PRELOAD, NodeSpec, node_specs
-from ground.run.runner import Runner, RunResult
+from ground.run.runner import Runner, RunResult, resolved_scenario
 
 log = logging.getLogger(__name__)
 
@@ -103,7 +103,7 @@ class LiveRun(Runner):
         self.out_dir.mkdir(parents=True, exist_ok=True)
         (self.out_dir / "logs").mkdir(exist_ok=True)
         scenario_path = self.out_dir / "scenario.toml"
-        write_text_atomic(scenario_path, dump_scenario(scn))
+        write_text_atomic(scenario_path, resolved_scenario(scn))
         self.children.rehearse(scenario_path)  # recorded while the launcher sets up
         router_port = free_port()
         tls = scn.bus.tls
@@ -272,6 +272,9 @@ class LiveRun(Runner):
         code = self.children.procs[name].poll() if name in self.children.procs else None
         if code is not None and code > 0:  # died of an error (a signal gives code < 0)
             self.crash(name, self.children.last_line(name), tick)
+        last = self.children.last_line(name) if name in self.children.procs else ""
+        if "in its step for" in last:  # the companion's watchdog named the app that held it
+            reason += "; " + last.split(" WARNING ", 1)[-1]
         self.lose(name, tick, reason)
 
     def _act(self, tick: int) -> dict[str, int]:
@@ -344,10 +347,12 @@ class LiveRun(Runner):
         t_end = stats.ticks * self.scn.run.dt_s
         self._judge_recorder(codes, time.monotonic() - t_stop, t_end)
         for name, code in sorted(codes.items()):
-            if name in self.lost or name in self.crashed:
+            if name in self.crashed:
                 continue
-            if code is not None and code > 0:
+            if code is not None and code > 0:  # died of an error, before or after it was lost
                 self.crash(name, self.children.last_line(name), stats.ticks)
+            elif name in self.lost:
+                continue
             elif code not in (0, -signal.SIGTERM, -signal.SIGKILL):
                 rec.node_lost(name, t_end, f"exit code {code}")
         return self._conclude(wall_s=wall_s, stats=stats, extra={

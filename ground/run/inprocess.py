@@ -15,10 +15,10 @@ from pathlib import Path
 
 from comms.keys import Keys
 from comms.lockstep import InputPlan, Phase
-from comms.scenario import Scenario, dump_scenario
+from comms.scenario import Scenario
 from ground.record.outputs import write_text_atomic
 from ground.run.node_specs import node_specs
-from ground.run.runner import Runner, RunResult
+from ground.run.runner import Runner, RunResult, resolved_scenario
 
 PREFIX = "swarmlink/inprocess"
 
@@ -87,5 +87,5 @@ class InProcessRun(Runner):
     def _teardown(self) -> RunResult:
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            write_text_atomic(self.out_dir / "scenario.toml", dump_scenario(self.scn))
+            write_text_atomic(self.out_dir / "scenario.toml", resolved_scenario(self.scn))
         return self._conclude(wall_s=time.monotonic() - self.t0)

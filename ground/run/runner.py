@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from comms.keys import Keys
-from comms.scenario import Scenario
+from comms.scenario import Scenario, dump_scenario
 from ground.record.expect import Outcome
 from ground.record.recorder import Recorder
 from ground.run.script import Step, schedule
@@ -48,6 +48,17 @@ class RunResult:
     @property
     def passed(self) -> bool:
         return self.exit_code == 0
+
+
+def resolved_scenario(scn: Scenario) -> str:
+    """The resolved scenario as ``scenario.toml`` holds it: the TOML, then (as comments,
+    so the file stays loadable) each vehicle's onboard apps with where each came from and
+    the version of its package (`controllers.app_loading`)."""
+    from controllers.app_loading import resolved_lines
+
+    lines = resolved_lines(scn) if scn.onboard.companions else []
+    tail = "\n# onboard apps (resolved):\n" + "\n".join(lines) + "\n" if lines else ""
+    return dump_scenario(scn) + tail
 
 
 class Runner(abc.ABC):

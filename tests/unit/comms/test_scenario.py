@@ -68,7 +68,8 @@ MALFORMED = [
     (setv(["radio"], {"topology": "ring"}), "radio.topology", "'all'"),
     (setv(["antenna"], {"gain_min_dbi": 20.0}), "antenna.gain_min_dbi", "below gain_max_dbi"),
     (setv(["antenna"], {"elements": 0}), "antenna.elements", "integer in"),
-    (setv(["onboard"], {"estimator": "magic"}), "onboard.estimator", "'gps'"),
+    (setv(["onboard"], {"estimator": "no such app"}), "onboard.estimator",
+     "one of gps, rssi, fusion"),
     (setv(["onboard"], {"collide_m": 20.0}), "onboard.collide_m", "below sense_m"),
     (setv(["telemetry"], {"rates_hz": {"ATTITUDE": 50.0}}), "telemetry.rates_hz.ATTITUDE",
      "tick rate"),
@@ -221,7 +222,7 @@ def test_overrides_go_through_validation_and_address_vehicles_by_sysid():
     assert scn.onboard.antenna_controller == "gps_align"
     assert scn.run.seed == 9
     with pytest.raises(ScenarioError) as err:
-        load_scenario("acda_pair", ("onboard.antenna_controller=telepathy", "vehicle.7.x=1"))
+        load_scenario("acda_pair", ("onboard.antenna_controller=tele pathy", "vehicle.7.x=1"))
     text = "\n".join(err.value.errors)
     assert "onboard.antenna_controller" in text and "vehicle.7.x" in text
 

@@ -10,6 +10,7 @@ from comms.angles import wrap_angle
 from comms.scenario import load_scenario
 from comms.scenario.generate import shifted_pair
 from controllers.antenna import AntennaControl
+from controllers.builtin_apps import navigation_of, neighbours_of
 from estimators.onboard import OnboardEstimators, OwnInputs
 
 
@@ -21,7 +22,7 @@ def test_with_no_frame_yet_the_plate_turns_towards_the_launch_plan(controller):
     before: gps_align never moved, and the link never came up)."""
     scn = load_scenario("acda_pair", shifted_pair(1, 0.1, controller))
     est = OnboardEstimators(scn, 1)
-    ctl = AntennaControl(scn, 1, est)
+    ctl = AntennaControl(scn, 1, controller)
     mount = scn.vehicle(1).antennas[0]
     start = scn.vehicle(1).start
     heading = math.radians(90.0 - start.heading_deg)  # compass to ENU
@@ -34,7 +35,7 @@ def test_with_no_frame_yet_the_plate_turns_towards_the_launch_plan(controller):
     for t_s in (0.0, 0.1):  # the neighbour filter's first step lands on t = 0 at tick 0.1
         est.own_step(OwnInputs(t_s, (start.x_m, start.y_m), heading, 0.0, 0.0, {2: yaw}))
         est.neighbour_step(2, t_s, None, None, None)
-    cmds = ctl.decide(0.1, 0.0, 0.0, {}, {})
+    cmds = ctl.decide(0.1, 0.0, 0.0, {}, {}, {}, navigation_of(est), neighbours_of(est))
     assert len(cmds) == 1
     turn = wrap_angle(cmds[0].heading_rad - theta)
     assert math.copysign(1.0, turn) == math.copysign(1.0, wrap_angle(bearing - theta))

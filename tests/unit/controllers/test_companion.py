@@ -1,11 +1,16 @@
-"""controllers.companion: the onboard software as a pipeline of stages, without a bus."""
+"""controllers.companion: the onboard software as a pipeline of apps, without a bus."""
 
 from __future__ import annotations
+
+import logging
+
+import pytest
 
 from comms.codec import decode
 from comms.dialect import swarmlink as mav
 from comms.scenario import load_scenario
-from controllers.companion import Companion, Emitted, Tick
+from controllers.apps import AppError
+from controllers.companion import Companion, Tick
 from controllers.companion_wire import OwnTelemetry, RadioTick
 
 
@@ -13,29 +18,53 @@ def ids(frames: list[bytes]) -> list[int]:
     return [m.get_msgId() for f in frames for m in decode(f)]
 
 
-def test_the_stages_run_in_order_and_a_replaced_stage_takes_its_place():
-    scn = load_scenario("acda_pair")
-    c = Companion(scn, 1, batched=True)
-    assert [s.name for s in c.stages] == ["estimator", "avoidance", "formation",
-                                         "antenna_controller", "learned-model report"]
-    out = c.step(Tick(0, 0.0, OwnTelemetry(), RadioTick()))
-    # the own estimate and the neighbour's, no command before a plan (no own telemetry yet)
+def tick(k: int) -> Tick:
+    return Tick(k, k * 0.1, OwnTelemetry(), RadioTick())
+
+
+def test_the_built_in_apps_run_in_slot_order():
+    c = Companion(load_scenario("acda_pair"), 1, batched=True)
+    assert [(p.spec.slot, p.spec.name) for p, _ in c.apps] == [
+        ("estimator", "fusion"), ("antenna_controller", "mpcm_pi")]  # no avoidance, no formation
+    out = c.step(tick(0))
+    # the own estimate and the neighbour's; no command before a plan (no own telemetry yet)
     assert ids(out.reports)[:1] == [mav.MAVLINK_MSG_ID_SWARM_ESTIMATE]
-    assert set(c.timing.cpu_s) == {s.name for s in c.stages} and c.timing.steps == 1
+    assert set(c.timing.cpu_s) == {"estimator", "antenna_controller"} and c.timing.steps == 1
+    full = Companion(load_scenario("formation5", ("onboard.avoidance=stop",)), 2, batched=True)
+    assert [p.spec.slot for p, _ in full.apps] == ["estimator", "avoidance", "formation",
+                                                  "antenna_controller"]
 
-    seen = []
 
-    class Hold:
-        name = "hold"
-
-        def step(self, companion, tick):
-            seen.append((companion.sysid, tick.tick))
-            return Emitted(commands=[companion.encoder.pack(
-                mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_DO_PAUSE_CONTINUE, 0,
-                                                 0, 0, 0, 0, 0, 0, 0))])
-
-    c.stages[3] = Hold()  # instead of the antenna controller
-    out = c.step(Tick(1, 0.1, OwnTelemetry(), RadioTick()))
-    assert seen == [(1, 1)]
+def test_a_users_app_takes_its_slot_and_an_extra_app_follows(caplog):
+    scn = load_scenario("acda_pair", (
+        'onboard.antenna_controller="tests.helpers.apps:SteerToStrongest"',
+        'onboard.apps=["tests.helpers.apps:Logger"]',
+        'onboard.params."tests.helpers.apps:SteerToStrongest".probe_deg=4'))
+    c = Companion(scn, 1, batched=True)
+    steer = c.app("antenna_controller")
+    assert type(steer).__name__ == "SteerToStrongest" and steer.params.probe_deg == 4.0
+    assert c.antennas is None  # no built-in antenna controller: nothing of it runs
+    own = OwnTelemetry(gps_xy=(0.0, 0.0), heading_rad=0.0, plate_yaw={2: 0.0})
+    with caplog.at_level(logging.INFO, logger="controllers.companion"):
+        out = c.step(Tick(0, 0.0, own, RadioTick()))
+    # the estimator's reports, then the logger's value and text; a plate command for plate 1
     assert ids(out.commands) == [mav.MAVLINK_MSG_ID_COMMAND_LONG]
-    assert "hold" in c.timing.cpu_s
+    assert mav.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT in ids(out.reports)
+    assert mav.MAVLINK_MSG_ID_STATUSTEXT in ids(out.reports)
+    assert "app tests.helpers.apps:Logger: UAV 1 at 0.0 s: 0 neighbours" in caplog.text
+
+
+@pytest.mark.parametrize("app,message", [
+    ("RaisesInStep", "app tests.helpers.apps:RaisesInStep (app): step raised "
+                     "ZeroDivisionError: division by zero"),
+    ("WrongTypes", "plate_headings: expected plate ids of [1] with finite headings, "
+                   "found 1: 'north'"),
+    ("ReturnsDict", "step returned dict, expected AppOutput"),
+])
+def test_an_app_that_fails_its_step_is_named(app, message):
+    scn = load_scenario("acda_pair", (f'onboard.apps=["tests.helpers.apps:{app}"]',))
+    c = Companion(scn, 1, batched=True)
+    with pytest.raises(AppError) as err:
+        for k in range(5):
+            c.step(tick(k))
+    assert message in str(err.value)

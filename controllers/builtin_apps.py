@@ -1,0 +1,188 @@
+"""The built-in onboard algorithms as apps of `controllers.apps`, registered by name in
+`controllers.app_loading` like any user's app (no private path: each sees an `AppInput`
+and returns an `AppOutput`).
+
+* ``estimator``: ``gps``, ``rssi``, ``fusion`` (`Estimator`: the own-state filter and
+  every neighbour's UKF + MPCM and intention estimator, `estimators.onboard`);
+* ``avoidance``: ``stop``, ``turn``, ``reverse`` (`SenseAvoid`, `controllers.sense_avoid`;
+  ``none`` leaves the slot empty);
+* ``formation``: ``cooperative`` (`Formation`: a follower's law of the scenario's
+  ``[cooperative]`` section, `controllers.formation`; nothing for other UAVs);
+* ``antenna_controller``: ``mpcm_pi``, ``gps_align``, ``fixed`` (`AntennaController`,
+  `controllers.antenna`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import logging
+from collections.abc import Mapping
+
+from comms.scenario import ANTENNA_CONTROLLERS, AVOIDANCE, ESTIMATORS
+from controllers import companion_wire as wire
+from controllers.antenna import AntennaControl
+from controllers.apps import AppContext, AppInput, AppOutput, Navigation, NeighbourEstimate
+from controllers.formation import AgentState, FollowerControl
+from controllers.sense_avoid import SenseAndAvoid
+from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
+
+log = logging.getLogger(__name__)
+
+
+def navigation_of(est: OnboardEstimators) -> Navigation:
+    """The own-state filter's estimate as the apps see it (copies: apps cannot change it)."""
+    return Navigation(est.own.x.copy(), est.own.P.copy(), est.own_altitude_m,
+                      dict(est.own_antenna), est.own_gps)
+
+
+def neighbours_of(est: OnboardEstimators) -> dict[int, NeighbourEstimate]:
+    """Every neighbour the filter has stepped at least once, as the apps see it."""
+    out = {}
+    for peer, tr in sorted(est.tracks.items()):
+        res = tr.last
+        if res is None:
+            continue
+        out[peer] = NeighbourEstimate(tr.ukf.x.copy(), res.x, res.P, tr.t_s,
+                                      tr.intention.current_prior(), tr.peer_altitude_m,
+                                      res.switch_probability, res.used_gps, res.used_rssi,
+                                      tr.last_gps)
+    return out
+
+
+class Estimator:
+    """The own-state filter, then every neighbour's filter and intention estimator; their
+    SWARM_ESTIMATE and SWARM_INTENTION reports. The learned RSSI models the antenna
+    controller returns (``inp.rssi_models``) go into each neighbour's filter first."""
+
+    slot = "estimator"
+
+    def __init__(self, ctx: AppContext, mode: str) -> None:
+        plan = dataclasses.replace(ctx.plan, onboard=dataclasses.replace(ctx.plan.onboard,
+                                                                        estimator=mode))
+        self.sysid, self.batched = ctx.sysid, ctx.batched
+        self.estimators = OnboardEstimators(plan, ctx.sysid, compiled=ctx.batched)
+        self.code = ESTIMATOR_CODES[mode]
+        self._models: dict[int, object] = {}  # the model each peer's filter has now
+
+    def step(self, inp: AppInput) -> AppOutput:
+        est, t_s, heard = self.estimators, inp.t_s, inp.heard
+        for peer, model in inp.rssi_models.items():
+            if self._models.get(peer) is not model:
+                est.set_rssi_model(model, peer)
+                self._models[peer] = model
+        est.own_step(inp.own.inputs(t_s))
+        out = [wire.estimate_message(t_s, self.sysid, est.own.x, est.own.P, est.own_gps, 0.0,
+                                     ESTIMATOR_CODES["own"])]
+        if self.batched:
+            steps = est.neighbours_step(t_s, heard)
+        else:  # the reference: one neighbour at a time
+            steps = {}
+            for peer in sorted(est.tracks):
+                h = heard.get(peer, wire.Heard())
+                steps[peer] = est.neighbour_step(peer, t_s, h.gps_xy, h.gps_time_s, h.rssi_dbm,
+                                                 h.altitude_m)
+        for peer in sorted(est.tracks):
+            res = steps[peer]
+            if res is None:
+                continue
+            tr = est.tracks[peer]
+            flags = (1 if res.used_gps else 0) | (2 if res.used_rssi else 0)
+            out.append(wire.estimate_message(tr.t_s, peer, res.x, res.P, tr.last_gps,
+                                             res.switch_probability, self.code, flags))
+            intent = est.intention(peer)
+            if intent is not None:
+                out.append(wire.intention_message(t_s, peer, intent))
+        return AppOutput(navigation=navigation_of(est), neighbours=neighbours_of(est),
+                         messages=out)
+
+
+class SenseAvoid:
+    """The sense-and-avoid protocol on the sensed traffic: its command and its report."""
+
+    slot = "avoidance"
+
+    def __init__(self, ctx: AppContext, protocol: str) -> None:
+        plan = ctx.plan
+        mob = plan.vehicle(ctx.sysid).mobility
+        speed = mob.speed_mps if mob.model == "random_direction" else mob.speed_max_mps
+        self.avoid = SenseAndAvoid(protocol, plan.onboard.sense_m, speed,
+                                   plan.world.airspace.torus_m)
+        self.rng = ctx.rng
+        self.own_xy: tuple[float, float] | None = None  # the last navigation solution
+
+    def step(self, inp: AppInput) -> AppOutput:
+        if inp.own.position_xy is not None:
+            self.own_xy = inp.own.position_xy
+        if self.own_xy is None:
+            return AppOutput()
+        cmd, _event = self.avoid.update(self.own_xy, dict(inp.traffic), self.rng)
+        return AppOutput(avoidance=cmd, avoiding=self.avoid.action != 0,
+                         messages=[wire.avoidance_report(inp.t_s, self.avoid.action)])
+
+
+class Formation:
+    """A follower's velocity setpoint from its own and its neighbours' estimates (none while
+    avoidance steers, which has the right of way); nothing for a UAV that follows no one."""
+
+    slot = "formation"
+
+    def __init__(self, ctx: AppContext) -> None:
+        follows = ctx.plan.cooperative.follower(ctx.sysid) is not None
+        self.law = FollowerControl(ctx.plan, ctx.sysid) if follows else None
+        self.own_velocity: tuple[float, float] | None = None  # the FC's, east and north
+
+    def step(self, inp: AppInput) -> AppOutput:
+        if inp.own.velocity_xy is not None:
+            self.own_velocity = inp.own.velocity_xy
+        if self.law is None or self.own_velocity is None or inp.avoiding \
+                or inp.navigation is None:
+            return AppOutput()
+        x = inp.navigation.x
+        own = AgentState(float(x[0]), float(x[1]), *self.own_velocity)
+        states = {peer: AgentState.from_estimate(nb.x_reported, inp.t_s - nb.t_s)
+                  for peer in self.law.hears if (nb := inp.neighbours.get(peer)) is not None}
+        reports = {p for p, h in inp.heard.items() if h.gps_xy is not None}
+        sp = self.law.step(own, reports, states)
+        return AppOutput(velocity_setpoint=(sp.vx_mps, sp.vy_mps))
+
+
+class AntennaController:
+    """The plate headings of `controllers.antenna` (``mpcm_pi``, ``gps_align``, ``fixed``),
+    the models it learned, and each antenna's learned model (SWARM_LEARNED_MODEL)."""
+
+    slot = "antenna_controller"
+
+    def __init__(self, ctx: AppContext, kind: str) -> None:
+        self.control = AntennaControl(ctx.plan, ctx.sysid, kind, batched=ctx.batched)
+        self.plate_of = {peer: plate for plate, peer in ctx.plates.items()}
+
+    def step(self, inp: AppInput) -> AppOutput:
+        if inp.navigation is None:
+            raise RuntimeError("antenna controller: no navigation estimate (an estimator "
+                               "app must run in the estimator slot)")
+        heard, own = inp.heard, inp.own
+        rssi = {p: h.rssi_dbm for p, h in heard.items() if h.rssi_dbm is not None}
+        remote = {p: h.remote_rssi_dbm for p, h in heard.items()
+                  if h.remote_rssi_dbm is not None}
+        gps = {p: h.gps_xy for p, h in heard.items() if h.gps_xy is not None}
+        commands = self.control.decide(inp.t_s, own.speed_mps, own.turn_rate_rps, rssi, gps,
+                                       remote, inp.navigation, inp.neighbours)
+        learned = [wire.learned_model_message(inp.t_s, peer, learner.model, learner.converged)
+                   for peer, learner in sorted(self.control.learners.items())
+                   if learner.diagnostics is not None]
+        return AppOutput(plate_headings={c.plate_id: c.heading_rad for c in commands},
+                         rssi_models=dict(self.control.changed_models), messages=learned)
+
+
+def builtins() -> Mapping[str, Mapping[str, object]]:
+    """Slot -> built-in name -> factory(ctx): what `controllers.app_loading` registers
+    (the names are the scenario's, `comms.scenario.records`; "none" is an empty slot)."""
+    return {
+        "estimator": {m: functools.partial(Estimator, mode=m) for m in ESTIMATORS},
+        "avoidance": {p: functools.partial(SenseAvoid, protocol=p) for p in AVOIDANCE
+                      if p != "none"},
+        "formation": {"cooperative": Formation},
+        "antenna_controller": {k: functools.partial(AntennaController, kind=k)
+                               for k in ANTENNA_CONTROLLERS},
+    }

@@ -1,0 +1,63 @@
+"""Users' onboard apps in a real swarm: the same results in both runners, a failing step
+that names its app, and a blocking one that the clock drops with its name in the reason.
+
+The apps are `tests.helpers.apps`, loaded as ``package.module:attr`` from the working
+directory (the repository's root, where the suite runs, as a user's project folder)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from comms.scenario import load_scenario
+from ground.start import launch, run_inprocess
+
+pytestmark = pytest.mark.integration
+STEER = "tests.helpers.apps:SteerToStrongest"
+
+
+def test_a_users_app_beside_the_built_ins_gives_the_same_truth_in_both_runners(tmp_path):
+    scn = load_scenario("acda_pair", (
+        "run.duration_s=6", f'vehicle.2.onboard.antenna_controller="{STEER}"',
+        f'vehicle.2.onboard.params."{STEER}".probe_deg=5',
+        'onboard.apps=["tests.helpers.apps:Logger"]'))
+    run_inprocess(scn, tmp_path / "one")
+    result = launch(scn, tmp_path / "two", show_progress=False)
+    assert result.exit_code == 0, result.metrics
+    truth = [(tmp_path / d / "truth.csv").read_bytes() for d in ("one", "two")]
+    plates = [(tmp_path / d / "plates.csv").read_bytes() for d in ("one", "two")]
+    assert truth[0] == truth[1] and plates[0] == plates[1]
+    resolved = (tmp_path / "two" / "scenario.toml").read_text()
+    assert f"# vehicle 2 antenna_controller: {STEER} = {STEER} (tests" in resolved
+    assert "# vehicle 1 antenna_controller: mpcm_pi = built-in (swarmlink" in resolved
+    assert load_scenario(str(tmp_path / "two" / "scenario.toml")).vehicle(2).onboard == (
+        ("antenna_controller", STEER),)  # the resolved file loads as it was
+    log = (tmp_path / "two" / "logs" / "companion-2.log").read_text()
+    assert "app tests.helpers.apps:Logger: UAV 2 at 0.0 s" in log  # its print, in the log
+
+
+def test_an_app_whose_step_raises_fails_the_run_and_names_it(tmp_path):
+    scn = load_scenario("acda_pair", ("run.duration_s=3",
+                                      'vehicle.1.onboard.apps=["tests.helpers.apps:RaisesInStep"]'))
+    result = launch(scn, tmp_path / "o", show_progress=False)
+    assert result.exit_code == 1
+    events = [json.loads(line) for line in
+              (tmp_path / "o" / "events.jsonl").read_text().splitlines()]
+    crashed = [e for e in events if e["kind"] == "node_crashed"]
+    assert [e["node"] for e in crashed] == ["companion-1"]
+    assert "app tests.helpers.apps:RaisesInStep (app): step raised ZeroDivisionError: " \
+           "division by zero" in crashed[0]["error"]
+
+
+def test_an_app_that_blocks_is_lost_like_a_node_with_its_name_in_the_reason(tmp_path):
+    scn = load_scenario("acda_pair", ("run.duration_s=3", "run.ack_timeout_s=3",
+                                      'vehicle.1.onboard.apps=["tests.helpers.apps:Sleepy"]'))
+    result = launch(scn, tmp_path / "o", show_progress=False)
+    events = [json.loads(line) for line in
+              (tmp_path / "o" / "events.jsonl").read_text().splitlines()]
+    lost = [e for e in events if e["kind"] == "node_lost"]
+    assert [e["node"] for e in lost] == ["companion-1"], events
+    assert lost[0]["reason"].startswith("no ack within 3 s; app tests.helpers.apps:Sleepy "
+                                        "has been in its step for")
+    assert result.metrics["vehicles"]["1"]["lost"] is False  # its flight controller flies on
