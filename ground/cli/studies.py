@@ -54,6 +54,8 @@ def cmd_airspace(args) -> int:
                           f"found {value}")
     if not 1 <= args.jobs <= 256:
         errors.append(f"--jobs: expected a whole number in 1-256, found {args.jobs}")
+    if args.seed < 0:  # numpy's SeedSequence takes no negative entropy
+        errors.append(f"--seed: expected a whole number of at least 0, found {args.seed}")
     if not 0 < args.threshold < 1:
         errors.append(f"--threshold: expected a probability in (0, 1), found {args.threshold}")
     if args.collide_m >= args.sense_m:  # name the one the user wrote, not a default
@@ -143,7 +145,7 @@ SIMULATE_OPTIONS = {
     "t_end_s": (30.0, "above 0 and at most 3600 s", lambda v: 0.0 < v <= 3600.0),
     "q": (1.0, "above 0 and at most 1e6", lambda v: 0.0 < v <= 1e6),
     "r": (1.0, "above 0 and at most 1e6", lambda v: 0.0 < v <= 1e6),
-    "seed": (1, "any whole number", lambda v: True),
+    "seed": (1, "a whole number of at least 0", lambda v: v >= 0),
     "design": (None, "lqr or graphical_game", lambda v: True),
 }
 

@@ -6,10 +6,11 @@ the test of that command.
 
 What is exercised is everything a command does before its work starts: argument parsing,
 scenario loading with the drawn ``--set`` values, every input check, the output folder.
-The work itself (a swarm, a batch, the viewer, an agent's wait, a bridge, a Dask or
-airspace study, a margins simulation) is replaced by a stand-in that records that the
-input was accepted: the integration tests run those for real, and a fuzzed input that
-started a real swarm would make the example's time unbounded.
+The work itself (a swarm, a batch, the viewer, an agent's wait, a bridge, a Dask
+cluster) is replaced by a stand-in that records that the input was accepted: the
+integration tests run those for real, and a fuzzed input that started a real swarm would
+make the example's time unbounded. The airspace study and the margins simulation run for
+real on the drawn values, cut to a few steps.
 
 The example budget is ``SWARMLINK_FUZZ_EXAMPLES`` (default 400, 10-25 s of the
 suite; ``make fuzz`` runs 20,000).
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -51,8 +53,30 @@ def accepted(*_args, **_kwargs):
 WORK = [("ground.start", "launch"), ("ground.studies.batch", "run_batch"),
         ("ground.testing.scenario_tests", "run_all"), ("ground.rerun.view", "open_viewer"),
         ("ground.rerun.view", "screenshots"), ("ground.live.agent", "serve_agent"),
-        ("comms.bus", "ZenohBus"), ("ground.studies.airspace.report", "run_airspace"),
-        ("controllers.cooperative", "simulate"), ("ground.studies.sweep", "check_scheduler")]
+        ("comms.bus", "ZenohBus"), ("ground.studies.sweep", "check_scheduler")]
+
+
+def small_airspace(real):
+    """The airspace study for real on the drawn parameters, cut to a few steps and small
+    fleets (its engine takes the seed and sizes the checks passed: found -1 once)."""
+    def run(protocols, fleet, p, threshold, **_options):
+        small = dataclasses.replace(p, steps=min(p.steps, 40), burn_in=min(p.burn_in, 5),
+                                    steps_per_replica=min(p.steps_per_replica, 40))
+        real(protocols[:2], [min(n, 12) for n in fleet[:2]], small, threshold)
+        raise Accepted
+    return run
+
+
+def short_simulation(real):
+    """The margins simulation for real, cut to a tenth of a second of simulated time."""
+    def run(*args, t_end_s, **kw):
+        real(*args, t_end_s=min(t_end_s, 0.1), **kw)
+        raise Accepted
+    return run
+
+
+REAL_BUT_SMALL = [("ground.studies.airspace.report", "run_airspace", small_airspace),
+                  ("controllers.cooperative", "simulate", short_simulation)]
 
 
 def _folder(where: Path, good_rrd: bytes, live_router: str) -> None:
@@ -99,6 +123,9 @@ def stand_ins(monkeypatch):
 
     for module, name in WORK:
         monkeypatch.setattr(importlib.import_module(module), name, accepted)
+    for module, name, cut in REAL_BUT_SMALL:
+        mod = importlib.import_module(module)
+        monkeypatch.setattr(mod, name, cut(getattr(mod, name)))
 
 
 def test_every_generated_command_line_ends_cleanly(tmp_path, monkeypatch, stand_ins):

@@ -63,6 +63,13 @@ def test_certs_make_a_ca_the_router_and_each_agent(tmp_path, capsys):
     (["certs", "a-file/under"], "found Not a directory"),
     (["certs", "/proc/1/certs"], "expected a folder the certificates can be written to"),
     (["check", "x" * 300], "expected names of at most 255 bytes in the path"),
+    # found by the generated test (make fuzz): negative seeds reached numpy's SeedSequence
+    (["margins", "--simulate", "--pinned", "1", "--edges", "1-2", "--seed", "-1"],
+     "--seed: expected a whole number of at least 0, found -1"),
+    (["airspace", "--seed", "-1"], "--seed: expected a whole number of at least 0, found -1"),
+    # found by the generated test: a name too long to look up was an OSError from is_dir
+    (["test", "x" * 300], "expected names of at most 255 bytes in the path"),
+    (["view", "x" * 300], "expected names of at most 255 bytes in the path"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
