@@ -27,6 +27,7 @@ from ground.cli.inputs import (
     router_reachable,
     udp_endpoint,
 )
+from ground.record.outputs import write_json_atomic
 
 log = logging.getLogger("swarmlink")
 
@@ -188,21 +189,63 @@ def _at_least(option: str, value: int, minimum: int, maximum: int | None = None)
                        f"found {value}")
 
 
+def _variants(sets: list[str] | None) -> tuple[int, str, list[str]] | None:
+    """The one ``--set KEY=A,B,...`` that sweeps (a value that is no TOML value and holds
+    commas): its index, key and values; None if no --set sweeps."""
+    from comms.scenario.overrides import parse_override_value
+
+    found = []
+    for i, item in enumerate(sets or []):
+        key, eq, value = item.partition("=")
+        if eq and "," in value and isinstance(parse_override_value(value), str) \
+                and parse_override_value(value) == value:
+            found.append((i, key.strip(), [v.strip() for v in value.split(",")]))
+    if len(found) > 1:
+        raise BadInput(f"--set: expected at most one swept key (KEY=A,B,...), found "
+                       f"{', '.join(k for _, k, _ in found)}")
+    if found:
+        _, key, values = found[0]
+        if len(set(values)) != len(values) or not all(values):
+            raise BadInput(f"--set {key}: expected distinct, non-empty variants, found "
+                           f"{','.join(values)!r}")
+    return found[0] if found else None
+
+
 def cmd_batch(args) -> int:
-    from ground.studies.batch import run_batch
+    from ground.studies.batch import compare, run_batch
 
     _at_least("--runs", args.runs, 1, 100_000)
     _at_least("--jobs", args.jobs, 1, 256)
     from ground.studies.sweep import check_scheduler, stderr_progress
 
+    sweep = _variants(args.set)
+    labels = sweep[2] if sweep else [None]
+    scenarios = []
+    for label in labels:  # every variant checked before the first run
+        sets = list(args.set or [])
+        if sweep is not None:
+            sets[sweep[0]] = f"{sweep[1]}={label}"
+        scenarios.append(_load(argparse_copy(args, set=sets)))
     scheduler = check_scheduler(args.scheduler) if args.scheduler else None
-    scn = _load(args)
-    out_dir = _out_dir(args, f"{scn.run.name}-batch")
-    summary = run_batch(scn, args.runs, jobs=args.jobs, out_dir=out_dir, scheduler=scheduler,
-                        progress=None if args.quiet else stderr_progress("batch"))
-    print(summary.table())
+    out_dir = _out_dir(args, f"{scenarios[0].run.name}-batch")
+    summaries = [run_batch(scn, args.runs, jobs=args.jobs, scheduler=scheduler,
+                           progress=None if args.quiet else stderr_progress("batch"))
+                 for scn in scenarios]
+    if sweep is None:
+        report = summaries[0]
+    else:
+        report = compare(sweep[1], labels, summaries)
+    write_json_atomic(out_dir / "batch.json", report.to_json())
+    print(report.table())
     print(f"output: {out_dir / 'batch.json'}")
     return EXIT_OK
+
+
+def argparse_copy(args, **changes):
+    """``args`` with some attributes replaced (each variant's own --set list)."""
+    import argparse
+
+    return argparse.Namespace(**{**vars(args), **changes})
 
 
 def cmd_test(args) -> int:

@@ -3,6 +3,12 @@
 Seeds are ``seed, seed + 1, ...``. Every numeric leaf of each run's metrics
 (except wall-clock fields) is summarised by its mean and a Student-t 95 %
 confidence interval of the mean; ``batch.json`` follows docs/interfaces.md.
+
+Variants (``--set onboard.antenna_controller=mypkg.ctl:Steer,mpcm_pi,gps_align``): each
+value runs on the same seeds (`run_batch` per variant), and `compare` gives every
+variant's mean and interval beside the paired differences against the first: the
+difference seed by seed, its mean and its Student-t 95 % interval (the same seeds make
+the comparison paired, which removes what the seeds share).
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ from ground.record.outputs import write_json_atomic
 from ground.record.recorder import WALL_CLOCK_FIELDS
 from ground.start import run_inprocess
 from ground.studies.sweep import Progress, run_map
+
+HEADLINE = ("links.", "estimation.", "intention.", "learning.", "airspace.", "vehicles.")
 
 
 def numeric_leaves(tree: Any, prefix: str = "") -> dict[str, float]:
@@ -60,9 +68,7 @@ class BatchSummary:
         return {"scenario": self.scenario, "runs": len(self.seeds), "seeds": self.seeds,
                 "metrics": self.metrics}
 
-    def table(self, headline: tuple[str, ...] = ("links.", "estimation.", "intention.",
-                                                   "learning.", "airspace.", "vehicles.")
-              ) -> str:
+    def table(self, headline: tuple[str, ...] = HEADLINE) -> str:
         keys = [k for k in self.metrics if k.startswith(headline) and "samples" not in k]
         width = max((len(k) for k in keys), default=10)
         lines = [f"{self.scenario}: {len(self.seeds)} runs, seeds {self.seeds[0]}.."
@@ -95,3 +101,64 @@ def run_batch(scn: Scenario, runs: int, *, jobs: int = 1, out_dir: Path | None =
         out_dir.mkdir(parents=True, exist_ok=True)
         write_json_atomic(out_dir / "batch.json", out.to_json())
     return out
+
+
+@dataclass
+class VariantReport:
+    """Variants of one scenario on the same seeds: each one's summary, and per metric the
+    paired difference (variant - first) seed by seed, its mean and 95 % interval."""
+
+    key: str  # the swept --set key
+    labels: list[str]  # its values, the first the baseline
+    summaries: list[BatchSummary]
+    differences: dict[str, dict[str, dict[str, Any]]]  # label -> metric -> mean, ci95
+
+    def to_json(self) -> dict[str, Any]:
+        first = self.summaries[0]
+        return {**first.to_json(), "variants": [
+            {"set": f"{self.key}={label}", "metrics": s.metrics}
+            for label, s in zip(self.labels, self.summaries, strict=True)],
+            "differences": {f"{self.key}={label}": d for label, d in self.differences.items()}}
+
+    def table(self, headline: tuple[str, ...] = HEADLINE) -> str:
+        first = self.summaries[0]
+        keys = [k for k in first.metrics if k.startswith(headline) and "samples" not in k
+                and all(k in s.metrics for s in self.summaries)]
+        width = max(len(label) for label in self.labels)
+        out = [f"{first.scenario}: {len(first.seeds)} runs per variant, seeds "
+               f"{first.seeds[0]}..{first.seeds[-1]}, {self.key} = {', '.join(self.labels)} "
+               f"(differences are against {self.labels[0]}, paired by seed)"]
+        for k in keys:
+            out.append(f"\n{k}")
+            out.append(f"  {'variant':<{width}}  {'mean':>11}  {'95 % interval':<24}  "
+                       f"{'difference':>11}  95 % interval")
+            for label, summ in zip(self.labels, self.summaries, strict=True):
+                m = summ.metrics[k]
+                lo, hi = m["ci95"]
+                row = f"  {label:<{width}}  {m['mean']:>11.4g}  {f'[{lo:.4g}, {hi:.4g}]':<24}"
+                if label in self.differences:
+                    d = self.differences[label][k]
+                    dlo, dhi = d["ci95"]
+                    row += f"  {d['mean']:>+11.4g}  [{dlo:+.4g}, {dhi:+.4g}]"
+                out.append(row)
+        return "\n".join(out)
+
+
+def compare(key: str, labels: list[str], summaries: list[BatchSummary]) -> VariantReport:
+    """Every variant against the first, metric by metric, paired by seed."""
+    first = summaries[0]
+    differences: dict[str, dict[str, dict[str, Any]]] = {}
+    for label, summ in zip(labels[1:], summaries[1:], strict=True):
+        if summ.seeds != first.seeds:
+            raise ValueError(f"variant {label}: expected the seeds {first.seeds}, found "
+                             f"{summ.seeds}")
+        rows = {}
+        for metric, base in first.metrics.items():
+            if metric not in summ.metrics:
+                continue
+            diff = [b - a for a, b in zip(base["values"], summ.metrics[metric]["values"],
+                                          strict=True)]
+            mean, ci = mean_ci95(diff)
+            rows[metric] = {"mean": mean, "ci95": list(ci), "values": diff}
+        differences[label] = rows
+    return VariantReport(key, labels, summaries, differences)

@@ -54,7 +54,23 @@ def test_onboard_code_never_reaches_truth(package):
                 bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: .truth")
             if isinstance(node, ast.Constant) and node.value == "truth":
                 bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: the 'truth' key leaf")
+            # a vehicle's true antenna environment: only the channel reads it; the apps get
+            # the mission plan without it (`controllers.apps.onboard_plan`, the one reader)
+            if isinstance(node, ast.Attribute) and node.attr == "environment" \
+                    and path.relative_to(ROOT).as_posix() != "controllers/apps.py":
+                bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: .environment")
     assert bad == []
+
+
+def test_the_apps_get_the_plan_without_the_environment_truth():
+    from comms.scenario import load_scenario
+    from controllers.apps import onboard_plan
+
+    scn = load_scenario("acda_pair")
+    assert any(v.environment.shift_deg != 0.0 for v in scn.vehicles)  # acda_pair has one
+    plan = onboard_plan(scn)
+    assert all(v.environment == type(v.environment)() for v in plan.vehicles)
+    assert [v.start for v in plan.vehicles] == [v.start for v in scn.vehicles]
 
 
 def test_the_rules_see_a_violation():
