@@ -21,6 +21,7 @@ from ground.cli.inputs import (
     BadInput,
     path_name,
 )
+from ground.cli.new_app import cmd_new_app
 from ground.cli.runs import cmd_batch, cmd_check, cmd_run, cmd_scenarios, cmd_test, cmd_view
 from ground.cli.studies import cmd_airspace, cmd_margins
 
@@ -168,6 +169,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="add --agents' certificates to DIR, signed by the CA already "
                             "there (without it, a folder holding a CA is refused)")
     certs.set_defaults(func=cmd_certs)
+
+    new = sub.add_parser("new-app", help="write an installable package with one onboard app "
+                                         "(the template), its entry point and its test")
+    new.add_argument("dir", help="the package's folder (new or empty)")
+    new.add_argument("--slot", default="antenna_controller", help="the app's slot")
+    new.add_argument("--name", help="the package and entry-point name (default: DIR's name)")
+    new.set_defaults(func=cmd_new_app)
 
     air = sub.add_parser("airspace", help="airspace statistics: theory beside simulation")
     air.add_argument("--protocol", default="none,stop,turn,reverse")

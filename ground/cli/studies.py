@@ -54,6 +54,10 @@ def cmd_airspace(args) -> int:
                           f"found {value}")
     if not 1 <= args.jobs <= 256:
         errors.append(f"--jobs: expected a whole number in 1-256, found {args.jobs}")
+    if 0 < args.sense_m <= 1e6 and 0 < args.box_m <= 1e6 and args.sense_m > args.box_m / 2:
+        # the closed forms (docs/models.md section 7) hold for discs that fit in the torus
+        errors.append(f"--box-m: expected at least twice --sense-m = {args.sense_m:g} (the "
+                      f"theory's discs must fit in the torus), found {args.box_m:g}")
     if args.seed < 0:  # numpy's SeedSequence takes no negative entropy
         errors.append(f"--seed: expected a whole number of at least 0, found {args.seed}")
     if not 0 < args.threshold < 1:

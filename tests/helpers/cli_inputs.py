@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from comms.scenario import builtin_names
 
 COMMANDS = ("run", "check", "batch", "test", "airspace", "margins", "view", "certs", "agent",
-            "bridge")
+            "bridge", "new-app")
 
 # text a user might type: ASCII, a few Unicode digits and letters, separators, quotes
 _ALPHABET = st.characters(codec="utf-8", categories=("L", "N", "P", "S", "Zs"),
@@ -103,6 +103,8 @@ _SPECS: dict[str, tuple[list[st.SearchStrategy], dict]] = {
     "agent": ([], {"--connect": endpoints, "--name": names, "--certs": paths,
                    "--logs": paths, "--join-timeout-s": numbers, "--lease-s": numbers}),
     "bridge": ([paths], {"--gcs": endpoints, "--per-vehicle": None}),
+    "new-app": ([paths], {"--slot": st.one_of(st.sampled_from(
+        ["antenna_controller", "estimator"]), text), "--name": names}),
 }
 
 
@@ -135,6 +137,7 @@ GOOD = {
     "certs": ["certs", "c", "--agents", "b"],
     "agent": ["agent", "--connect", "tcp/127.0.0.1:7447", "--name", "b"],
     "bridge": ["bridge", "a-live-run", "--gcs", "udp:127.0.0.1:14550"],
+    "new-app": ["new-app", "my-app"],
 }
 
 

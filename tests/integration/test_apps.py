@@ -14,7 +14,7 @@ from comms.scenario import load_scenario
 from ground.start import launch, run_inprocess
 
 pytestmark = pytest.mark.integration
-STEER = "tests.helpers.apps:SteerToStrongest"
+STEER = "ground.cli.app_template.steer:SteerToStrongest"
 
 
 def test_a_users_app_beside_the_built_ins_gives_the_same_truth_in_both_runners(tmp_path):
@@ -61,3 +61,46 @@ def test_an_app_that_blocks_is_lost_like_a_node_with_its_name_in_the_reason(tmp_
     assert lost[0]["reason"].startswith("no ack within 3 s; app tests.helpers.apps:Sleepy "
                                         "has been in its step for")
     assert result.metrics["vehicles"]["1"]["lost"] is False  # its flight controller flies on
+
+
+def test_a_package_from_the_template_installs_runs_in_both_runners_and_passes_its_test(
+        tmp_path):
+    """`swarmlink new-app` outside the repository, installed with pip (into a folder on
+    PYTHONPATH, so the project's venv is left as it was), found by its entry-point name in
+    check, in process and in a multi-process run (the nodes inherit the path), with the
+    same truth both ways; then its own pytest, run from its own folder."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    swarmlink = str(Path(sys.executable).with_name("swarmlink"))
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "site")}
+    subprocess.run([swarmlink, "new-app", str(tmp_path / "my-steer")], check=True,
+                   capture_output=True, cwd=tmp_path)
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+                    "--no-build-isolation", "--target", str(tmp_path / "site"),
+                    str(tmp_path / "my-steer")], check=True, capture_output=True)
+    args = ["acda_pair", "--set", "onboard.antenna_controller=my_steer", "--set",
+            "run.duration_s=4"]
+    check = subprocess.run([swarmlink, "check", *args], capture_output=True, text=True,
+                           env=env, cwd=tmp_path)
+    assert check.returncode == 0, check.stderr
+    run = subprocess.run([swarmlink, "run", *args, "--quiet", "--out", str(tmp_path / "two")],
+                         capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    inprocess = subprocess.run(
+        [sys.executable, "-c", "import sys; from pathlib import Path; "
+         "from comms.scenario import load_scenario; from ground.start import run_inprocess; "
+         f"run_inprocess(load_scenario('acda_pair', {tuple(args[2::2])!r}), "
+         f"Path({str(tmp_path / 'one')!r}))"],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    assert inprocess.returncode == 0, inprocess.stderr[-2000:]
+    assert (tmp_path / "one" / "truth.csv").read_bytes() == \
+        (tmp_path / "two" / "truth.csv").read_bytes()
+    assert "my_steer = my_steer.steer:SteerToStrongest (my_steer 0.1.0)" in \
+        (tmp_path / "two" / "scenario.toml").read_text()
+    own = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"],
+                         capture_output=True, text=True, env=env, cwd=tmp_path / "my-steer",
+                         timeout=300)
+    assert own.returncode == 0 and "1 passed" in own.stdout, own.stdout[-2000:]

@@ -11,6 +11,7 @@ from controllers.app_loading import apps_of, check_scenario, resolve
 from controllers.apps import AppError
 
 APPS = "tests.helpers.apps"
+STEER = "ground.cli.app_template.steer:SteerToStrongest"
 
 
 @pytest.mark.parametrize("value,message", [
@@ -32,10 +33,10 @@ def test_a_bad_app_is_one_line_naming_it(value, message):
 def test_built_ins_and_references_resolve_with_their_origin_and_version():
     builtin = resolve("antenna_controller", "gps_align")
     assert builtin.builtin and builtin.package == "swarmlink"
-    user = resolve("antenna_controller", f"{APPS}:SteerToStrongest")
-    assert not user.builtin and user.origin == f"{APPS}:SteerToStrongest"
+    user = resolve("antenna_controller", STEER)
+    assert not user.builtin and user.origin == STEER
     assert user.params_type is not None and user.params_type.__name__ == "Params"
-    assert user.describe().startswith(f"{APPS}:SteerToStrongest = {APPS}:SteerToStrongest (")
+    assert user.describe().startswith(f"{STEER} = {STEER} (")
 
 
 def test_an_installed_packages_entry_point_is_found_by_name(tmp_path, monkeypatch):
@@ -45,13 +46,13 @@ def test_an_installed_packages_entry_point_is_found_by_name(tmp_path, monkeypatc
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: steerpkg\nVersion: 0.3.1\n")
     (dist / "entry_points.txt").write_text(
-        f"[swarmlink.onboard]\nsteer = {APPS}:SteerToStrongest\n")
+        f"[swarmlink.onboard]\nsteer = {STEER}\n")
     (dist / "top_level.txt").write_text("steerpkg\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     app_loading._entry_points.cache_clear()
     try:
         spec = resolve("antenna_controller", "steer")
-        assert spec.origin == f"{APPS}:SteerToStrongest" and spec.factory.__name__ == \
+        assert spec.origin == STEER and spec.factory.__name__ == \
             "SteerToStrongest"
     finally:
         app_loading._entry_points.cache_clear()
@@ -59,21 +60,21 @@ def test_an_installed_packages_entry_point_is_found_by_name(tmp_path, monkeypatc
 
 def test_a_vehicles_own_onboard_table_overrides_the_scenarios_slot_by_slot():
     scn = load_scenario("acda_pair", (
-        f'vehicle.2.onboard.antenna_controller="{APPS}:SteerToStrongest"',
-        f'vehicle.2.onboard.params."{APPS}:SteerToStrongest".probe_deg=3',
-        f'onboard.params."{APPS}:SteerToStrongest".window_s=9', "onboard.estimator=gps"))
+        f'vehicle.2.onboard.antenna_controller="{STEER}"',
+        f'vehicle.2.onboard.params."{STEER}".probe_deg=3',
+        f'onboard.params."{STEER}".window_s=9', "onboard.estimator=gps"))
     one = [(p.spec.slot, p.spec.name) for p in apps_of(scn, 1)]
     two = apps_of(scn, 2)
     assert one == [("estimator", "gps"), ("antenna_controller", "mpcm_pi")]
     assert [(p.spec.slot, p.spec.name) for p in two] == [
-        ("estimator", "gps"), ("antenna_controller", f"{APPS}:SteerToStrongest")]
+        ("estimator", "gps"), ("antenna_controller", STEER)]
     params = two[1].params
     assert (params.probe_deg, params.window_s) == (3.0, 9.0)  # the vehicle's key wins
 
 
 @pytest.mark.parametrize("params,message", [
-    ("gain=4", f'onboard.params."{APPS}:SteerToStrongest".gain: expected one of '
-               f"{APPS}:SteerToStrongest's parameters (probe_deg, window_s), found 'gain'"),
+    ("gain=4", f'onboard.params."{STEER}".gain: expected one of '
+               f"{STEER}'s parameters (probe_deg, window_s), found 'gain'"),
     ('probe_deg="x"', "probe_deg: expected float, found str 'x'"),
     ("probe_deg=true", "probe_deg: expected float, found bool True"),
     ("probe_deg=400", "refused its parameters: ValueError: probe_deg: expected 0-90 deg, "
@@ -81,8 +82,8 @@ def test_a_vehicles_own_onboard_table_overrides_the_scenarios_slot_by_slot():
 ])
 def test_parameters_are_checked_against_the_apps_params(params, message):
     scn = load_scenario("acda_pair", (
-        f'onboard.antenna_controller="{APPS}:SteerToStrongest"',
-        f'onboard.params."{APPS}:SteerToStrongest".{params}'))
+        f'onboard.antenna_controller="{STEER}"',
+        f'onboard.params."{STEER}".{params}'))
     problems = check_scenario(scn)
     assert len(problems) == 1 and message in problems[0], problems  # once, not per vehicle
 

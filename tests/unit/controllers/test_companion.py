@@ -37,9 +37,9 @@ def test_the_built_in_apps_run_in_slot_order():
 
 def test_a_users_app_takes_its_slot_and_an_extra_app_follows(caplog):
     scn = load_scenario("acda_pair", (
-        'onboard.antenna_controller="tests.helpers.apps:SteerToStrongest"',
+        'onboard.antenna_controller="ground.cli.app_template.steer:SteerToStrongest"',
         'onboard.apps=["tests.helpers.apps:Logger"]',
-        'onboard.params."tests.helpers.apps:SteerToStrongest".probe_deg=4'))
+        'onboard.params."ground.cli.app_template.steer:SteerToStrongest".probe_deg=4'))
     c = Companion(scn, 1, batched=True)
     steer = c.app("antenna_controller")
     assert type(steer).__name__ == "SteerToStrongest" and steer.params.probe_deg == 4.0

@@ -67,9 +67,15 @@ def test_certs_make_a_ca_the_router_and_each_agent(tmp_path, capsys):
     (["margins", "--simulate", "--pinned", "1", "--edges", "1-2", "--seed", "-1"],
      "--seed: expected a whole number of at least 0, found -1"),
     (["airspace", "--seed", "-1"], "--seed: expected a whole number of at least 0, found -1"),
+    (["airspace", "--box-m", "1"],  # found by make fuzz: P_2 > 1, a math domain error
+     "--box-m: expected at least twice --sense-m = 2 (the theory's discs must fit in the "
+     "torus), found 1"),
     # found by the generated test: a name too long to look up was an OSError from is_dir
     (["test", "x" * 300], "expected names of at most 255 bytes in the path"),
     (["view", "x" * 300], "expected names of at most 255 bytes in the path"),
+    (["new-app", "a-file"], "DIR: expected a folder, found a file"),
+    (["new-app", "x", "--slot", "estimator"], "--slot: expected antenna_controller"),
+    (["new-app", "x", "--name", "class"], "--name: expected a Python package name"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
