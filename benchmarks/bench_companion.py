@@ -10,7 +10,12 @@ per tick and the CPU per tick of each stage, then the ratio of the medians.
 Cases: ``ring`` (UAV 1 of a 4-UAV ring: two neighbours, two antennas, ``mpcm_pi``
 + ``fusion``) and ``acda_network5`` (UAV 1: three neighbours, three antennas).
 
-    python benchmarks/bench_companion.py [--rounds 3] [--duration-s 60]
+``--api-cost``: the cost of the onboard app API (issue 30) instead: the batched companion
+of this tree against the one of the commit before the API (the stage pipeline; checked
+out into a git worktree), on the same recorded inputs, in the same run, rounds
+alternating; each replays in a fresh process (the baseline's modules are its own).
+
+    python benchmarks/bench_companion.py [--rounds 3] [--duration-s 60] [--api-cost]
 """
 
 from __future__ import annotations
@@ -55,11 +60,72 @@ def replay_cost(scn, sysid: int, steps, batched: bool) -> tuple[list[float], dic
     return per_tick, {k: v / len(steps) * 1e3 for k, v in node.stages.cpu_s.items()}
 
 
+BEFORE_API = "Onboard apps: the companion as a pipeline of apps"  # its parent is the baseline
+_REPLAY = """
+import pickle, sys, time
+sys.path.insert(0, sys.argv[1])
+from comms.keys import Keys
+from controllers.node import CompanionNode
+from ground.run.inprocess import PREFIX
+scn_path, overrides, sysid, steps = pickle.load(open(sys.argv[2], "rb"))
+from comms.scenario import load_scenario
+node = CompanionNode(load_scenario(scn_path, overrides), sysid, Keys(PREFIX), batched=True)
+out = []
+for tick, phase, t_s, inputs in steps:
+    t0 = time.thread_time()
+    node.step(tick, phase, t_s, inputs)
+    out.append(time.thread_time() - t0)
+pickle.dump(out, open(sys.argv[3], "wb"))
+"""
+
+
+def api_cost(rounds: int, duration_s: float) -> None:
+    """This tree's companion against the pre-API one, same inputs, alternating processes."""
+    import pickle
+    import subprocess
+
+    rev = subprocess.run(["git", "log", "--format=%H", "-1", f"--grep={BEFORE_API}"], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout.strip()
+    tmp = Path(tempfile.mkdtemp())
+    base = tmp / "baseline"
+    subprocess.run(["git", "worktree", "add", "--detach", str(base), f"{rev}^"], cwd=ROOT,
+                   check=True, capture_output=True)
+    try:
+        for label, scn, sysid in cases(duration_s):
+            steps = record_inputs(scn, [companion_node(sysid)])[companion_node(sysid)]
+            blob = tmp / "steps.pkl"  # the scenario as its source: both versions read that
+            blob.write_bytes(pickle.dumps((scn.source, (f"run.duration_s={duration_s}",),
+                                           sysid, [
+                (s.tick, s.phase, s.t_s, s.inputs) for s in steps])))
+            ticks: dict[str, list[float]] = defaultdict(list)
+            for _ in range(rounds):
+                for impl, root in (("before the API", base), ("apps", ROOT)):
+                    res = tmp / "ticks.pkl"
+                    subprocess.run([sys.executable, "-c", _REPLAY, str(root), str(blob),
+                                    str(res)], check=True, cwd=root)
+                    ticks[impl] += pickle.loads(res.read_bytes())[5:]  # past the first
+            med = {k: statistics.median(v) * 1e3 for k, v in ticks.items()}
+            mean = {k: statistics.mean(v) * 1e3 for k, v in ticks.items()}
+            for impl in ticks:
+                print(f"{label}, {impl}: median {med[impl]:.3f} ms, mean {mean[impl]:.3f} ms "
+                      f"per tick")
+            base_med, base_mean = med["before the API"], mean["before the API"]
+            print(f"{label}: apps / before the API, median {med['apps'] / base_med:.3f}, "
+                  f"mean {mean['apps'] / base_mean:.3f}", flush=True)
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT,
+                       capture_output=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--duration-s", type=float, default=60.0)
+    ap.add_argument("--api-cost", action="store_true")
     args = ap.parse_args()
+    if args.api_cost:
+        api_cost(args.rounds, args.duration_s)
+        return
     results = []
     for label, scn, sysid in cases(args.duration_s):
         steps = record_inputs(scn, [companion_node(sysid)])[companion_node(sysid)]

@@ -49,12 +49,14 @@ def cmd_airspace(args) -> int:
         errors.append(f"--vehicles: expected fleet sizes >= 2, found {args.vehicles!r}")
     for name in ("box_m", "speed_mps", "sense_m", "collide_m"):
         value = getattr(args, name)
-        if not 0 < value <= 1e6:  # also false for nan
-            errors.append(f"--{name.replace('_', '-')}: expected a number in (0, 1e6], "
+        # from a micrometre: the closed forms square the lengths (1e-200 m squared is 0)
+        if not 1e-6 <= value <= 1e6:  # also false for nan
+            errors.append(f"--{name.replace('_', '-')}: expected a number in [1e-6, 1e6], "
                           f"found {value}")
     if not 1 <= args.jobs <= 256:
         errors.append(f"--jobs: expected a whole number in 1-256, found {args.jobs}")
-    if 0 < args.sense_m <= 1e6 and 0 < args.box_m <= 1e6 and args.sense_m > args.box_m / 2:
+    if 1e-6 <= args.sense_m <= 1e6 and 1e-6 <= args.box_m <= 1e6 \
+            and args.sense_m > args.box_m / 2:
         # the closed forms (docs/models.md section 7) hold for discs that fit in the torus
         errors.append(f"--box-m: expected at least twice --sense-m = {args.sense_m:g} (the "
                       f"theory's discs must fit in the torus), found {args.box_m:g}")

@@ -16,6 +16,7 @@ lower bound on capacity.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
@@ -37,14 +38,18 @@ def pair_collision(collide_m: float, box_m: float) -> float:
 
 
 def fleet_collision(n: int, collide_m: float, box_m: float) -> float:
-    return 1.0 - (1.0 - pair_collision(collide_m, box_m)) ** (n * (n - 1) / 2)
+    # -expm1(k log1p(-P2)): exact where 1 - P2 rounds to 1 (a small disc in a large box)
+    return -math.expm1(n * (n - 1) / 2 * math.log1p(-pair_collision(collide_m, box_m)))
 
 
 def capacity(threshold: float, collide_m: float, box_m: float) -> int:
     """The largest N with P_N <= threshold."""
     p2 = pair_collision(collide_m, box_m)
-    pairs = 2.0 * math.log(1.0 - threshold) / math.log(1.0 - p2)  # log_{1-P2}((1-Pt)^2)
-    return math.floor(math.sqrt(pairs + 0.25) + 0.5)
+    if p2 <= 0.0:  # a disc too small for a double: no fleet size reaches the threshold
+        return sys.maxsize
+    # log_{1-P2}((1-Pt)^2), with log1p: 1 - P2 rounds to 1 for a small disc in a large box
+    pairs = 2.0 * math.log1p(-threshold) / math.log1p(-p2)
+    return min(sys.maxsize, math.floor(math.sqrt(pairs + 0.25) + 0.5))
 
 
 def stop_pair_bound(collide_m: float, sense_m: float, speed_m: float, box_m: float) -> float:
@@ -61,7 +66,7 @@ def stop_capacity_bound(threshold: float, collide_m: float, sense_m: float, spee
                         box_m: float) -> int:
     """A lower bound of the capacity under sense-and-stop."""
     ratio = threshold * (math.pi * (sense_m - speed_m) ** 2 + box_m**2) / (math.pi * collide_m**2)
-    return math.floor(math.sqrt(ratio + 0.25) + 0.5)
+    return min(sys.maxsize, math.floor(math.sqrt(ratio + 0.25) + 0.5))
 
 
 def theory(protocol: str, n: int, collide_m: float, sense_m: float, speed_m: float,

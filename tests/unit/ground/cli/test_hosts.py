@@ -67,6 +67,8 @@ def test_certs_make_a_ca_the_router_and_each_agent(tmp_path, capsys):
     (["margins", "--simulate", "--pinned", "1", "--edges", "1-2", "--seed", "-1"],
      "--seed: expected a whole number of at least 0, found -1"),
     (["airspace", "--seed", "-1"], "--seed: expected a whole number of at least 0, found -1"),
+    (["airspace", "--collide-m", "1e-200"],  # found by make fuzz: d_c squared was 0
+     "--collide-m: expected a number in [1e-6, 1e6], found 1e-200"),
     (["airspace", "--box-m", "1"],  # found by make fuzz: P_2 > 1, a math domain error
      "--box-m: expected at least twice --sense-m = 2 (the theory's discs must fit in the "
      "torus), found 1"),

@@ -135,7 +135,7 @@ def test_an_unreachable_router_is_refused_before_spawn(capsys, tmp_path):
     (("batch", "swarm_small", "--runs", "2", "--jobs", "0"), "--jobs"),
     (("airspace", "--vehicles", "a"), "--vehicles: expected a comma-separated list"),
     (("airspace", "--steps", "0"), "--steps: expected a whole number in 1-"),
-    (("airspace", "--box-m", "nan"), "--box-m: expected a number in (0, 1e6]"),
+    (("airspace", "--box-m", "nan"), "--box-m: expected a number in [1e-6, 1e6]"),
 ])
 def test_bad_counts_of_batch_and_airspace_are_refused(capsys, argv, needle):
     assert_one_line(*run_cli(capsys, *argv), needle)

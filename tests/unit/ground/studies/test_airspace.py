@@ -73,3 +73,12 @@ def test_turn_and_reverse_collide_less_than_no_protocol():
     for proto in ("turn", "reverse"):
         res = simulate(proto, 4, P)
         assert res.ci95[1] < base.ci95[0], proto
+
+
+def test_the_closed_forms_hold_for_a_small_disc_in_a_large_box():
+    """1 - P_2 rounds to 1 here: log1p and expm1 keep what plain logs lost (the capacity
+    divided by zero, found by make fuzz; the fleet probability was exactly 0)."""
+    p2 = math.pi * 1e-5**2 / 1e5**2
+    assert th.fleet_collision(10, 1e-5, 1e5) == pytest.approx(45 * p2, rel=1e-9)
+    n = th.capacity(0.05, 1e-3, 1e4)
+    assert th.fleet_collision(n, 1e-3, 1e4) <= 0.05 < th.fleet_collision(n + 1, 1e-3, 1e4)
