@@ -13,7 +13,8 @@ Cases: ``ring`` (UAV 1 of a 4-UAV ring: two neighbours, two antennas, ``mpcm_pi`
 ``--api-cost``: the cost of the onboard app API (issue 30) instead: the batched companion
 of this tree against the one of the commit before the API (the stage pipeline; checked
 out into a git worktree), on the same recorded inputs, in the same run, rounds
-alternating; each replays in a fresh process (the baseline's modules are its own).
+alternating; each replays in a fresh process (the baseline's modules are its own), with
+the garbage collector's view frozen after start-up as the fork server leaves a node.
 
     python benchmarks/bench_companion.py [--rounds 3] [--duration-s 60] [--api-cost]
 """
@@ -70,6 +71,9 @@ from ground.run.inprocess import PREFIX
 scn_path, overrides, sysid, steps = pickle.load(open(sys.argv[2], "rb"))
 from comms.scenario import load_scenario
 node = CompanionNode(load_scenario(scn_path, overrides), sysid, Keys(PREFIX), batched=True)
+import gc
+gc.collect()
+gc.freeze()  # as the fork server leaves every node: collections do not walk the imports
 out = []
 for tick, phase, t_s, inputs in steps:
     t0 = time.thread_time()

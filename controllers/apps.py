@@ -92,9 +92,10 @@ class AppContext:
     batched: bool = True  # the built-ins' compiled kernels (False: their reference form)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class AppInput:
-    """One tick, as an app sees it (read-only: the arrays are the apps' shared copies)."""
+    """One tick, as an app sees it (treat it as read-only: the mappings are read-only views,
+    the arrays the apps' shared copies)."""
 
     tick: int
     t_s: float
@@ -107,7 +108,7 @@ class AppInput:
     avoiding: bool  # the avoidance app is steering this tick (it has the right of way)
 
 
-@dataclass
+@dataclass(slots=True)
 class AppOutput:
     """What an app returns (every field optional).
 

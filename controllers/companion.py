@@ -134,7 +134,9 @@ class Companion:
             inp = AppInput(tick.tick, tick.t_s, tick.own, tick.radio.heard, tick.radio.traffic,
                            navigation, neighbours, models, avoiding)
             with self.timing(spec.slot if spec.slot != "app" else spec.name):
-                result = check_output(spec.name, self._step(spec, app, inp), self.plate_peer)
+                result = self._step(spec, app, inp)
+                if not spec.builtin:  # what a user's app returns is checked at the boundary
+                    result = check_output(spec.name, result, self.plate_peer)
             if result.navigation is not None:
                 navigation = result.navigation
             if result.neighbours is not None:

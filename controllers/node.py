@@ -129,12 +129,32 @@ def watch_steps(node: CompanionNode) -> CompanionNode:
     return node
 
 
+def external(scn, sysid: int, keys: Keys, endpoint: str):
+    """The stand-in for the user's program (`controllers.external`), once it has answered;
+    exit 1 (before joining) if it does not within the join timeout."""
+    from controllers.external import ExternalCompanion
+
+    node = ExternalCompanion(scn, sysid, keys, endpoint)
+    log.info("%s: waiting for the external companion at %s", node.name, endpoint)
+    if not node.wait_for_program(scn.run.join_timeout_s):
+        log.error("%s: no datagram from the external companion at %s within %g s",
+                  node.name, endpoint, scn.run.join_timeout_s)
+        raise SystemExit(1)
+    return node
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="swarmlink companion computer")
     parser.add_argument("--scenario", required=True)
     parser.add_argument("--sysid", type=int, required=True)
     parser.add_argument("--bus", required=True)
+    parser.add_argument("--external", help="udp:HOST:PORT: the user's program stands for "
+                                           "this companion (controllers.external)")
     args = parser.parse_args(argv)
+    if args.external:
+        return node_main(args.scenario, args.bus,
+                         lambda scn, keys: external(scn, args.sysid, keys, args.external),
+                         after=lambda node: log.info("%s", node.summary()))
     warm_up()  # before joining: a first step that compiled would miss its ack deadline
     return node_main(args.scenario, args.bus,
                      lambda scn, keys: watch_steps(CompanionNode(scn, args.sysid, keys)),

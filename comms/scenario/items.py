@@ -106,6 +106,10 @@ BUILTIN_APPS = {"estimator": ESTIMATORS, "avoidance": AVOIDANCE, "formation": FO
 _APP_REFERENCE = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*|[A-Za-z0-9][\w.-]{0,99}")
 
 
+_UDP_ENDPOINT = re.compile(r"udp:[A-Za-z0-9.\-]+:(6553[0-5]|655[0-2]\d|65[0-4]\d\d|6[0-4]\d{3}"
+                           r"|[1-5]\d{4}|[1-9]\d{0,3})")
+
+
 def app_name(r: Reader, slot: str) -> str:
     """A slot's app: a built-in name, a package.module:attr or an installed app's name
     (whether it imports is `swarmlink check`'s, with `controllers.app_loading`)."""
@@ -164,15 +168,20 @@ def vehicle(r: Reader) -> VehicleConfig:
     environment = r.table_of("environment", record=Environment)
     onboard = r.table_of("onboard")
     slots, apps, params = _vehicle_onboard(onboard)
+    companion = r.table_of("companion")
+    external = companion.string("external", "")
+    if external and not _UDP_ENDPOINT.fullmatch(external):
+        r.issues.add(join(companion.path, "external"), "udp:HOST:PORT (the program's MAVLink "
+                     "endpoint; a port in 1-65535)", describe(external))
     v = VehicleConfig(
         sysid=sysid,
         start=_start(start),
         mobility=_mobility(mobility),
         antennas=tuple(tables(r, "antennas", _mount, record=AntennaMount)),
         environment=_environment(environment),
-        onboard=slots, apps=apps, params=params,
+        onboard=slots, apps=apps, params=params, external_companion=external,
     )
-    for sub in (start, mobility, environment, onboard):
+    for sub in (start, mobility, environment, onboard, companion):
         sub.finish()
     return v
 

@@ -298,6 +298,23 @@ def _cross_checks(s: Scenario, issues: Issues) -> None:
         _known(issues, f"gps.denied[{i}].sysids", w.sysids, ids)
     cooperative_checks(s, issues)
     host_checks(s, issues, ids)
+    ports = {}
+    for i, v in enumerate(s.vehicles):
+        ext = v.external_companion
+        if not ext:
+            continue
+        where = f"vehicle[{i}].companion.external"
+        if not is_loopback("tcp/" + ext.split(":", 1)[1]) and not s.bus.insecure:
+            issues.add(where, "a loopback address (127.0.0.1), or [bus] insecure = true for "
+                       "plain MAVLink anyone on that network can read and inject", ext)
+        if ext in ports:
+            issues.add(where, "one endpoint per external companion", f"{ext}, also vehicle "
+                       f"{ports[ext]}'s")
+        if not s.onboard.companions:
+            issues.add(where, "onboard.companions = true (it stands for a companion)", ext)
+        if s.host_of(f"companion-{v.sysid}") is not None:
+            issues.add(where, "an external companion on the launcher's host", "one in [hosts]")
+        ports[ext] = v.sysid
 
 
 SECTIONS = {"world": WorldConfig, "gps": GpsConfig, "radio": RadioConfig,

@@ -253,6 +253,9 @@ class VehicleConfig:
     onboard: tuple[tuple[str, str], ...] = ()
     apps: tuple[str, ...] = ()
     params: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+    #: ``companion = { external = "udp:127.0.0.1:14600" }``: the user's own program stands
+    #: for this UAV's companion, over MAVLink on UDP (`controllers.external`); "" built in
+    external_companion: str = ""
 
     def params_for(self, app: str) -> dict[str, Any]:
         return dict(dict(self.params).get(app, ()))

@@ -60,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--hosts", metavar="NAME=SYSIDS[,NAME=SYSIDS]",
                      help="run those vehicles and their companions on agent NAME "
                           "(`swarmlink agent --name NAME` on that host; see [hosts])")
+    run.add_argument("--external", metavar="SYSID=udp:HOST:PORT[,...]",
+                     help="your own program is that UAV's companion, over MAVLink on UDP "
+                          "(lockstep handshake: TIMESYNC; see the README)")
     run.add_argument("--viewer", action="store_true",
                      help="also stream the recording to a Rerun viewer it spawns")
     run.add_argument("--gcs", metavar="udp:HOST:PORT",

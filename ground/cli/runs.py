@@ -54,6 +54,12 @@ def _load(args) -> object:
         if '"' in sysids or "\\" in sysids:
             raise BadInput(f"--hosts: expected sysid ranges such as 17-32, found {sysids!r}")
         overrides.append(f'hosts.{name}.sysids="{sysids}"')
+    for item in comma_list("--external", getattr(args, "external", None)):
+        sysid, eq, endpoint = (part.strip() for part in item.partition("="))
+        if not eq or not sysid.isascii() or not sysid.isdigit() or '"' in endpoint:
+            raise BadInput(f"--external: expected SYSID=udp:HOST:PORT such as "
+                           f"2=udp:127.0.0.1:14600, found {item!r}")
+        overrides.append(f'vehicle.{sysid}.companion.external="{endpoint}"')
     scn = load_scenario(args.scenario, tuple(overrides), seed=getattr(args, "seed", None))
     from ground.record.expect import expectation_problems
 

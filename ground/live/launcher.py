@@ -104,7 +104,8 @@ class LiveRun(Runner):
         (self.out_dir / "logs").mkdir(exist_ok=True)
         scenario_path = self.out_dir / "scenario.toml"
         write_text_atomic(scenario_path, resolved_scenario(scn))
-        self.children.rehearse(scenario_path)  # recorded while the launcher sets up
+        if not any(v.external_companion for v in scn.vehicles):  # a program is not there
+            self.children.rehearse(scenario_path)  # recorded while the launcher sets up
         router_port = free_port()
         tls = scn.bus.tls
         self.t_wall = time.monotonic()

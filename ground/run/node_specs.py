@@ -48,9 +48,30 @@ def node_specs(scn: Scenario) -> list[NodeSpec]:
         specs.append(NodeSpec(name=COMMS_NODE, module="comms.node", args=(),
                               build=lambda keys: CommsNode(scn, keys), phases=CommsNode.phases))
         for sysid in scn.sysids:
+            external = scn.vehicle(sysid).external_companion
+            if external:  # the user's program over MAVLink (`controllers.external`)
+                specs.append(NodeSpec(
+                    name=companion_node(sysid), module="controllers.node",
+                    args=("--sysid", str(sysid), "--external", external),
+                    build=lambda keys, s=sysid, e=external: external_companion(scn, s, keys, e),
+                    phases=CompanionNode.phases))
+                continue
             specs.append(NodeSpec(
                 name=companion_node(sysid), module="controllers.node",
                 args=("--sysid", str(sysid)),
                 build=lambda keys, s=sysid: CompanionNode(scn, s, keys),
                 phases=CompanionNode.phases))
     return specs
+
+
+def external_companion(scn: Scenario, sysid: int, keys: Keys, endpoint: str):
+    """The participant that stands for the user's program, once the program has answered
+    (within the join timeout: else a `ground.GroundError` naming the endpoint)."""
+    from controllers.external import ExternalCompanion
+    from ground import GroundError
+
+    node = ExternalCompanion(scn, sysid, keys, endpoint)
+    if not node.wait_for_program(scn.run.join_timeout_s):
+        raise GroundError(f"{node.name}: no datagram from the external companion at "
+                          f"{endpoint} within {scn.run.join_timeout_s:g} s")
+    return node

@@ -76,7 +76,10 @@ _SPECS: dict[str, tuple[list[st.SearchStrategy], dict]] = {
         st.sampled_from(["lockstep", "realtime"]), text), "--duration-s": numbers,
         "--quiet": None, "--hosts": st.one_of(text, st.sampled_from(
             ["b=3-4", "b=1-2,b=3-4", "*=3", "b=1-99999999999999999999", "=2", "b"])),
-        "--viewer": None, "--gcs": endpoints, "--gcs-per-vehicle": None}),
+        "--viewer": None, "--gcs": endpoints, "--gcs-per-vehicle": None,
+        "--external": st.one_of(text, st.sampled_from(["2=udp:127.0.0.1:14600",
+                                                       "9=udp:127.0.0.1:1", "2=tcp:1",
+                                                       "x=udp:a:1", "2=udp:198.18.0.1:5"]))}),
     "check": ([scenarios], {"--set": set_items, "--hosts": text}),
     "batch": ([scenarios], {**_SCENARIO_OPTIONS, "--runs": numbers, "--jobs": numbers,
                             "--scheduler": endpoints, "--quiet": None}),

@@ -75,6 +75,9 @@ def test_certs_make_a_ca_the_router_and_each_agent(tmp_path, capsys):
     # found by the generated test: a name too long to look up was an OSError from is_dir
     (["test", "x" * 300], "expected names of at most 255 bytes in the path"),
     (["view", "x" * 300], "expected names of at most 255 bytes in the path"),
+    (["run", "acda_pair", "--external", "x=udp:127.0.0.1:1"], "--external: expected SYSID="),
+    (["run", "acda_pair", "--external", "2=udp:198.18.0.1:5"], "expected a loopback address"),
+    (["run", "acda_pair", "--external", "9=udp:127.0.0.1:5"], "expected the sysid of a vehicle"),
     (["new-app", "a-file"], "DIR: expected a folder, found a file"),
     (["new-app", "x", "--slot", "estimator"], "--slot: expected antenna_controller"),
     (["new-app", "x", "--name", "class"], "--name: expected a Python package name"),
