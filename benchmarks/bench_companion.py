@@ -102,20 +102,24 @@ def api_cost(rounds: int, duration_s: float) -> None:
                                            sysid, [
                 (s.tick, s.phase, s.t_s, s.inputs) for s in steps])))
             ticks: dict[str, list[float]] = defaultdict(list)
-            for _ in range(rounds):
-                for impl, root in (("before the API", base), ("apps", ROOT)):
+            ratios = []  # per round: this machine's speed drifts, a round's pair shares it
+            for i in range(rounds):
+                order = (("before the API", base), ("apps", ROOT))
+                medians = {}
+                for impl, root in order if i % 2 == 0 else order[::-1]:
                     res = tmp / "ticks.pkl"
                     subprocess.run([sys.executable, "-c", _REPLAY, str(root), str(blob),
                                     str(res)], check=True, cwd=root)
-                    ticks[impl] += pickle.loads(res.read_bytes())[5:]  # past the first
+                    t = pickle.loads(res.read_bytes())[5:]  # past the first
+                    ticks[impl] += t
+                    medians[impl] = statistics.median(t)
+                ratios.append(medians["apps"] / medians["before the API"])
             med = {k: statistics.median(v) * 1e3 for k, v in ticks.items()}
-            mean = {k: statistics.mean(v) * 1e3 for k, v in ticks.items()}
             for impl in ticks:
-                print(f"{label}, {impl}: median {med[impl]:.3f} ms, mean {mean[impl]:.3f} ms "
-                      f"per tick")
-            base_med, base_mean = med["before the API"], mean["before the API"]
-            print(f"{label}: apps / before the API, median {med['apps'] / base_med:.3f}, "
-                  f"mean {mean['apps'] / base_mean:.3f}", flush=True)
+                print(f"{label}, {impl}: median {med[impl]:.3f} ms per tick")
+            print(f"{label}: apps / before the API per round: "
+                  + ", ".join(f"{r:.3f}" for r in ratios)
+                  + f"; median {statistics.median(ratios):.3f}", flush=True)
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT,
                        capture_output=True)
