@@ -14,6 +14,8 @@ from ground.studies.airspace.engine import AirspaceParams, simulate
 pytestmark = pytest.mark.integration
 
 
+@pytest.mark.slow  # 28 s of the default suite's 7 minutes; the engine's agreement with the
+#                   theory and the scenario's digest stay in make test
 def test_airspace_rd_multi_process_agrees_with_the_engine(tmp_path):
     scn = load_scenario("airspace_rd")
     res = launch(scn, tmp_path, show_progress=False)

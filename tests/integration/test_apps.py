@@ -19,7 +19,7 @@ STEER = "ground.cli.app_template.steer:SteerToStrongest"
 
 def test_a_users_app_beside_the_built_ins_gives_the_same_truth_in_both_runners(tmp_path):
     scn = load_scenario("acda_pair", (
-        "run.duration_s=6", f'vehicle.2.onboard.antenna_controller="{STEER}"',
+        "run.duration_s=4", f'vehicle.2.onboard.antenna_controller="{STEER}"',
         f'vehicle.2.onboard.params."{STEER}".probe_deg=5',
         'onboard.apps=["tests.helpers.apps:Logger"]'))
     run_inprocess(scn, tmp_path / "one")
@@ -29,7 +29,8 @@ def test_a_users_app_beside_the_built_ins_gives_the_same_truth_in_both_runners(t
     plates = [(tmp_path / d / "plates.csv").read_bytes() for d in ("one", "two")]
     assert truth[0] == truth[1] and plates[0] == plates[1]
     resolved = (tmp_path / "two" / "scenario.toml").read_text()
-    assert f"# vehicle 2 antenna_controller: {STEER} = {STEER} (tests" in resolved
+    assert f"# vehicle 2 antenna_controller: {STEER} = {STEER} (swarmlink" in resolved
+    assert "# vehicle 2 app: tests.helpers.apps:Logger = tests.helpers.apps:Logger (tests" in resolved
     assert "# vehicle 1 antenna_controller: mpcm_pi = built-in (swarmlink" in resolved
     assert load_scenario(str(tmp_path / "two" / "scenario.toml")).vehicle(2).onboard == (
         ("antenna_controller", STEER),)  # the resolved file loads as it was
@@ -51,18 +52,19 @@ def test_an_app_whose_step_raises_fails_the_run_and_names_it(tmp_path):
 
 
 def test_an_app_that_blocks_is_lost_like_a_node_with_its_name_in_the_reason(tmp_path):
-    scn = load_scenario("acda_pair", ("run.duration_s=3", "run.ack_timeout_s=3",
+    scn = load_scenario("acda_pair", ("run.duration_s=2", "run.ack_timeout_s=2.5",
                                       'vehicle.1.onboard.apps=["tests.helpers.apps:Sleepy"]'))
     result = launch(scn, tmp_path / "o", show_progress=False)
     events = [json.loads(line) for line in
               (tmp_path / "o" / "events.jsonl").read_text().splitlines()]
     lost = [e for e in events if e["kind"] == "node_lost"]
     assert [e["node"] for e in lost] == ["companion-1"], events
-    assert lost[0]["reason"].startswith("no ack within 3 s; app tests.helpers.apps:Sleepy "
+    assert lost[0]["reason"].startswith("no ack within 2.5 s; app tests.helpers.apps:Sleepy "
                                         "has been in its step for")
     assert result.metrics["vehicles"]["1"]["lost"] is False  # its flight controller flies on
 
 
+@pytest.mark.slow  # pip, two runs and the package's own 2 x 30 s test: 21 s (make test-slow)
 def test_a_package_from_the_template_installs_runs_in_both_runners_and_passes_its_test(
         tmp_path):
     """`swarmlink new-app` outside the repository, installed with pip (into a folder on

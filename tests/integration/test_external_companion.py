@@ -27,7 +27,7 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def run_with_program(tmp_path: Path, name: str, *flags: str, duration_s: float = 20.0):
+def run_with_program(tmp_path: Path, name: str, *flags: str, duration_s: float = 12.0):
     port = free_udp_port()
     scn = load_scenario("acda_pair", (f"run.duration_s={duration_s}",
                                       "onboard.antenna_controller=gps_align",
@@ -52,11 +52,11 @@ def plate_headings(folder: Path, sysid: int) -> dict[int, float]:
 
 def test_a_pymavlink_program_as_a_companion_in_lockstep(tmp_path):
     first, said = run_with_program(tmp_path, "a")
-    assert first.exit_code == 0 and "200 ticks, 199 plate commands" in said, said
+    assert first.exit_code == 0 and "120 ticks, 119 plate commands" in said, said
     second, _ = run_with_program(tmp_path, "b")
     assert (tmp_path / "a" / "truth.csv").read_bytes() == \
         (tmp_path / "b" / "truth.csv").read_bytes()  # a program in lockstep: deterministic
-    builtin = launch(load_scenario("acda_pair", ("run.duration_s=20",
+    builtin = launch(load_scenario("acda_pair", ("run.duration_s=12",
                                                  "onboard.antenna_controller=gps_align")),
                      tmp_path / "builtin", show_progress=False)
     assert builtin.exit_code == 0
