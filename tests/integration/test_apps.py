@@ -30,7 +30,8 @@ def test_a_users_app_beside_the_built_ins_gives_the_same_truth_in_both_runners(t
     assert truth[0] == truth[1] and plates[0] == plates[1]
     resolved = (tmp_path / "two" / "scenario.toml").read_text()
     assert f"# vehicle 2 antenna_controller: {STEER} = {STEER} (swarmlink" in resolved
-    assert "# vehicle 2 app: tests.helpers.apps:Logger = tests.helpers.apps:Logger (tests" in resolved
+    logger = "tests.helpers.apps:Logger"
+    assert f"# vehicle 2 app: {logger} = {logger} (tests" in resolved
     assert "# vehicle 1 antenna_controller: mpcm_pi = built-in (swarmlink" in resolved
     assert load_scenario(str(tmp_path / "two" / "scenario.toml")).vehicle(2).onboard == (
         ("antenna_controller", STEER),)  # the resolved file loads as it was
