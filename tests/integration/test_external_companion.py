@@ -85,3 +85,53 @@ def test_a_program_that_never_connects_is_named_and_the_run_fails(tmp_path):
     assert f"no datagram from the external companion at udp:127.0.0.1:{port} within 2 s" in \
         str(err.value)
     assert json.loads((tmp_path / "n" / "metrics.json").read_text())["start_failed"]
+
+
+def test_a_mavsdk_client_as_an_external_companion_reads_the_delivered_telemetry(tmp_path):
+    """In realtime no handshake is waited for: MAVSDK (sending to swarmlink's port, as a
+    program that connects does) sees UAV 2's autopilot through it and reads its position."""
+    import threading
+    import time
+
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port = free_udp_port()
+    cfg = mavsdk.Configuration.create_with_component_type(
+        mavsdk.ComponentType.COMPANION_COMPUTER)
+    client = mavsdk.Mavsdk(cfg)
+    client.add_any_connection(f"udpout://127.0.0.1:{port}")
+    scn = load_scenario("acda_pair", ("run.duration_s=40", "run.mode=realtime",
+                                      "run.record=false", "expect=[]",
+                                      f'vehicle.2.companion.external="udp:127.0.0.1:{port}"'))
+    stop = threading.Event()
+    out: dict = {}
+    runner = threading.Thread(target=lambda: out.update(result=launch(
+        scn, tmp_path / "m", show_progress=False, stop=stop)), daemon=True)
+    runner.start()
+    try:
+        changed = threading.Event()
+        client.subscribe_on_new_system(lambda *_: changed.set())
+        deadline = time.monotonic() + 30
+        while not any(s.get_system_id() == 2 and s.has_autopilot()
+                      for s in client.get_systems()) and time.monotonic() < deadline:
+            changed.wait(1.0)  # woken by a new system; else re-check
+            changed.clear()
+        uav = next(s for s in client.get_systems() if s.get_system_id() == 2)
+        got = threading.Event()
+        seen = {}
+
+        def on_position(p, *_):
+            if math.isfinite(p.latitude_deg):
+                seen["position"] = p
+                got.set()
+
+        telemetry = Telemetry(uav)  # kept: the subscription lives as long as the plugin
+        telemetry.subscribe_position(on_position)
+        assert got.wait(20)
+        home = scn.world
+        assert abs(seen["position"].latitude_deg - home.home_lat_deg) < 0.01
+    finally:
+        stop.set()
+        runner.join(timeout=60)
+    assert out["result"].metrics["vehicles"]["2"]["lost"] is False
