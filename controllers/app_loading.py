@@ -205,6 +205,8 @@ def check_scenario(scn: Scenario) -> list[str]:
     problems: list[str] = []
     plan = onboard_plan(scn)
     for sysid in scn.sysids:
+        if scn.vehicle(sysid).external_companion:  # the user's program runs no apps
+            continue
         plates = {i + 1: m.peer for i, m in enumerate(scn.vehicle(sysid).antennas)}
         try:
             for placed in apps_of(scn, sysid):
@@ -240,6 +242,10 @@ def resolved_lines(scn: Scenario) -> list[str]:
     the version of the package it came from (as comments: the file stays loadable)."""
     lines = []
     for sysid in scn.sysids:
+        external = scn.vehicle(sysid).external_companion
+        if external:
+            lines.append(f"# vehicle {sysid} companion: external, {external}")
+            continue
         for placed in apps_of(scn, sysid):
             lines.append(f"# vehicle {sysid} {placed.spec.slot}: {placed.spec.describe()}")
     return lines

@@ -93,3 +93,13 @@ def test_check_builds_each_users_app_so_a_constructor_that_raises_is_found_befor
     assert check_scenario(scn) == [f"vehicle 1: app {APPS}:RaisesInConstructor: its "
                                    f"constructor raised RuntimeError: no calibration file"]
     assert check_scenario(load_scenario("formation5")) == []
+
+
+def test_a_vehicle_with_an_external_companion_runs_no_apps_and_says_so():
+    from controllers.app_loading import resolved_lines
+
+    scn = load_scenario("acda_pair", (f'onboard.apps=["{APPS}:RaisesInConstructor"]',
+                                      'vehicle.1.companion.external="udp:127.0.0.1:14600"'))
+    assert [p.split(":")[0] for p in check_scenario(scn)] == ["vehicle 2"]  # not vehicle 1
+    assert "# vehicle 1 companion: external, udp:127.0.0.1:14600" in resolved_lines(
+        load_scenario("acda_pair", ('vehicle.1.companion.external="udp:127.0.0.1:14600"',)))
