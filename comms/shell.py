@@ -250,10 +250,11 @@ def process_start(scenario_path: str, bus_json: str):
 
 
 def node_main(scenario_path: str, bus_json: str, build, after=None) -> int:
-    """The body of every lockstep node process: `process_start`, then `serve`
-    ``build(scenario, keys)`` on the Zenoh bus until stopped.
+    """The body of every lockstep node process: `process_start`, then ``build(scenario,
+    keys)`` under a `NodeShell` on the Zenoh bus until stopped (as `serve` does on any bus).
 
-    ``after(participant)``, if given, runs once the bus is closed (a last log line).
+    ``after(participant)``, if given, runs once the bus is closed (a last log line). A step
+    that raised ends the process with exit 1 and the error as the log's last line.
     """
     from comms.bus import ZenohBus
 
