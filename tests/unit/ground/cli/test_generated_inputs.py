@@ -196,7 +196,14 @@ def _small_recording(path: Path) -> bytes:
 
 def _repo_state() -> set[str]:
     """The repository's untracked files: what a command that wrote outside its folder
-    would leave (edits to tracked files, a developer's while the suite runs, are not)."""
-    out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"], cwd=ROOT,
-                         capture_output=True, text=True, check=True).stdout
+    would leave (edits to tracked files, a developer's while the suite runs, are not).
+    Without git (an exported tree), every file outside the venv and the caches."""
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"],
+                             cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        skip = {".venv", ".git", "__pycache__", ".pytest_cache", ".hypothesis"}
+        return {str(Path(d, f).relative_to(ROOT)) for d, dirs, files in os.walk(ROOT)
+                if not dirs.__setitem__(slice(None), [x for x in dirs if x not in skip])
+                for f in files}
     return {line[3:] for line in out.splitlines() if line.startswith("??")}
