@@ -203,7 +203,9 @@ def _repo_state() -> set[str]:
                              cwd=ROOT, capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         skip = {".venv", ".git", "__pycache__", ".pytest_cache", ".hypothesis"}
-        return {str(Path(d, f).relative_to(ROOT)) for d, dirs, files in os.walk(ROOT)
-                if not dirs.__setitem__(slice(None), [x for x in dirs if x not in skip])
-                for f in files}
+        found = set()
+        for folder, dirs, files in os.walk(ROOT):
+            dirs[:] = [d for d in dirs if d not in skip]  # os.walk descends into these only
+            found |= {str(Path(folder, f).relative_to(ROOT)) for f in files}
+        return found
     return {line[3:] for line in out.splitlines() if line.startswith("??")}
