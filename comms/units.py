@@ -25,6 +25,11 @@ def usec(t_s: float) -> int:
     return int(round(t_s * 1e6))
 
 
+def nsec(t_s: float) -> int:
+    """Seconds to MAVLink's nanoseconds (TIMESYNC's ts1, the external companion's tick)."""
+    return int(round(t_s * 1e9))
+
+
 def seconds(time_usec: int) -> float:
     """A MAVLink ``time_usec`` (microseconds) to seconds."""
     return time_usec * 1e-6

@@ -41,6 +41,7 @@ from comms.lockstep import Phase
 from comms.scenario import Scenario
 from comms.signing import Signer, parse_key
 from comms.timebase import ticks_in
+from comms.units import nsec
 from controllers import companion_wire as wire
 
 log = logging.getLogger(__name__)
@@ -81,7 +82,6 @@ class ExternalCompanion:
         self.program: tuple[str, int] | None = None
         self.pending: list[bytes] = []  # datagrams of the program not yet routed
         self.frames_to_program = 0
-        self.silent_since: float | None = None
 
     def wait_for_program(self, timeout_s: float) -> bool:
         """Until the program's first datagram (its address is where the frames go)."""
@@ -99,12 +99,12 @@ class ExternalCompanion:
              inputs: Mapping[str, bytes]) -> dict[str, bytes]:
         own = inputs.get(self.keys.fc_tx(self.sysid), b"")
         radio = inputs.get(self.keys.radio_rx(self.sysid), b"")
-        relay = [f.raw for f in views(own, None, ()) if f.src == self.sysid
-                 and f.msgid in wire.RELAYED]
+        own_frames = views(own, None, ())  # delimited and checked; no fields unpacked
+        relay = [f.raw for f in own_frames if f.src == self.sysid and f.msgid in wire.RELAYED]
         if tick % self.heartbeat_every == 0:
             relay.insert(0, self.encoder.pack(wire.heartbeat()))
-        stamp = round(t_s * 1e9)
-        for f in views(own, None, ()) + views(radio, None, ()):
+        stamp = nsec(t_s)
+        for f in own_frames + views(radio, None, ()):
             self.sock.sendto(f.raw, self.program)
             self.frames_to_program += 1
         self.sock.sendto(self.encoder.pack(mav.MAVLink_timesync_message(0, stamp)), self.program)

@@ -40,7 +40,8 @@ RULES = {
                          "comms/scenario/records.py"),
     "durations to ticks": (re.compile(r"round\(.*/ ?[\w.]*dt(_s)?\)|ceil\(.*/ ?[\w.]*dt"
                                       r"|round\(1\.0 / \("), "comms/timebase.py"),
-    "MAVLink units": (re.compile(r"time_usec \* 1e-6|\* 1e6\)|& 0xFFFFFFFF|% 36000|\* 1e7\)"
+    "MAVLink units": (re.compile(r"time_usec \* 1e-6|\* 1e6\)|round\(\w+ \* 1e9\)"
+                                 r"|& 0xFFFFFFFF|% 36000|\* 1e7\)"
                                  r"|\* 1000\.0\)\)|\* 100\.0\)\)|1e6 / \w+|split\(\"\\x00\""),
                       "comms/units.py"),
     "the scenario's home point": (re.compile(r"Home\(\w+(\.world)?\.home_lat_deg"), "comms/geo.py"),
@@ -102,6 +103,7 @@ def test_the_rules_catch_the_copies_that_were_removed():
                    "self.flush_ticks = max(1, round(flush_s / dt_s))"],
                "MAVLink units": ["return int(round(t_s * 1000)) & 0xFFFFFFFF",
                                  "us = int(round(t_s * 1e6))",
+                                 "stamp = round(t_s * 1e9)",
                                  "h.gps_time_s = msg.time_usec * 1e-6",
                                  "hdg = int(round(enu_rad_to_compass_deg(h) * 100.0)) % 36000",
                                  "s, int(round(lat * 1e7)), int(round(lon * 1e7)),",
