@@ -56,7 +56,10 @@ class AppSpec:
         return f"{self.name} = {self.origin} ({self.package} {self.version})"
 
 
+@functools.cache
 def _version(module_name: str) -> tuple[str, str]:
+    """The distribution a module comes from and its version; cached, as the lookup reads
+    every installed package's metadata (170 ms here), and each vehicle resolves its apps."""
     top = module_name.split(".", 1)[0]
     for dist in importlib.metadata.packages_distributions().get(top, []):
         try:
@@ -121,6 +124,7 @@ def resolve(slot: str, name: str) -> AppSpec:
     return AppSpec(slot, name, obj, origin, package, version, params)
 
 
+@functools.lru_cache(maxsize=1)
 def _own_version() -> str:
     try:
         return importlib.metadata.version("swarmlink")

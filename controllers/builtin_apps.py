@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import logging
 from collections.abc import Mapping
 
 from comms.scenario import ANTENNA_CONTROLLERS, AVOIDANCE, ESTIMATORS
@@ -26,8 +25,6 @@ from controllers.apps import AppContext, AppInput, AppOutput, Navigation, Neighb
 from controllers.formation import AgentState, FollowerControl
 from controllers.sense_avoid import SenseAndAvoid
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
-
-log = logging.getLogger(__name__)
 
 
 def navigation_of(est: OnboardEstimators) -> Navigation:

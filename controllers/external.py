@@ -58,6 +58,22 @@ def parse_endpoint(text: str) -> tuple[str, int]:
     return host, int(port)
 
 
+class NoProgram(Exception):
+    """The program never sent a datagram within the join timeout."""
+
+
+def connect(scn: Scenario, sysid: int, keys: Keys, endpoint: str) -> ExternalCompanion:
+    """The participant, once the program has answered within the join timeout (both
+    runners start it this way); `NoProgram` naming the endpoint otherwise."""
+    node = ExternalCompanion(scn, sysid, keys, endpoint)
+    log.info("%s: waiting for the external companion at %s", node.name, endpoint)
+    if not node.wait_for_program(scn.run.join_timeout_s):
+        node.sock.close()
+        raise NoProgram(f"{node.name}: no datagram from the external companion at {endpoint} "
+                        f"within {scn.run.join_timeout_s:g} s")
+    return node
+
+
 class ExternalCompanion:
     """The lockstep participant that stands for the program (see the module docstring)."""
 
@@ -136,13 +152,7 @@ class ExternalCompanion:
                 log.warning("external companion %s has been in its step for %.1f s (tick "
                             "%d): no TIMESYNC answer", self.endpoint, self.answer_s - left, tick)
                 said = True
-            self.sock.settimeout(min(left, 0.5))
-            try:
-                data, addr = self.sock.recvfrom(DATAGRAM)
-            except TimeoutError:
-                continue
-            if addr == self.program:
-                self.pending.append(data)
+            self._receive(min(left, 0.5))
         return commands, air
 
     def _route(self, commands: list[bytes], air: list[bytes], stamp: int) -> bool:
@@ -163,17 +173,20 @@ class ExternalCompanion:
         return done
 
     def _drain(self) -> None:
-        self.sock.setblocking(False)
+        while self._receive(0.0):
+            pass
+
+    def _receive(self, timeout_s: float) -> bool:
+        """One datagram into `pending` if it is the program's, waiting up to ``timeout_s``
+        (0: only one already there); False if none came."""
+        self.sock.settimeout(timeout_s)  # 0.0 is non-blocking
         try:
-            while True:
-                try:
-                    data, addr = self.sock.recvfrom(DATAGRAM)
-                except BlockingIOError:
-                    break
-                if addr == self.program:
-                    self.pending.append(data)
-        finally:
-            self.sock.setblocking(True)
+            data, addr = self.sock.recvfrom(DATAGRAM)
+        except (TimeoutError, BlockingIOError):
+            return False
+        if addr == self.program:
+            self.pending.append(data)
+        return True
 
     def summary(self) -> str:
         return (f"{self.name} (external, {self.endpoint}): {self.frames_to_program} frames "

@@ -132,15 +132,13 @@ def watch_steps(node: CompanionNode) -> CompanionNode:
 def external(scn, sysid: int, keys: Keys, endpoint: str):
     """The stand-in for the user's program (`controllers.external`), once it has answered;
     exit 1 (before joining) if it does not within the join timeout."""
-    from controllers.external import ExternalCompanion
+    from controllers.external import NoProgram, connect
 
-    node = ExternalCompanion(scn, sysid, keys, endpoint)
-    log.info("%s: waiting for the external companion at %s", node.name, endpoint)
-    if not node.wait_for_program(scn.run.join_timeout_s):
-        log.error("%s: no datagram from the external companion at %s within %g s",
-                  node.name, endpoint, scn.run.join_timeout_s)
-        raise SystemExit(1)
-    return node
+    try:
+        return connect(scn, sysid, keys, endpoint)
+    except NoProgram as exc:
+        log.error("%s", exc)
+        raise SystemExit(1) from None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,7 +35,7 @@ READ = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query
 EVERYTHING = PUBLISH + READ
 
 
-def node_output_keys(keys: Keys, scn: Scenario, node: str) -> list[str]:
+def node_output_keys(keys: Keys, node: str) -> list[str]:
     """The keys a node publishes on (besides its ack and alive keys), by `comms.keys`."""
     if node == COMMS_NODE:
         return [keys.uav_all("radio/rx"), keys.links]
@@ -63,7 +63,7 @@ def access_control(scn: Scenario, keys: Keys) -> dict:
         own = [f"{AGENTS_ROOT}/{a}/**", f"{keys.prefix}/agent/{a}/**"]
         publish = list(own)
         for node in host_nodes(scn, a):
-            publish += [keys.ack(node), keys.alive(node), *node_output_keys(keys, scn, node)]
+            publish += [keys.ack(node), keys.alive(node), *node_output_keys(keys, node)]
         readable = [f"{keys.prefix}/**", f"{AGENTS_ROOT}/{a}/**"]
         rules += [{"id": f"{a}-publish", "permission": "allow", "flows": ["ingress"],
                    "messages": PUBLISH, "key_exprs": publish},

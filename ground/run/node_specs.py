@@ -67,11 +67,10 @@ def node_specs(scn: Scenario) -> list[NodeSpec]:
 def external_companion(scn: Scenario, sysid: int, keys: Keys, endpoint: str):
     """The participant that stands for the user's program, once the program has answered
     (within the join timeout: else a `ground.GroundError` naming the endpoint)."""
-    from controllers.external import ExternalCompanion
+    from controllers.external import NoProgram, connect
     from ground import GroundError
 
-    node = ExternalCompanion(scn, sysid, keys, endpoint)
-    if not node.wait_for_program(scn.run.join_timeout_s):
-        raise GroundError(f"{node.name}: no datagram from the external companion at "
-                          f"{endpoint} within {scn.run.join_timeout_s:g} s")
-    return node
+    try:
+        return connect(scn, sysid, keys, endpoint)
+    except NoProgram as exc:
+        raise GroundError(str(exc)) from None

@@ -131,6 +131,6 @@ def test_the_allowed_keys_cover_every_key_the_agents_nodes_publish():
     import zenoh
 
     for name, node in built.items():
-        allowed = [zenoh.KeyExpr(k) for k in node_output_keys(keys, scn, name)]
+        allowed = [zenoh.KeyExpr(k) for k in node_output_keys(keys, name)]
         for out in (k for ks in node.outputs.values() for k in ks):
             assert any(a.includes(zenoh.KeyExpr(out)) for a in allowed), (name, out)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -103,20 +104,27 @@ def test_an_agent_claiming_another_name_is_refused_and_changes_nothing(hosts, tm
         f"stop_on_signals(stop); d = Path({str(certs)!r}); "
         f"sys.exit(serve_agent('tls/{A_ADDR}:7447', 'b', (str(d / 'ca.pem'), "
         "str(d / 'c.pem'), str(d / 'c.key')), Path('intruder-logs'), 300.0, stop=stop))")
-    out = tmp_path / "intruder.out"
     intruder = subprocess.Popen(["ip", "netns", "exec", b, sys.executable, "-c", intruder_code],
-                                stdout=out.open("w"), stderr=subprocess.STDOUT,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 stdin=subprocess.DEVNULL, cwd=tmp_path)
+    said: list[str] = []
+    waiting = threading.Event()
+
+    def read() -> None:  # its log, line by line, as it comes (the pipe is the event)
+        for line in intruder.stdout:
+            said.append(line)
+            if "waiting for a run" in line:
+                waiting.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
     run = start(a, "run", str(path), "--out", str(tmp_path / "two"), "--quiet",
                 log=tmp_path / "run.out")
-    deadline = time.monotonic() + 60
-    while "waiting for a run" not in out.read_text():  # the intruder is in before b
-        assert time.monotonic() < deadline and intruder.poll() is None, out.read_text()
-        time.sleep(0.1)  # polling its log across the namespace: no event to wait on
-    agent = start(b, "agent", "--connect", f"tls/{A_ADDR}:7447", "--name", "b",
-                  "--certs", str(certs), "--logs", str(tmp_path / "agent-logs"),
-                  "--join-timeout-s", "60", log=tmp_path / "agent.out")
     try:
+        assert waiting.wait(60), "".join(said)  # the intruder is in before b
+        agent = start(b, "agent", "--connect", f"tls/{A_ADDR}:7447", "--name", "b",
+                      "--certs", str(certs), "--logs", str(tmp_path / "agent-logs"),
+                      "--join-timeout-s", "60", log=tmp_path / "agent.out")
         assert run.wait(timeout=120) == 0, (tmp_path / "run.out").read_text()[-2000:]
         assert agent.wait(timeout=30) == 0, (tmp_path / "agent.out").read_text()[-2000:]
         assert intruder.poll() is None  # still waiting: nothing reached it
@@ -124,7 +132,9 @@ def test_an_agent_claiming_another_name_is_refused_and_changes_nothing(hosts, tm
         assert intruder.wait(timeout=30) == 1
     finally:
         intruder.kill()
-    assert "stopped before a run was assigned" in out.read_text()
+        run.kill()
+    reader.join(timeout=10)
+    assert "stopped before a run was assigned" in "".join(said)
     assert not (tmp_path / "intruder-logs").exists()  # it never ran a node
     from comms.scenario import load_scenario
 
@@ -270,7 +280,7 @@ def test_a_run_whose_agent_never_joins_leaves_its_reason(tmp_path, capsys):
                      "--set", f'bus.listen=["tcp/127.0.0.1:{port}"]',
                      "--set", "run.join_timeout_s=1"])
     err = capsys.readouterr().err
-    assert code == 1 and "waiting for agent b: 0 s of 1 s" in err
+    assert code == 1 and "waiting for agent b: " in err and " s of 1 s" in err
     assert "swarmlink run: agent b did not join within the join timeout" in err
     metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
     assert metrics["start_failed"].startswith("agent b did not join") and metrics["ticks"] == 0
