@@ -63,28 +63,59 @@ def replay_cost(scn, sysid: int, steps, batched: bool) -> tuple[list[float], dic
 
 BEFORE_API = "Onboard apps: the companion as a pipeline of apps"  # its parent is the baseline
 _REPLAY = """
-import pickle, sys, time
+import gc, os, pickle, sys, time
 sys.path.insert(0, sys.argv[1])
 from comms.keys import Keys
 from controllers.node import CompanionNode
 from ground.run.inprocess import PREFIX
-scn_path, overrides, sysid, steps = pickle.load(open(sys.argv[2], "rb"))
 from comms.scenario import load_scenario
-node = CompanionNode(load_scenario(scn_path, overrides), sysid, Keys(PREFIX), batched=True)
-import gc
-gc.collect()
-gc.freeze()  # as the fork server leaves every node: collections do not walk the imports
-out = []
-for tick, phase, t_s, inputs in steps:
-    t0 = time.thread_time()
-    node.step(tick, phase, t_s, inputs)
-    out.append(time.thread_time() - t0)
-pickle.dump(out, open(sys.argv[3], "wb"))
+scn_path, overrides, sysid, steps = pickle.load(open(sys.argv[2], "rb"))
+scn = load_scenario(scn_path, overrides)
+if sys.argv[3] == "count":  # under cachegrind: build the node, step it through the first K
+    node = CompanionNode(scn, sysid, Keys(PREFIX), batched=True)
+    for tick, phase, t_s, inputs in steps[:int(sys.argv[4])]:
+        node.step(tick, phase, t_s, inputs)
+    sys.exit(0)
+os.sched_setaffinity(0, {int(sys.argv[3])})
+for line in sys.stdin:  # one pass per line: the parent starts both sides' passes together
+    node = CompanionNode(scn, sysid, Keys(PREFIX), batched=True)
+    gc.collect()
+    gc.freeze()  # as the fork server leaves every node: collections do not walk the imports
+    cpu = []
+    for tick, phase, t_s, inputs in steps:
+        t0 = time.thread_time()
+        node.step(tick, phase, t_s, inputs)
+        cpu.append(time.thread_time() - t0)
+    gc.unfreeze()
+    print(" ".join(map(repr, cpu)), flush=True)
 """
 
 
-def api_cost(rounds: int, duration_s: float) -> None:
-    """This tree's companion against the pre-API one, same inputs, alternating processes."""
+def instructions(root: Path, blob: Path, k: int) -> int:
+    """Instructions (cachegrind's Ir) of building a node and stepping it through K ticks."""
+    import subprocess
+
+    with tempfile.NamedTemporaryFile() as out:
+        subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
+                        f"--cachegrind-out-file={out.name}", sys.executable, "-c", _REPLAY,
+                        str(root), str(blob), "count", str(k)],
+                       cwd=root, check=True, capture_output=True,
+                       env={"PATH": "/usr/bin:/bin", "PYTHONHASHSEED": "0",
+                            "OPENBLAS_NUM_THREADS": "1"})
+        summary = next(line for line in Path(out.name).read_text().splitlines()
+                       if line.startswith("summary:"))
+    return int(summary.split()[1])
+
+
+def api_cost(rounds: int, passes: int, duration_s: float, same: bool, count: bool) -> None:
+    """This tree's companion against the pre-API one, same inputs, at the same time.
+
+    The two replays run at once, each pinned to one of this machine's two CPUs, a pass at
+    a time, and swap CPUs every round: the drift of the machine's speed (up to 2x within
+    an hour) hits both sides of a pass alike, and a CPU that is slower than the other
+    hits both sides alike over the rounds. ``same``: this tree on both sides (A/A), the
+    floor of what the method can resolve.
+    """
     import pickle
     import subprocess
 
@@ -94,6 +125,7 @@ def api_cost(rounds: int, duration_s: float) -> None:
     base = tmp / "baseline"
     subprocess.run(["git", "worktree", "add", "--detach", str(base), f"{rev}^"], cwd=ROOT,
                    check=True, capture_output=True)
+    sides = (("before the API", ROOT if same else base), ("apps", ROOT))
     try:
         for label, scn, sysid in cases(duration_s):
             steps = record_inputs(scn, [companion_node(sysid)])[companion_node(sysid)]
@@ -101,25 +133,45 @@ def api_cost(rounds: int, duration_s: float) -> None:
             blob.write_bytes(pickle.dumps((scn.source, (f"run.duration_s={duration_s}",),
                                            sysid, [
                 (s.tick, s.phase, s.t_s, s.inputs) for s in steps])))
-            ticks: dict[str, list[float]] = defaultdict(list)
-            ratios = []  # per round: this machine's speed drifts, a round's pair shares it
-            for i in range(rounds):
-                order = (("before the API", base), ("apps", ROOT))
-                medians = {}
-                for impl, root in order if i % 2 == 0 else order[::-1]:
-                    res = tmp / "ticks.pkl"
-                    subprocess.run([sys.executable, "-c", _REPLAY, str(root), str(blob),
-                                    str(res)], check=True, cwd=root)
-                    t = pickle.loads(res.read_bytes())[5:]  # past the first
-                    ticks[impl] += t
-                    medians[impl] = statistics.median(t)
-                ratios.append(medians["apps"] / medians["before the API"])
-            med = {k: statistics.median(v) * 1e3 for k, v in ticks.items()}
-            for impl in ticks:
-                print(f"{label}, {impl}: median {med[impl]:.3f} ms per tick")
-            print(f"{label}: apps / before the API per round: "
-                  + ", ".join(f"{r:.3f}" for r in ratios)
-                  + f"; median {statistics.median(ratios):.3f}", flush=True)
+            passes_of: dict[str, list[list[float]]] = defaultdict(list)  # side -> per pass
+            for r in range(rounds):
+                procs = {impl: subprocess.Popen(
+                    [sys.executable, "-c", _REPLAY, str(root), str(blob), str((k + r) % 2)],
+                    cwd=root, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+                    for k, (impl, root) in enumerate(sides)}
+                try:
+                    for _ in range(passes):
+                        for p in procs.values():
+                            p.stdin.write("go\n")
+                            p.stdin.flush()
+                        for impl, p in procs.items():
+                            passes_of[impl].append([float(x) for x in p.stdout.readline().split()])
+                finally:
+                    for p in procs.values():
+                        p.stdin.close()
+                        if p.wait() != 0:
+                            raise SystemExit(f"a replay failed with exit {p.returncode}")
+            # Noise here only ever adds time (another job, a stolen CPU), so a tick's least
+            # cost over the passes is its cost; the first ticks are start-up.
+            floor = {impl: statistics.fmean(min(c) for c in list(zip(*v, strict=True))[5:])
+                     for impl, v in passes_of.items()}
+            pass_ratio = [statistics.fmean(a[5:]) / statistics.fmean(b[5:]) for a, b in
+                          zip(passes_of["apps"], passes_of["before the API"], strict=True)]
+            for impl, v in floor.items():
+                print(f"{label}, {impl}{' (this tree)' if same else ''}: {v * 1e3:.3f} ms per "
+                      f"tick (each tick's least over {len(passes_of[impl])} passes)")
+            q = statistics.quantiles(pass_ratio, n=10)
+            print(f"{label}: apps / before the API {floor['apps'] / floor['before the API']:.3f}"
+                  f" (per paired pass: median {statistics.median(pass_ratio):.3f}, "
+                  f"10-90 % {q[0]:.3f}-{q[-1]:.3f})", flush=True)
+            if count:  # the ticks past the first five: the difference of two counted runs
+                ir = {impl: (instructions(root, blob, len(steps))
+                             - instructions(root, blob, 5)) / (len(steps) - 5)
+                      for impl, root in sides}
+                print(f"{label}: instructions per tick (cachegrind): " + ", ".join(
+                    f"{impl} {v / 1e6:.3f} M" for impl, v in ir.items())
+                    + f"; apps / before the API {ir['apps'] / ir['before the API']:.4f}",
+                    flush=True)
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT,
                        capture_output=True)
@@ -130,9 +182,14 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--duration-s", type=float, default=60.0)
     ap.add_argument("--api-cost", action="store_true")
+    ap.add_argument("--passes", type=int, default=10, help="--api-cost: paired passes a round")
+    ap.add_argument("--instructions", action="store_true",
+                    help="--api-cost: also count instructions per tick under valgrind")
+    ap.add_argument("--same", action="store_true",
+                    help="--api-cost: this tree on both sides (A/A: the method's floor)")
     args = ap.parse_args()
     if args.api_cost:
-        api_cost(args.rounds, args.duration_s)
+        api_cost(args.rounds, args.passes, args.duration_s, args.same, args.instructions)
         return
     results = []
     for label, scn, sysid in cases(args.duration_s):
