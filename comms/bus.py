@@ -147,6 +147,7 @@ class ZenohBus:
         self.cfg = cfg
         self._session: zenoh.Session | None = None
         self._keep: list[object] = []
+        self._tokens: dict[str, object] = {}  # liveliness tokens by key
 
     def __enter__(self) -> ZenohBus:
         self._session = zenoh.open(zenoh_config(self.cfg))
@@ -211,7 +212,13 @@ class ZenohBus:
         return SampleQueue(sub)
 
     def declare_token(self, key: str) -> None:
-        self._keep.append(self.session.liveliness().declare_token(key))
+        self._tokens[key] = self.session.liveliness().declare_token(key)
+
+    def drop_token(self, key: str) -> None:
+        """Withdraw a token (a pod's member that ended); the others stay."""
+        token = self._tokens.pop(key, None)
+        if token is not None:
+            token.undeclare()
 
     def subscribe_liveliness(self, key_expr: str, callback: LivelinessCallback) -> None:
         def on_sample(sample: zenoh.Sample) -> None:
@@ -230,6 +237,7 @@ class ZenohBus:
         that is logged, not raised, so the caller still writes what it has."""
         if self._session is not None:
             self._keep.clear()
+            self._tokens.clear()
             session, self._session = self._session, None
             try:
                 session.close()

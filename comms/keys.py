@@ -15,6 +15,8 @@
 | <prefix>/channel/rx | ground (scripts) | - | PARAM_SET to the channel (sysid 250) |
 | <prefix>/events | ground | - | events.jsonl entries, one JSON object a payload |
 | <prefix>/links | comms | CHANNEL | true link table (numpy records, `comms.channel.LINK_DTYPE`) |
+| <prefix>/pod/<pod>/status | pod <pod> | - | JSON: its members that ended (exit code), froze |
+| <prefix>/pod/<pod>/signal | ground | - | JSON: kill or freeze one member of the pod |
 | <prefix>/agent/<name>/status | agent <name> | - | JSON: its pids; each node's exit, log tail |
 | <prefix>/agent/<name>/signal | ground | - | JSON: a signal for one of the agent's nodes |
 | swarmlink/agents/<name>/alive | agent <name> | - | liveliness token (before any run) |
@@ -118,6 +120,16 @@ class Keys:
     def links(self) -> str:
         return f"{self.prefix}/links"
 
+    def pod_status(self, pod: str) -> str:
+        return f"{self.prefix}/pod/{pod}/status"
+
+    @property
+    def pod_status_all(self) -> str:
+        return f"{self.prefix}/pod/*/status"
+
+    def pod_signal(self, pod: str) -> str:
+        return f"{self.prefix}/pod/{pod}/signal"
+
     def agent_status(self, name: str) -> str:
         return f"{self.prefix}/agent/{name}/status"
 
@@ -134,6 +146,12 @@ def vehicle_node(sysid: int) -> str:
 
 def companion_node(sysid: int) -> str:
     return f"companion-{sysid}"
+
+
+def pod_node(kind: str, sysids) -> str:
+    """A pod's name (``[run] pack``): ``pod-vehicle-1-8`` hosts vehicles 1 to 8 (in order;
+    not necessarily every sysid between)."""
+    return f"pod-{kind}-{sysids[0]}-{sysids[-1]}"
 
 
 COMMS_NODE = "comms"

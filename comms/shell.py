@@ -9,11 +9,15 @@ process (``python -m vehicles.node`` and the others).
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
+import os
 import signal
+import sys
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 from comms.lockstep import (
     MASTER_NODE,
@@ -33,7 +37,15 @@ log = logging.getLogger(__name__)
 
 
 class NodeShell:
-    """Runs one `Participant` over a bus: clock in, inputs in, outputs and ack out.
+    """Runs participants over a bus: clock in, inputs in, outputs and acks out.
+
+    One participant is a node process (the default); several are a pod (``[run] pack``):
+    one process, one clock wake per phase, one inbox, each member with its own ack,
+    liveliness token, outputs and log (`member_log`). A pod also hears per-member
+    signals on ``<prefix>/pod/<pod>/signal`` (a scripted kill or freeze ends or stops
+    that member only; `ground.live.pods`) and says which members have ended, and how, on
+    ``<prefix>/pod/<pod>/status``. A member whose step raises ends alone (exit 1, the
+    error its log's last line); the process ends when no member is left, or at the stop.
 
     Inputs go into the inbox on Zenoh's receive thread (direct callbacks, see
     `comms.bus.ZenohBus.subscribe`): no Python thread woken per input. Fast path:
@@ -44,10 +56,15 @@ class NodeShell:
     for the inputs. One step runs at a time, in clock order.
     """
 
-    def __init__(self, bus, keys, participant: Participant, *, input_timeout_s: float = 10.0):
+    def __init__(self, bus, keys, participants: Participant | Sequence[Participant], *,
+                 input_timeout_s: float = 10.0, pod: str | None = None):
         self.bus = bus
         self.keys = keys
-        self.p = participant
+        members = list(participants) if isinstance(participants, list | tuple) \
+            else [participants]
+        self.members = {m.name: m for m in members}
+        self.pod = pod
+        self.name = pod or members[0].name
         self.input_timeout_s = input_timeout_s
         self.inbox = Inbox()
         self.stop = threading.Event()
@@ -57,14 +74,31 @@ class NodeShell:
         self._cv = threading.Condition(self._lock)
         self._queue: list[ClockMessage] = []
         self._busy = False
-        self._puts: dict[Phase, list] = {}  # per phase: (key, its publisher's put)
-        self._ack = None
+        self._puts: dict[str, dict[Phase, list]] = {}  # member -> phase -> (key, its put)
+        self._acks: dict[str, object] = {}  # member -> its ack publisher
+        self._status = None  # a pod's status publisher
+        self.ended: dict[str, int] = {}  # member -> exit code (0: killed by a signal, 1: failed)
+        self.frozen: set[str] = set()  # members stopped by a signal: never stepped again
         self.missing_inputs = 0
-        self.failure: str | None = None  # the error a step raised (the process fails)
+        self.failures: dict[str, str] = {}  # member -> the error its step raised
         self.steps = 0
-        self.step_s = 0.0  # wall time inside the participant's step
+        self.step_s = 0.0  # wall time inside the participants' steps
         self._cpu_joined = 0.0  # process CPU time when the first clock message came
-        self.plan = InputPlan(participant.inputs)
+        self.phases = frozenset().union(*(m.phases for m in members))
+        self._plan()
+
+    @property
+    def failure(self) -> str | None:
+        """The first error a member's step raised (the process then exits 1)."""
+        return next(iter(self.failures.values()), None)
+
+    def _plan(self) -> None:
+        """The inputs of the members still running, and who acts in each phase."""
+        live = [m for n, m in self.members.items() if n not in self.ended]
+        inputs = {k: v for m in live for k, v in m.inputs.items()}
+        self.inputs = inputs
+        self.plan = InputPlan(inputs)
+        self.acting = {ph: [m for m in live if ph in m.phases] for ph in Phase}
 
     def _wanted(self, msg: ClockMessage) -> dict[str, tuple[int, Phase] | None]:
         return self.plan.wanted(msg.tick, msg.phase, msg.lost)
@@ -72,11 +106,11 @@ class NodeShell:
     def _loose(self, msg: ClockMessage) -> Mapping[str, int]:
         if not msg.loose:
             return NO_LOOSE
-        return {k: n for k, n in msg.loose if k in self.p.inputs}
+        return {k: n for k, n in msg.loose if k in self.inputs}
 
     def _on_clock(self, _key: str, payload: bytes, _att: bytes | None) -> None:
         msg = ClockMessage.decode(payload)
-        if not msg.stop and msg.phase not in self.p.phases:
+        if not msg.stop and msg.phase not in self.phases:
             return
         wanted, loose = self._wanted(msg), self._loose(msg)
         with self._lock:
@@ -90,22 +124,65 @@ class NodeShell:
         try:
             self._handle(msg, wanted, loose)
         except Exception as exc:  # noqa: BLE001 - on Zenoh's thread: fail the node, loudly
-            self._fail(exc)
+            self._fail(self.name, exc)
         finally:
             with self._lock:
                 self._busy = False
                 if self._queue:  # wake the main thread only when it has work
                     self._cv.notify_all()
 
-    def _fail(self, exc: Exception) -> None:
-        """The participant's step raised: log it and stop, so that the process exits with
-        an error (the launcher reports ``node_crashed`` with the error's line) instead of
-        going silent until its ack times out."""
-        log.error("%s: step failed", self.p.name, exc_info=exc)
-        self.failure = f"{type(exc).__module__}.{type(exc).__name__}: {exc}"
-        self.stop.set()
+    def _fail(self, name: str, exc: Exception) -> None:
+        """A step raised: log it and end that member (the process, for a single node), so
+        that it exits with an error (the launcher reports ``node_crashed`` with the
+        error's line) instead of going silent until its ack times out."""
+        log.error("%s: step failed", name, exc_info=exc)
+        error = f"{type(exc).__module__}.{type(exc).__name__}: {exc}"
+        self.failures[name] = error
+        if self.pod is None or name not in self.members:
+            self.stop.set()
+        else:
+            log.error("%s", error)  # the member's log's last line, as a process's would be
+            self._end(name, 1)
         with self._lock:
             self._cv.notify_all()
+
+    def _end(self, name: str, code: int) -> None:
+        """A pod's member leaves: no more steps, its token withdrawn, its exit said."""
+        with self._lock:
+            if name in self.ended:
+                return
+            self.ended[name] = code
+            self._plan()
+            left = len(self.ended) < len(self.members)
+        self.bus.drop_token(self.keys.alive(name))
+        self._report()
+        if not left:
+            self.stop.set()
+
+    def _report(self) -> None:
+        if self._status is not None:
+            self._status.put(json.dumps({"ended": self.ended,
+                                         "frozen": sorted(self.frozen)}).encode())
+
+    def _on_signal(self, _key: str, payload: bytes, _att: bytes | None) -> None:
+        """A member's kill or freeze (`ground.live.pods`); anything else is logged."""
+        try:
+            msg = json.loads(payload)
+            name, what = msg["node"], msg["signal"]
+        except (ValueError, TypeError, KeyError):
+            log.warning("%s: unreadable member signal %r", self.name, payload[:80])
+            return
+        if name not in self.members or what not in ("kill", "freeze"):
+            log.warning("%s: no member signal %r for %r", self.name, what, name)
+            return
+        with member_log(name):
+            log.info("signal %s: %s", what, "stopping" if what == "kill" else "frozen")
+        if what == "kill":
+            self._end(name, -signal.SIGKILL)
+            return
+        with self._lock:
+            self.frozen.add(name)
+        self._report()
 
     def _on_master(self, _key: str, alive: bool) -> None:
         if not alive:
@@ -134,38 +211,59 @@ class NodeShell:
                       ", ".join(absent))
         if self.steps == 0:
             self._cpu_joined = time.process_time()
-        started = time.perf_counter()
-        outputs = self.p.step(msg.tick, msg.phase, msg.t_s, inputs)
-        took = time.perf_counter() - started
-        self.step_s += took
-        step_us = min(2**32 - 1, usec(took))
         stamp = encode_stamp(msg.tick, msg.phase)
-        for key, put in self._puts[msg.phase]:
-            put(outputs.get(key, b""), stamp)
-        self._ack.put(encode_ack(msg.tick, msg.phase, step_us))
+        for member in self.acting[msg.phase]:
+            name = member.name
+            if name in self.frozen or name in self.ended:
+                continue
+            started = time.perf_counter()
+            if self.pod is None:
+                outputs = member.step(msg.tick, msg.phase, msg.t_s, inputs)
+            else:  # a member's failure is its own: the others go on
+                try:
+                    with member_log(name):
+                        outputs = member.step(msg.tick, msg.phase, msg.t_s, inputs)
+                except Exception as exc:  # noqa: BLE001 - reported as its exit, loudly
+                    with member_log(name):
+                        self._fail(name, exc)
+                    continue
+            took = time.perf_counter() - started
+            self.step_s += took
+            for key, put in self._puts[name][msg.phase]:
+                put(outputs.get(key, b""), stamp)
+            self._acks[name].put(encode_ack(msg.tick, msg.phase, min(2**32 - 1, usec(took))))
         self.steps += 1
 
     def install_signal_handlers(self) -> None:
         stop_on_signals(self.stop)
 
     def join(self) -> None:
-        """Declare the publishers and subscriptions, then the liveliness token."""
-        self._puts = {phase: [(key, self.bus.publisher(key).put)
-                              for key in self.p.outputs.get(phase, ())] for phase in Phase}
-        self._ack = self.bus.publisher(self.keys.ack(self.p.name))
-        for key in self.p.inputs:  # Inbox.add is short and never blocks: on Zenoh's thread
+        """Declare the publishers and subscriptions, then the liveliness tokens."""
+        for name, m in self.members.items():
+            self._puts[name] = {phase: [(key, self.bus.publisher(key).put)
+                                        for key in m.outputs.get(phase, ())] for phase in Phase}
+            self._acks[name] = self.bus.publisher(self.keys.ack(name))
+        for key in self.inputs:  # Inbox.add is short and never blocks: on Zenoh's thread
             self.bus.subscribe(key, self.inbox.add, direct=True)
-        for phase in self.p.phases:  # its phases only (the stop comes on every phase's key)
+        for phase in self.phases:  # its phases only (the stop comes on every phase's key)
             self.bus.subscribe(self.keys.clock_phase(phase.name), self._on_clock)
+        if self.pod is not None:
+            self._status = self.bus.publisher(self.keys.pod_status(self.pod))
+            self.bus.subscribe(self.keys.pod_signal(self.pod), self._on_signal)
         # no orphans: when the launcher's token goes, so do we
         self.bus.subscribe_liveliness(self.keys.alive(MASTER_NODE), self._on_master)
-        # the token goes last: once the master sees it, our subscriptions are known
-        self.bus.declare_token(self.keys.alive(self.p.name))
+        # the tokens go last: once the master sees one, our subscriptions are known
+        for name in self.members:
+            self.bus.declare_token(self.keys.alive(name))
 
     def run(self) -> int:
         """Serve clock messages until the stop message or a signal; returns an exit code."""
         self.join()
-        log.info("%s joined", self.p.name)
+        log.info("%s joined", self.name if self.pod is None
+                 else f"{self.pod} ({', '.join(self.members)})")
+        for name in self.members if self.pod is not None else ():  # in each member's log
+            with member_log(name):
+                log.info("%s joined, in pod %s (pid %d)", name, self.pod, os.getpid())
         while not self.stop.is_set():
             msg = self._next_queued()
             if msg is None:
@@ -181,12 +279,69 @@ class NodeShell:
                     break
                 self._handle(msg, self._wanted(msg), self._loose(msg))
             except Exception as exc:  # noqa: BLE001 - the same as on the callback path
-                self._fail(exc)
+                self._fail(self.name, exc)
             finally:
                 with self._lock:
                     self._busy = False
                     self._cv.notify_all()
-        return 0 if self.failure is None else 1
+        # a pod's member that failed has said so as its own exit (`_report`): the pod's is 1
+        # only for a failure of its own
+        return 1 if any(self.pod is None or n not in self.members for n in self.failures) \
+            else 0
+
+
+_current = threading.local()  # the pod member whose code runs on this thread, if any
+
+
+@contextlib.contextmanager
+def member_log(name: str):
+    """Log records emitted within go to member ``name``'s own log (`MemberLogs`)."""
+    previous = getattr(_current, "member", None)
+    _current.member = name
+    try:
+        yield
+    finally:
+        _current.member = previous
+
+
+class MemberLogs(logging.Handler):
+    """A pod's logging: each member's records (`member_log`) to ``<folder>/<member>.log``,
+    as if it were a process of its own, the rest to the pod's own stream (stderr)."""
+
+    def __init__(self, folder: Path | None, fmt: str) -> None:
+        super().__init__()
+        self.setFormatter(logging.Formatter(fmt))
+        self.folder = folder
+        self.own = logging.StreamHandler()
+        self.own.setFormatter(self.formatter)
+        self.files: dict[str, logging.Handler] = {}
+
+    def emit(self, record: logging.LogRecord) -> None:
+        member = getattr(_current, "member", None)
+        if member is None:
+            self.own.handle(record)
+        elif self.folder is None:  # no folder: the pod's stream, the member named
+            record.msg = f"[{member}] {record.msg}"
+            self.own.handle(record)
+        else:
+            if member not in self.files:
+                self.files[member] = logging.FileHandler(self.folder / f"{member}.log", "w")
+                self.files[member].setFormatter(self.formatter)
+            self.files[member].handle(record)
+
+    def close(self) -> None:
+        for h in (*self.files.values(), self.own):
+            h.close()
+        super().close()
+
+
+def log_folder() -> Path | None:
+    """The folder of the file this process's stderr goes to (its log), if it is a file."""
+    try:
+        path = Path(os.readlink(f"/proc/self/fd/{sys.stderr.fileno()}"))
+    except (OSError, ValueError):
+        return None
+    return path.parent if path.is_file() else None
 
 
 def serve(scn, keys, bus, participant: Participant, *, signals: bool = True) -> int:
@@ -249,23 +404,39 @@ def process_start(scenario_path: str, bus_json: str):
     return scn, cfg, Keys(cfg.prefix)
 
 
-def node_main(scenario_path: str, bus_json: str, build, after=None) -> int:
+def node_main(scenario_path: str, bus_json: str, build, after=None, *,
+              pod: str | None = None) -> int:
     """The body of every lockstep node process: `process_start`, then ``build(scenario,
     keys)`` under a `NodeShell` on the Zenoh bus until stopped (as `serve` does on any bus).
 
+    A pod (``pod``: its name) gives ``build`` as a list of (member name, its build); each
+    member is built, stepped and summed up (``after``) with its records in its own log
+    (`MemberLogs`, beside the pod's).
+
     ``after(participant)``, if given, runs once the bus is closed (a last log line). A step
-    that raised ends the process with exit 1 and the error as the log's last line.
+    that raised ends the process (the member, in a pod) with exit 1 and the error as the
+    log's last line.
     """
     from comms.bus import ZenohBus
 
     scn, cfg, keys = process_start(scenario_path, bus_json)
-    participant = build(scn, keys)
+    if pod is None:
+        members = [(None, build)]
+    else:
+        members = list(build)
+        logging.getLogger().handlers = [MemberLogs(log_folder(), LOG_FORMAT)]
+    participants = []
+    for name, make in members:
+        with member_log(name) if name else contextlib.nullcontext():
+            participants.append(make(scn, keys))
     with ZenohBus(cfg) as bus:
-        shell = NodeShell(bus, keys, participant, input_timeout_s=scn.run.ack_timeout_s)
+        shell = NodeShell(bus, keys, participants, input_timeout_s=scn.run.ack_timeout_s,
+                          pod=pod)
         shell.install_signal_handlers()
         code = shell.run()
-    if after is not None:
-        after(participant)
-    if shell.failure is not None:  # the log's last line: what the launcher reports
+    for p in participants if after is not None else ():
+        with member_log(p.name) if pod else contextlib.nullcontext():
+            after(p)
+    if pod is None and shell.failure is not None:  # the log's last line: the launcher's
         log.error("%s", shell.failure)
     return code

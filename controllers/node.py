@@ -23,7 +23,7 @@ from comms.geo import home_of
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
 from comms.lockstep import Phase
 from comms.scenario import Scenario
-from comms.shell import node_main
+from comms.shell import member_log, node_main
 from comms.timebase import ticks_in
 from controllers import companion_wire as wire
 from controllers import pointing_compiled
@@ -112,20 +112,28 @@ def warm_up() -> None:
 STUCK_AFTER_S = 1.0  # an app's step running this long (wall time) is logged, by name
 
 
+_watched: list[CompanionNode] = []  # this process's companions (a pod has several)
+
+
 def watch_steps(node: CompanionNode) -> CompanionNode:
-    """A daemon thread that logs (once per stuck step) an app whose step has run longer
-    than `STUCK_AFTER_S`: the last line of the log then names the app that held the
-    companion, which the launcher adds to the reason when the companion is lost."""
+    """One daemon thread per process logs (once per stuck step, in the companion's own log)
+    an app whose step has run longer than `STUCK_AFTER_S`: the last line of the log then
+    names the app that held the companion, which the launcher adds to the reason when the
+    companion is lost."""
     def watch() -> None:
-        said = None
+        said: dict[str, str] = {}
         while True:
-            line = node.onboard.stuck(STUCK_AFTER_S)
-            if line is not None and line.rsplit("(", 1)[1] != said:
-                log.warning("%s", line)
-                said = line.rsplit("(", 1)[1]
+            for n in list(_watched):
+                line = n.onboard.stuck(STUCK_AFTER_S)
+                if line is not None and line.rsplit("(", 1)[1] != said.get(n.name):
+                    with member_log(n.name):
+                        log.warning("%s", line)
+                    said[n.name] = line.rsplit("(", 1)[1]
             time.sleep(STUCK_AFTER_S / 2)  # a watchdog's period: nothing to wait on
 
-    threading.Thread(target=watch, name="app-watchdog", daemon=True).start()
+    if not _watched:
+        threading.Thread(target=watch, name="app-watchdog", daemon=True).start()
+    _watched.append(node)
     return node
 
 
@@ -142,22 +150,32 @@ def external(scn, sysid: int, keys: Keys, endpoint: str):
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="swarmlink companion computer")
+    parser = argparse.ArgumentParser(description="swarmlink companion computer(s)")
     parser.add_argument("--scenario", required=True)
-    parser.add_argument("--sysid", type=int, required=True)
+    parser.add_argument("--sysid", type=int, action="append", required=True,
+                        help="once per companion; several: a pod (with --pod)")
+    parser.add_argument("--pod", help="the pod's name (`comms.keys.pod_node`)")
     parser.add_argument("--bus", required=True)
     parser.add_argument("--external", help="udp:HOST:PORT: the user's program stands for "
                                            "this companion (controllers.external)")
     args = parser.parse_args(argv)
     if args.external:
         return node_main(args.scenario, args.bus,
-                         lambda scn, keys: external(scn, args.sysid, keys, args.external),
+                         lambda scn, keys: external(scn, args.sysid[0], keys, args.external),
                          after=lambda node: log.info("%s", node.summary()))
     warm_up()  # before joining: a first step that compiled would miss its ack deadline
+
+    def build(sysid: int):
+        return lambda scn, keys: watch_steps(CompanionNode(scn, sysid, keys))
+
+    def after(node: CompanionNode) -> None:
+        log.info("%s; %s", node.summary(), node.stages.summary())
+
+    if args.pod is None:
+        return node_main(args.scenario, args.bus, build(args.sysid[0]), after=after)
     return node_main(args.scenario, args.bus,
-                     lambda scn, keys: watch_steps(CompanionNode(scn, args.sysid, keys)),
-                     after=lambda node: log.info("%s; %s", node.summary(),
-                                                 node.stages.summary()))
+                     [(companion_node(s), build(s)) for s in args.sysid], after=after,
+                     pod=args.pod)
 
 
 if __name__ == "__main__":

@@ -100,14 +100,22 @@ class VehicleNode:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="swarmlink simulated flight controller")
+    parser = argparse.ArgumentParser(description="swarmlink simulated flight controller(s)")
     parser.add_argument("--scenario", required=True, help="resolved scenario TOML")
-    parser.add_argument("--sysid", type=int, required=True)
+    parser.add_argument("--sysid", type=int, action="append", required=True,
+                        help="once per vehicle; several: a pod (with --pod)")
+    parser.add_argument("--pod", help="the pod's name (`comms.keys.pod_node`)")
     parser.add_argument("--bus", required=True, help="bus configuration (JSON)")
     parser.add_argument("--companion", action="store_true", help="a companion commands it")
     args = parser.parse_args(argv)
-    return node_main(args.scenario, args.bus,
-                     lambda scn, keys: VehicleNode(scn, args.sysid, keys, args.companion))
+
+    def build(sysid: int):
+        return lambda scn, keys: VehicleNode(scn, sysid, keys, args.companion)
+
+    if args.pod is None:
+        return node_main(args.scenario, args.bus, build(args.sysid[0]))
+    return node_main(args.scenario, args.bus, [(vehicle_node(s), build(s)) for s in args.sysid],
+                     pod=args.pod)
 
 
 if __name__ == "__main__":

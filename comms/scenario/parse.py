@@ -67,6 +67,7 @@ def _run(r: Reader, default_name: str) -> RunConfig:
         ack_timeout_s=r.number("ack_timeout_s"),
         join_timeout_s=r.number("join_timeout_s"),
         record=r.boolean("record"),
+        pack=r.integer("pack"),
     )
     if cfg.name and not all(c.isalnum() or c in "-_." for c in cfg.name):
         r.check(False, "name", "letters, digits, '-', '_' or '.'", describe(cfg.name))

@@ -57,6 +57,7 @@ class RunConfig:
     ack_timeout_s: float = bounded(5.0, 0.5, 3600.0)  # a silent participant is lost after it
     join_timeout_s: float = bounded(60.0, 1.0, 3600.0)
     record: bool = True  # write run.rrd (the Rerun recorder process)
+    pack: int = bounded(1, 1, 256)  # UAVs per process (a pod: `comms.shell`); 1: one each
 
     @property
     def ticks(self) -> int:

@@ -56,6 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     scenario_args(run)
     run.add_argument("--mode", choices=("lockstep", "realtime"))
     run.add_argument("--duration-s", type=float, dest="duration_s")
+    run.add_argument("--pack", type=int, metavar="K",
+                     help="up to K vehicles per process, and K companions ([run] pack)")
     run.add_argument("--quiet", action="store_true", help="no progress line")
     run.add_argument("--hosts", metavar="NAME=SYSIDS[,NAME=SYSIDS]",
                      help="run those vehicles and their companions on agent NAME "

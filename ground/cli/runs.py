@@ -38,6 +38,8 @@ def _load(args) -> object:
         overrides.append(f"run.mode={args.mode}")
     if getattr(args, "duration_s", None) is not None:
         overrides.append(f"run.duration_s={args.duration_s}")
+    if getattr(args, "pack", None) is not None:
+        overrides.append(f"run.pack={args.pack}")
     named: set[str] = set()
     for item in comma_list("--hosts", getattr(args, "hosts", None)):
         name, eq, sysids = (part.strip() for part in item.partition("="))

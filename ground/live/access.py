@@ -12,9 +12,9 @@ message; it allows
 * everything on the plain-TCP loopback link (the launcher's own nodes and tools, on
   this host);
 * to a client whose certificate names agent ``a``: publishing (put, delete, liveliness
-  tokens) only on ``a``'s agent keys and on the output, ack and alive keys of the nodes
-  assigned to ``a``; subscribing and querying only within the run's prefix and ``a``'s
-  own agent keys; and receiving what it subscribed to.
+  tokens) only on ``a``'s agent keys, on the output, ack and alive keys of the nodes
+  assigned to ``a`` and on the status keys of its pods; subscribing and querying only
+  within the run's prefix and ``a``'s own agent keys; and receiving what it subscribed to.
 
 A certificate whose name is no agent of the run gets nothing: it connects, but its
 declarations and samples are dropped by the router (the agent waits out its join
@@ -52,6 +52,14 @@ def host_nodes(scn: Scenario, name: str) -> list[str]:
     return [n for n in [*nodes, COMMS_NODE] if scn.host_of(n) == name]
 
 
+def host_pods(scn: Scenario, name: str) -> list[str]:
+    """The pods (``[run] pack``) agent ``name`` runs: each may say its members' exits."""
+    from ground.run.node_specs import node_specs, pods
+
+    return [p.name for p in pods(scn, node_specs(scn))
+            if p.members and scn.host_of(p.members[0]) == name]
+
+
 def access_control(scn: Scenario, keys: Keys) -> dict:
     """The router's ``access_control`` section for this run (see the module docstring)."""
     rules = [{"id": "local", "permission": "allow", "flows": ["ingress", "egress"],
@@ -64,6 +72,7 @@ def access_control(scn: Scenario, keys: Keys) -> dict:
         publish = list(own)
         for node in host_nodes(scn, a):
             publish += [keys.ack(node), keys.alive(node), *node_output_keys(keys, node)]
+        publish += [keys.pod_status(pod) for pod in host_pods(scn, a)]
         readable = [f"{keys.prefix}/**", f"{AGENTS_ROOT}/{a}/**"]
         rules += [{"id": f"{a}-publish", "permission": "allow", "flows": ["ingress"],
                    "messages": PUBLISH, "key_exprs": publish},

@@ -9,9 +9,10 @@ inherited.
 
 One process, one thread (forking a threaded process is unsafe): it waits with
 `selectors` on its stdin, where the launcher writes one JSON request a line,
-``{"id": n, "module": ..., "argv": [...], "log": path, "node": name}``, and on a
-wake-up pipe that SIGCHLD writes to. A request ``{"rehearse": scenario_path}`` (no
-answer) records the first ticks of the run for the nodes forked after it, which
+``{"id": n, "module": ..., "argv": [...], "log": path, "node": name}`` (a pod's: its
+members' names), and on a wake-up pipe that SIGCHLD writes to. A request
+``{"rehearse": scenario_path}`` (no answer) records the first ticks of the run for the
+nodes forked after it, which
 rehearse them before they join (`ground.live.rehearsal`). It answers on stdout, one
 JSON line each: ``{"id": n, "pid": pid}`` once a child is forked, ``{"pid": pid, "code": c}`` once
 it has exited and been reaped (``c`` as ``subprocess.Popen.returncode``: negative
@@ -106,7 +107,8 @@ class Server:
         self.children.add(pid)
         self.send({"id": request["id"], "pid": pid})
 
-    def _rehearsal_of(self, node: str | None):
+    def _rehearsal_of(self, node: str | list[str] | None):
+        """What a child forked for ``node`` (a pod: its members) rehearses first, if any."""
         if node is None:
             return None
         if self.rehearsal is None:
@@ -116,13 +118,13 @@ class Server:
         from ground.live.rehearsal import rehearse
 
         prefix, nodes = self.rehearsal
-        if node not in nodes:  # not a participant (the Rerun recorder)
+        members = [n for n in ([node] if isinstance(node, str) else node) if n in nodes]
+        if not members:  # not a participant (the Rerun recorder)
             return None
-        spec, recorded = nodes[node]
 
         def rehearsal() -> None:
             t0, cpu0 = time.perf_counter(), time.process_time()
-            steps = rehearse(spec.build, prefix, recorded)
+            steps = sum(rehearse(nodes[n][0].build, prefix, nodes[n][1]) for n in members)
             # in the node's log, before anything of its own
             print(f"rehearsal: {steps} steps in {(time.perf_counter() - t0) * 1e3:.1f} ms "
                   f"({(time.process_time() - cpu0) * 1e3:.1f} ms of CPU)", file=sys.stderr)

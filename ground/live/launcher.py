@@ -36,7 +36,7 @@ from ground.live.clock import Master
 from ground.live.processes import SHUTDOWN_GRACE_S, Children
 from ground.live.progress import Progress
 from ground.record.outputs import write_text_atomic
-from ground.run.node_specs import PRELOAD, NodeSpec, node_specs
+from ground.run.node_specs import PRELOAD, NodeSpec, node_specs, pods
 from ground.run.runner import Runner, RunResult, resolved_scenario
 
 log = logging.getLogger(__name__)
@@ -138,6 +138,7 @@ class LiveRun(Runner):
                              on_started=self._started, before_tick=self._act, on_lost=self._on_lost,
                              is_dead=self.children.is_dead, dead_reason=self._dead_reason,
                              stop=self.stop)
+        self.children.bus, self.children.keys = self.bus, keys  # a pod's members' signals
         self._publishers: dict[str, Any] = {}
         self._events = self.bus.publisher(keys.events)
         if self.gcs is not None:
@@ -155,8 +156,8 @@ class LiveRun(Runner):
                                 scenario_path, node_bus)
             also = (RECORDER_NODE,)
         self._start_agents(scenario_path)
-        for spec in self.specs:
-            if scn.host_of(spec.name) is None:
+        for spec in pods(scn, self.specs):
+            if scn.host_of(spec.members[0] if spec.members else spec.name) is None:
                 self.children.spawn(spec, scenario_path, node_bus)
         missing = self.master.wait_joined(scn.run.join_timeout_s, self.children.first_failure,
                                           also)
@@ -192,8 +193,10 @@ class LiveRun(Runner):
         """The nodes of ``[hosts]``: wait for each agent, hand it its nodes, supervise them."""
         deadline = time.monotonic() + self.scn.run.join_timeout_s
         text = scenario_path.read_text()
+        processes = pods(self.scn, self.specs)
         for host in self.scn.hosts:
-            specs = [s for s in self.specs if self.scn.host_of(s.name) == host.name]
+            specs = [s for s in processes
+                     if self.scn.host_of(s.members[0] if s.members else s.name) == host.name]
             link = AgentLink(self.bus, self.keys, host.name, specs, text, self.scn.bus.lease_s)
             self.agents.append(link)
         limit = self.scn.run.join_timeout_s
@@ -207,8 +210,8 @@ class LiveRun(Runner):
             self.bus.close()
             raise self._failed_start(str(exc)) from None
         for link in self.agents:
-            for name, proc in link.nodes.items():
-                self.children.adopt(name, proc, link.tails)
+            for spec in link.specs:
+                self.children.adopt(spec, link.nodes[spec.name], link.tails)
             log.info("agent %s runs %s", link.name, ", ".join(link.nodes))
 
     def _dead_reason(self, name: str) -> str:
@@ -333,7 +336,7 @@ class LiveRun(Runner):
         hears_stop = self.master.joined()
         self.master.send_stop(stats.ticks)
         self.progress.finish()
-        for proc in self.children.procs.values():  # frozen nodes must run to die cleanly
+        for proc in self.children.processes():  # frozen nodes must run to die cleanly
             if proc.poll() is None:
                 proc.send_signal(signal.SIGCONT)
         t_stop = time.monotonic()

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from comms.bus import BusConfig
+from ground.live.pods import PodLink, PodMember
 from ground.run.node_specs import NodeSpec
 
 log = logging.getLogger(__name__)
@@ -76,7 +77,8 @@ class ForkServer:
         steps through before it joins (`ground.live.rehearsal`)."""
         self._request({"rehearse": str(scenario_path)})
 
-    def spawn(self, module: str, argv: list[str], log_path: Path, node: str | None = None) -> int:
+    def spawn(self, module: str, argv: list[str], log_path: Path,
+              node: str | list[str] | None = None) -> int:
         """Fork a node; its pid (the server has the imports done before it answers)."""
         with self._cv:
             rid, self._next = self._next, self._next + 1
@@ -140,30 +142,47 @@ class Children:
 
     def __init__(self, log_dir: Path, preload: tuple[str, ...] | None = None) -> None:
         self.log_dir = log_dir
-        self.procs: dict[str, NodeProcess | subprocess.Popen] = {}
+        self.procs: dict[str, NodeProcess | subprocess.Popen | PodMember] = {}
+        self.pods: dict[str, NodeProcess | subprocess.Popen] = {}  # pod -> its process
+        self.bus, self.keys = None, None  # a pod's members are signalled over the run's bus
         # the server starts importing now, while the launcher sets up
         self.server = ForkServer(preload) if START_METHOD == "fork" else None
         self._files: list = []
         self._remote_tails: dict[str, dict[str, str]] = {}  # node -> its agent's tails
 
-    def adopt(self, name: str, proc, tails: dict[str, str]) -> None:
+    def adopt(self, spec: NodeSpec, proc, tails: dict[str, str]) -> None:
         """A node another host runs (`ground.live.agent.RemoteNode`): supervised like a child;
         its log stays on that host and ``tails`` holds what the agent sent of it."""
-        self.procs[name] = proc
-        self._remote_tails[name] = tails
+        self._add(spec, proc)
+        for name in (spec.name, *spec.members):
+            self._remote_tails[name] = tails
+
+    def _add(self, spec: NodeSpec, proc) -> None:
+        if not spec.members:
+            self.procs[spec.name] = proc
+            return
+        self.pods[spec.name] = proc  # each member as a process of its own (`ground.live.pods`)
+        link = PodLink(self.bus, self.keys, spec.name, proc)
+        for name in spec.members:
+            self.procs[name] = PodMember(link, name)
+
+    def processes(self) -> list:
+        """Every OS process (a pod once), as the OS sees them."""
+        return [*self.pods.values(),
+                *(p for p in self.procs.values() if not isinstance(p, PodMember))]
 
     def spawn(self, spec: NodeSpec, scenario_path: Path, bus: BusConfig) -> None:
         argv = ["--scenario", str(scenario_path), *spec.args, *bus.to_args()]
         log_path = self.log_dir / f"{spec.name}.log"
         if self.server is not None:
-            self.procs[spec.name] = NodeProcess(self.server, self.server.spawn(
-                spec.module, argv, log_path, spec.name))
+            self._add(spec, NodeProcess(self.server, self.server.spawn(
+                spec.module, argv, log_path, list(spec.members) or spec.name)))
             return
         out = log_path.open("wb")
         self._files.append(out)
-        self.procs[spec.name] = subprocess.Popen(
+        self._add(spec, subprocess.Popen(
             [sys.executable, "-m", spec.module, *argv], stdout=out, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+            stdin=subprocess.DEVNULL, env=dict(os.environ, PYTHONUNBUFFERED="1")))
 
     def rehearse(self, scenario_path: Path) -> None:
         """The nodes forked from now on rehearse the run's first ticks before they join."""
@@ -191,8 +210,11 @@ class Children:
         return None
 
     def log_tail(self, name: str, lines: int = 15) -> str:
-        if name in self._remote_tails:
-            return "\n".join(self._remote_tails[name].get(name, "").splitlines()[-lines:])
+        if name in self._remote_tails:  # a member of a remote pod: the pod's
+            tails = self._remote_tails[name]
+            pod = getattr(self.procs.get(name), "link", None)
+            text = tails.get(name) or (tails.get(pod.name, "") if pod is not None else "")
+            return "\n".join(text.splitlines()[-lines:])
         path = self.log_dir / f"{name}.log"
         try:
             return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
@@ -214,15 +236,15 @@ class Children:
             if name in self.procs:
                 _wait(self.procs[name], time.monotonic() + wait_s)
         deadline = time.monotonic() + grace_s
-        for proc in self.procs.values():
+        for proc in self.processes():
             _wait(proc, deadline)
-        alive = [p for p in self.procs.values() if p.poll() is None]
+        alive = [p for p in self.processes() if p.poll() is None]
         for proc in alive:
             proc.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + TERM_GRACE_S
         for proc in alive:
             _wait(proc, deadline)
-        for proc in self.procs.values():
+        for proc in self.processes():
             if proc.poll() is None:
                 log.warning("pid %d did not stop: SIGKILL", proc.pid)
                 proc.kill()

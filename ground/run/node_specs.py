@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
+from comms.keys import COMMS_NODE, Keys, companion_node, pod_node, vehicle_node
 from comms.lockstep import Participant, Phase
 from comms.scenario import Scenario
 
@@ -24,8 +24,9 @@ class NodeSpec:
     name: str
     module: str
     args: tuple[str, ...]
-    build: Callable[[Keys], Participant] | None  # None: not a lockstep participant
+    build: Callable[[Keys], Participant] | None  # None: not a lockstep participant (or a pod)
     phases: frozenset[Phase] = frozenset()  # the phases it acts in (read without building)
+    members: tuple[str, ...] = ()  # a pod's: the nodes it hosts (`pods`)
 
 
 def node_specs(scn: Scenario) -> list[NodeSpec]:
@@ -62,6 +63,36 @@ def node_specs(scn: Scenario) -> list[NodeSpec]:
                 build=lambda keys, s=sysid: CompanionNode(scn, s, keys),
                 phases=CompanionNode.phases))
     return specs
+
+
+def pods(scn: Scenario, specs: list[NodeSpec]) -> list[NodeSpec]:
+    """The processes to start for ``specs``: with ``[run] pack = K`` > 1, the vehicles in pods
+    of up to K, and so the companions (not an external one), per host, in sysid order; the
+    channel (and external companions) a process each. K = 1: ``specs`` as they are."""
+    if scn.run.pack == 1:
+        return specs
+    out: list[NodeSpec] = []
+    groups: dict[tuple[str, str | None], list[NodeSpec]] = {}
+    for spec in specs:
+        packable = spec.module in ("vehicles.node", "controllers.node") \
+            and "--external" not in spec.args
+        if packable:
+            groups.setdefault((spec.module, scn.host_of(spec.name)), []).append(spec)
+        else:
+            out.append(spec)
+    for (module, _host), members in groups.items():
+        for i in range(0, len(members), scn.run.pack):
+            chunk = members[i:i + scn.run.pack]
+            if len(chunk) == 1:
+                out.append(chunk[0])
+                continue
+            sysids = [int(m.args[m.args.index("--sysid") + 1]) for m in chunk]
+            name = pod_node(chunk[0].name.split("-")[0], sysids)
+            flags = tuple(a for a in chunk[0].args[2:])  # what follows --sysid N: the same
+            args = (*(a for s in sysids for a in ("--sysid", str(s))), "--pod", name, *flags)
+            out.append(NodeSpec(name=name, module=module, args=args, build=None,
+                                phases=chunk[0].phases, members=tuple(m.name for m in chunk)))
+    return out
 
 
 def external_companion(scn: Scenario, sysid: int, keys: Keys, endpoint: str):

@@ -1,0 +1,97 @@
+"""Pods (``[run] pack``): several UAVs' nodes in one process give the run of one process each.
+
+Parity is byte for byte (truth.csv) against the unpacked run and the in-process runner,
+with a scripted kill of a vehicle and a freeze of a companion inside pods; supervision is
+per UAV: a pod process killed loses each of its members with its own event, and a member
+whose step raises ends alone while the pod's others fly on.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+
+import pytest
+
+from comms.scenario import load_scenario
+from ground.live.launcher import LiveRun
+from ground.start import launch, run_inprocess
+
+pytestmark = pytest.mark.integration
+
+SCRIPT = ("run.duration_s=5", "run.ack_timeout_s=1.0", "run.record=false",
+          "script=[{at_s=2.0, action='kill', sysids=[3]}, "
+          "{at_s=3.0, action='freeze', node='companion-4'}]", "expect=[]")
+
+
+def events(out) -> list[dict]:
+    return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+
+
+def lost(out) -> list[tuple]:
+    return [(e["kind"], e.get("node", e.get("sysid")), e["t_s"]) for e in events(out)
+            if e["kind"] in ("vehicle_lost", "node_lost", "node_crashed")]
+
+
+def test_packed_runs_give_the_unpacked_truth_with_a_kill_and_a_freeze_inside_pods(tmp_path):
+    """acda_network5 (five UAVs with companions): pack 3 puts vehicles 1-3 and 4-5 in two
+    pods, and so the companions; vehicle 3 (in the first) is killed at 2 s, companion 4
+    (in the second) frozen at 3 s. The same truth and the same losses as pack 1 and the
+    in-process runner; the pods' other members go on to the end."""
+    runs = {}
+    for pack in (1, 3):
+        scn = load_scenario("acda_network5", (*SCRIPT, f"run.pack={pack}"))
+        runs[pack] = launch(scn, tmp_path / f"pack{pack}", show_progress=False)
+        assert runs[pack].exit_code == 0, runs[pack].metrics
+    run_inprocess(load_scenario("acda_network5", SCRIPT), tmp_path / "inprocess")
+    truth = {d: (tmp_path / d / "truth.csv").read_bytes() for d in ("pack1", "pack3",
+                                                                    "inprocess")}
+    assert truth["pack3"] == truth["pack1"] == truth["inprocess"]
+    assert lost(tmp_path / "pack3") == lost(tmp_path / "pack1")
+    assert sorted(runs[3].lost) == ["companion-4", "vehicle-3"]
+    logs = tmp_path / "pack3" / "logs"
+    assert (logs / "pod-vehicle-1-3.log").exists() and (logs / "pod-companion-4-5.log").exists()
+    assert "vehicle-3 joined, in pod pod-vehicle-1-3" in (logs / "vehicle-3.log").read_text()
+    assert "signal kill" in (logs / "vehicle-3.log").read_text()  # in its own log only
+    assert "signal kill" not in (logs / "vehicle-1.log").read_text()
+    after = (logs / "companion-5.log").read_text()  # its pod's frozen member did not hold it
+    assert "companion-5 after 50 ticks" in after
+
+
+def test_a_killed_pod_process_loses_each_of_its_uavs_with_its_own_event(tmp_path):
+    scn = load_scenario("swarm_small", ("run.duration_s=4", "run.record=false", "expect=[]",
+                                        "run.pack=2"))
+    killed = {}
+
+    def on_tick(tick, children):
+        if tick == 10 and not killed:
+            pod = next(n for n in children.pods if n.startswith("pod-vehicle-1-"))
+            killed[pod] = children.pods[pod]
+            children.pods[pod].send_signal(signal.SIGKILL)
+
+    with LiveRun(scn, tmp_path / "o", show_progress=False, on_tick=on_tick) as run:
+        run.run_all()
+    (pod,) = killed
+    members = [f"vehicle-{s}" for s in (1, 2)]
+    assert pod == "pod-vehicle-1-2"
+    assert sorted(run.result.lost) == members
+    lost_events = [e for e in events(tmp_path / "o") if e["kind"] == "vehicle_lost"]
+    assert sorted(e["sysid"] for e in lost_events) == [1, 2]
+    assert all(e["t_s"] == pytest.approx(1.1) for e in lost_events)  # the next tick's
+    others = {s: m for s, m in run.result.metrics["vehicles"].items() if s not in ("1", "2")}
+    assert others and not any(m["lost"] for m in others.values())
+
+
+def test_a_member_whose_step_raises_ends_alone_and_the_run_names_it(tmp_path):
+    scn = load_scenario("acda_pair", (
+        "run.duration_s=3", "run.pack=2", "run.record=false", "expect=[]",
+        'vehicle.1.onboard.apps=["tests.helpers.apps:RaisesInStep"]'))
+    result = launch(scn, tmp_path / "o", show_progress=False)
+    assert result.exit_code == 1  # a crash fails the run, packed or not
+    crashed = [e for e in events(tmp_path / "o") if e["kind"] == "node_crashed"]
+    assert [e["node"] for e in crashed] == ["companion-1"]
+    assert "app tests.helpers.apps:RaisesInStep (app): step raised ZeroDivisionError" \
+        in crashed[0]["error"]
+    logs = tmp_path / "o" / "logs"
+    assert "companion-2 after 30 ticks" in (logs / "companion-2.log").read_text()
+    assert "ZeroDivisionError" not in (logs / "companion-2.log").read_text()
