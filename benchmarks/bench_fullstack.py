@@ -19,15 +19,19 @@ it runs ``swarmlink run``'s launcher in this process and prints
 per-neighbour reference companion (``SWARMLINK_COMPANION=reference``), and prints
 the ratio of the RTFs. ``--spawn-baseline N`` runs that size again right after,
 with one fresh interpreter per node (the way before the fork server).
-``--realtime N`` then runs N UAVs in realtime mode for ``--realtime-s`` (120 s)
+``--realtime N`` then runs N UAVs (at the last ``--pack``) in realtime mode for ``--realtime-s`` (120 s)
 and prints the late acks (a node that answered a phase's clock after its deadline)
 and the late ticks (those with any late ack); that run samples no PSS (the walk of
 every process's mappings held the master up for some 400 ms: four late ticks).
 Results also go to
 ``benchmarks/results/bench_fullstack.json``.
 
+``--pack 1,4,16`` runs each size once per pack (UAVs per process, ``[run] pack``) and
+prints each RTF as a multiple of the first's; ``--inprocess`` also runs each size in the
+in-process runner and prints the multi-process CPU per UAV-tick as a multiple of its.
+
     python benchmarks/bench_fullstack.py [--sizes 8,16,32,64] [--duration-s 30]
-        [--realtime 32] [--realtime-s 120]
+        [--realtime 32] [--realtime-s 120] [--pack 1,4,16] [--inprocess]
 """
 
 from __future__ import annotations
@@ -53,18 +57,22 @@ from comms.scenario import load_scenario  # noqa: E402
 from comms.scenario.generate import ring  # noqa: E402
 from controllers.variant import IMPLEMENTATION_ENV  # noqa: E402
 from ground.live import processes as children  # noqa: E402
-from ground.start import launch  # noqa: E402
+from ground.live.pods import PodMember  # noqa: E402
+from ground.start import launch, run_inprocess  # noqa: E402
 
 STAGE_LINE = re.compile(r"stage CPU per step: (.*)$")
 
 
 def kind_of(node: str) -> str:
+    """vehicle, companion, comms, recorder, launcher (a pod: its members' kind)."""
+    node = node.removeprefix("pod-")
     return node.split("-")[0] if "-" in node else node
 
 
-def scenario(n: int, duration_s: float, mode: str = "lockstep"):
+def scenario(n: int, duration_s: float, mode: str = "lockstep", pack: int = 1):
     doc = ring(n, duration_s=duration_s)
     doc["run"]["mode"] = mode
+    doc["run"]["pack"] = pack
     path = Path(tempfile.mkdtemp()) / f"ring{n}.toml"
     path.write_text(tomli_w.dumps(doc))
     return load_scenario(str(path))
@@ -102,14 +110,24 @@ def _peak_rss_mb(pid: int) -> float | None:
     return None
 
 
+def inprocess_cpu(n: int, duration_s: float) -> float:
+    """The in-process runner's CPU per UAV-tick (ms) on the same scenario, recording on
+    (every thread of this process, over the whole run: start-up included, which makes
+    it a little high)."""
+    scn = scenario(n, duration_s)
+    t0 = time.process_time()
+    run_inprocess(scn, Path(tempfile.mkdtemp()))
+    return (time.process_time() - t0) * 1e3 / (n * scn.run.ticks)
+
+
 def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "fork",
-            companion: str = "batched") -> dict:
+            companion: str = "batched", pack: int = 1) -> dict:
     """One run; CPU per tick per node kind over its middle half (ticks N/4 to 3N/4, from
     /proc: every thread of every process, Zenoh's included), PSS at its middle, peak RSS
     at 3N/4."""
     children.START_METHOD = start
     os.environ[IMPLEMENTATION_ENV] = companion  # the nodes inherit it
-    scn = scenario(n, duration_s, mode)
+    scn = scenario(n, duration_s, mode, pack)
     out = Path(tempfile.mkdtemp())
     ticks = int(round(duration_s / scn.run.dt_s))
     window = (ticks // 4, 3 * ticks // 4)
@@ -118,8 +136,10 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
     cpu_at: dict[int, dict[str, float]] = {}
     wall_at: dict[int, float] = {}
 
-    def pids(children) -> dict[str, int]:
-        return {**{name: proc.pid for name, proc in children.procs.items()},
+    def pids(children) -> dict[str, int]:  # per OS process: a pod once
+        return {**{name: proc.pid for name, proc in children.procs.items()
+                   if not isinstance(proc, PodMember)},
+                **{name: proc.pid for name, proc in children.pods.items()},
                 "launcher": os.getpid()}
 
     def on_tick(tick, children):
@@ -145,16 +165,17 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
     wall = time.monotonic() - t0
     m = res.metrics
     stages = read_stages(out / "logs")
-    cpu: dict[str, list[float]] = defaultdict(list)
+    cpu: dict[str, list[float]] = defaultdict(list)  # per kind: each process's ms a tick
     if len(cpu_at) == 2:
         a, b = cpu_at[window[0]], cpu_at[window[1]]
         for name in a.keys() & b.keys():
             cpu[kind_of(name)].append((b[name] - a[name]) / (window[1] - window[0]) * 1e3)
     late = m.get("late_acks", {})
-    return {"n": n, "mode": mode, "start": start, "companion": companion,
+    return {"n": n, "mode": mode, "start": start, "companion": companion, "pack": pack,
             "exit_code": res.exit_code, "ticks": m["ticks"],
             "real_time_factor": m["real_time_factor"], "startup_s": m["startup_s"],
             "wall_s": wall, "cpu_ms_per_tick": {k: statistics.mean(v) for k, v in cpu.items()},
+            "cpu_us_per_uav_tick": {k: sum(v) * 1e3 / n for k, v in cpu.items()},
             "cpu_ms_per_tick_total": sum(sum(v) for v in cpu.values()),
             "cpu_cores_busy": (sum(sum(v) for v in cpu.values()) * (window[1] - window[0])
                                / 1e3 / (wall_at[window[1]] - wall_at[window[0]])
@@ -170,7 +191,8 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
 def show(row: dict) -> None:
     cpu = ", ".join(f"{k} {v:.2f}" for k, v in sorted(row["cpu_ms_per_tick"].items()))
     mem = ", ".join(f"{k} {v:.0f}" for k, v in sorted(row["pss_mb_max"].items()))
-    print(f"N={row['n']:3d} {row['mode']} ({row['start']}, {row['companion']} companion): RTF "
+    print(f"N={row['n']:3d} pack {row['pack']} {row['mode']} ({row['start']}, "
+          f"{row['companion']} companion): RTF "
           f"{row['real_time_factor']:.2f}, start-up {row['startup_s']:.1f} s, "
           f"exit {row['exit_code']}, late acks "
           f"{sum(row['late_acks'].values())} (most of one node: "
@@ -180,6 +202,10 @@ def show(row: dict) -> None:
     print(f"      CPU ms/tick (mean per node of a kind): {cpu}; all nodes "
           f"{row['cpu_ms_per_tick_total']:.1f}"
           + ("" if busy is None else f", {busy:.2f} of this machine's cores busy"))
+    per_uav = row["cpu_us_per_uav_tick"]
+    print("      CPU us per UAV-tick (all processes of a kind / N): " + ", ".join(
+        f"{k} {v:.0f}" for k, v in sorted(per_uav.items()))
+        + f"; all {sum(per_uav.values()):.0f}")
     if row["companion_stages_ms"]:
         print("      companion stages ms/tick: " + ", ".join(
             f"{k} {v:.3f}" for k, v in row["companion_stages_ms"].items()))
@@ -199,11 +225,31 @@ def main() -> None:
                     help="also run this N with one fresh interpreter per node (0: none)")
     ap.add_argument("--reference-baseline", type=int, default=32,
                     help="also run this N with the per-neighbour reference companion (0: none)")
+    ap.add_argument("--pack", default="1",
+                    help="pack values to run each size with, e.g. 1,4,16 ([run] pack)")
+    ap.add_argument("--inprocess", action="store_true",
+                    help="also the in-process runner's CPU per UAV-tick at each size")
     args = ap.parse_args()
     rows = []
+    packs = [int(x) for x in args.pack.split(",")]
     for n in (int(x) for x in args.sizes.split(",")):
-        rows.append(run_one(n, args.duration_s))
-        show(rows[-1])
+        by_pack = {}
+        for pack in packs:
+            rows.append(run_one(n, args.duration_s, pack=pack))
+            show(rows[-1])
+            by_pack[pack] = rows[-1]
+        if len(packs) > 1:
+            base = by_pack[packs[0]]
+            print(f"      RTF against pack {packs[0]}: " + ", ".join(
+                f"pack {k} {r['real_time_factor'] / base['real_time_factor']:.2f}x"
+                for k, r in by_pack.items() if k != packs[0]))
+        if args.inprocess:
+            ms = inprocess_cpu(n, args.duration_s)
+            rows.append({"n": n, "mode": "inprocess", "cpu_ms_per_uav_tick": ms})
+            print(f"      in-process runner: {ms * 1e3:.0f} us per UAV-tick; multi-process "
+                  "/ in-process: " + ", ".join(
+                      f"pack {k} {sum(r['cpu_us_per_uav_tick'].values()) / (ms * 1e3):.2f}"
+                      for k, r in by_pack.items()), flush=True)
         if n == args.reference_baseline:  # back to back: what batching the companion saves
             rows.append(run_one(n, args.duration_s, companion="reference"))
             show(rows[-1])
@@ -213,7 +259,7 @@ def main() -> None:
             rows.append(run_one(n, args.duration_s, start="spawn"))
             show(rows[-1])
     if args.realtime:
-        rows.append(run_one(args.realtime, args.realtime_s, "realtime"))
+        rows.append(run_one(args.realtime, args.realtime_s, "realtime", pack=packs[-1]))
         show(rows[-1])
     out = ROOT / "benchmarks" / "results" / "bench_fullstack.json"
     out.parent.mkdir(exist_ok=True)
