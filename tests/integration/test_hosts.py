@@ -241,15 +241,17 @@ def test_an_agent_on_loopback_can_run_the_channel_and_a_vehicle(tmp_path):
     assert logs == ["comms.log", "companion-1.log", "vehicle-1.log"]
 
 
-def test_kill_and_freeze_reach_the_nodes_on_an_agent(tmp_path):
+@pytest.mark.parametrize("pack", [1, 2])
+def test_kill_and_freeze_reach_the_nodes_on_an_agent(tmp_path, pack):
     """A script's freeze and kill of vehicles an agent runs: the same losses, at the same
-    ticks and with the same reasons, and the same truth as the in-process runner."""
+    ticks and with the same reasons, and the same truth as the in-process runner; packed,
+    vehicles 3 and 4 are one pod on the agent, and each is lost alone."""
     from comms.scenario import parse_scenario
 
     port = free_loopback_port()
     raw = read_raw(resolve_path("swarm_small"))
     raw.pop("expect", None)
-    raw["run"].update(duration_s=8.0, ack_timeout_s=2.0)
+    raw["run"].update(duration_s=8.0, ack_timeout_s=2.0, pack=pack)
     raw["bus"] = {"listen": [f"tcp/127.0.0.1:{port}"]}
     raw["hosts"] = {"b": {"sysids": "3-4"}}
     raw["script"] = [{"at_s": 3.0, "action": "freeze", "sysids": [3]},
@@ -266,6 +268,10 @@ def test_kill_and_freeze_reach_the_nodes_on_an_agent(tmp_path):
     assert losses(tmp_path / "two") == losses(tmp_path / "one") == [
         (3.0, 3, "no ack within 2 s"), (5.0, 4, "process ended")]
     assert res.exit_code == 0
+    if pack == 2:  # each member's log beside its pod's, on the agent's host
+        logs = sorted(p.name for p in (tmp_path / "agent-logs").glob("*/*.log"))
+        assert logs == ["companion-3.log", "companion-4.log", "pod-companion-3-4.log",
+                        "pod-vehicle-3-4.log", "vehicle-3.log", "vehicle-4.log"]
     assert (tmp_path / "two" / "truth.csv").read_bytes() == \
         (tmp_path / "one" / "truth.csv").read_bytes()
 
