@@ -12,11 +12,17 @@ Cases: ``ring`` (UAV 1 of a 4-UAV ring: two neighbours, two antennas, ``mpcm_pi`
 
 ``--api-cost``: the cost of the onboard app API (issue 30) instead: the batched companion
 of this tree against the one of the commit before the API (the stage pipeline; checked
-out into a git worktree), on the same recorded inputs, in the same run, rounds
-alternating; each replays in a fresh process (the baseline's modules are its own), with
-the garbage collector's view frozen after start-up as the fork server leaves a node.
+out into a git worktree), on the same recorded inputs. Each side replays in a process of
+its own (the baseline's modules are its own), with the garbage collector's view frozen
+after start-up as the fork server leaves a node; the two run at once, one per CPU, a
+pass at a time, and swap CPUs each round; a tick's cost is its least over the passes.
+``--same``: this tree on both sides (A/A), the floor of what that can resolve here.
+``--instructions``: instead of timing, the instructions each side executes per tick
+(valgrind's cachegrind, PYTHONHASHSEED fixed): deterministic, so a difference of a
+fraction of a percent is resolved where this machine's timing is not.
 
-    python benchmarks/bench_companion.py [--rounds 3] [--duration-s 60] [--api-cost]
+    python benchmarks/bench_companion.py [--rounds 3] [--duration-s 60]
+        [--api-cost [--passes 10] [--same] [--instructions] [--case ring]]
 """
 
 from __future__ import annotations
@@ -107,7 +113,8 @@ def instructions(root: Path, blob: Path, k: int) -> int:
     return int(summary.split()[1])
 
 
-def api_cost(rounds: int, passes: int, duration_s: float, same: bool, count: bool) -> None:
+def api_cost(rounds: int, passes: int, duration_s: float, same: bool, count: bool,
+             only: str = "") -> None:
     """This tree's companion against the pre-API one, same inputs, at the same time.
 
     The two replays run at once, each pinned to one of this machine's two CPUs, a pass at
@@ -128,13 +135,15 @@ def api_cost(rounds: int, passes: int, duration_s: float, same: bool, count: boo
     sides = (("before the API", ROOT if same else base), ("apps", ROOT))
     try:
         for label, scn, sysid in cases(duration_s):
+            if only and only not in label:
+                continue
             steps = record_inputs(scn, [companion_node(sysid)])[companion_node(sysid)]
             blob = tmp / "steps.pkl"  # the scenario as its source: both versions read that
             blob.write_bytes(pickle.dumps((scn.source, (f"run.duration_s={duration_s}",),
                                            sysid, [
                 (s.tick, s.phase, s.t_s, s.inputs) for s in steps])))
             passes_of: dict[str, list[list[float]]] = defaultdict(list)  # side -> per pass
-            for r in range(rounds):
+            for r in range(0 if count else rounds):
                 procs = {impl: subprocess.Popen(
                     [sys.executable, "-c", _REPLAY, str(root), str(blob), str((k + r) % 2)],
                     cwd=root, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
@@ -151,6 +160,15 @@ def api_cost(rounds: int, passes: int, duration_s: float, same: bool, count: boo
                         p.stdin.close()
                         if p.wait() != 0:
                             raise SystemExit(f"a replay failed with exit {p.returncode}")
+            if count:  # the ticks past the first five: the difference of two counted runs
+                ir = {impl: (instructions(root, blob, len(steps))
+                             - instructions(root, blob, 5)) / (len(steps) - 5)
+                      for impl, root in sides}
+                print(f"{label}: instructions per tick (cachegrind): " + ", ".join(
+                    f"{impl} {v / 1e6:.3f} M" for impl, v in ir.items())
+                    + f"; apps / before the API {ir['apps'] / ir['before the API']:.4f}",
+                    flush=True)
+                continue
             # Noise here only ever adds time (another job, a stolen CPU), so a tick's least
             # cost over the passes is its cost; the first ticks are start-up.
             floor = {impl: statistics.fmean(min(c) for c in list(zip(*v, strict=True))[5:])
@@ -164,14 +182,6 @@ def api_cost(rounds: int, passes: int, duration_s: float, same: bool, count: boo
             print(f"{label}: apps / before the API {floor['apps'] / floor['before the API']:.3f}"
                   f" (per paired pass: median {statistics.median(pass_ratio):.3f}, "
                   f"10-90 % {q[0]:.3f}-{q[-1]:.3f})", flush=True)
-            if count:  # the ticks past the first five: the difference of two counted runs
-                ir = {impl: (instructions(root, blob, len(steps))
-                             - instructions(root, blob, 5)) / (len(steps) - 5)
-                      for impl, root in sides}
-                print(f"{label}: instructions per tick (cachegrind): " + ", ".join(
-                    f"{impl} {v / 1e6:.3f} M" for impl, v in ir.items())
-                    + f"; apps / before the API {ir['apps'] / ir['before the API']:.4f}",
-                    flush=True)
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT,
                        capture_output=True)
@@ -184,12 +194,15 @@ def main() -> None:
     ap.add_argument("--api-cost", action="store_true")
     ap.add_argument("--passes", type=int, default=10, help="--api-cost: paired passes a round")
     ap.add_argument("--instructions", action="store_true",
-                    help="--api-cost: also count instructions per tick under valgrind")
+                    help="--api-cost: count instructions per tick under valgrind instead "
+                         "of timing (deterministic; 5-10 min a case)")
+    ap.add_argument("--case", default="", help="only the cases whose name contains this")
     ap.add_argument("--same", action="store_true",
                     help="--api-cost: this tree on both sides (A/A: the method's floor)")
     args = ap.parse_args()
     if args.api_cost:
-        api_cost(args.rounds, args.passes, args.duration_s, args.same, args.instructions)
+        api_cost(args.rounds, args.passes, args.duration_s, args.same, args.instructions,
+                 args.case)
         return
     results = []
     for label, scn, sysid in cases(args.duration_s):
