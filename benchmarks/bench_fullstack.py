@@ -20,8 +20,9 @@ per-neighbour reference companion (``SWARMLINK_COMPANION=reference``), and print
 the ratio of the RTFs. ``--spawn-baseline N`` runs that size again right after,
 with one fresh interpreter per node (the way before the fork server).
 ``--realtime N`` then runs N UAVs (at the last ``--pack``) in realtime mode for
-``--realtime-s`` (120 s) and prints the late acks (a node that answered a phase's clock after its deadline)
-and the late ticks (those with any late ack); that run samples no PSS (the walk of
+``--realtime-s`` (120 s) and prints the late acks (a node that answered a phase's clock
+after its deadline) and the late ticks (those with any late ack); that run samples no
+PSS (the walk of
 every process's mappings held the master up for some 400 ms: four late ticks).
 Results also go to
 ``benchmarks/results/bench_fullstack.json``.
