@@ -24,7 +24,7 @@ demo: $(STAMP)
 # the unit and whole-scenario tests on both cores (pytest-xdist: single processes, no timing),
 # then the integration tests one at a time (each runs a multi-process swarm of its own)
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 tests/unit tests/scenarios
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup tests/unit tests/scenarios
 	$(BIN)/python -m pytest -q tests/integration
 
 test-slow: $(STAMP)

@@ -25,6 +25,9 @@ from ground.rerun.style import LINK_DOWN
 from ground.run.inprocess import PREFIX
 from ground.run.replay import record_inputs, replay
 
+# its tests share one module fixture: on one worker, so that it is made once
+pytestmark = pytest.mark.xdist_group("rerun_scene")
+
 
 @dataclass
 class Row:
@@ -64,7 +67,6 @@ class Logged:
 
     def set_time(self, *_args, **_kwargs) -> None:
         pass
-
 
 @pytest.fixture(scope="module")
 def payloads():
