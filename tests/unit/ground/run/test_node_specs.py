@@ -49,3 +49,26 @@ def test_shells_on_the_memory_bus_publish_what_the_in_process_run_does(name):
     run.run_all()
     assert len(on_bus) == len(in_process) > 0
     assert on_bus == in_process
+
+
+def test_pods_group_vehicles_and_companions_per_host_and_leave_the_rest_alone():
+    """pack 3 over acda_network5 with UAVs 4-5 on host b and UAV 2's companion external:
+    vehicles 1-3 and 4-5 (per host), companions 1, 3 (2 is the user's program) and 4-5;
+    the channel alone; pack 1 changes nothing."""
+    from ground.run.node_specs import pods
+
+    scn = load_scenario("acda_network5", (
+        "run.pack=3", 'bus.listen=["tcp/127.0.0.1:7447"]', 'hosts.b.sysids="4-5"',
+        'vehicle.2.companion.external="udp:127.0.0.1:14600"'))
+    got = {s.name: s.members for s in pods(scn, node_specs(scn))}
+    assert got == {"comms": (), "companion-2": (),
+                   "pod-vehicle-1-3": ("vehicle-1", "vehicle-2", "vehicle-3"),
+                   "pod-vehicle-4-5": ("vehicle-4", "vehicle-5"),
+                   "pod-companion-1-3": ("companion-1", "companion-3"),
+                   "pod-companion-4-5": ("companion-4", "companion-5")}
+    spec = next(s for s in pods(scn, node_specs(scn)) if s.name == "pod-vehicle-1-3")
+    assert spec.args == ("--sysid", "1", "--sysid", "2", "--sysid", "3", "--pod",
+                         "pod-vehicle-1-3", "--companion")
+    one = load_scenario("acda_network5")
+    specs = node_specs(one)
+    assert pods(one, specs) is specs
