@@ -154,8 +154,8 @@ class NodeShell:
             self.ended[name] = code
             self._plan()
             left = len(self.ended) < len(self.members)
+        self._report()  # before the token goes: the launcher reads the exit code it lost
         self.bus.drop_token(self.keys.alive(name))
-        self._report()
         if not left:
             self.stop.set()
 
@@ -437,6 +437,8 @@ def node_main(scenario_path: str, bus_json: str, build, after=None, *,
     for p in participants if after is not None else ():
         with member_log(p.name) if pod else contextlib.nullcontext():
             after(p)
-    if pod is None and shell.failure is not None:  # the log's last line: the launcher's
-        log.error("%s", shell.failure)
+    # each failure the last line of its log, where the launcher reads it
+    for name, error in shell.failures.items():
+        with member_log(name) if pod and name in shell.members else contextlib.nullcontext():
+            log.error("%s", error)
     return code

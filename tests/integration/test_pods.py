@@ -95,3 +95,26 @@ def test_a_member_whose_step_raises_ends_alone_and_the_run_names_it(tmp_path):
     logs = tmp_path / "o" / "logs"
     assert "companion-2 after 30 ticks" in (logs / "companion-2.log").read_text()
     assert "ZeroDivisionError" not in (logs / "companion-2.log").read_text()
+
+
+@pytest.mark.slow  # four runs of 32 UAVs: about a minute (make test-slow)
+def test_the_32_uav_ring_gives_one_truth_at_pack_1_4_and_16_and_in_process(tmp_path):
+    """The issue's parity case: the 32-UAV ring (two mpcm_pi antennas per UAV, fusion),
+    UAV 7 killed at 2 s, recording on."""
+    import tomli_w
+
+    from comms.scenario.generate import ring
+
+    doc = ring(32, duration_s=5.0)
+    doc["script"] = [{"at_s": 2.0, "action": "kill", "sysids": [7]}]
+    path = tmp_path / "ring32.toml"
+    path.write_text(tomli_w.dumps(doc))
+    for pack in (1, 4, 16):
+        res = launch(load_scenario(str(path), (f"run.pack={pack}",)), tmp_path / f"p{pack}",
+                     show_progress=False)
+        assert res.exit_code == 0 and res.lost == ["vehicle-7"], res.metrics
+    run_inprocess(load_scenario(str(path)), tmp_path / "inprocess")
+    truth = {d: (tmp_path / d / "truth.csv").read_bytes() for d in ("p1", "p4", "p16",
+                                                                    "inprocess")}
+    assert len(set(truth.values())) == 1
+    assert lost(tmp_path / "p16") == lost(tmp_path / "p1")
