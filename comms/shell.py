@@ -77,7 +77,7 @@ class NodeShell:
         self._puts: dict[str, dict[Phase, list]] = {}  # member -> phase -> (key, its put)
         self._acks: dict[str, object] = {}  # member -> its ack publisher
         self._status = None  # a pod's status publisher
-        self.ended: dict[str, int] = {}  # member -> exit code (0: killed by a signal, 1: failed)
+        self.ended: dict[str, int] = {}  # member -> its exit code (-SIGKILL: killed, 1: failed)
         self.frozen: set[str] = set()  # members stopped by a signal: never stepped again
         self.missing_inputs = 0
         self.failures: dict[str, str] = {}  # member -> the error its step raised

@@ -54,10 +54,9 @@ def host_nodes(scn: Scenario, name: str) -> list[str]:
 
 def host_pods(scn: Scenario, name: str) -> list[str]:
     """The pods (``[run] pack``) agent ``name`` runs: each may say its members' exits."""
-    from ground.run.node_specs import node_specs, pods
+    from ground.run.node_specs import host_of, node_specs, pods
 
-    return [p.name for p in pods(scn, node_specs(scn))
-            if p.members and scn.host_of(p.members[0]) == name]
+    return [p.name for p in pods(scn, node_specs(scn)) if p.members and host_of(scn, p) == name]
 
 
 def access_control(scn: Scenario, keys: Keys) -> dict:

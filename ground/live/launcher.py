@@ -36,7 +36,7 @@ from ground.live.clock import Master
 from ground.live.processes import SHUTDOWN_GRACE_S, Children
 from ground.live.progress import Progress
 from ground.record.outputs import write_text_atomic
-from ground.run.node_specs import PRELOAD, NodeSpec, node_specs, pods
+from ground.run.node_specs import PRELOAD, NodeSpec, host_of, node_specs, pods
 from ground.run.runner import Runner, RunResult, resolved_scenario
 
 log = logging.getLogger(__name__)
@@ -157,7 +157,7 @@ class LiveRun(Runner):
             also = (RECORDER_NODE,)
         self._start_agents(scenario_path)
         for spec in pods(scn, self.specs):
-            if scn.host_of(spec.members[0] if spec.members else spec.name) is None:
+            if host_of(scn, spec) is None:
                 self.children.spawn(spec, scenario_path, node_bus)
         missing = self.master.wait_joined(scn.run.join_timeout_s, self.children.first_failure,
                                           also)
@@ -195,8 +195,7 @@ class LiveRun(Runner):
         text = scenario_path.read_text()
         processes = pods(self.scn, self.specs)
         for host in self.scn.hosts:
-            specs = [s for s in processes
-                     if self.scn.host_of(s.members[0] if s.members else s.name) == host.name]
+            specs = [s for s in processes if host_of(self.scn, s) == host.name]
             link = AgentLink(self.bus, self.keys, host.name, specs, text, self.scn.bus.lease_s)
             self.agents.append(link)
         limit = self.scn.run.join_timeout_s

@@ -95,6 +95,11 @@ def pods(scn: Scenario, specs: list[NodeSpec]) -> list[NodeSpec]:
     return out
 
 
+def host_of(scn: Scenario, spec: NodeSpec) -> str | None:
+    """The ``[hosts]`` entry that runs ``spec`` (a pod: its members'), None for this host."""
+    return scn.host_of(spec.members[0] if spec.members else spec.name)
+
+
 def external_companion(scn: Scenario, sysid: int, keys: Keys, endpoint: str):
     """The participant that stands for the user's program, once the program has answered
     (within the join timeout: else a `ground.GroundError` naming the endpoint)."""
