@@ -100,14 +100,14 @@ for line in sys.stdin:  # one pass per line: the parent starts both sides' passe
 def instructions(root: Path, blob: Path, k: int) -> int:
     """Instructions (cachegrind's Ir) of building a node and stepping it through K ticks.
 
-    First once natively: a tree's compiled kernels are cached on first use (a fresh
-    worktree has none), and a compile inside one counted run and not the other would be
-    counted as its steps."""
+    First the same natively: a tree's compiled kernels are cached on first use (a fresh
+    worktree has none; some are first used many ticks in), and a compile inside one
+    counted run and not the other would be counted as its steps."""
     import subprocess
 
     env = {"PATH": "/usr/bin:/bin", "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1"}
-    subprocess.run([sys.executable, "-c", _REPLAY, str(root), str(blob), "count", "1"],
-                   cwd=root, check=True, capture_output=True, env=env)
+    subprocess.run([sys.executable, "-c", _REPLAY, str(root), str(blob), "count", str(k)],
+                   cwd=root, check=True, capture_output=True, env=env)  # some only compile late
     with tempfile.NamedTemporaryFile() as out:
         subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
                         f"--cachegrind-out-file={out.name}", sys.executable, "-c", _REPLAY,
