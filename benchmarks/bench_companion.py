@@ -105,7 +105,10 @@ def instructions(root: Path, blob: Path, k: int) -> int:
     counted run and not the other would be counted as its steps."""
     import subprocess
 
-    env = {"PATH": "/usr/bin:/bin", "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1"}
+    # numba keys its cache by the CPU it compiles for, and valgrind's CPU is not this one:
+    # a generic CPU for every run, so that the counted runs load what the native one made
+    env = {"PATH": "/usr/bin:/bin", "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1",
+           "NUMBA_CPU_NAME": "generic"}
     subprocess.run([sys.executable, "-c", _REPLAY, str(root), str(blob), "count", str(k)],
                    cwd=root, check=True, capture_output=True, env=env)  # some only compile late
     with tempfile.NamedTemporaryFile() as out:
