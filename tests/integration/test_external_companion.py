@@ -16,7 +16,7 @@ import pytest
 
 from comms.scenario import load_scenario
 from ground.live.launcher import LaunchError
-from ground.start import launch
+from ground.start import launch, run_inprocess
 
 pytestmark = pytest.mark.integration
 
@@ -56,10 +56,10 @@ def test_a_pymavlink_program_as_a_companion_in_lockstep(tmp_path):
     second, _ = run_with_program(tmp_path, "b")
     assert (tmp_path / "a" / "truth.csv").read_bytes() == \
         (tmp_path / "b" / "truth.csv").read_bytes()  # a program in lockstep: deterministic
-    builtin = launch(load_scenario("acda_pair", ("run.duration_s=12",
-                                                 "onboard.antenna_controller=gps_align")),
-                     tmp_path / "builtin", show_progress=False)
-    assert builtin.exit_code == 0
+    # the built-in in process: its plates are its multi-process run's (the parity tests)
+    run_inprocess(load_scenario("acda_pair", ("run.duration_s=12",
+                                              "onboard.antenna_controller=gps_align")),
+                  tmp_path / "builtin")
     ours, theirs = plate_headings(tmp_path / "a", 2), plate_headings(tmp_path / "builtin", 2)
     same = [abs(math.remainder(ours[k] - theirs[k], 2 * math.pi)) < math.radians(1.0)
             for k in theirs]
