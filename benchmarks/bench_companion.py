@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import statistics
 import sys
 import tempfile
@@ -208,6 +209,9 @@ def main() -> None:
     ap.add_argument("--same", action="store_true",
                     help="--api-cost: this tree on both sides (A/A: the method's floor)")
     args = ap.parse_args()
+    if args.instructions and shutil.which("valgrind") is None:
+        raise SystemExit("--instructions: expected valgrind on PATH (Debian: apt-get install "
+                         "valgrind), found none")
     if args.api_cost:
         api_cost(args.rounds, args.passes, args.duration_s, args.same, args.instructions,
                  args.case)
