@@ -1,7 +1,7 @@
 """Pods (``[run] pack``): several UAVs' nodes in one process give the run of one process each.
 
-Parity is byte for byte (truth.csv) against the unpacked run and the in-process runner,
-with a scripted kill of a vehicle and a freeze of a companion inside pods; supervision is
+Parity is byte for byte (truth.csv) against the in-process runner (which the unpacked run
+equals), with a scripted kill of a vehicle and a freeze of a companion inside pods; supervision is
 per UAV: a pod process killed loses each of its members with its own event, and a member
 whose step raises ends alone while the pod's others fly on.
 """
@@ -29,26 +29,26 @@ def events(out) -> list[dict]:
 
 
 def lost(out) -> list[tuple]:
-    return [(e["kind"], e.get("node", e.get("sysid")), e["t_s"]) for e in events(out)
-            if e["kind"] in ("vehicle_lost", "node_lost", "node_crashed")]
+    return [(e["kind"], e.get("node", e.get("sysid")), e["t_s"], e.get("reason"))
+            for e in events(out) if e["kind"] in ("vehicle_lost", "node_lost", "node_crashed")]
 
 
 def test_packed_runs_give_the_unpacked_truth_with_a_kill_and_a_freeze_inside_pods(tmp_path):
     """acda_network5 (five UAVs with companions): pack 3 puts vehicles 1-3 and 4-5 in two
     pods, and so the companions; vehicle 3 (in the first) is killed at 2 s, companion 4
-    (in the second) frozen at 3 s. The same truth and the same losses as pack 1 and the
-    in-process runner; the pods' other members go on to the end."""
-    runs = {}
-    for pack in (1, 3):
-        scn = load_scenario("acda_network5", (*SCRIPT, f"run.pack={pack}"))
-        runs[pack] = launch(scn, tmp_path / f"pack{pack}", show_progress=False)
-        assert runs[pack].exit_code == 0, runs[pack].metrics
+    (in the second) frozen at 3 s. The same truth and the same losses (times and
+    reasons) as the in-process runner, which the unpacked run equals (test_scripted, the
+    digests); the pods' other members go on to the end."""
+    res = launch(load_scenario("acda_network5", (*SCRIPT, "run.pack=3")), tmp_path / "pack3",
+                 show_progress=False)
+    assert res.exit_code == 0, res.metrics
     run_inprocess(load_scenario("acda_network5", SCRIPT), tmp_path / "inprocess")
-    truth = {d: (tmp_path / d / "truth.csv").read_bytes() for d in ("pack1", "pack3",
-                                                                    "inprocess")}
-    assert truth["pack3"] == truth["pack1"] == truth["inprocess"]
-    assert lost(tmp_path / "pack3") == lost(tmp_path / "pack1")
-    assert sorted(runs[3].lost) == ["companion-4", "vehicle-3"]
+    assert (tmp_path / "pack3" / "truth.csv").read_bytes() == \
+        (tmp_path / "inprocess" / "truth.csv").read_bytes()
+    assert lost(tmp_path / "pack3") == lost(tmp_path / "inprocess") == [
+        ("vehicle_lost", 3, 2.0, "process ended"),
+        ("node_lost", "companion-4", 3.0, "no ack within 1 s")]
+    assert sorted(res.lost) == ["companion-4", "vehicle-3"]
     logs = tmp_path / "pack3" / "logs"
     assert (logs / "pod-vehicle-1-3.log").exists() and (logs / "pod-companion-4-5.log").exists()
     assert "vehicle-3 joined, in pod pod-vehicle-1-3" in (logs / "vehicle-3.log").read_text()
@@ -97,7 +97,7 @@ def test_a_member_whose_step_raises_ends_alone_and_the_run_names_it(tmp_path):
     assert "ZeroDivisionError" not in (logs / "companion-2.log").read_text()
 
 
-@pytest.mark.slow  # four runs of 32 UAVs: about a minute (make test-slow)
+@pytest.mark.slow  # four runs of 32 UAVs: 27 s (make test-slow)
 def test_the_32_uav_ring_gives_one_truth_at_pack_1_4_and_16_and_in_process(tmp_path):
     """The issue's parity case: the 32-UAV ring (two mpcm_pi antennas per UAV, fusion),
     UAV 7 killed at 2 s, recording on."""
