@@ -251,7 +251,7 @@ def test_kill_and_freeze_reach_the_nodes_on_an_agent(tmp_path, pack):
     port = free_loopback_port()
     raw = read_raw(resolve_path("swarm_small"))
     raw.pop("expect", None)
-    raw["run"].update(duration_s=8.0, ack_timeout_s=2.0, pack=pack)
+    raw["run"].update(duration_s=6.0, ack_timeout_s=2.0, pack=pack)
     raw["bus"] = {"listen": [f"tcp/127.0.0.1:{port}"]}
     raw["hosts"] = {"b": {"sysids": "3-4"}}
     raw["script"] = [{"at_s": 3.0, "action": "freeze", "sysids": [3]},
