@@ -103,13 +103,36 @@ def encode_ack(tick: int, phase: Phase, step_us: int) -> bytes:
     return _ACK.pack(tick, phase, step_us)
 
 
+def encode_pod_ack(tick: int, phase: Phase, steps: list[tuple[str, int]]) -> bytes:
+    """A pod's one ack for the members it stepped: the node ack (its step time the sum),
+    then ``member=step_us`` for each, ``;``-separated (node names hold no ``;`` or ``=``)."""
+    return _ACK.pack(tick, phase, min(2**32 - 1, sum(us for _, us in steps))) + \
+        ";".join(f"{name}={us}" for name, us in steps).encode()
+
+
 def decode_ack(payload: bytes) -> tuple[int, Phase, int] | None:
     """(tick, phase, step_us) of an ack; a bare stamp (no step time) gives step_us 0."""
-    if len(payload) == _ACK.size:
-        tick, phase, step_us = _ACK.unpack(payload)
+    if len(payload) >= _ACK.size:
+        tick, phase, step_us = _ACK.unpack_from(payload)
         return tick, _PHASES[phase], step_us
     stamp = decode_stamp(payload)
     return None if stamp is None else (stamp[0], stamp[1], 0)
+
+
+def decode_acks(node: str, payload: bytes) -> tuple[int, Phase, list[tuple[str, int]]] | None:
+    """(tick, phase, [(node, step_us), ...]) of an ack on ``<prefix>/ack/<node>``: the node
+    itself, or a pod's members (`encode_pod_ack`); None for a payload that is neither."""
+    ack = decode_ack(payload)
+    if ack is None:
+        return None
+    if len(payload) <= _ACK.size:
+        return ack[0], ack[1], [(node, ack[2])]
+    try:
+        steps = [(name, int(us)) for name, _, us in (
+            item.partition("=") for item in payload[_ACK.size:].decode().split(";"))]
+    except (UnicodeDecodeError, ValueError):
+        return None
+    return ack[0], ack[1], steps
 
 
 def decode_stamp(attachment: bytes | None) -> tuple[int, Phase] | None:

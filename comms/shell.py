@@ -29,6 +29,7 @@ from comms.lockstep import (
     Participant,
     Phase,
     encode_ack,
+    encode_pod_ack,
     encode_stamp,
 )
 from comms.units import usec
@@ -40,7 +41,8 @@ class NodeShell:
     """Runs participants over a bus: clock in, inputs in, outputs and acks out.
 
     One participant is a node process (the default); several are a pod (``[run] pack``):
-    one process, one clock wake per phase, one inbox, each member with its own ack,
+    one process, one clock wake per phase, one inbox and one ack per phase (naming the
+    members it stepped, `comms.lockstep.encode_pod_ack`), each member with its own
     liveliness token, outputs and log (`member_log`). A pod also hears per-member
     signals on ``<prefix>/pod/<pod>/signal`` (a scripted kill or freeze ends or stops
     that member only; `ground.live.pods`) and says which members have ended, and how, on
@@ -75,7 +77,7 @@ class NodeShell:
         self._queue: list[ClockMessage] = []
         self._busy = False
         self._puts: dict[str, dict[Phase, list]] = {}  # member -> phase -> (key, its put)
-        self._acks: dict[str, object] = {}  # member -> its ack publisher
+        self._ack = None  # the ack publisher (a pod's acks for the members it stepped)
         self._status = None  # a pod's status publisher
         self.ended: dict[str, int] = {}  # member -> its exit code (-SIGKILL: killed, 1: failed)
         self.frozen: set[str] = set()  # members stopped by a signal: never stepped again
@@ -212,6 +214,7 @@ class NodeShell:
         if self.steps == 0:
             self._cpu_joined = time.process_time()
         stamp = encode_stamp(msg.tick, msg.phase)
+        stepped: list[tuple[str, int]] = []  # a pod's members that ack (one ack for all)
         for member in self.acting[msg.phase]:
             name = member.name
             if name in self.frozen or name in self.ended:
@@ -231,7 +234,11 @@ class NodeShell:
             self.step_s += took
             for key, put in self._puts[name][msg.phase]:
                 put(outputs.get(key, b""), stamp)
-            self._acks[name].put(encode_ack(msg.tick, msg.phase, min(2**32 - 1, usec(took))))
+            stepped.append((name, min(2**32 - 1, usec(took))))
+        if self.pod is None:
+            self._ack.put(encode_ack(msg.tick, msg.phase, stepped[0][1]))
+        elif stepped:
+            self._ack.put(encode_pod_ack(msg.tick, msg.phase, stepped))
         self.steps += 1
 
     def install_signal_handlers(self) -> None:
@@ -242,7 +249,7 @@ class NodeShell:
         for name, m in self.members.items():
             self._puts[name] = {phase: [(key, self.bus.publisher(key).put)
                                         for key in m.outputs.get(phase, ())] for phase in Phase}
-            self._acks[name] = self.bus.publisher(self.keys.ack(name))
+        self._ack = self.bus.publisher(self.keys.ack(self.name))  # a pod's: one for all
         for key in self.inputs:  # Inbox.add is short and never blocks: on Zenoh's thread
             self.bus.subscribe(key, self.inbox.add, direct=True)
         for phase in self.phases:  # its phases only (the stop comes on every phase's key)

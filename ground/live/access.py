@@ -13,7 +13,7 @@ message; it allows
   this host);
 * to a client whose certificate names agent ``a``: publishing (put, delete, liveliness
   tokens) only on ``a``'s agent keys, on the output, ack and alive keys of the nodes
-  assigned to ``a`` and on the status keys of its pods; subscribing and querying only
+  assigned to ``a`` and on the status and ack keys of its pods; subscribing and querying only
   within the run's prefix and ``a``'s own agent keys; and receiving what it subscribed to.
 
 A certificate whose name is no agent of the run gets nothing: it connects, but its
@@ -71,7 +71,7 @@ def access_control(scn: Scenario, keys: Keys) -> dict:
         publish = list(own)
         for node in host_nodes(scn, a):
             publish += [keys.ack(node), keys.alive(node), *node_output_keys(keys, node)]
-        publish += [keys.pod_status(pod) for pod in host_pods(scn, a)]
+        publish += [k for pod in host_pods(scn, a) for k in (keys.pod_status(pod), keys.ack(pod))]
         readable = [f"{keys.prefix}/**", f"{AGENTS_ROOT}/{a}/**"]
         rules += [{"id": f"{a}-publish", "permission": "allow", "flows": ["ingress"],
                    "messages": PUBLISH, "key_exprs": publish},

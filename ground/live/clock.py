@@ -20,7 +20,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 from comms.keys import Keys, node_of
-from comms.lockstep import MASTER_NODE, ClockMessage, Mode, Phase, decode_ack
+from comms.lockstep import MASTER_NODE, ClockMessage, Mode, Phase, decode_acks
 
 log = logging.getLogger(__name__)
 
@@ -91,16 +91,16 @@ class Master:
 
     # ------------------------------------------------------------------ callbacks
     def _on_ack(self, key: str, payload: bytes, _att: bytes | None) -> None:
-        stamp = decode_ack(payload)
-        if stamp is None:
+        ack = decode_acks(node_of(key), payload)  # a node's, or a pod's for its members
+        if ack is None:
             return
-        name = node_of(key)
-        key = (stamp[0], int(stamp[1]))
+        key = (ack[0], int(ack[1]))
         with self._lock:
             acked = self._acks[key]
-            acked.add(name)
-            if self._realtime:  # only realtime drops the silent ones by the clock
-                self._last_ack[name] = time.monotonic()
+            for name, _ in ack[2]:
+                acked.add(name)
+                if self._realtime:  # only realtime drops the silent ones by the clock
+                    self._last_ack[name] = time.monotonic()
             # wake the master only when the phase it waits for is complete
             if key == self._waiting_for and self._expected <= acked:
                 self._cv.notify_all()

@@ -45,7 +45,7 @@ from collections import deque
 
 from comms.bus import ZenohBus
 from comms.keys import RECORDER_NODE, companion_node, node_of, uav_of
-from comms.lockstep import MASTER_NODE, ClockMessage, decode_ack, decode_stamp
+from comms.lockstep import MASTER_NODE, ClockMessage, decode_acks, decode_stamp
 from comms.shell import process_start, stop_on_signals
 from ground.rerun.scene import RerunRecorder
 from ground.rerun.style import blueprint
@@ -97,9 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         recorder.onboard(uav_of(key)[0], payload)
 
     def on_ack(key: str, payload: bytes, _att: bytes | None) -> None:
-        ack = decode_ack(payload)
-        if ack is not None:
-            recorder.step_time(node_of(key), ack[0], ack[2])
+        ack = decode_acks(node_of(key), payload)  # a pod's: each member's step time
+        for name, step_us in ack[2] if ack is not None else ():
+            recorder.step_time(name, ack[0], step_us)
 
     def on_event(_key: str, payload: bytes, _att: bytes | None) -> None:
         recorder.event(json.loads(payload))

@@ -97,6 +97,20 @@ def test_a_member_whose_step_raises_ends_alone_and_the_run_names_it(tmp_path):
     assert "ZeroDivisionError" not in (logs / "companion-2.log").read_text()
 
 
+def test_a_pods_one_ack_gives_each_member_its_step_time_plot(tmp_path):
+    """A pod acks once a phase for its members (`comms.lockstep.encode_pod_ack`); the
+    recording still plots each member's step time, every tick."""
+    from tests.integration.test_recording import read_by_tick
+
+    res = launch(load_scenario("acda_pair", ("run.duration_s=2", "run.pack=2", "expect=[]")),
+                 tmp_path / "o", show_progress=False)
+    assert res.exit_code == 0, res.metrics
+    table = read_by_tick(tmp_path / "o" / "run.rrd")
+    for node in ("vehicle-1", "vehicle-2", "companion-1", "companion-2"):
+        column = table.column(f"/plots/nodes/{node}/step_ms:Scalars:scalars")
+        assert column.null_count == 0 and len(column) == res.metrics["ticks"], node
+
+
 @pytest.mark.slow  # four runs of 32 UAVs: 27 s (make test-slow)
 def test_the_32_uav_ring_gives_one_truth_at_pack_1_4_and_16_and_in_process(tmp_path):
     """The issue's parity case: the 32-UAV ring (two mpcm_pi antennas per UAV, fusion),

@@ -100,3 +100,16 @@ def test_the_stamps_awaited_follow_the_producers_phase_and_skip_lost_producers()
     assert shell._wanted(at._replace(lost=("p1",))) == {"early": None,
                                                         "late": (3, Phase.DECIDE), "gcs": None}
     assert shell._loose(at._replace(loose=(("gcs", 2), ("elsewhere", 1)))) == {"gcs": 2}
+
+
+def test_a_pods_ack_names_each_member_it_stepped_with_its_step_time():
+    from comms.lockstep import decode_acks, encode_ack, encode_pod_ack
+
+    payload = encode_pod_ack(7, Phase.DECIDE, [("companion-1", 900), ("companion-3", 1200)])
+    assert decode_acks("pod-companion-1-3", payload) == (
+        7, Phase.DECIDE, [("companion-1", 900), ("companion-3", 1200)])
+    assert decode_acks("vehicle-2", encode_ack(7, Phase.SENSE, 55)) == (
+        7, Phase.SENSE, [("vehicle-2", 55)])  # a node's own ack: itself
+    assert decode_acks("pod-x", encode_ack(7, Phase.SENSE, 0) + b"\xff\xfe") is None
+    assert decode_acks("pod-x", encode_ack(7, Phase.SENSE, 0) + b"a=b") is None
+    assert decode_acks("x", b"\x01") is None
