@@ -1,6 +1,7 @@
 """The router's access rules for pods on agents (`ground.live.access`): each agent's
 certificate may publish the status and acks of its own pods, and of no other (a forged
-status would end another host's UAVs, a forged ack hide a frozen one). The rules at work over TLS: tests/integration/test_access.py.
+status would end another host's UAVs, a forged ack hide a frozen one). The rules at work
+over TLS: tests/integration/test_access.py.
 """
 
 from __future__ import annotations
