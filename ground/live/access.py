@@ -53,7 +53,8 @@ def host_nodes(scn: Scenario, name: str) -> list[str]:
 
 
 def host_pods(scn: Scenario, name: str) -> list[str]:
-    """The pods (``[run] pack``) agent ``name`` runs: each may say its members' exits."""
+    """The pods (``[run] pack``) agent ``name`` runs: each acks for its members and says
+    which of them ended."""
     from ground.run.node_specs import host_of, node_specs, pods
 
     return [p.name for p in pods(scn, node_specs(scn)) if p.members and host_of(scn, p) == name]

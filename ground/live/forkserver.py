@@ -12,13 +12,13 @@ One process, one thread (forking a threaded process is unsafe): it waits with
 ``{"id": n, "module": ..., "argv": [...], "log": path, "node": name}`` (a pod's: its
 members' names), and on a wake-up pipe that SIGCHLD writes to. A request
 ``{"rehearse": scenario_path}`` (no answer) records the first ticks of the run for the
-nodes forked after it, which
-rehearse them before they join (`ground.live.rehearsal`). It answers on stdout, one
-JSON line each: ``{"id": n, "pid": pid}`` once a child is forked, ``{"pid": pid, "code": c}`` once
-it has exited and been reaped (``c`` as ``subprocess.Popen.returncode``: negative
-for the signal that ended it). At EOF on stdin (the launcher closed it, or died)
-it sends SIGTERM to the children still running, SIGKILL after 2 s, reaps them and
-exits; the launcher waits for it, so nothing is left behind, not even a zombie.
+nodes forked after it, which rehearse them before they join (`ground.live.rehearsal`).
+It answers on stdout, one JSON line each: ``{"id": n, "pid": pid}`` once a child is
+forked, ``{"pid": pid, "code": c}`` once it has exited and been reaped (``c`` as
+``subprocess.Popen.returncode``: negative for the signal that ended it). At EOF on
+stdin (the launcher closed it, or died) it sends SIGTERM to the children still running,
+SIGKILL after 2 s, reaps them and exits; the launcher waits for it, so nothing is left
+behind, not even a zombie.
 """
 
 from __future__ import annotations

@@ -88,7 +88,7 @@ def pods(scn: Scenario, specs: list[NodeSpec]) -> list[NodeSpec]:
                 continue
             sysids = [int(m.args[m.args.index("--sysid") + 1]) for m in chunk]
             name = pod_node(chunk[0].name.split("-")[0], sysids)
-            flags = tuple(a for a in chunk[0].args[2:])  # what follows --sysid N: the same
+            flags = chunk[0].args[2:]  # what follows "--sysid N": the same for every member
             args = (*(a for s in sysids for a in ("--sysid", str(s))), "--pod", name, *flags)
             out.append(NodeSpec(name=name, module=module, args=args, build=None,
                                 phases=chunk[0].phases, members=tuple(m.name for m in chunk)))
