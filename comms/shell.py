@@ -215,6 +215,7 @@ class NodeShell:
             self._cpu_joined = time.process_time()
         stamp = encode_stamp(msg.tick, msg.phase)
         stepped: list[tuple[str, int]] = []  # a pod's members that ack (one ack for all)
+        out: list[tuple] = []  # every member's outputs, published together after the steps
         for member in self.acting[msg.phase]:
             name = member.name
             if name in self.frozen or name in self.ended:
@@ -232,9 +233,10 @@ class NodeShell:
                     continue
             took = time.perf_counter() - started
             self.step_s += took
-            for key, put in self._puts[name][msg.phase]:
-                put(outputs.get(key, b""), stamp)
+            out += [(put, outputs.get(key, b"")) for key, put in self._puts[name][msg.phase]]
             stepped.append((name, min(2**32 - 1, usec(took))))
+        for put, payload in out:  # in one burst: Zenoh batches what is queued together
+            put(payload, stamp)
         if self.pod is None:
             self._ack.put(encode_ack(msg.tick, msg.phase, stepped[0][1]))
         elif stepped:
