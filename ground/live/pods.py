@@ -29,7 +29,7 @@ from comms.keys import Keys
 
 log = logging.getLogger(__name__)
 
-CONFIRM_S = 10.0  # a pod answers a member's signal in milliseconds; this is for a stuck one
+CONFIRM_S = 10.0  # a pod answers a member's signal in milliseconds; this is for a stopped one
 
 
 class PodLink:
@@ -37,6 +37,7 @@ class PodLink:
 
     def __init__(self, bus, keys: Keys, name: str, proc) -> None:
         self.name, self.proc = name, proc
+        self.confirm_s = CONFIRM_S
         self.cv = threading.Condition()
         self.ended: dict[str, int] = {}
         self.frozen: set[str] = set()
@@ -61,12 +62,14 @@ class PodLink:
         self._signal.put(json.dumps({"node": member, "signal": what}).encode())
         done = (lambda: member in self.ended) if what == "kill" else \
             (lambda: member in self.frozen)
-        deadline = time.monotonic() + CONFIRM_S
+        deadline = time.monotonic() + self.confirm_s
         with self.cv:
             while not done() and self.proc.poll() is None:
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"pod {self.name} did not confirm {what} of {member} "
-                                       f"within {CONFIRM_S:g} s")
+                if time.monotonic() > deadline:  # the pod itself stopped or stuck: its
+                    log.error("pod %s did not confirm %s of %s within %g s; the clock will "
+                              "lose what stops acking", self.name, what, member,
+                              self.confirm_s)
+                    return  # members are lost by the ack timeout, as a stopped process's
                 self.cv.wait(0.01)  # the pod's exit comes from another thread, unsignalled
 
 

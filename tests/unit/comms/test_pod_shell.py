@@ -130,3 +130,13 @@ def test_a_member_whose_step_raises_ends_with_code_1_and_the_pod_goes_on():
     assert shell.failures == {a.name: "builtins.ValueError: bad tick"}
     assert KEYS.alive(a.name) not in bus.tokens and KEYS.alive(b.name) in bus.tokens
     assert shell.steps == scn.run.ticks  # the other member stepped every tick
+
+
+def test_a_signal_a_stopped_pod_never_confirms_is_logged_and_the_run_goes_on(caplog):
+    """A pod process stopped as a whole (SIGSTOP from outside) cannot confirm a member's kill:
+    the launcher says so and goes on (the clock loses the members by their ack timeout)."""
+    link = PodLink(MemoryBus(), KEYS, "pod-vehicle-1-2", Running())  # nobody answers
+    link.confirm_s = 0.05
+    PodMember(link, vehicle_node(1)).send_signal(signal.SIGKILL)
+    assert "pod pod-vehicle-1-2 did not confirm kill of vehicle-1 within 0.05 s" in caplog.text
+    assert PodMember(link, vehicle_node(1)).poll() is None
