@@ -123,10 +123,6 @@ class Keys:
     def pod_status(self, pod: str) -> str:
         return f"{self.prefix}/pod/{pod}/status"
 
-    @property
-    def pod_status_all(self) -> str:
-        return f"{self.prefix}/pod/*/status"
-
     def pod_signal(self, pod: str) -> str:
         return f"{self.prefix}/pod/{pod}/signal"
 

@@ -23,8 +23,6 @@ KEYS = Keys("mem")
 class Running:
     """A pod process that has not exited (what `PodLink` polls)."""
 
-    pid = 0
-
     def poll(self):
         return None
 
