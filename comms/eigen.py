@@ -125,7 +125,9 @@ def _elmhes(a: list[list[float]], n: int) -> None:
                         a[j][m] += y * a[j][i]
 
 
-def _hqr(a: list[list[float]], n: int, max_iterations: int = 60):
+def _hqr(a: list[list[float]], n: int, max_iterations: int | None = None):
+    if max_iterations is None:  # per eigenvalue; clusters near one value need many
+        max_iterations = max(60, 30 * n)  # (the sampled formation loop at dt = 1 ms: 300)
     wr, wi = [0.0] * (n + 1), [0.0] * (n + 1)
     anorm = sum(abs(a[i][j]) for i in range(1, n + 1) for j in range(max(i - 1, 1), n + 1))
     nn, t = n, 0.0

@@ -14,6 +14,7 @@ MOBILITY = 1
 GPS = 2
 CHANNEL = 3
 ONBOARD = 4
+GPS_VELOCITY = 5  # the receiver's Doppler velocity noise (its own stream: the fixes keep theirs)
 
 
 def stream(seed: int, sysid: int, purpose: int) -> np.random.Generator:

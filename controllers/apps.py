@@ -32,6 +32,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from comms.dialect import swarmlink as mav
 from comms.scenario import Scenario
 from controllers.companion_wire import Heard, OwnTelemetry
 from controllers.sense_avoid import Command
@@ -106,6 +107,9 @@ class AppInput:
     neighbours: Mapping[int, NeighbourEstimate]  # the estimator's, this tick
     rssi_models: Mapping[int, RssiModel]  # learned per antenna (peer), latest
     avoiding: bool  # the avoidance app is steering this tick (it has the right of way)
+    # the velocity setpoint (east, north) this companion sent at the previous tick, if any:
+    # the flight controller flew it since (it takes a setpoint at once)
+    commanded_velocity: tuple[float, float] | None = None
 
 
 @dataclass(slots=True)
@@ -119,7 +123,9 @@ class AppOutput:
     ``rssi_models``: learned models by peer, for the estimator's next step; ``values``:
     named numbers for the recording (NAMED_VALUE_FLOAT, names up to 10 characters);
     ``text``: lines for the recording (STATUSTEXT); ``messages``: MAVLink messages of the
-    dialect for the recording."""
+    dialect for the recording; ``over_air``: MAVLink messages sent over the radio to
+    whichever neighbours receive them (through the directional channel, like every other
+    frame): a NAMED_VALUE_FLOAT reaches their apps as ``heard[sysid].named``."""
 
     plate_headings: dict[int, float] = field(default_factory=dict)
     velocity_setpoint: tuple[float, float] | None = None
@@ -131,6 +137,7 @@ class AppOutput:
     values: dict[str, float] = field(default_factory=dict)
     text: list[str] = field(default_factory=list)
     messages: list[Any] = field(default_factory=list)
+    over_air: list[Any] = field(default_factory=list)
 
 
 class App(Protocol):
@@ -167,6 +174,10 @@ def check_output(name: str, out: Any, plates: Mapping[int, int]) -> AppOutput:
         if not (isinstance(key, str) and 0 < len(key.encode()) <= 10 and _finite(value)):
             raise AppError(f"app {name}: values: expected names of 1-10 bytes with finite "
                            f"numbers, found {key!r}: {value!r}")
+    for m in out.over_air:
+        if not isinstance(m, mav.MAVLink_message):
+            raise AppError(f"app {name}: over_air: expected MAVLink messages, found "
+                           f"{type(m).__name__}")
     if not all(isinstance(t, str) for t in out.text):
         raise AppError(f"app {name}: text: expected strings, found {out.text!r:.60}")
     return out

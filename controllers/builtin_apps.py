@@ -16,13 +16,16 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Mapping
 
+from comms.dialect import swarmlink as mav
 from comms.scenario import ANTENNA_CONTROLLERS, AVOIDANCE, ESTIMATORS
+from comms.units import msec32
 from controllers import companion_wire as wire
 from controllers.antenna import AntennaControl
 from controllers.apps import AppContext, AppInput, AppOutput, Navigation, NeighbourEstimate
-from controllers.formation import AgentState, FollowerControl
+from controllers.formation import FRAME_HEADING, FRAME_RATE, AgentState, FollowerControl
 from controllers.sense_avoid import SenseAndAvoid
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
 
@@ -68,7 +71,7 @@ class Estimator:
             if self._models.get(peer) is not model:
                 est.set_rssi_model(model, peer)
                 self._models[peer] = model
-        est.own_step(inp.own.inputs(t_s))
+        est.own_step(dataclasses.replace(inp.own.inputs(t_s), flown_xy=inp.commanded_velocity))
         out = [wire.estimate_message(t_s, self.sysid, est.own.x, est.own.P, est.own_gps, 0.0,
                                      ESTIMATOR_CODES["own"])]
         if self.batched:
@@ -137,11 +140,34 @@ class Formation:
             return AppOutput()
         x = inp.navigation.x
         own = AgentState(float(x[0]), float(x[1]), *self.own_velocity)
-        states = {peer: AgentState.from_estimate(nb.x_reported, inp.t_s - nb.t_s)
-                  for peer in self.law.hears if (nb := inp.neighbours.get(peer)) is not None}
+        states = {}
+        for peer in self.law.hears:
+            nb = inp.neighbours.get(peer)
+            if nb is None:
+                continue
+            x = nb.x_reported
+            h = inp.heard.get(peer)
+            if h is not None and h.gps_velocity_xy is not None and h.gps_time_s == nb.t_s:
+                # the relayed fix's Doppler velocity, at the estimate's time: measured, where
+                # the filter's is inferred from positions (a follower flies what it is told)
+                vx, vy = h.gps_velocity_xy
+                x = (x[0], x[1], math.atan2(vy, vx), math.hypot(vx, vy), x[4])
+            states[peer] = AgentState.from_estimate(x, inp.t_s - nb.t_s)
         reports = {p for p, h in inp.heard.items() if h.gps_xy is not None}
-        sp = self.law.step(own, reports, states)
-        return AppOutput(velocity_setpoint=(sp.vx_mps, sp.vy_mps))
+        shared = {}
+        for peer, h in inp.heard.items():
+            if FRAME_HEADING in h.named and FRAME_RATE in h.named:
+                (heading, t_frame), (rate, _) = h.named[FRAME_HEADING], h.named[FRAME_RATE]
+                shared[peer] = (heading, rate, inp.t_s - t_frame)
+        sp = self.law.step(own, reports, states, shared)
+        air = []
+        if self.law.leader_frame:  # the frame, for the followers that hear this one
+            ms = msec32(inp.t_s)
+            air = [mav.MAVLink_named_value_float_message(ms, FRAME_HEADING.encode(),
+                                                         self.law.frame[0]),
+                   mav.MAVLink_named_value_float_message(ms, FRAME_RATE.encode(),
+                                                         self.law.frame[1])]
+        return AppOutput(velocity_setpoint=(sp.vx_mps, sp.vy_mps), over_air=air)
 
 
 class AntennaController:

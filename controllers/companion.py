@@ -60,10 +60,12 @@ class Tick:
 @dataclass
 class Emitted:
     """What the apps sent: ``commands`` to the flight controller (``fc/rx``, signed by the
-    companion), ``reports`` for the recorder (``onboard``); packed MAVLink frames."""
+    companion), ``reports`` for the recorder (``onboard``), ``radio`` over the air
+    (``radio/tx``); packed MAVLink frames."""
 
     commands: list[bytes] = field(default_factory=list)
     reports: list[bytes] = field(default_factory=list)
+    radio: list[bytes] = field(default_factory=list)
 
 
 class _LogLines:
@@ -106,6 +108,7 @@ class Companion:
         self._stdout = {p.spec.name: _LogLines(p.spec.name) for p, _ in self.apps
                         if not p.spec.builtin}
         self.rssi_models: dict = {}  # learned per peer, the latest any app returned
+        self.sent_velocity: tuple[float, float] | None = None  # the last tick's setpoint
         self._unacked_warned = False
         self.stepping: tuple[str, float, int] | None = None  # (app, since, tick) while stepping
         self.timing = Stages()
@@ -129,10 +132,11 @@ class Companion:
         out = Emitted()
         navigation, neighbours, avoiding = None, MappingProxyType({}), False
         models = MappingProxyType(self.rssi_models)
+        commanded, self.sent_velocity = self.sent_velocity, None
         for placed, app in self.apps:
             spec = placed.spec
             inp = AppInput(tick.tick, tick.t_s, tick.own, tick.radio.heard, tick.radio.traffic,
-                           navigation, neighbours, models, avoiding)
+                           navigation, neighbours, models, avoiding, commanded)
             with self.timing(spec.slot if spec.slot != "app" else spec.name):
                 result = self._step(spec, app, inp)
                 if not spec.builtin:  # what a user's app returns is checked at the boundary
@@ -182,14 +186,19 @@ class Companion:
         pack, sysid = self.encoder.pack, self.sysid
         if result.avoidance is not None:
             out.commands.append(pack(wire.avoidance_command(sysid, result.avoidance, t_s)))
+            cmd = result.avoidance
+            self.sent_velocity = (cmd.vx_east_mps, cmd.vy_north_mps) \
+                if cmd.kind == "velocity" else None  # a hold or resume flies no setpoint
         if result.velocity_setpoint is not None:
             vx, vy = result.velocity_setpoint
             out.commands.append(pack(wire.velocity_setpoint(sysid, vx, vy, t_s)))
+            self.sent_velocity = (float(vx), float(vy))
         if result.plate_headings:
             for plate, heading in result.plate_headings.items():
                 out.commands.append(pack(wire.plate_command(sysid, plate, heading)))
             self._count_gimbal(len(result.plate_headings))
         out.reports += [pack(m) for m in result.messages]
+        out.radio += [pack(m) for m in result.over_air]
         for name, value in result.values.items():
             out.reports.append(pack(mav.MAVLink_named_value_float_message(
                 msec32(t_s), name.encode(), float(value))))

@@ -25,11 +25,14 @@ from estimators.onboard import OwnInputs
 RELAYED = frozenset((mav.MAVLINK_MSG_ID_GPS_RAW_INT, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
 #: the message ids whose fields the companion reads (`comms.codec.views`); of the others it
 #: counts the frames (a neighbour's) or relays them
+UINT16_MAX = 65535  # MAVLink's "unknown" for GPS_RAW_INT's vel and cog
+
 READ_IDS = frozenset((
     mav.MAVLINK_MSG_ID_GPS_RAW_INT, mav.MAVLINK_MSG_ID_ATTITUDE,
     mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mav.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS,
     mav.MAVLINK_MSG_ID_COMMAND_ACK, mav.MAVLINK_MSG_ID_LINK_RSSI,
-    mav.MAVLINK_MSG_ID_LINK_REMOTE_RSSI, mav.MAVLINK_MSG_ID_ADSB_VEHICLE))
+    mav.MAVLINK_MSG_ID_LINK_REMOTE_RSSI, mav.MAVLINK_MSG_ID_ADSB_VEHICLE,
+    mav.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT))
 
 
 def enu_of(home: Home, lat_e7: int, lon_e7: int, alt_mm: int) -> tuple[float, float, float]:
@@ -85,6 +88,10 @@ class Heard:
     gps_xy: tuple[float, float] | None = None
     gps_time_s: float | None = None
     altitude_m: float | None = None
+    gps_velocity_xy: tuple[float, float] | None = None  # the fix's Doppler velocity (E, N)
+    # NAMED_VALUE_FLOATs its apps sent over the air (AppOutput.over_air): name -> (value,
+    # the time the sender stamped it)
+    named: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 @dataclass
@@ -163,6 +170,14 @@ def read_radio(frames: Iterable[Frame], own_sysid: int, home: Home,
             x, y, z = enu_of(home, msg.lat, msg.lon, msg.alt)
             h = out.heard.setdefault(src, Heard())
             h.gps_xy, h.gps_time_s, h.altitude_m = (x, y), seconds(msg.time_usec), z
+            if msg.vel != UINT16_MAX:  # a course is unknown (UINT16_MAX) at a standstill
+                cog = 0.0 if msg.cog == UINT16_MAX else math.radians(msg.cog * 0.01)
+                speed = msg.vel * 0.01
+                h.gps_velocity_xy = (speed * math.sin(cog), speed * math.cos(cog))
+        elif kind == mav.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
+            name = bytes(msg.name).split(b"\0", 1)[0].decode(errors="replace")
+            out.heard.setdefault(src, Heard()).named[name] = (float(msg.value),
+                                                             msg.time_boot_ms * 1e-3)
     return out
 
 

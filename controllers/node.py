@@ -72,7 +72,7 @@ class CompanionNode:
         out = self.onboard.step(Tick(tick, t_s, own, radio))
         self.ticks += 1
         return {self.keys.fc_rx(self.sysid): b"".join(out.commands),
-                self.keys.radio_tx(self.sysid): b"".join(relay),
+                self.keys.radio_tx(self.sysid): b"".join(relay + out.radio),
                 self.keys.onboard(self.sysid): b"".join(out.reports)}
 
     def _read_own(self, payload: bytes) -> tuple[OwnTelemetry, list[bytes]]:

@@ -1,10 +1,17 @@
-"""The continuous algebraic Riccati equation and the LQR gain, in a fixed order (docs/models.md
-8.1 and section 10): what the formation's followers fly with is the same on every machine.
+"""The algebraic Riccati equations and the LQR gains, in a fixed order (docs/models.md 8.1,
+8.4 and section 10): what the formation's followers fly with is the same on every machine.
+
+Continuous (`lqr_gain`, `care`):
 
     A^T P + P A + Q - P B R^-1 B^T P = 0,     K = R^-1 B^T P
 
-solved by the matrix sign function of the Hamiltonian (`care`), every product and
-solve `comms.smallmat`'s; scipy's ``solve_continuous_are`` (LAPACK) agrees to 1e-9
+solved by the matrix sign function of the Hamiltonian. Discrete (`dlqr_gain`, `dare`),
+for the plant as the companion samples it, x+ = A x + B u:
+
+    P = A^T P A - A^T P B (R + B^T P B)^-1 B^T P A + Q,     K = (R + B^T P B)^-1 B^T P A
+
+solved by structure-preserving doubling. Every product and solve is `comms.smallmat`'s;
+scipy's ``solve_continuous_are`` and ``solve_discrete_are`` (LAPACK) agree to 1e-9
 (tested) but not to the bit across CPUs.
 """
 
@@ -34,6 +41,80 @@ def lqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray,
     r_inv_bt = np.stack([smallmat.cho_solve(r_chol, col) for col in b], axis=1)  # R^-1 B^T
     p = care(a, smallmat.matmul(b, r_inv_bt), q)
     return smallmat.matmul(r_inv_bt, p), p
+
+
+def dlqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray,
+              r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """K = (R + B^T P B)^-1 B^T P A and P, from the discrete algebraic Riccati equation of
+    x+ = A x + B u with the stage cost x^T Q x + u^T R u (u = -K x is optimal)."""
+    a, b, q, r = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (a, b, q, r))
+    n, m = b.shape
+    for name, mat, shape in (("A", a, (n, n)), ("Q", q, (n, n)), ("R", r, (m, m))):
+        if mat.shape != shape:
+            raise CooperativeError(f"dlqr_gain: expected {name} of shape {shape} (B is "
+                                   f"{b.shape}), found {mat.shape}")
+    _check_weights(q, r)
+    r_chol = smallmat.cholesky(0.5 * (r + r.T))
+    r_inv_bt = np.stack([smallmat.cho_solve(r_chol, col) for col in b], axis=1)  # R^-1 B^T
+    p = dare(a, smallmat.matmul(b, r_inv_bt), q)
+    bt_p = smallmat.matmul(np.ascontiguousarray(b.T), p)
+    s = r + smallmat.matmul(bt_p, b)
+    s_chol = smallmat.cholesky(0.5 * (s + s.T))
+    bt_p_a = smallmat.matmul(bt_p, a)
+    k = np.stack([smallmat.cho_solve(s_chol, col) for col in bt_p_a.T], axis=1)
+    return k, p
+
+
+def dare(a: np.ndarray, g: np.ndarray, q: np.ndarray, *, tol: float = 1e-14,
+         max_iterations: int = 100) -> np.ndarray:
+    """The stabilising P of P = A^T P (I + G P)^-1 A + Q (G = B R^-1 B^T: the DARE of
+    `dlqr_gain` by the matrix inversion lemma), by structure-preserving doubling (Chu, Fan,
+    Lin and Wang 2004): from A_0 = A, G_0 = G, H_0 = Q,
+
+        W = I + G_k H_k,   A_k+1 = A_k W^-1 A_k,   G_k+1 = G_k + A_k W^-1 G_k A_k^T,
+        H_k+1 = H_k + A_k^T H_k W^-1 A_k,
+
+    H_k converges quadratically to P when (A, B) is stabilisable and (A, Q) detectable
+    (A_k = (A - B K)^(2^k) goes to 0). Only products and LU solves: `comms.smallmat`'s
+    fixed order, as `care`."""
+    n = a.shape[0]
+    eye = np.eye(n)
+    ak, gk, hk = a.copy(), g.copy(), q.copy()
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # diverging: judged below
+            for _ in range(max_iterations):
+                f, order, _sign = smallmat.lu(eye + smallmat.matmul(gk, hk))
+                w_inv_a = np.stack([smallmat.lu_solve(f, order, col) for col in ak.T], axis=1)
+                w_inv_g = np.stack([smallmat.lu_solve(f, order, col) for col in gk.T], axis=1)
+                nxt_h = hk + smallmat.matmul(smallmat.matmul(np.ascontiguousarray(ak.T), hk),
+                                             w_inv_a)
+                gk = gk + smallmat.matmul(smallmat.matmul(ak, w_inv_g), np.ascontiguousarray(ak.T))
+                ak = smallmat.matmul(ak, w_inv_a)
+                change = np.abs(nxt_h - hk).sum(axis=0).max()
+                hk = nxt_h
+                if change <= tol * np.abs(hk).sum(axis=0).max():
+                    break
+            else:
+                raise np.linalg.LinAlgError("the doubling iteration did not converge")
+    except (np.linalg.LinAlgError, ZeroDivisionError, OverflowError) as exc:
+        raise CooperativeError(f"dlqr_gain: expected (A, B) stabilisable and (A, Q) "
+                               f"detectable, found no stabilising Riccati solution ({exc})"
+                               ) from None
+    p = 0.5 * (hk + hk.T)
+    f, order, _sign = smallmat.lu(eye + smallmat.matmul(g, p))
+    closed = np.stack([smallmat.lu_solve(f, order, col) for col in a.T], axis=1)
+    residual = smallmat.matmul(smallmat.matmul(np.ascontiguousarray(a.T), p), closed) + q - p
+    scale = max(1.0, float(np.abs(q).max()), float(np.abs(p).max()))
+    if (not np.isfinite(p).all() or not _schur(closed)
+            or np.abs(residual).max() > 1e-8 * scale):
+        raise CooperativeError("dlqr_gain: expected (A, B) stabilisable and (A, Q) "
+                               "detectable, found no stabilising Riccati solution")
+    return p
+
+
+def _schur(m: np.ndarray) -> bool:
+    """Every eigenvalue of m inside the unit circle (a check, as `_hurwitz`)."""
+    return bool(np.abs(np.linalg.eigvals(m)).max() < 1)
 
 
 def _check_weights(q: np.ndarray, r: np.ndarray) -> None:

@@ -87,7 +87,7 @@ class ManeuverPrior:
     def from_mobility(cls, cfg: Mobility) -> ManeuverPrior | None:
         """The scenario's declared model; None for models without a switching prior."""
         if cfg.model == "smooth_turn":
-            return cls(cfg.speed_min_mps, cfg.speed_max_mps, 0.0,
+            return cls(cfg.speed_min_mps, cfg.speed_max_mps, cfg.curvature_mean_per_m,
                        cfg.curvature_sigma_per_m**2, cfg.mean_hold_s)
         if cfg.model == "hold":
             return cls(0.0, 0.0, 0.0, 0.0, math.inf)

@@ -51,6 +51,9 @@ class OwnInputs:
     turn_rate_rps: float
     plate_yaw_rad: dict[int, float] = field(default_factory=dict)  # peer -> yaw rel. body, CCW
     altitude_m: float | None = None
+    # the velocity setpoint (east, north) this companion sent at t_k-1: the flight controller
+    # takes one at once, so it, not the maneuver reported at t_k-1, was flown since
+    flown_xy: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -122,7 +125,12 @@ class OnboardEstimators:
     # ------------------------------------------------------------------ own
     def own_step(self, inputs: OwnInputs) -> None:
         if self.own_t_s is not None:
-            self.own.predict(*self._own_maneuver)
+            if inputs.flown_xy is not None:
+                vx, vy = inputs.flown_xy
+                speed = math.hypot(vx, vy)
+                self.own.predict(speed, 0.0, math.atan2(vy, vx) if speed > 0.0 else None)
+            else:
+                self.own.predict(*self._own_maneuver)
         self.own.update(self._nearest_image(inputs.gps_xy, self.own.x), inputs.heading_rad)
         self._wrap_into_torus(self.own.x)
         self.own_t_s = inputs.t_s

@@ -75,7 +75,12 @@ class OwnStateUkf:
     def P(self) -> np.ndarray:  # noqa: N802 - the filter's own name for it
         return self.ukf.P
 
-    def predict(self, speed_mps: float, turn_rate_rps: float) -> None:
+    def predict(self, speed_mps: float, turn_rate_rps: float,
+                heading_rad: float | None = None) -> None:
+        """One step of the maneuver; ``heading_rad``: a heading set at the step's start (a
+        velocity setpoint the flight controller took at once), set before flying."""
+        if heading_rad is not None:
+            self.model.set_heading(self.ukf.x, self.ukf.P, heading_rad)
         self.ukf.predict(UT=wrapped_unscented_transform, speed=speed_mps,
                          turn_rate=turn_rate_rps)
 

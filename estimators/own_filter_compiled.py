@@ -52,7 +52,12 @@ class OwnStateFilter:
         self._wm, self._wc, self._kappa = points.Wm, points.Wc, float(points.kappa)
         self._sigmas = np.zeros((2 * 3 + 1, 3))  # as filterpy's, before the first predict
 
-    def predict(self, speed_mps: float, turn_rate_rps: float) -> None:
+    def predict(self, speed_mps: float, turn_rate_rps: float,
+                heading_rad: float | None = None) -> None:
+        """One step of the maneuver; ``heading_rad``: a heading set at the step's start (a
+        velocity setpoint the flight controller took at once), set before flying."""
+        if heading_rad is not None:
+            self.model.set_heading(self.x, self.P, heading_rad)
         self.x, self.P, self._sigmas = _predict(self.x, self.P, self.Q, float(speed_mps),
                                                 float(turn_rate_rps), self.dt_s, self._wm,
                                                 self._wc, self._kappa)

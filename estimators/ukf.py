@@ -225,8 +225,12 @@ class OwnFilterModel:
         jump = wrap_angle(float(heading_rad - x[PHI]))
         if abs(jump) <= 5.0 * math.sqrt(self.r_compass + p[PHI, PHI]):
             return False
+        self.set_heading(x, p, heading_rad)
+        return True
+
+    def set_heading(self, x: np.ndarray, p: np.ndarray, heading_rad: float) -> None:
+        """The heading set to a known value (x and p in place), as uncertain as the compass."""
         x[PHI] = heading_rad
         p[PHI, :] = 0.0
         p[:, PHI] = 0.0
         p[PHI, PHI] = self.r_compass
-        return True

@@ -21,8 +21,15 @@ from vehicles.sim import VehicleState, command_hold, command_plate, command_velo
 
 GRAVITY_MPS2 = 9.80665
 UINT16_MAX = 65535
-#: how long a velocity setpoint holds before the mobility intent resumes (offboard-style)
+#: how long a velocity setpoint holds before the mobility intent resumes (offboard-style),
+#: and at least two ticks: a companion that sends one every tick keeps it even at dt >= 0.5
+#: s (with a 1 s hold at dt = 1 s it lapsed at every tick's sensing, and the flight
+#: controller reported the mobility intent's velocity instead of the one it flew)
 VELOCITY_SETPOINT_TIMEOUT_S = 1.0
+
+
+def setpoint_hold_s(dt_s: float) -> float:
+    return max(VELOCITY_SETPOINT_TIMEOUT_S, 2.0 * dt_s)
 SWARMLINK_VERSION = (0 << 24) | (1 << 16)  # 0.1.0, MAVLink flight_sw_version layout
 
 MSG_IDS = {
@@ -76,12 +83,17 @@ def _gps_raw_int(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
         return enc.frame(mav.MAVLink_gps_raw_int_message, usec(s.t_s), mav.GPS_FIX_TYPE_NO_GPS,
                          0, 0, 0, UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, 0,
                          0, 0, 0, 0, 0, 0)
-    lat, lon, alt = home_of(scn.world).to_geodetic(s.fix.x_m, s.fix.y_m, s.fix.z_m)
+    f = s.fix
+    lat, lon, alt = home_of(scn.world).to_geodetic(f.x_m, f.y_m, f.z_m)
     sigma_mm = mm(scn.gps.sigma_m)
+    speed = math.hypot(f.vx_mps, f.vy_mps)
+    vel = min(cm_s(speed), UINT16_MAX - 1)
+    cog = compass_cdeg(math.atan2(f.vy_mps, f.vx_mps)) if vel > 0 else UINT16_MAX
     return enc.frame(mav.MAVLink_gps_raw_int_message, usec(s.t_s), mav.GPS_FIX_TYPE_3D_FIX,
                      deg_e7(lat), deg_e7(lon), mm(alt),
-                     100, 100, UINT16_MAX, UINT16_MAX, 12,
-                     0, sigma_mm, sigma_mm, 0, 0, 0)  # alt_ellipsoid, h/v_acc, vel/hdg_acc, yaw
+                     100, 100, vel, cog, 12,
+                     0, sigma_mm, sigma_mm, mm(scn.gps.velocity_sigma_mps), 0, 0)
+    # (alt_ellipsoid, h/v_acc, vel_acc in mm/s, hdg_acc, yaw)
 
 
 def _global_position_int(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
@@ -347,7 +359,7 @@ def handle(scn: Scenario, state: VehicleState, msgs: list,
                 continue
             if math.isfinite(msg.vx) and math.isfinite(msg.vy):
                 res.state = command_velocity(res.state, msg.vy, msg.vx,
-                                             VELOCITY_SETPOINT_TIMEOUT_S)
+                                             setpoint_hold_s(scn.run.dt_s))
     return res
 
 

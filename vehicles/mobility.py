@@ -57,7 +57,7 @@ def switch_probability(cfg: Mobility, dt_s: float) -> float:
 
 def _draw_turn(cfg: Mobility, rng: np.random.Generator) -> tuple[float, float]:
     speed = float(rng.uniform(cfg.speed_min_mps, cfg.speed_max_mps))
-    curvature = float(rng.normal(0.0, cfg.curvature_sigma_per_m))
+    curvature = float(rng.normal(cfg.curvature_mean_per_m, cfg.curvature_sigma_per_m))
     return speed, curvature
 
 

@@ -46,8 +46,10 @@ class VehicleNode:
         self.truth_encoder = Encoder(sysid, MAV_COMP_ID_AUTOPILOT1)
         self.rx_stats = DecodeStats()
         seed = scn.run.seed
-        self.streams = sim.Streams(random_streams.stream(seed, sysid, random_streams.MOBILITY),
-                                   random_streams.stream(seed, sysid, random_streams.GPS))
+        self.streams = sim.Streams(
+            random_streams.stream(seed, sysid, random_streams.MOBILITY),
+            random_streams.stream(seed, sysid, random_streams.GPS),
+            random_streams.stream(seed, sysid, random_streams.GPS_VELOCITY))
         self.intervals = {name: interval_ticks(rate, scn.run.dt_s)
                           for name, rate in scn.telemetry.rates_hz}
         self.params = params.defaults(scn)

@@ -76,6 +76,7 @@ class VehicleState(NamedTuple):
 class Streams:
     mobility: np.random.Generator
     gps: np.random.Generator
+    gps_velocity: np.random.Generator | None = None  # None: the velocity reported exactly
 
 
 def _flown(hold: bool, velocity: VelocityOverride | None, intent: Maneuver) -> Maneuver:
@@ -107,11 +108,11 @@ def _sense(scn: Scenario, state: VehicleState, streams: Streams) -> VehicleState
     velocity = _unexpired(state)
     maneuver = _flown(state.hold, velocity, intent)
     pose = apply_heading(state.pose, maneuver)
-    every = interval_ticks(scn.gps.rate_hz, scn.run.dt_s)
-    fix = sample(scn.gps, pose, state.t_s, state.sysid, streams.gps) \
-        if every and state.tick % every == 0 else None
     vx = maneuver.speed_mps * math.cos(pose.heading_rad)
     vy = maneuver.speed_mps * math.sin(pose.heading_rad)
+    every = interval_ticks(scn.gps.rate_hz, scn.run.dt_s)
+    fix = sample(scn.gps, pose, state.t_s, state.sysid, streams.gps, (vx, vy),
+                 streams.gps_velocity) if every and state.tick % every == 0 else None
     nav = state.nav
     denied = fix is None and (every == 0 or state.tick % every == 0)
     if fix is not None:

@@ -38,6 +38,8 @@ from comms.scenario.records import (
     APP_SLOTS,
     AVOIDANCE,
     COOPERATIVE_DESIGNS,
+    COOPERATIVE_FRAMES,
+    COOPERATIVE_PLANTS,
     ESTIMATORS,
     FORMATION_LAWS,
     MOBILITY_KEYS,
@@ -204,6 +206,9 @@ def cooperative(r: Reader) -> CooperativeConfig:
              "accel_max_mps2", "speed_max_mps")
     cfg = CooperativeConfig(
         leader=r.integer("leader"), design=r.string("design", choices=COOPERATIVE_DESIGNS),
+        plant=r.string("plant", choices=COOPERATIVE_PLANTS),
+        frame=r.string("frame", choices=COOPERATIVE_FRAMES),
+        feedforward=r.boolean("feedforward"),
         **{n: r.number(n) for n in names},
         perturbation=Perturbation(p.number("gain"), p.number("phase_deg"), p.number("delay_s")),
         followers=tuple(tables(r, "follower", _follower, record=Follower)))

@@ -123,6 +123,7 @@ def _rate(r: Reader, key: str, nominal_hz: float, dt_s: float, **bounds) -> floa
 
 def _gps(r: Reader, dt_s: float) -> GpsConfig:
     return GpsConfig(sigma_m=r.number("sigma_m"),
+                     velocity_sigma_mps=r.number("velocity_sigma_mps"),
                      rate_hz=_rate(r, "rate_hz", GpsConfig.rate_hz, dt_s, minimum=0.0,
                                    exclusive_minimum=True, maximum=RATE_LIMIT_HZ),
                      denied=tuple(tables(r, "denied", _window, record=DenialWindow)))

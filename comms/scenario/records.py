@@ -29,6 +29,8 @@ FORMATION_LAWS = ("cooperative", "none")
 APP_SLOTS = ("estimator", "avoidance", "formation", "antenna_controller")
 MODES = ("lockstep", "realtime")
 COOPERATIVE_DESIGNS = ("lqr", "graphical_game")
+COOPERATIVE_PLANTS = ("sampled", "continuous")  # what the gains are designed for
+COOPERATIVE_FRAMES = ("world", "leader")  # the frame the offsets are given in
 MAX_TICKS = 10_000_000  # a run's tick count (10^6 s at 0.1 s steps): outputs stay plottable
 MAX_VEHICLES = 255  # MAVLink system ids 1-255
 POSITION_LIMIT_M = 100_000.0  # |x_m|, |y_m| in the local tangent plane (the plane's validity)
@@ -98,6 +100,7 @@ class DenialWindow:
 class GpsConfig:
     sigma_m: float = bounded(1.0, 0.0, 1000.0)
     rate_hz: float = bounded(10.0, 0.0, RATE_LIMIT_HZ, exclusive_minimum=True)
+    velocity_sigma_mps: float = bounded(0.1, 0.0, 100.0)  # Doppler velocity, per axis
     denied: tuple[DenialWindow, ...] = ()
 
 
@@ -214,6 +217,7 @@ class Mobility:
     speed_min_mps: float = bounded(10.0, 0.0, SPEED_LIMIT_MPS)  # smooth_turn
     speed_max_mps: float = bounded(15.0, 0.0, SPEED_LIMIT_MPS)  # smooth_turn
     curvature_sigma_per_m: float = bounded(0.01, 0.0, 10.0)  # smooth_turn
+    curvature_mean_per_m: float = bounded(0.0, -10.0, 10.0)  # smooth_turn (left positive)
     mean_hold_s: float = bounded(20.0, 0.0, 1e6, exclusive_minimum=True)  # smooth_turn
     switch: str = "exact"  # smooth_turn: "exact" 1 - exp(-dt/mean) or "first_order" dt/mean
     speed_mps: float = bounded(1.0, 0.0, SPEED_LIMIT_MPS)  # random_direction
@@ -222,8 +226,8 @@ class Mobility:
 
 #: the keys each mobility model reads (the others keep their defaults)
 MOBILITY_KEYS = {
-    "smooth_turn": ("speed_min_mps", "speed_max_mps", "curvature_sigma_per_m", "mean_hold_s",
-                    "switch"),
+    "smooth_turn": ("speed_min_mps", "speed_max_mps", "curvature_sigma_per_m",
+                    "curvature_mean_per_m", "mean_hold_s", "switch"),
     "random_direction": ("speed_mps", "travel_steps"),
     "hold": (),
 }
@@ -296,6 +300,9 @@ class CooperativeConfig:
 
     leader: int = bounded(0, 0, MAX_VEHICLES)  # 0 (and no followers): no cooperative tracking
     design: str = "lqr"
+    plant: str = "sampled"  # gains for the plant sampled at run.dt_s, or the continuous one
+    frame: str = "world"  # offsets in the world frame, or rotating with the leader's heading
+    feedforward: bool = True  # add the neighbours' estimated turn accelerations to u
     q_position: float = bounded(1.0, 0.0, 1e6, exclusive_minimum=True)  # Q = diag(qp, qp, qv, qv)
     q_velocity: float = bounded(1.0, 0.0, 1e6, exclusive_minimum=True)
     r: float = bounded(1.0, 0.0, 1e6, exclusive_minimum=True)  # R = r I

@@ -161,13 +161,16 @@ def scenario_warnings(scn: Scenario) -> list[str]:
                        f"router for about 10 s (eclipse-zenoh/zenoh#2718), and every node "
                        f"would be lost with it; use >= {HOST_STALL_S:g} s with [hosts]")
     if scn.cooperative.enabled:
-        from controllers.formation import sampled_radius
+        from controllers.formation import designed_graph, loop_margins
 
-        radius = sampled_radius(scn.cooperative, scn.run.dt_s)
+        radius = loop_margins(scn.cooperative, designed_graph(scn.cooperative),
+                              scn.run.dt_s).radius
         if radius >= 1.0:
+            fix = 'use cooperative.plant = "sampled", lower run.dt_s or the weights' \
+                if scn.cooperative.plant == "continuous" else "lower run.dt_s or the weights"
             out.append(f"cooperative: the design sampled at run.dt_s = {scn.run.dt_s:g} s is "
                        f"unstable (spectral radius {radius:.3g} >= 1): the formation will "
-                       "diverge; lower run.dt_s or the weights")
+                       f"diverge; {fix}")
     plain = [e for e in scn.bus.listen
              if not is_loopback(e) and not e.startswith(("tls/", "quic/"))]
     if plain:

@@ -144,6 +144,11 @@ def build_parser() -> argparse.ArgumentParser:
                                               "(above 0, at most 1e6, default 1)")
     marg.add_argument("--seed", type=int, help="--simulate: the initial states' seed "
                                                "(default 1)")
+    marg.add_argument("--dt", type=float, dest="dt_s", metavar="S",
+                      help="also the exact margins of the loop sampled every S seconds "
+                           "(docs/models.md 8.4: the discrete design, neighbours one tick "
+                           "late; --q, --r, --design apply); with --scenario its run.dt_s "
+                           "unless given")
     out_options(marg, "runs/margins, replaced each time")
     marg.set_defaults(func=cmd_margins)
 

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 from ground.cli.inputs import (
@@ -113,6 +114,8 @@ def _margins_graph(args):
         if not scn.cooperative.enabled:
             raise BadInput(f"--scenario: expected a scenario with a [cooperative] section, "
                            f"found none in {scn.source}")
+        if args.dt_s is None:
+            args.dt_s = scn.run.dt_s
         return designed_graph(scn.cooperative), scn.cooperative
     if args.set:
         raise BadInput(f"--set: expected only with --scenario (it overrides the scenario's "
@@ -156,15 +159,26 @@ SIMULATE_OPTIONS = {
 }
 
 
+#: the options of the design, which the sampled margins (--dt) use too
+DESIGN_OPTIONS = ("q", "r", "design")
+
+
 def _simulate_options(args) -> None:
-    """Each --simulate option given only with --simulate and within its range; the defaults
-    filled in (the parser leaves them None, so that a given one can be told apart)."""
+    """Each --simulate option given only with --simulate (the design's also with --dt) and
+    within its range; the defaults filled in (the parser leaves them None, so that a given
+    one can be told apart)."""
+    if args.dt_s is not None and not (math.isfinite(args.dt_s) and 0.0 < args.dt_s <= 10.0):
+        raise BadInput(f"--dt: expected a step above 0 and at most 10 s, found {args.dt_s}")
+    args.given = {name for name in SIMULATE_OPTIONS if getattr(args, name) is not None}
     for name, (default, text, ok) in SIMULATE_OPTIONS.items():
         option = "--" + name.replace("_", "-")
         value = getattr(args, name)
-        if value is not None and not args.simulate:
-            raise BadInput(f"{option}: expected only with --simulate (it sets the "
-                           f"simulation), found {option} {value} without it")
+        used = args.simulate or (name in DESIGN_OPTIONS and args.dt_s is not None)
+        if value is not None and not used:
+            needs = "--simulate or --dt" if name in DESIGN_OPTIONS else "--simulate"
+            raise BadInput(f"{option}: expected only with {needs} (it sets the "
+                           f"{'design' if name in DESIGN_OPTIONS else 'simulation'}), found "
+                           f"{option} {value} without it")
         if value is None:
             setattr(args, name, default)
         elif not ok(value):  # also false for nan
@@ -177,10 +191,14 @@ def cmd_margins(args) -> int:
     _simulate_options(args)
     graph, coop = _margins_graph(args)
     m = margins(graph)
+    sampled = None if args.dt_s is None else _sampled_margins(args, graph, coop)
     if args.simulate:
         _simulate_margins(args, graph, m, coop)
     if args.json:
-        print(json.dumps(m.to_json(), sort_keys=True))
+        out = m.to_json()
+        if sampled is not None:
+            out["sampled"] = {**sampled.to_json(), "dt_s": args.dt_s}
+        print(json.dumps(out, sort_keys=True))
         return EXIT_OK
     eig = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" if abs(z.imag) > 1e-12 else f"{z.real:.4g}"
                     for z in m.eigenvalues)
@@ -190,7 +208,49 @@ def cmd_margins(args) -> int:
     print("gain margin " + (f"[{m.gain_margin_low:.4g}, inf)" if m.gain_margin_low is not None
                             else "none guaranteed"))
     print(f"eigenvalues of L + G: {eig}")
+    if sampled is not None:
+        if sampled.phase_margin_deg is None:
+            print(f"sampled every {args.dt_s:g} s: unstable (spectral radius "
+                  f"{sampled.radius:.4g})")
+        else:
+            high = sampled.gain_margin_high
+            print(f"sampled every {args.dt_s:g} s (neighbours one tick late): spectral radius "
+                  f"{sampled.radius:.4g}, phase margin +-{sampled.phase_margin_deg:.2f} deg, "
+                  f"gain margin ({sampled.gain_margin_low:.4g}, "
+                  f"{'inf' if math.isinf(high) else format(high, '.4g')})")
     return EXIT_OK
+
+
+def _sampled_margins(args, graph, coop):
+    """The exact margins of the sampled loop (docs/models.md 8.4): a scenario's gains for
+    its plant and design, or the discrete design for Q = q I, R = r I (--design)."""
+    import numpy as np
+
+    from controllers.cooperative import (
+        CooperativeError,
+        sampled_game_gains,
+        sampled_lqr_gain,
+        sampled_margins,
+    )
+    from controllers.formation import loop_margins, sampled_plant
+
+    if coop is not None and not set(DESIGN_OPTIONS) & args.given:
+        return loop_margins(coop, graph, args.dt_s)
+    qm, rm = args.q * np.eye(4), args.r * np.eye(2)
+    if coop is not None:  # the scenario's weights, unless given
+        from controllers.formation import weights
+
+        _, _, q_scn, r_scn = weights(coop)
+        qm = qm if "q" in args.given else q_scn
+        rm = rm if "r" in args.given else r_scn
+    design = args.design or (coop.design if coop is not None else "lqr")
+    ad, bd = sampled_plant(args.dt_s)
+    try:
+        k = sampled_game_gains(graph, ad, bd, qm, rm, args.dt_s) \
+            if design == "graphical_game" else sampled_lqr_gain(ad, bd, qm, rm, args.dt_s)
+    except CooperativeError as exc:
+        raise BadInput(f"--design {design}: {exc}") from None
+    return sampled_margins(graph, ad, bd, k)
 
 
 def _simulate_margins(args, graph, m, coop=None) -> None:

@@ -19,7 +19,8 @@ from comms.scenario.actions import EventExpect, MetricExpect, SeriesExpect
 VEHICLE_SERIES = ("x_m", "y_m", "z_m", "heading_rad", "speed_mps", "turn_rate_rps",
                   "control_mode", "gps_fix")
 SERIES_FORMS = ("links.<tx>-><rx>.<field of the link table>, vehicles.<sysid>.<truth column>, "
-                "cooperative.lambda_r, cooperative.worst_error_m or "
+                "cooperative.lambda_r, cooperative.phase_margin_deg (the sampled loop's), "
+                "cooperative.worst_error_m or "
                 "cooperative.error_m.<follower sysid>")
 OPS = {"<": operator.lt, "<=": operator.le, "==": operator.eq, "!=": operator.ne,
        ">=": operator.ge, ">": operator.gt}
@@ -102,7 +103,7 @@ def series_source(path: str, links: tuple[tuple[int, int], ...], sysids: tuple[i
         return "links", (link_index[who], name)
     if kind == "vehicles" and who.isdigit() and int(who) in sysids and name in VEHICLE_SERIES:
         return "vehicles", (int(who), name)
-    if kind == "cooperative" and (rest in ("lambda_r", "worst_error_m")
+    if kind == "cooperative" and (rest in ("lambda_r", "phase_margin_deg", "worst_error_m")
                                   or (who == "error_m" and name.isdigit()
                                       and int(name) in followers)):
         return "cooperative", path

@@ -101,7 +101,7 @@ class Recorder:
             x.series: [] for x in scn.expect if isinstance(x, SeriesExpect)}
         self._link_series = []  # (path, link index, field)
         self._vehicle_series = []  # (path, sysid, column index)
-        # cooperative.lambda_r, cooperative.worst_error_m, cooperative.error_m.<sysid>
+        # cooperative.lambda_r, .phase_margin_deg, .worst_error_m, .error_m.<sysid>
         self._formation_series = []
         followers = tuple(f.sysid for f in scn.cooperative.followers) \
             if scn.cooperative.enabled else ()
@@ -158,7 +158,9 @@ class Recorder:
                 else:
                     self._telemetry(sysid, payload)
             if self.formation is not None:
-                view, events = self.formation.step(t, table, self._tick_xy.get(t, {}))
+                lead = self._truth_hist.get(t, {}).get(self.scn.cooperative.leader)
+                view, events = self.formation.step(t, table, self._tick_xy.get(t, {}),
+                                                   None if lead is None else lead[2])
                 self.formation_csv.add(formation_monitor.row(t, self.scn.run.dt_s, view,
                                                      self._followers))
                 for e in events:
@@ -177,6 +179,8 @@ class Recorder:
             leaf = path.rsplit(".", 1)[1]
             if leaf == "lambda_r":
                 value = None if view.margins is None else view.margins.lambda_r
+            elif leaf == "phase_margin_deg":  # the sampled loop's (None: no margin)
+                value = None if view.sampled is None else view.sampled.phase_margin_deg
             elif leaf == "worst_error_m":
                 value = max(view.errors.values()) if view.errors else None
             else:

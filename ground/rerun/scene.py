@@ -68,6 +68,8 @@ class RerunRecorder:
         self.t0 = time.monotonic()
         self.logged_ticks = 0
         self.positions: dict[int, dict[int, tuple]] = defaultdict(dict)  # tick -> sysid -> xyz
+        self.leader = scn.cooperative.leader if scn.cooperative.enabled else None
+        self.leader_heading: dict[int, float] = {}  # tick -> the leader's true heading
         self.pending_links: dict[int, np.ndarray] = {}  # tick -> link table awaiting positions
         self.expected = set(scn.sysids)  # vehicles whose positions a tick's strips wait for
         self.link_lag_ticks = ticks_in(LINK_LAG_S, scn.run.dt_s, minimum=5)
@@ -140,6 +142,8 @@ class RerunRecorder:
             self.truth_samples += 1
             self.coverage.mark_truth(sysid, tick)
             self.positions[tick][sysid] = p
+            if sysid == self.leader:
+                self.leader_heading[tick] = body.heading_rad
             self.latest[sysid] = p
             if tick in self.pending_links:
                 self._draw_links(tick)
@@ -219,6 +223,7 @@ class RerunRecorder:
         for old in [t for t in self.positions if t < tick - self.link_lag_ticks
                     and t not in self.pending_links]:
             del self.positions[old]
+            self.leader_heading.pop(old, None)
         sensitivity = self.scn.radio.sensitivity_dbm
         best: dict[tuple[int, int], float] = {}
         for k in np.flatnonzero(table["active"]):
@@ -239,7 +244,8 @@ class RerunRecorder:
 
     def _draw_formation(self, tick: int, table: np.ndarray, xyz: dict[int, tuple]) -> None:
         """The live graph's edges over the swarm, the formation errors and lambda_R."""
-        view, _events = self.formation.step(tick, table, {s: p[:2] for s, p in xyz.items()})
+        view, _events = self.formation.step(tick, table, {s: p[:2] for s, p in xyz.items()},
+                                            self.leader_heading.pop(tick, None))
         add, rr = self.columns.add, self.rr
         edges = [(j, i) for j, i in view.edges if j in xyz and i in xyz]
         add("world/formation", rr.Arrows3D, tick, "vectors",

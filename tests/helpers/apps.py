@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 
+from comms.dialect import swarmlink as mav
 from controllers.apps import AppContext, AppInput, AppOutput
 
 
@@ -22,6 +23,27 @@ class Logger:
         print(f"UAV {self.sysid} at {inp.t_s:.1f} s: {len(inp.neighbours)} neighbours")
         return AppOutput(values={"nbrs": float(len(inp.neighbours))},
                          text=[f"{len(inp.heard)} heard"])
+
+
+class Chatty:
+    """Commands a velocity each tick and shares its tick number over the air; records what
+    it was told it commanded last tick (``AppInput.commanded_velocity``)."""
+
+    def __init__(self, ctx: AppContext) -> None:
+        self.seen: list = []
+
+    def step(self, inp: AppInput) -> AppOutput:
+        self.seen.append(inp.commanded_velocity)
+        return AppOutput(velocity_setpoint=(1.0 + inp.tick, 0.0), over_air=[
+            mav.MAVLink_named_value_float_message(inp.tick * 100, b"tick", float(inp.tick))])
+
+
+class SendsBytesOverAir:
+    def __init__(self, ctx: AppContext) -> None:
+        pass
+
+    def step(self, inp: AppInput) -> AppOutput:
+        return AppOutput(over_air=[b"\xfd\x00"])
 
 
 NOT_AN_APP = 42

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from comms.scenario import load_scenario, parse_scenario, read_raw, resolve_path
+from controllers.formation import designed_graph, loop_margins
 from ground.record.recorder import WALL_CLOCK_FIELDS
 from ground.start import launch, run_inprocess
 from ground.studies.batch import numeric_leaves
@@ -63,18 +64,24 @@ def test_the_in_process_runner_gives_the_same_metrics_and_files(formation):
 
 
 def test_a_phase_beyond_the_sampled_loops_margin_breaks_the_formation():
-    """+-60 deg is guaranteed for the continuous loop (lambda_R = 1); the single-agent LQR
-    loop's own margin is 72 deg, and the sampled loop with its one-tick-old neighbour
-    estimates has less: at 70 deg the formation diverges, at 0 it holds (same seed)."""
+    """+-60 deg is guaranteed for the continuous loop (lambda_R = 1); the sampled loop as the
+    companions run it reaches the unit circle at 67.1 deg (`loop_margins`). At 0.9 of
+    that the formation holds (the followers start 11-21 m out of place), at 1.1 it does not
+    (same seed, 20 s; the acceleration limit bounds how fast it goes)."""
     raw = read_raw(resolve_path("formation5"))
     raw["run"]["duration_s"] = 20.0
     del raw["script"], raw["expect"]  # no block: only the phase differs
+    scn = parse_scenario(raw)
+    margin = loop_margins(scn.cooperative, designed_graph(scn.cooperative),
+                          scn.run.dt_s).phase_margin_deg
+    assert 66.0 < margin < 68.0
     final = {}
-    for phase in (0.0, 70.0):
-        raw["cooperative"]["perturbation"] = {"phase_deg": phase}
+    for share in (0.0, 0.9, 1.1):
+        raw["cooperative"]["perturbation"] = {"phase_deg": share * margin}
         followers = run_inprocess(parse_scenario(raw))["cooperative"]["followers"]
-        final[phase] = [f["final_error_m"] for f in followers.values()]
-    assert max(final[0.0]) < 6.0 and min(final[70.0]) > 20.0, final
+        final[share] = [f["final_error_m"] for f in followers.values()]
+    assert max(final[0.0]) < 3.0 and max(final[0.9]) < 6.0, final
+    assert min(final[1.1]) > 15.0, final
 
 
 def test_the_recording_draws_the_live_graph_and_plots_what_formation_csv_holds(formation):

@@ -60,6 +60,7 @@ def test_a_users_app_takes_its_slot_and_an_extra_app_follows(caplog):
     ("WrongTypes", "plate_headings: expected plate ids of [1] with finite headings, "
                    "found 1: 'north'"),
     ("ReturnsDict", "step returned dict, expected AppOutput"),
+    ("SendsBytesOverAir", "over_air: expected MAVLink messages, found bytes"),
 ])
 def test_an_app_that_fails_its_step_is_named(app, message):
     scn = load_scenario("acda_pair", (f'onboard.apps=["tests.helpers.apps:{app}"]',))
@@ -68,3 +69,21 @@ def test_an_app_that_fails_its_step_is_named(app, message):
         for k in range(5):
             c.step(tick(k))
     assert message in str(err.value)
+
+
+def test_an_app_hears_the_setpoint_it_sent_and_its_frames_go_over_the_air():
+    """The companion hands the last tick's velocity setpoint back (the flight controller
+    flew it since), and an app's ``over_air`` messages leave on the radio, not the
+    recording; a neighbour's companion reads a NAMED_VALUE_FLOAT as ``heard.named``."""
+    scn = load_scenario("acda_pair", ('onboard.apps=["tests.helpers.apps:Chatty"]',))
+    c = Companion(scn, 1, batched=True)
+    outs = [c.step(tick(k)) for k in range(3)]
+    assert c.app("app").seen == [None, (1.0, 0.0), (2.0, 0.0)]
+    assert all(ids(o.radio) == [mav.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT] for o in outs)
+    assert all(mav.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT not in ids(o.reports) for o in outs)
+    assert mav.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED in ids(outs[0].commands)
+    from comms.codec import views
+    from comms.geo import home_of
+    from controllers.companion_wire import READ_IDS, read_radio
+    radio = read_radio(views(b"".join(outs[2].radio), ids=READ_IDS), 2, home_of(scn.world), {})
+    assert radio.heard[1].named == {"tick": (2.0, 0.2)}

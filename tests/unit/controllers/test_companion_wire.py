@@ -129,3 +129,24 @@ def test_estimate_message_packs_the_upper_triangle():
     msg = roundtrip(wire.estimate_message(1.0, 2, np.array([1.0, 2.0, 0.5]), cov, None, 0.1, 0), 1)
     assert list(msg.covariance) == [0.0, 4.0, 8.0, 8.0, 12.0, 16.0]
     assert math.isnan(msg.speed_mps) and math.isnan(msg.gps_x_m) and msg.flags == 0
+
+
+def test_read_radio_takes_the_relayed_doppler_velocity_and_named_values():
+    lat, lon, alt = HOME.to_geodetic(5.0, 6.0, 100.0)
+
+    def fix(vel: int, cog: int):
+        return mav.MAVLink_gps_raw_int_message(0, mav.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)),
+                                               int(round(lon * 1e7)), int(round(alt * 1e3)),
+                                               100, 100, vel, cog, 8)
+
+    for vel, cog, want in ((500, 9000, (5.0, 0.0)), (250, 18000, (0.0, -2.5)),
+                           (0, wire.UINT16_MAX, (0.0, 0.0)), (wire.UINT16_MAX, 0, None)):
+        heard = wire.read_radio([received(fix(vel, cog), 3)], 1, HOME, {}).heard[3]
+        if want is None:
+            assert heard.gps_velocity_xy is None
+        else:
+            assert heard.gps_velocity_xy == pytest.approx(want, abs=1e-12)
+    named = [received(mav.MAVLink_named_value_float_message(1500, b"frm_hdg", 1.25), 4),
+             received(mav.MAVLink_named_value_float_message(1500, b"frm_rate", -0.5), 4)]
+    heard = wire.read_radio(named, 1, HOME, {}).heard[4]
+    assert heard.named == {"frm_hdg": (1.25, 1.5), "frm_rate": (-0.5, 1.5)}

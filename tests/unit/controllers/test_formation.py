@@ -3,21 +3,29 @@ uses, the perturbation it injects, and which edges it counts as live."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from comms.scenario import load_scenario, parse_scenario
-from controllers.cooperative import graphical_game, lqr_gain
+from controllers.cooperative import (
+    graphical_game,
+    lqr_gain,
+    sampled_game_gains,
+    sampled_lqr_gain,
+)
 from controllers.formation import (
+    POSITION_SHARE,
     AgentState,
     DeliveryWindow,
     FollowerControl,
     designed_graph,
     gains,
     live_graph,
-    sampled_radius,
+    loop_margins,
+    sampled_plant,
     weights,
 )
 
@@ -43,12 +51,23 @@ def in_place(sysid, scn, dx=0.0, dy=0.0, dvx=0.0, dvy=0.0):
                       LEADER.vx_mps + dvx, LEADER.vy_mps + dvy)
 
 
-def test_lqr_design_gives_every_follower_the_riccati_gain():
+def test_lqr_design_gives_every_follower_the_riccati_gain_of_its_plant():
     scn = scenario(q_position=4.0, q_velocity=2.0, r=0.5)
     a, b, q, r = weights(scn.cooperative)
     assert np.array_equal(q, np.diag([4.0, 4.0, 2.0, 2.0])) and np.array_equal(r, 0.5 * np.eye(2))
+    ad, bd = sampled_plant(0.1)
+    k = sampled_lqr_gain(ad, bd, q, r, 0.1)
+    assert all(np.array_equal(g, k) for g in gains(scn.cooperative, 0.1).values())
+    cont = scenario(q_position=4.0, q_velocity=2.0, r=0.5, plant="continuous").cooperative
     k = lqr_gain(a, b, q, r)[0]
-    assert all(np.array_equal(g, k) for g in gains(scn.cooperative).values())
+    assert all(np.array_equal(g, k) for g in gains(cont, 0.1).values())
+
+
+def test_the_sampled_plant_is_the_velocity_setpoint_flown_over_the_step():
+    ad, bd = sampled_plant(0.5)
+    x, u = np.array([1.0, 2.0, 3.0, -4.0]), np.array([0.4, -2.0])
+    v = x[2:] + u * 0.5  # the setpoint v + u dt, flown at once
+    assert ad @ x + bd @ u == pytest.approx(np.concatenate([x[:2] + v * 0.5, v]), abs=1e-12)
 
 
 def test_graphical_game_gains_follow_each_followers_in_degree():
@@ -57,10 +76,14 @@ def test_graphical_game_gains_follow_each_followers_in_degree():
     graph = designed_graph(scn.cooperative)
     assert graph.labels == (2, 3)
     assert graph.pinning.tolist() == [1.0, 1.0] and graph.adjacency.tolist() == [[0, 0], [1, 0]]
-    design = graphical_game(graph, a, b, q, r)
-    got = gains(scn.cooperative)
-    assert np.array_equal(got[2], design.gains[0]) and np.array_equal(got[3], design.gains[1])
+    ad, bd = sampled_plant(0.1)
+    sampled = sampled_game_gains(graph, ad, bd, q, r, 0.1)
+    got = gains(scn.cooperative, 0.1)
+    assert np.array_equal(got[2], sampled[0]) and np.array_equal(got[3], sampled[1])
     assert not np.allclose(got[2], got[3])  # d_3 + g_3 = 2: a different Riccati equation
+    design = graphical_game(graph, a, b, q, r)
+    got = gains(scenario(design="graphical_game", plant="continuous").cooperative, 0.1)
+    assert np.array_equal(got[2], design.gains[0]) and np.array_equal(got[3], design.gains[1])
 
 
 def test_live_graph_pins_only_where_the_leaders_edge_is_up():
@@ -131,10 +154,11 @@ def test_a_delay_holds_the_commands_back_by_whole_ticks():
 
 
 def test_acceleration_and_speed_limits_keep_the_direction():
-    u, _ = one_step_u(scenario(), me=in_place(2, scenario(), dx=300.0, dy=-400.0))
+    far = {"dx": 300.0, "dy": -400.0, "dvx": 30.0, "dvy": -40.0}  # u far beyond 2 m/s^2
+    u, _ = one_step_u(scenario(), me=in_place(2, scenario(), **far))
     for speed_max in (100.0, 7.0):  # the acceleration limit alone, then both
         scn = scenario(accel_max_mps2=2.0, speed_max_mps=speed_max)
-        me = in_place(2, scn, dx=300.0, dy=-400.0)
+        me = in_place(2, scn, **far)
         ctl = FollowerControl(scn, 2)
         prime(ctl, {1})
         sp = ctl.step(me, {1}, {1: LEADER})
@@ -145,6 +169,23 @@ def test_acceleration_and_speed_limits_keep_the_direction():
         else:
             assert np.linalg.norm(accel_only) > 7.0
             assert v == pytest.approx(accel_only / np.linalg.norm(accel_only) * 7.0, abs=1e-12)
+
+
+def test_out_of_place_the_position_error_asks_for_a_share_of_the_limit():
+    """Far out and at the right velocity, the position term alone is clipped to
+    POSITION_SHARE of the acceleration limit, pointing home; near, the law is linear."""
+    scn = scenario(accel_max_mps2=4.0)
+    for dx, dy in ((300.0, -400.0), (-5.0, 2.0), (-1.0, 0.5)):
+        u, ctl = one_step_u(scn, me=in_place(2, scn, dx=dx, dy=dy))
+        linear = ctl.k @ np.array([-dx, -dy, 0.0, 0.0])
+        clipped = math.hypot(dx, dy) * ctl.k[0, 0] > POSITION_SHARE * 4.0
+        assert clipped == (dx != -1.0)
+        if clipped:
+            assert np.linalg.norm(u) == pytest.approx(POSITION_SHARE * 4.0, rel=1e-12)
+            home = -np.array([dx, dy]) / math.hypot(dx, dy)
+            assert u / np.linalg.norm(u) == pytest.approx(home, abs=1e-12)
+        else:
+            assert u == pytest.approx(linear, abs=1e-12)
 
 
 def test_an_edge_counts_while_its_reports_arrive_at_the_threshold_ratio():
@@ -176,20 +217,70 @@ def test_only_a_follower_has_a_control_law():
         FollowerControl(load_scenario("formation5"), 1)
 
 
-def test_a_neighbour_estimate_is_moved_on_at_its_velocity():
-    s = AgentState.from_estimate([10.0, -5.0, math.pi / 2, 8.0, 0.1], 0.1)
+def test_a_neighbour_estimate_is_moved_on_along_its_turn():
+    s = AgentState.from_estimate([10.0, -5.0, math.pi / 2, 8.0, 0.0], 0.1)
     assert (s.x_m, s.y_m, s.vx_mps, s.vy_mps) == pytest.approx((10.0, -4.2, 0.0, 8.0),
                                                                abs=1e-12)
+    s = AgentState.from_estimate([0.0, 0.0, 0.0, 10.0, 0.5], 2 * math.pi)  # half a circle, r 20
+    assert (s.x_m, s.y_m, s.vx_mps, s.vy_mps) == pytest.approx((0.0, 40.0, -10.0, 0.0),
+                                                               abs=1e-9)
+    assert s.accel == pytest.approx((0.0, -5.0), abs=1e-9)  # v^2 / r, towards the centre
 
 
-def test_the_sampled_design_is_stable_at_fine_steps_and_not_at_one_second():
-    """One follower per tree level, lambda = 1: the sampled loop of one axis, by hand."""
-    coop = load_scenario("formation5").cooperative
-    k = gains(coop)[2]
-    kp, kv = k[0, 0], k[0, 2]
-    for dt in (0.1, 0.5, 1.0):
-        by_hand = np.array([[1 - kp * dt * dt, dt * (1 - kv * dt)], [-kp * dt, 1 - kv * dt]])
-        # a chain's L + G is one Jordan block: its repeated eigenvalues come out ~1e-8 apart
-        assert sampled_radius(coop, dt) == pytest.approx(
-            np.abs(np.linalg.eigvals(by_hand)).max(), rel=1e-6)
-    assert sampled_radius(coop, 0.1) < 1.0 < sampled_radius(coop, 1.0)
+def test_the_sampled_design_is_stable_at_every_step_the_continuous_one_not_at_one_second():
+    """One follower per tree level, lambda = 1: the radius is the single sampled loop's of
+    one axis, written out by hand."""
+    scn = load_scenario("formation5")
+    coop = scn.cooperative
+    graph = designed_graph(coop)
+    for plant in ("sampled", "continuous"):
+        c = dataclasses.replace(coop, plant=plant)
+        for dt in (0.1, 0.5, 1.0):
+            k = gains(c, dt)[2]
+            kp, kv = k[0, 0], k[0, 2]
+            by_hand = np.array([[1 - kp * dt * dt, dt * (1 - kv * dt)], [-kp * dt, 1 - kv * dt]])
+            m = loop_margins(c, graph, dt)
+            assert m.radius == pytest.approx(np.abs(np.linalg.eigvals(by_hand)).max(), rel=1e-9)
+            if plant == "sampled":
+                assert m.radius < 1.0 and m.phase_margin_deg > 30.0
+    cont = dataclasses.replace(coop, plant="continuous")
+    assert loop_margins(cont, graph, 0.1).radius < 1.0 < loop_margins(cont, graph, 1.0).radius
+    assert loop_margins(cont, graph, 1.0).phase_margin_deg is None
+
+
+def test_in_the_leaders_frame_the_offsets_turn_with_its_heading_and_rate():
+    """frame = "leader": in place means p_L + R(psi) c with the offset's velocity omega J
+    R(psi) c; 3 hears 2 (not the leader) and flies the frame 2 shared, moved on by its age."""
+    scn = scenario(frame="leader", follower=[
+        {"sysid": 2, "hears": [1], "offset": {"x_m": -10.0, "y_m": 5.0}},
+        {"sysid": 3, "hears": [2], "offset": {"x_m": -20.0, "y_m": 10.0}}])
+    psi, rate = math.radians(120.0), 0.2
+    lead = AgentState(50.0, -20.0, 8.0 * math.cos(psi), 8.0 * math.sin(psi), rate)
+
+    def placed(c, heading):
+        cx, cy = math.cos(heading) * c[0] - math.sin(heading) * c[1], \
+            math.sin(heading) * c[0] + math.cos(heading) * c[1]
+        return AgentState(lead.x_m + cx, lead.y_m + cy, lead.vx_mps - rate * cy,
+                          lead.vy_mps + rate * cx, rate)
+
+    two = FollowerControl(scn, 2)
+    prime(two, {1})
+    me = placed((-10.0, 5.0), psi)
+    sp = two.step(me, {1}, {1: lead})
+    assert two.frame == pytest.approx((psi, rate), abs=1e-12)
+    ff = two._feedforward([1], {1: lead})  # the turn's: omega J v_L - omega^2 R c_2
+    assert (sp.vx_mps, sp.vy_mps) == pytest.approx(
+        (me.vx_mps + ff[0] * 0.1, me.vy_mps + ff[1] * 0.1), abs=1e-12)
+    three = FollowerControl(scn, 3)
+    prime(three, {2})
+    age = 0.1  # the frame 2 shared one tick ago: its heading moved on by rate * age
+    sp = three.step(placed((-20.0, 10.0), psi), {2}, {2: placed((-10.0, 5.0), psi)},
+                    {2: (psi - rate * age, rate, age)})
+    assert three.frame == pytest.approx((psi, rate), abs=1e-12)
+    world = FollowerControl(scenario(follower=[
+        {"sysid": 2, "hears": [1], "offset": {"x_m": -10.0, "y_m": 5.0}},
+        {"sysid": 3, "hears": [2], "offset": {"x_m": -20.0, "y_m": 10.0}}]), 3)
+    prime(world, {2})
+    # the same geometry read in the world frame is out of place: a command
+    sp_world = world.step(placed((-20.0, 10.0), psi), {2}, {2: placed((-10.0, 5.0), psi)})
+    assert math.hypot(sp_world.vx_mps - sp.vx_mps, sp_world.vy_mps - sp.vy_mps) > 0.1

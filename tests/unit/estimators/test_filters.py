@@ -264,3 +264,25 @@ def test_the_compiled_own_filter_is_the_reference_to_rounding():
     assert jumps == 4
     # it filtered: the estimate is near the truth, not the prior
     assert math.hypot(fast.x[0] - x, fast.x[1] - y) < 3.0
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_commanded_velocity_is_flown_from_the_start_of_the_step(compiled):
+    """A velocity setpoint the companion sent at t_k-1 is flown from t_k-1 (the flight
+    controller takes it at once): the own filter's prediction sets the heading first and
+    flies the setpoint's speed, where the maneuver reported at t_k-1 would have flown the
+    old heading for the whole step (at 10 m/s and a 90 deg turn, 14 m off at dt = 1 s)."""
+    from estimators.onboard import OnboardEstimators, OwnInputs
+    from tests.conftest import make_scenario
+
+    scn = make_scenario(run={"dt_s": 1.0, "duration_s": 10.0})
+    start = scn.vehicle(1).start
+    est = OnboardEstimators(scn, 1, compiled=compiled)
+    x0 = (start.x_m, start.y_m)
+    est.own_step(OwnInputs(0.0, None, None, 10.0, 0.0))  # no fix: the prediction alone
+    est.own_step(OwnInputs(1.0, None, None, 8.0, 0.0, flown_xy=(0.0, 8.0)))
+    # (the sigma points' heading spread, the compass's 2 deg, shortens the mean by 5 mm)
+    assert est.own.x[:2] == pytest.approx((x0[0], x0[1] + 8.0), abs=0.01)
+    assert est.own.x[2] == pytest.approx(math.pi / 2, abs=1e-12)
+    est.own_step(OwnInputs(2.0, None, None, 8.0, 0.0))  # no setpoint: as reported
+    assert est.own.x[:2] == pytest.approx((x0[0], x0[1] + 16.0), abs=0.02)

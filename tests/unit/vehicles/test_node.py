@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from comms.codec import Encoder, decode
@@ -166,3 +167,59 @@ def test_garbage_on_fc_rx_is_counted_not_fatal():
     out = fc.step(junk + command(mav.MAV_CMD_DO_PAUSE_CONTINUE, 0))
     assert fc.node.rx_stats.bad_frames > 0
     assert any(m.get_type() == "COMMAND_ACK" for m in out)
+
+
+def velocity_setpoint(vx_north: float, vy_east: float) -> bytes:
+    mask = (mav.POSITION_TARGET_TYPEMASK_X_IGNORE | mav.POSITION_TARGET_TYPEMASK_Y_IGNORE
+            | mav.POSITION_TARGET_TYPEMASK_Z_IGNORE | 0b111111000000)
+    return GCS.pack(mav.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, mav.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, vx_north, vy_east, 0, 0, 0, 0, 0, 0))
+
+
+@pytest.mark.parametrize("dt_s", [0.1, 1.0, 2.0])
+def test_a_setpoint_sent_every_tick_holds_at_any_step(dt_s):
+    """A setpoint holds for max(1 s, two ticks): at the next tick's sensing the flight
+    controller still flies and reports it (a 1 s hold lapsed at dt = 1 s, and the FC then
+    reported the mobility intent's velocity, not the one it had flown)."""
+    fc = Fc(run={"dt_s": dt_s, "duration_s": 20.0},
+            vehicle=[{"sysid": 1, "mobility": {"model": "smooth_turn"}}])
+    fc.step()
+    for north in (4.0, 6.0, 3.0):
+        out = fc.step(velocity_setpoint(north, 0.0))
+        pos = [m for m in out if m.get_type() == "GLOBAL_POSITION_INT"]
+        assert pos and pos[-1].vx == round(north * 100.0) and pos[-1].vy == 0
+        assert fc.node.state.control_mode == 2  # velocity
+    for _ in range(int(math.ceil(max(1.0, 2 * dt_s) / dt_s)) + 1):  # none sent: it lapses
+        fc.step()
+    assert fc.node.state.control_mode == 0
+
+
+def test_gps_raw_int_reports_the_doppler_velocity_with_its_own_noise():
+    fc = Fc(gps={"sigma_m": 1.0, "velocity_sigma_mps": 0.2})
+    fc.step()
+    got = []
+    for _ in range(400):
+        out = fc.step(velocity_setpoint(0.0, 5.0))  # east at 5 m/s
+        raw = [m for m in out if m.get_type() == "GPS_RAW_INT"]
+        if raw:
+            v = raw[0].vel * 0.01
+            cog = math.radians(raw[0].cog * 0.01)
+            got.append((v * math.sin(cog), v * math.cos(cog)))
+            assert raw[0].vel_acc == 200  # mm/s
+    east = np.array(got)
+    assert abs(east[:, 0].mean() - 5.0) < 3 * 0.2 / math.sqrt(len(east))
+    assert east[:, 1].std() == pytest.approx(0.2, rel=0.15)  # 400 samples: sd within 15 %
+    exact = Fc(gps={"sigma_m": 1.0, "velocity_sigma_mps": 0.0})
+    exact.step()
+    exact.step(velocity_setpoint(0.0, 5.0))
+    raw = [m for m in exact.step() if m.get_type() == "GPS_RAW_INT"]  # flown since: exact
+    assert (raw[0].vel, raw[0].cog) == (500, 9000)
+
+
+def test_the_velocity_noise_does_not_move_the_position_fixes():
+    a, b = (Fc(gps={"sigma_m": 1.0, "velocity_sigma_mps": s}) for s in (0.0, 0.5))
+    fixes = []
+    for fc in (a, b):
+        out = [m for _ in range(20) for m in fc.step() if m.get_type() == "GPS_RAW_INT"]
+        fixes.append([(m.lat, m.lon) for m in out])
+    assert fixes[0] == fixes[1]

@@ -105,8 +105,12 @@ def test_check_warns_about_plain_text_off_loopback_and_a_short_ack_timeout(capsy
 def test_check_warns_when_the_sampled_formation_design_is_unstable(capsys):
     assert cli.main(["check", "formation5"]) == 0
     assert capsys.readouterr().err == ""
-    assert cli.main(["check", "formation5", "--set", "run.dt_s=1.0"]) == 0
-    assert "spectral radius 1.3 >= 1" in capsys.readouterr().err
+    assert cli.main(["check", "formation5", "--set", "run.dt_s=1.0"]) == 0  # designed for it
+    assert capsys.readouterr().err == ""
+    assert cli.main(["check", "formation5", "--set", "run.dt_s=1.0",
+                     "--set", 'cooperative.plant="continuous"']) == 0
+    err = capsys.readouterr().err
+    assert "spectral radius 1.3 >= 1" in err and 'cooperative.plant = "sampled"' in err
 
 
 def test_sysid_ranges_are_checked_before_they_are_expanded(capsys):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from ground.cli import main as cli
@@ -32,7 +33,10 @@ def test_no_spanning_tree_prints_no_guarantee(capsys):
     # the hardening issue's cases: margins does what its help says
     (["--edges", "1-2", "--pinned", "3"], "--pinned: expected agents of --edges (1, 2), found 3"),
     (["--edges", "1-2", "--pinned", "1", "--gain", "3"], "--gain: expected only with --simulate"),
-    (["--edges", "1-2", "--pinned", "1", "--q", "2"], "--q: expected only with --simulate"),
+    (["--edges", "1-2", "--pinned", "1", "--q", "2"],
+     "--q: expected only with --simulate or --dt"),
+    (["--edges", "1-2", "--pinned", "1", "--dt", "0"], "--dt: expected a step above 0"),
+    (["--edges", "1-2", "--pinned", "1", "--dt", "nan"], "--dt: expected a step above 0"),
     (["--edges", "1-2", "--pinned", "1", "--set", "run.seed=2"],
      "--set: expected only with --scenario"),
     (["--edges", "1-2", "--pinned", "1", "--simulate", "--q", "-1"],
@@ -45,6 +49,28 @@ def test_bad_graphs_get_one_line_and_exit_2(capsys, argv, needle):
     assert cli.main(["margins", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
+
+
+def test_the_sampled_margins_are_the_loops_as_it_runs(capsys):
+    """--dt: the exact margins of the discrete design sampled at that step; a scenario's own
+    step, weights and design by default (formation5 at 1 s: stable, where the continuous
+    gains sampled are not)."""
+    from controllers.cooperative import Graph, sampled_lqr_gain, sampled_margins
+    from controllers.formation import sampled_plant
+
+    assert cli.main(["margins", "--edges", "1-2,2-3,3-2", "--pinned", "1", "--dt", "0.2",
+                     "--q", "2", "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)["sampled"]
+    ad, bd = sampled_plant(0.2)
+    g = Graph.from_edges([(1, 2), (2, 3), (3, 2)], [1])
+    want = sampled_margins(g, ad, bd, sampled_lqr_gain(ad, bd, 2.0 * np.eye(4), np.eye(2), 0.2))
+    assert got == pytest.approx({**want.to_json(), "dt_s": 0.2})
+    assert cli.main(["margins", "--scenario", "formation5", "--set", "run.dt_s=1.0"]) == 0
+    text = capsys.readouterr().out
+    assert "sampled every 1 s (neighbours one tick late): spectral radius 0.4221" in text
+    assert cli.main(["margins", "--scenario", "formation5", "--set", "run.dt_s=1.0",
+                     "--set", 'cooperative.plant="continuous"']) == 0
+    assert "sampled every 1 s: unstable (spectral radius 1.297)" in capsys.readouterr().out
 
 
 def test_simulate_writes_the_report_and_the_plot(tmp_path, capsys):

@@ -123,6 +123,7 @@ def test_run_repeats_checks_warnings_before_it_starts(capsys, monkeypatch, tmp_p
 
     monkeypatch.setattr(ground.start, "launch", no_launch)
     with pytest.raises(Stop):  # it got as far as the launch
-        cli.main(["run", "formation5", "--set", "run.dt_s=1.0", "--out", str(tmp_path / "o")])
+        cli.main(["run", "formation5", "--set", "run.dt_s=1.0", "--set",
+                  'cooperative.plant="continuous"', "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert "warning: cooperative: the design sampled at run.dt_s = 1 s is unstable" in err
