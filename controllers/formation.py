@@ -21,14 +21,15 @@ velocity setpoint v + u dt (SET_POSITION_TARGET_LOCAL_NED, velocity mask), after
 scenario's perturbation (gain, phase, delay) and the acceleration and speed limits.
 
 Limits (8.4): the position part of eps_i is clipped to the radius at which it alone asks
-for the whole acceleration limit (``POSITION_SHARE``). Out of place by more than that, the
-follower closes along the straight line at the constant speed k_p radius / k_v of its
-velocity loop, a first-order loop that keeps its direction under any phase below 90 deg
-even when the acceleration limit binds (a saturated full-state loop under a phase spirals:
-the limit lowers its gain, and gain and phase together leave the guaranteed set). Within
-the radius the loop is linear and its margins are `sampled_margins`'. Half the limit
-holds formation under a 2-4 deg larger phase and closes half as fast; the whole limit is
-what keeps a 100 m offset within 3.6 m on average through a leader's 180 deg turn.
+for ``position_share`` of the acceleration limit (half by default). Out of place by more
+than that, the follower closes along the straight line at the constant speed k_p radius /
+k_v of its velocity loop, a first-order loop that keeps its direction under any phase
+below 90 deg even when the acceleration limit binds (a saturated full-state loop under a
+phase spirals: the limit lowers its gain, and gain and phase together leave the
+guaranteed set). Within the radius the loop is linear and its margins are
+`sampled_margins`'. Half leaves the velocity loop half the limit; the whole limit closes
+twice as fast (a 100 m offset through a leader's 180 deg turn: 3.05 m on average against
+3.79) but saturates sooner under a perturbation (README, "Cooperative tracking").
 
 Frames: ``frame = "world"`` takes the offsets as they are; ``"leader"`` rotates them with
 the formation's heading psi (x_m ahead of the leader, y_m to its left), and the offset's
@@ -62,8 +63,6 @@ from controllers.cooperative import (
     sampled_margins,
 )
 
-#: the share of the acceleration limit the position error alone may ask for (above: clipped)
-POSITION_SHARE = 1.0
 #: the NAMED_VALUE_FLOAT names a follower shares its formation frame in, over the air
 FRAME_HEADING, FRAME_RATE = "frm_hdg", "frm_rate"
 
@@ -200,7 +199,8 @@ class FollowerControl:
         self.offset = offsets
         self.leader_frame = coop.frame == "leader"
         self.frame = (0.0, 0.0)  # the formation's heading and turn rate (frame = "leader")
-        self.clip_m = POSITION_SHARE * coop.accel_max_mps2 / _largest_singular(self.k[:, :2])
+        self.clip_m = coop.position_share * coop.accel_max_mps2 / _largest_singular(
+            self.k[:, :2])
         airspace = scn.world.airspace
         self.box_m = airspace.torus_m
         # each neighbour relays its GPS_RAW_INT: this many reports per tick when all arrive

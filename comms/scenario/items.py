@@ -203,7 +203,7 @@ def cooperative(r: Reader) -> CooperativeConfig:
     scenario parser: sysids, links, a graph reached from the leader)."""
     p = r.table_of("perturbation", record=Perturbation)
     names = ("q_position", "q_velocity", "r", "delivery_threshold", "window_s",
-             "accel_max_mps2", "speed_max_mps")
+             "accel_max_mps2", "speed_max_mps", "position_share")
     cfg = CooperativeConfig(
         leader=r.integer("leader"), design=r.string("design", choices=COOPERATIVE_DESIGNS),
         plant=r.string("plant", choices=COOPERATIVE_PLANTS),

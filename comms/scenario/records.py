@@ -303,6 +303,8 @@ class CooperativeConfig:
     plant: str = "sampled"  # gains for the plant sampled at run.dt_s, or the continuous one
     frame: str = "world"  # offsets in the world frame, or rotating with the leader's heading
     feedforward: bool = True  # add the neighbours' estimated turn accelerations to u
+    # the share of accel_max_mps2 the position error alone may ask for (beyond: clipped)
+    position_share: float = bounded(0.5, 0.0, 1.0, exclusive_minimum=True)
     q_position: float = bounded(1.0, 0.0, 1e6, exclusive_minimum=True)  # Q = diag(qp, qp, qv, qv)
     q_velocity: float = bounded(1.0, 0.0, 1e6, exclusive_minimum=True)
     r: float = bounded(1.0, 0.0, 1e6, exclusive_minimum=True)  # R = r I

@@ -70,8 +70,11 @@ def test_formation5_at_one_second_is_stable_with_the_sampled_design(tmp_path):
 
 def turn(frame: str) -> dict:
     """formation5's offsets without the block, every UAV starting in place and flying at 10
-    m/s; the leader turns at 0.1 rad/s from the start (curvature 0.01 / m, fixed)."""
-    raw = formation5(run={"duration_s": 32.0}, cooperative={"frame": frame})
+    m/s; the leader turns at 0.1 rad/s from the start (curvature 0.01 / m, fixed). The
+    position error may ask for the whole acceleration limit (position_share 1: with the
+    default half the turn's mean is 3.79 m)."""
+    raw = formation5(run={"duration_s": 32.0},
+                     cooperative={"frame": frame, "position_share": 1.0})
     del raw["script"], raw["expect"]
     offsets = {f["sysid"]: f["offset"] for f in raw["cooperative"]["follower"]}
     for v in raw["vehicle"]:

@@ -17,7 +17,6 @@ from controllers.cooperative import (
     sampled_lqr_gain,
 )
 from controllers.formation import (
-    POSITION_SHARE,
     AgentState,
     DeliveryWindow,
     FollowerControl,
@@ -173,15 +172,16 @@ def test_acceleration_and_speed_limits_keep_the_direction():
 
 def test_out_of_place_the_position_error_asks_for_a_share_of_the_limit():
     """Far out and at the right velocity, the position term alone is clipped to
-    POSITION_SHARE of the acceleration limit, pointing home; near, the law is linear."""
-    scn = scenario(accel_max_mps2=4.0)
+    position_share of the acceleration limit, pointing home; near, the law is linear."""
+    scn = scenario(accel_max_mps2=4.0, position_share=0.5)
+    share = 0.5
     for dx, dy in ((300.0, -400.0), (-5.0, 2.0), (-1.0, 0.5)):
         u, ctl = one_step_u(scn, me=in_place(2, scn, dx=dx, dy=dy))
         linear = ctl.k @ np.array([-dx, -dy, 0.0, 0.0])
-        clipped = math.hypot(dx, dy) * ctl.k[0, 0] > POSITION_SHARE * 4.0
+        clipped = math.hypot(dx, dy) * ctl.k[0, 0] > share * 4.0
         assert clipped == (dx != -1.0)
         if clipped:
-            assert np.linalg.norm(u) == pytest.approx(POSITION_SHARE * 4.0, rel=1e-12)
+            assert np.linalg.norm(u) == pytest.approx(share * 4.0, rel=1e-12)
             home = -np.array([dx, dy]) / math.hypot(dx, dy)
             assert u / np.linalg.norm(u) == pytest.approx(home, abs=1e-12)
         else:
