@@ -387,7 +387,11 @@ def sampled_loop(graph: Graph, ad: np.ndarray, bd: np.ndarray, k: np.ndarray,
 
     with P = gain R(phase) on every follower's planar input (m = 2; the leader's own
     acceleration is exogenous and left out). ``agents`` (indices into ``graph.labels``):
-    the block of those agents only, e.g. one strongly connected component.
+    the block of those agents only, e.g. one strongly connected component. The model
+    takes a neighbour's last input as unknown: the formation law's prediction along a
+    neighbour's estimated turn and its turn-acceleration feedforward recover part of it
+    (`controllers.formation`). On a tree both are feed-forward between components and do
+    not move these margins; inside a cycle they are paths this model leaves out.
 
     Built block by block in `comms.smallmat`'s fixed order: the margins from it go into
     ``formation.csv`` and the metrics."""
@@ -442,9 +446,9 @@ def strong_components(adjacency: np.ndarray) -> list[tuple[int, ...]]:
 #: the sampled margins' search: the phase in steps of this from 0 to 180 deg, the gain in
 #: steps of this factor between the floor and the ceiling, then bisection to the boundary
 PHASE_STEP_DEG = 2.0
-GAIN_STEP = 1.1  # upwards; downwards (where a double integrator is rarely unstable) 1.25
+GAIN_STEP = 1.25  # upwards; downwards (where a double integrator is rarely unstable) 2
 GAIN_FLOOR, GAIN_CEILING = 1e-3, 1e3
-_BISECTIONS = 28
+_BISECTIONS = 20  # to 2e-6 deg and 2e-7 of the gain
 
 
 @dataclass(frozen=True)
@@ -455,7 +459,7 @@ class SampledMargins:
     stable (radius >= 1: e.g. an agent that hears no one, eigenvalue 1); gain_margin_low
     0.0 when no instability was found down to GAIN_FLOOR, gain_margin_high inf up to
     GAIN_CEILING. The stability boundary is searched on a grid (PHASE_STEP_DEG, GAIN_STEP;
-    a factor 1.25 downwards) and then bisected: an unstable band narrower than a grid step
+    a factor 2 downwards) and then bisected: an unstable band narrower than a grid step
     would be missed (the tests sweep 100 random graphs 4-10 times finer and find none)."""
 
     radius: float  # of the nominal loop
@@ -523,7 +527,7 @@ def _block_margins(loop) -> SampledMargins:
         return [s * step for s in range(int(math.ceil(math.log(end) / step)) + 1)]
 
     high = _boundary(stable_gain, log_grid(GAIN_STEP, GAIN_CEILING), math.inf)
-    low = _boundary(stable_gain, [-x for x in log_grid(1.25, 1.0 / GAIN_FLOOR)], -math.inf)
+    low = _boundary(stable_gain, [-x for x in log_grid(2.0, 1.0 / GAIN_FLOOR)], -math.inf)
     return SampledMargins(radius, phase, 0.0 if math.isinf(low) else math.exp(low),
                           math.inf if math.isinf(high) else math.exp(high))
 

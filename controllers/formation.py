@@ -34,8 +34,11 @@ twice as fast (a 100 m offset through a leader's 180 deg turn: 3.05 m on average
 Frames: ``frame = "world"`` takes the offsets as they are; ``"leader"`` rotates them with
 the formation's heading psi (x_m ahead of the leader, y_m to its left), and the offset's
 velocity c' = omega J c with the turn rate omega. A follower that hears the leader takes
-psi and omega from its estimate; one that does not, from a neighbour j's: in a rigid
-formation turning at omega, j at body offset c_j flies at heading psi + asin(omega c_j,x / v_j).
+psi and omega from its estimate; one that does not, from the frame a neighbour shares over
+the air (`FRAME_HEADING`, `FRAME_RATE`, moved on by its age), or failing that from the
+neighbour's velocity: in a rigid formation turning at omega, j at body offset c_j flies at
+heading psi + asin(omega c_j,x / v_j), which reads j's own corrections as a turn of the
+frame (with a 50 m lever, 5.7 m on average through a 180 deg turn against 3.8 shared).
 """
 
 from __future__ import annotations

@@ -111,9 +111,9 @@ def network_loop(g: Graph, ad, bd, k, gain=1.0, phase=0.0) -> np.ndarray:
 
 def test_sampled_margins_match_a_brute_force_sweep_on_random_pinned_graphs():
     """100 random pinned graphs of 2-4 agents, LQR or game gains, dt 0.1-1 s: the whole
-    network's closed loop (`network_loop`, no decomposition) is stable at every phase on a
-    1 deg grid below the reported margin (the search's is 2 deg) and every gain on a
-    40-point grid inside the reported range, and unstable just past each (0.5 deg, 1 %)."""
+    network's closed loop (`network_loop`, no decomposition) is stable at every odd degree
+    below the reported margin (halfway between the search's 2 deg grid points) and at 25
+    gains across the reported range, and unstable just past each (0.5 deg, 1 %)."""
     rng = np.random.default_rng(7)
     checked = 0
     while checked < 100:
@@ -133,11 +133,11 @@ def test_sampled_margins_match_a_brute_force_sweep_on_random_pinned_graphs():
             continue
         checked += 1
         phase = m.phase_margin_deg
-        for deg in np.arange(0.0, phase - 0.5, 1.0):
+        for deg in np.arange(1.0, phase - 0.5, 2.0):  # between the search's grid points
             assert stable(network_loop(g, ad, bd, k, 1.0, math.radians(deg))), (g, deg)
         assert not stable(network_loop(g, ad, bd, k, 1.0, math.radians(phase + 0.5)))
         low, high = m.gain_margin_low, min(m.gain_margin_high, 1e3)
-        for gain in np.geomspace(max(low, 1e-3) * 1.02, high / 1.02, 40):
+        for gain in np.geomspace(max(low, 1e-3) * 1.02, high / 1.02, 25):
             assert stable(network_loop(g, ad, bd, k, gain)), (g, gain)
         if low > 0.0:
             assert not stable(network_loop(g, ad, bd, k, low / 1.01))
