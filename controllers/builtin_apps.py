@@ -123,18 +123,25 @@ class SenseAvoid:
 
 class Formation:
     """A follower's velocity setpoint from its own and its neighbours' estimates (none while
-    avoidance steers, which has the right of way); nothing for a UAV that follows no one."""
+    avoidance steers, which has the right of way); nothing for a UAV that follows no one.
+    With ``frame = "leader"`` the leader shares its own heading and turn rate (its flight
+    controller's) over the air, and each follower the frame it flies."""
 
     slot = "formation"
 
     def __init__(self, ctx: AppContext) -> None:
-        follows = ctx.plan.cooperative.follower(ctx.sysid) is not None
+        coop = ctx.plan.cooperative
+        follows = coop.follower(ctx.sysid) is not None
         self.law = FollowerControl(ctx.plan, ctx.sysid) if follows else None
+        self.leads = coop.enabled and coop.frame == "leader" and ctx.sysid == coop.leader
         self.own_velocity: tuple[float, float] | None = None  # the FC's, east and north
 
     def step(self, inp: AppInput) -> AppOutput:
         if inp.own.velocity_xy is not None:
             self.own_velocity = inp.own.velocity_xy
+        if self.leads and inp.own.heading_rad is not None:
+            return AppOutput(over_air=_frame_messages(inp.t_s, inp.own.heading_rad,
+                                                      inp.own.turn_rate_rps))
         if self.law is None or self.own_velocity is None or inp.avoiding \
                 or inp.navigation is None:
             return AppOutput()
@@ -160,14 +167,16 @@ class Formation:
                 (heading, t_frame), (rate, _) = h.named[FRAME_HEADING], h.named[FRAME_RATE]
                 shared[peer] = (heading, rate, inp.t_s - t_frame)
         sp = self.law.step(own, reports, states, shared)
-        air = []
-        if self.law.leader_frame:  # the frame, for the followers that hear this one
-            ms = msec32(inp.t_s)
-            air = [mav.MAVLink_named_value_float_message(ms, FRAME_HEADING.encode(),
-                                                         self.law.frame[0]),
-                   mav.MAVLink_named_value_float_message(ms, FRAME_RATE.encode(),
-                                                         self.law.frame[1])]
+        # the frame, for the followers that hear this one
+        air = _frame_messages(inp.t_s, *self.law.frame) if self.law.leader_frame else []
         return AppOutput(velocity_setpoint=(sp.vx_mps, sp.vy_mps), over_air=air)
+
+
+def _frame_messages(t_s: float, heading_rad: float, rate_rps: float) -> list:
+    """The formation frame at ``t_s``, as the NAMED_VALUE_FLOATs a follower reads."""
+    ms = msec32(t_s)
+    return [mav.MAVLink_named_value_float_message(ms, FRAME_HEADING.encode(), heading_rad),
+            mav.MAVLink_named_value_float_message(ms, FRAME_RATE.encode(), rate_rps)]
 
 
 class AntennaController:

@@ -28,17 +28,18 @@ below 90 deg even when the acceleration limit binds (a saturated full-state loop
 phase spirals: the limit lowers its gain, and gain and phase together leave the
 guaranteed set). Within the radius the loop is linear and its margins are
 `sampled_margins`'. Half leaves the velocity loop half the limit; the whole limit closes
-twice as fast (a 100 m offset through a leader's 180 deg turn: 3.05 m on average against
-3.79) but saturates sooner under a perturbation (README, "Cooperative tracking").
+twice as fast (a 100 m offset through a leader's 180 deg turn: 2.81 m on average against
+3.42) but saturates sooner under a perturbation (README, "Cooperative tracking").
 
 Frames: ``frame = "world"`` takes the offsets as they are; ``"leader"`` rotates them with
 the formation's heading psi (x_m ahead of the leader, y_m to its left), and the offset's
-velocity c' = omega J c with the turn rate omega. A follower that hears the leader takes
-psi and omega from its estimate; one that does not, from the frame a neighbour shares over
-the air (`FRAME_HEADING`, `FRAME_RATE`, moved on by its age), or failing that from the
-neighbour's velocity: in a rigid formation turning at omega, j at body offset c_j flies at
+velocity c' = omega J c with the turn rate omega. The leader shares its own heading and
+turn rate over the air, and each follower the frame it flies (`FRAME_HEADING`,
+`FRAME_RATE`, moved on by their age): a follower takes the leader's if it hears it, else
+a neighbour's; without any, the leader's estimate, or failing that the neighbour's
+velocity: in a rigid formation turning at omega, j at body offset c_j flies at
 heading psi + asin(omega c_j,x / v_j), which reads j's own corrections as a turn of the
-frame (with a 50 m lever, 5.7 m on average through a 180 deg turn against 3.8 shared).
+frame (an error multiplied by the lever arm to the offsets).
 """
 
 from __future__ import annotations
@@ -288,16 +289,17 @@ class FollowerControl:
 
     def _frame(self, live: list[int], neighbours: dict[int, AgentState],
                shared: Mapping[int, tuple[float, float, float]]) -> tuple[float, float]:
-        """The formation's heading and turn rate (module docstring): from the leader's
-        estimate; else as a live neighbour shared it over the air, moved on by its age;
-        else from a live neighbour's estimated velocity."""
-        if self.coop.leader in live:
-            s = neighbours[self.coop.leader]
-            return math.atan2(s.vy_mps, s.vx_mps), s.turn_rps
-        for j in live:
+        """The formation's heading and turn rate (module docstring): as a live neighbour
+        shared it over the air (the leader first: its own), moved on by its age; else from
+        the leader's estimate; else from a live neighbour's estimated velocity."""
+        order = sorted(live, key=lambda j: j != self.coop.leader)
+        for j in order:
             if j in shared:
                 heading, rate, age_s = shared[j]
                 return wrap_angle(heading + rate * age_s), rate
+        if self.coop.leader in live:
+            s = neighbours[self.coop.leader]
+            return math.atan2(s.vy_mps, s.vx_mps), s.turn_rps
         s = neighbours[live[0]]
         heading = math.atan2(s.vy_mps, s.vx_mps)
         speed = math.hypot(s.vx_mps, s.vy_mps)

@@ -72,7 +72,7 @@ def turn(frame: str) -> dict:
     """formation5's offsets without the block, every UAV starting in place and flying at 10
     m/s; the leader turns at 0.1 rad/s from the start (curvature 0.01 / m, fixed). The
     position error may ask for the whole acceleration limit (position_share 1: with the
-    default half the turn's mean is 3.79 m)."""
+    default half the turn's mean is 3.42 m)."""
     raw = formation5(run={"duration_s": 32.0},
                      cooperative={"frame": frame, "position_share": 1.0})
     del raw["script"], raw["expect"]
@@ -89,13 +89,13 @@ def turn(frame: str) -> dict:
 def test_a_formation_in_the_leaders_frame_turns_with_it(tmp_path):
     """Offsets 50-100 m from the leader; a 180 deg turn at 0.1 rad/s (31.4 s) entered from
     straight flight, so the outer follower must go from 10 to 17.9 m/s at once. Measured:
-    the worst follower's error 3.05 m on average over the turn (peak 11 m at the entry, 2.0
-    m from 5 s on). The second tier hears no leader: it flies the frame its neighbour
-    shares over the air (inferred from that neighbour's velocity it was 5.7 m)."""
+    the worst follower's error 2.81 m on average over the turn (peak 10 m at the entry, 1.8
+    m from 5 s on). The leader shares its own heading and turn rate over the air, the
+    first tier the frame it flies, which the second tier (hearing no leader) takes."""
     metrics, rows = run(turn("leader"), tmp_path / "leader")
     assert metrics["cooperative"]["frame"] == "leader"
-    assert worst(rows, 0.0, math.pi / 0.1).mean() < 3.2
-    assert worst(rows, 5.0, math.pi / 0.1).mean() < 2.2
+    assert worst(rows, 0.0, math.pi / 0.1).mean() < 3.0
+    assert worst(rows, 5.0, math.pi / 0.1).mean() < 2.0
     with (tmp_path / "leader" / "truth.csv").open() as f:
         truth = list(csv.DictReader(f))
     last = max(int(r["tick"]) for r in truth)

@@ -250,7 +250,8 @@ def test_the_sampled_design_is_stable_at_every_step_the_continuous_one_not_at_on
 
 def test_in_the_leaders_frame_the_offsets_turn_with_its_heading_and_rate():
     """frame = "leader": in place means p_L + R(psi) c with the offset's velocity omega J
-    R(psi) c; 3 hears 2 (not the leader) and flies the frame 2 shared, moved on by its age."""
+    R(psi) c; 2 takes the frame the leader shares over its estimate; 3 hears 2 (not the
+    leader) and flies the frame 2 shared, moved on by its age."""
     scn = scenario(frame="leader", follower=[
         {"sysid": 2, "hears": [1], "offset": {"x_m": -10.0, "y_m": 5.0}},
         {"sysid": 3, "hears": [2], "offset": {"x_m": -20.0, "y_m": 10.0}}])
@@ -271,6 +272,9 @@ def test_in_the_leaders_frame_the_offsets_turn_with_its_heading_and_rate():
     ff = two._feedforward([1], {1: lead})  # the turn's: omega J v_L - omega^2 R c_2
     assert (sp.vx_mps, sp.vy_mps) == pytest.approx(
         (me.vx_mps + ff[0] * 0.1, me.vy_mps + ff[1] * 0.1), abs=1e-12)
+    shared_psi = psi + 0.05  # the leader's own heading, shared: taken over its estimate
+    two.step(me, {1}, {1: lead}, {1: (shared_psi - rate * 0.1, rate, 0.1)})
+    assert two.frame == pytest.approx((shared_psi, rate), abs=1e-12)
     three = FollowerControl(scn, 3)
     prime(three, {2})
     age = 0.1  # the frame 2 shared one tick ago: its heading moved on by rate * age
