@@ -124,8 +124,10 @@ class SenseAvoid:
 class Formation:
     """A follower's velocity setpoint from its own and its neighbours' estimates (none while
     avoidance steers, which has the right of way); nothing for a UAV that follows no one.
-    With ``frame = "leader"`` the leader shares its own heading and turn rate (its flight
-    controller's) over the air, and each follower the frame it flies."""
+    The leader shares its own heading and turn rate (its flight controller's) over the
+    air: its followers fly its turn rate (exact, where their filter's lags a jump) in its
+    predicted motion and the feedforward; with ``frame = "leader"`` its heading is the
+    frame's, and each follower shares the frame it flies."""
 
     slot = "formation"
 
@@ -133,7 +135,8 @@ class Formation:
         coop = ctx.plan.cooperative
         follows = coop.follower(ctx.sysid) is not None
         self.law = FollowerControl(ctx.plan, ctx.sysid) if follows else None
-        self.leads = coop.enabled and coop.frame == "leader" and ctx.sysid == coop.leader
+        self.leads = coop.enabled and ctx.sysid == coop.leader
+        self.leader = coop.leader
         self.own_velocity: tuple[float, float] | None = None  # the FC's, east and north
 
     def step(self, inp: AppInput) -> AppOutput:
@@ -147,6 +150,11 @@ class Formation:
             return AppOutput()
         x = inp.navigation.x
         own = AgentState(float(x[0]), float(x[1]), *self.own_velocity)
+        shared = {}
+        for peer, h in inp.heard.items():
+            if FRAME_HEADING in h.named and FRAME_RATE in h.named:
+                (heading, t_frame), (rate, _) = h.named[FRAME_HEADING], h.named[FRAME_RATE]
+                shared[peer] = (heading, rate, inp.t_s - t_frame)
         states = {}
         for peer in self.law.hears:
             nb = inp.neighbours.get(peer)
@@ -159,13 +167,10 @@ class Formation:
                 # the filter's is inferred from positions (a follower flies what it is told)
                 vx, vy = h.gps_velocity_xy
                 x = (x[0], x[1], math.atan2(vy, vx), math.hypot(vx, vy), x[4])
+            if peer == self.leader and peer in shared:  # the leader's own turn rate
+                x = (x[0], x[1], x[2], x[3], shared[peer][1])
             states[peer] = AgentState.from_estimate(x, inp.t_s - nb.t_s)
         reports = {p for p, h in inp.heard.items() if h.gps_xy is not None}
-        shared = {}
-        for peer, h in inp.heard.items():
-            if FRAME_HEADING in h.named and FRAME_RATE in h.named:
-                (heading, t_frame), (rate, _) = h.named[FRAME_HEADING], h.named[FRAME_RATE]
-                shared[peer] = (heading, rate, inp.t_s - t_frame)
         sp = self.law.step(own, reports, states, shared)
         # the frame, for the followers that hear this one
         air = _frame_messages(inp.t_s, *self.law.frame) if self.law.leader_frame else []

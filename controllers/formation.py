@@ -31,6 +31,9 @@ guaranteed set). Within the radius the loop is linear and its margins are
 twice as fast (a 100 m offset through a leader's 180 deg turn: 2.81 m on average against
 3.42) but saturates sooner under a perturbation (README, "Cooperative tracking").
 
+Feedforward: the neighbours' mean turn acceleration omega J v (their estimated turn rate;
+the leader's own, which its companion shares over the air, `controllers.builtin_apps`).
+
 Frames: ``frame = "world"`` takes the offsets as they are; ``"leader"`` rotates them with
 the formation's heading psi (x_m ahead of the leader, y_m to its left), and the offset's
 velocity c' = omega J c with the turn rate omega. The leader shares its own heading and

@@ -37,8 +37,9 @@ def worst(rows: list[dict], t0: float, t1: float) -> np.ndarray:
 
 def test_formation5_at_half_a_second_passes_every_expectation_with_the_sampled_design(tmp_path):
     """At dt 0.5 s (seed 1) the continuous gains sampled missed two 3 m bounds (3.10 and
-    3.68 m); the discrete design, the setpoint the own filter flies and the relayed Doppler
-    velocity give 1.83 m over 60-80 s. The ground reports the loop's sampled margins."""
+    3.68 m); the discrete design, the setpoint the own filter flies, the relayed Doppler
+    velocity and the leader's shared turn rate give 1.69 m over 60-80 s. The ground
+    reports the loop's sampled margins."""
     metrics, rows = run(formation5(run={"dt_s": 0.5}), tmp_path)
     assert all(o["passed"] for o in metrics["expectations"]), metrics["expectations"]
     scn = parse_scenario(formation5(run={"dt_s": 0.5}))
@@ -57,15 +58,13 @@ def test_formation5_at_half_a_second_passes_every_expectation_with_the_sampled_d
     assert len(lost) == 1 and lost[0]["sampled_phase_margin_deg"] is None
 
 
-def test_formation5_at_one_second_is_stable_with_the_sampled_design(tmp_path):
+def test_formation5_at_one_second_passes_every_expectation_with_the_sampled_design(tmp_path):
     """At dt 1 s the continuous gains' loop has radius 1.30 and the formation diverged (15
-    m over 60-80 s, never whole); the sampled design holds it: whole before the block,
-    under 8 m at most. Its mean over 60-80 s is 3.43 m, over formation5's 3 m bound (GPS
-    at 1 Hz: the neighbours' estimates are 1.0-1.3 m off; see the README)."""
+    m over 60-80 s, never whole); the sampled design holds it, and with the leader's own
+    turn rate shared over the air it passes every expectation (2.76 m over 60-80 s)."""
     metrics, rows = run(formation5(run={"dt_s": 1.0}), tmp_path)
-    failed = [o["expect"] for o in metrics["expectations"] if not o["passed"]]
-    assert failed == ["back in formation: worst follower's error < 3 m on average"]
-    assert worst(rows, 60.0, 80.0).mean() < 4.0
+    assert all(o["passed"] for o in metrics["expectations"]), metrics["expectations"]
+    assert worst(rows, 60.0, 80.0).mean() < 3.0
 
 
 def turn(frame: str) -> dict:
