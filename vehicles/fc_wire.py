@@ -89,11 +89,12 @@ def _gps_raw_int(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:
     speed = math.hypot(f.vx_mps, f.vy_mps)
     vel = min(cm_s(speed), UINT16_MAX - 1)
     cog = compass_cdeg(math.atan2(f.vy_mps, f.vx_mps)) if vel > 0 else UINT16_MAX
+    # ... eph, epv, vel (cm/s), cog (cdeg), satellites; alt_ellipsoid, h/v_acc (mm),
+    # vel_acc (mm/s), hdg_acc, yaw
     return enc.frame(mav.MAVLink_gps_raw_int_message, usec(s.t_s), mav.GPS_FIX_TYPE_3D_FIX,
                      deg_e7(lat), deg_e7(lon), mm(alt),
                      100, 100, vel, cog, 12,
                      0, sigma_mm, sigma_mm, mm(scn.gps.velocity_sigma_mps), 0, 0)
-    # (alt_ellipsoid, h/v_acc, vel_acc in mm/s, hdg_acc, yaw)
 
 
 def _global_position_int(scn: Scenario, s: VehicleState, enc: Encoder) -> bytes:

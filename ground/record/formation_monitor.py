@@ -99,7 +99,7 @@ class FormationMonitor:
         self.judged = self.guaranteed = self.phase_ok = self.no_tree = 0
         self.lambda_sum, self.lambda_min, self.lambda_last = 0.0, math.inf, math.nan
         self.phase_sum, self.phase_min = 0.0, math.inf  # sampled, over ticks with a margin
-        self.state: bool | None = None  # a gain margin guaranteed at the last judged tick
+        self.state: bool | None = None  # the sampled loop stable at the last judged tick
 
     def step(self, tick: int, table: np.ndarray | None, xy: dict[int, tuple[float, float]],
              leader_heading_rad: float | None = None
