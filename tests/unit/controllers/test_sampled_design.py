@@ -79,7 +79,7 @@ def test_the_loop_state_carries_the_neighbours_last_inputs():
 
 def test_strong_components_split_cycles_from_the_tree():
     adj = np.zeros((5, 5))
-    for j, i in ((0, 1), (1, 2), (2, 1), (2, 3), (4, 4 - 1)):  # 1 <-> 2 a cycle
+    for j, i in ((0, 1), (1, 2), (2, 1), (2, 3), (4, 3)):  # 1 <-> 2 a cycle
         adj[i, j] = 1.0
     assert strong_components(adj) == [(0,), (1, 2), (3,), (4,)]
 
