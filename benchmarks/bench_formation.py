@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from comms.scenario import parse_scenario, read_raw, resolve_path  # noqa: E402
-from controllers.cooperative import converges, lqr_gain, margins, sampled_loop  # noqa: E402
+from controllers.cooperative import converges, lqr_gain, margins  # noqa: E402
 from controllers.formation import (  # noqa: E402
     designed_graph,
     gains,
@@ -49,6 +49,7 @@ from controllers.formation import (  # noqa: E402
     sampled_plant,
     weights,
 )
+from controllers.sampled import sampled_loop  # noqa: E402
 from ground.start import run_inprocess  # noqa: E402
 
 PHASES_DEG = (0.0, 30.0, 45.0, 60.0)  # and around the sampled margin: see `tested`

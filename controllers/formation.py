@@ -59,12 +59,9 @@ from comms.angles import wrap_angle
 from comms.geometry import torus_delta
 from comms.scenario import CooperativeConfig, Scenario
 from comms.timebase import interval_ticks, ticks_in
-from controllers.cooperative import (
-    Graph,
+from controllers.cooperative import Graph, double_integrator, graphical_game, lqr_gain
+from controllers.sampled import (
     SampledMargins,
-    double_integrator,
-    graphical_game,
-    lqr_gain,
     sampled_game_gains,
     sampled_lqr_gain,
     sampled_margins,

@@ -30,15 +30,7 @@ class CooperativeError(ValueError):
 def lqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray,
              r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """K = R^-1 B^T P and P, from A^T P + P A + Q - P B R^-1 B^T P = 0."""
-    a, b, q, r = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (a, b, q, r))
-    n, m = b.shape
-    for name, mat, shape in (("A", a, (n, n)), ("Q", q, (n, n)), ("R", r, (m, m))):
-        if mat.shape != shape:
-            raise CooperativeError(f"lqr_gain: expected {name} of shape {shape} (B is {b.shape}), "
-                                   f"found {mat.shape}")
-    _check_weights(q, r)
-    r_chol = smallmat.cholesky(0.5 * (r + r.T))
-    r_inv_bt = np.stack([smallmat.cho_solve(r_chol, col) for col in b], axis=1)  # R^-1 B^T
+    a, b, q, r, r_inv_bt = _design_inputs("lqr_gain", a, b, q, r)
     p = care(a, smallmat.matmul(b, r_inv_bt), q)
     return smallmat.matmul(r_inv_bt, p), p
 
@@ -47,15 +39,7 @@ def dlqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray,
               r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """K = (R + B^T P B)^-1 B^T P A and P, from the discrete algebraic Riccati equation of
     x+ = A x + B u with the stage cost x^T Q x + u^T R u (u = -K x is optimal)."""
-    a, b, q, r = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (a, b, q, r))
-    n, m = b.shape
-    for name, mat, shape in (("A", a, (n, n)), ("Q", q, (n, n)), ("R", r, (m, m))):
-        if mat.shape != shape:
-            raise CooperativeError(f"dlqr_gain: expected {name} of shape {shape} (B is "
-                                   f"{b.shape}), found {mat.shape}")
-    _check_weights(q, r)
-    r_chol = smallmat.cholesky(0.5 * (r + r.T))
-    r_inv_bt = np.stack([smallmat.cho_solve(r_chol, col) for col in b], axis=1)  # R^-1 B^T
+    a, b, q, r, r_inv_bt = _design_inputs("dlqr_gain", a, b, q, r)
     p = dare(a, smallmat.matmul(b, r_inv_bt), q)
     bt_p = smallmat.matmul(np.ascontiguousarray(b.T), p)
     s = r + smallmat.matmul(bt_p, b)
@@ -63,6 +47,21 @@ def dlqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray,
     bt_p_a = smallmat.matmul(bt_p, a)
     k = np.stack([smallmat.cho_solve(s_chol, col) for col in bt_p_a.T], axis=1)
     return k, p
+
+
+def _design_inputs(caller: str, a, b, q, r) -> tuple[np.ndarray, ...]:
+    """A, B, Q, R as 2-D float arrays of matching shapes, the weights checked, and R^-1 B^T
+    (fixed order): what both Riccati designs start from."""
+    a, b, q, r = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (a, b, q, r))
+    n, m = b.shape
+    for name, mat, shape in (("A", a, (n, n)), ("Q", q, (n, n)), ("R", r, (m, m))):
+        if mat.shape != shape:
+            raise CooperativeError(f"{caller}: expected {name} of shape {shape} (B is "
+                                   f"{b.shape}), found {mat.shape}")
+    _check_weights(q, r)
+    r_chol = smallmat.cholesky(0.5 * (r + r.T))
+    r_inv_bt = np.stack([smallmat.cho_solve(r_chol, col) for col in b], axis=1)
+    return a, b, q, r, r_inv_bt
 
 
 def dare(a: np.ndarray, g: np.ndarray, q: np.ndarray, *, tol: float = 1e-14,

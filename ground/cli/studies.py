@@ -226,13 +226,9 @@ def _sampled_margins(args, graph, coop):
     its plant and design, or the discrete design for Q = q I, R = r I (--design)."""
     import numpy as np
 
-    from controllers.cooperative import (
-        CooperativeError,
-        sampled_game_gains,
-        sampled_lqr_gain,
-        sampled_margins,
-    )
+    from controllers.cooperative import CooperativeError
     from controllers.formation import loop_margins, sampled_plant
+    from controllers.sampled import sampled_game_gains, sampled_lqr_gain, sampled_margins
 
     if coop is not None and not set(DESIGN_OPTIONS) & args.given:
         return loop_margins(coop, graph, args.dt_s)

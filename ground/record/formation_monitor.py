@@ -29,7 +29,7 @@ import numpy as np
 
 from comms.geometry import torus_delta
 from comms.scenario import Scenario
-from controllers.cooperative import Margins, SampledMargins, margins
+from controllers.cooperative import Margins, margins
 from controllers.formation import (
     DeliveryWindow,
     designed_graph,
@@ -37,6 +37,7 @@ from controllers.formation import (
     loop_margins,
     window_ticks,
 )
+from controllers.sampled import SampledMargins
 
 
 @dataclass

@@ -10,12 +10,7 @@ import numpy as np
 import pytest
 
 from comms.scenario import load_scenario, parse_scenario
-from controllers.cooperative import (
-    graphical_game,
-    lqr_gain,
-    sampled_game_gains,
-    sampled_lqr_gain,
-)
+from controllers.cooperative import graphical_game, lqr_gain
 from controllers.formation import (
     AgentState,
     DeliveryWindow,
@@ -27,6 +22,7 @@ from controllers.formation import (
     sampled_plant,
     weights,
 )
+from controllers.sampled import sampled_game_gains, sampled_lqr_gain
 
 
 def scenario(**coop):

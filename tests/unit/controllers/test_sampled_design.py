@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 from scipy import linalg
 
-from controllers.cooperative import (
-    CooperativeError,
-    Graph,
-    double_integrator,
-    lqr_gain,
+from controllers.cooperative import CooperativeError, Graph, double_integrator, lqr_gain
+from controllers.formation import sampled_plant
+from controllers.riccati import dlqr_gain
+from controllers.sampled import (
     rotation,
     sampled_game_gains,
     sampled_loop,
@@ -21,8 +20,6 @@ from controllers.cooperative import (
     sampled_margins,
     strong_components,
 )
-from controllers.formation import sampled_plant
-from controllers.riccati import dlqr_gain
 
 Q, R = np.diag([1.0, 1.0, 2.0, 2.0]), 0.5 * np.eye(2)
 

@@ -55,8 +55,9 @@ def test_the_sampled_margins_are_the_loops_as_it_runs(capsys):
     """--dt: the exact margins of the discrete design sampled at that step; a scenario's own
     step, weights and design by default (formation5 at 1 s: stable, where the continuous
     gains sampled are not)."""
-    from controllers.cooperative import Graph, sampled_lqr_gain, sampled_margins
+    from controllers.cooperative import Graph
     from controllers.formation import sampled_plant
+    from controllers.sampled import sampled_lqr_gain, sampled_margins
 
     assert cli.main(["margins", "--edges", "1-2,2-3,3-2", "--pinned", "1", "--dt", "0.2",
                      "--q", "2", "--json"]) == 0
