@@ -38,6 +38,12 @@ CHECKED = {
     "controllers/cooperative.py": ("margins",),
     "controllers/sampled.py": None,
     "comms/eigen.py": None,
+    # (not the games' checks: _check_weights, _hurwitz, _stabilising)
+    "controllers/games.py": ("Game", "_solve", "_kron", "lyapunov", "policy_gains",
+                             "closed_loop", "stage_weights", "initial_gains", "nash_riccati",
+                             "batch_matmul", "batch_expm", "interval_moments", "_radius",
+                             "evaluate", "expected_solution"),
+    "controllers/game_learning.py": None,
     "estimators/mpcm.py": ("Input", "Uniform", "Normal", "collocate"),
     "ground/record/tracks.py": ("nees_of",),
 }
