@@ -15,6 +15,7 @@ GPS = 2
 CHANNEL = 3
 ONBOARD = 4
 GPS_VELOCITY = 5  # the receiver's Doppler velocity noise (its own stream: the fixes keep theirs)
+DYNAMICS = 6  # a dynamics vehicle's drag process
 
 
 def stream(seed: int, sysid: int, purpose: int) -> np.random.Generator:

@@ -117,8 +117,9 @@ class AppOutput:
     """What an app returns (every field optional).
 
     ``plate_headings``: plate id -> world heading for the next tick (gimbal-manager
-    commands); ``velocity_setpoint``: (east, north) m/s; ``avoidance``: a hold, resume or
-    velocity `controllers.sense_avoid.Command` and ``avoiding`` (whether it steers);
+    commands); ``velocity_setpoint``: (east, north) m/s; ``acceleration_setpoint``:
+    (east, north) m/s^2, for a vehicle with ``[[vehicle]] dynamics``; ``avoidance``: a
+    hold, resume or velocity `controllers.sense_avoid.Command` and ``avoiding`` (whether it steers);
     ``navigation``/``neighbours``: an estimator's estimates for the apps after it;
     ``rssi_models``: learned models by peer, for the estimator's next step; ``values``:
     named numbers for the recording (NAMED_VALUE_FLOAT, names up to 10 characters);
@@ -129,6 +130,7 @@ class AppOutput:
 
     plate_headings: dict[int, float] = field(default_factory=dict)
     velocity_setpoint: tuple[float, float] | None = None
+    acceleration_setpoint: tuple[float, float] | None = None
     avoidance: Command | None = None
     avoiding: bool | None = None
     navigation: Navigation | None = None
@@ -162,11 +164,12 @@ def check_output(name: str, out: Any, plates: Mapping[int, int]) -> AppOutput:
             raise AppError(f"app {name}: plate_headings: expected plate ids of "
                            f"{sorted(plates)} with finite headings, found {plate!r}: "
                            f"{heading!r}")
-    sp = out.velocity_setpoint
-    if sp is not None and not (isinstance(sp, tuple | list) and len(sp) == 2
-                               and all(_finite(v) for v in sp)):
-        raise AppError(f"app {name}: velocity_setpoint: expected (east, north) m/s, found "
-                       f"{sp!r}")
+    for what, sp, unit in (("velocity_setpoint", out.velocity_setpoint, "m/s"),
+                           ("acceleration_setpoint", out.acceleration_setpoint, "m/s^2")):
+        if sp is not None and not (isinstance(sp, tuple | list) and len(sp) == 2
+                                   and all(_finite(v) for v in sp)):
+            raise AppError(f"app {name}: {what}: expected (east, north) {unit}, found "
+                           f"{sp!r}")
     if out.avoidance is not None and not isinstance(out.avoidance, Command):
         raise AppError(f"app {name}: avoidance: expected a Command, found "
                        f"{type(out.avoidance).__name__}")

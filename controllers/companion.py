@@ -193,6 +193,10 @@ class Companion:
             vx, vy = result.velocity_setpoint
             out.commands.append(pack(wire.velocity_setpoint(sysid, vx, vy, t_s)))
             self.sent_velocity = (float(vx), float(vy))
+        if result.acceleration_setpoint is not None:
+            ax, ay = result.acceleration_setpoint
+            out.commands.append(pack(wire.acceleration_setpoint(sysid, ax, ay, t_s)))
+            self.sent_velocity = None  # the vehicle flies no velocity setpoint now
         if result.plate_headings:
             for plate, heading in result.plate_headings.items():
                 out.commands.append(pack(wire.plate_command(sysid, plate, heading)))

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 from comms.angles import enu_rad_to_compass_deg, ned_yaw_to_enu_rad
 from comms.codec import Frame
-from comms.commands import VELOCITY_ONLY, pause_continue
+from comms.commands import ACCELERATION_ONLY, VELOCITY_ONLY, pause_continue
 from comms.dialect import swarmlink as mav
 from comms.geo import Home
 from comms.units import msec32, seconds, usec
@@ -230,6 +230,15 @@ def velocity_setpoint(sysid: int, vx_east_mps: float, vy_north_mps: float, t_s: 
     return mav.MAVLink_set_position_target_local_ned_message(
         msec32(t_s), sysid, mav.MAV_COMP_ID_AUTOPILOT1, mav.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY,
         0.0, 0.0, 0.0, vy_north_mps, vx_east_mps, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def acceleration_setpoint(sysid: int, ax_east_mps2: float, ay_north_mps2: float, t_s: float):
+    """SET_POSITION_TARGET_LOCAL_NED with only the acceleration (NED: north first), which a
+    dynamics vehicle flies."""
+    return mav.MAVLink_set_position_target_local_ned_message(
+        msec32(t_s), sysid, mav.MAV_COMP_ID_AUTOPILOT1, mav.MAV_FRAME_LOCAL_NED,
+        ACCELERATION_ONLY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ay_north_mps2, ax_east_mps2, 0.0, 0.0,
+        0.0)
 
 
 def avoidance_command(sysid: int, cmd: Command, t_s: float):

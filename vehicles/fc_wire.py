@@ -11,13 +11,19 @@ from dataclasses import dataclass, field
 
 from comms.angles import enu_to_ned_yaw_rad, wrap_angle
 from comms.codec import Encoder
-from comms.commands import POSITION_IGNORED
+from comms.commands import POSITION_IGNORED, VELOCITY_IGNORED
 from comms.dialect import swarmlink as mav
 from comms.geo import home_of
 from comms.scenario import Scenario
 from comms.units import cm_s, compass_cdeg, deg_e7, interval_hz, mm, msec32, param_text, usec
 from vehicles import params, plates
-from vehicles.sim import VehicleState, command_hold, command_plate, command_velocity
+from vehicles.sim import (
+    VehicleState,
+    command_acceleration,
+    command_hold,
+    command_plate,
+    command_velocity,
+)
 
 GRAVITY_MPS2 = 9.80665
 UINT16_MAX = 65535
@@ -184,9 +190,12 @@ def truth(s: VehicleState, enc: Encoder) -> bytes:
     """SWARM_TRUTH and one SWARM_PLATE_TRUTH per plate, framed: for the truth key only."""
     us = usec(s.t_s)
     pose = s.pose
+    f = s.flight
+    flown = (0.0, 0.0, 0.0) if f is None else (f.drag_flown_per_s, *f.accel)
     out = [enc.frame(mav.MAVLink_swarm_truth_message, us, pose.x_m, pose.y_m, pose.z_m,
                      pose.heading_rad, s.maneuver.speed_mps, s.maneuver.turn_rate_rps, s.sysid,
-                     s.control_mode, len(s.plates), int(s.fix is not None or s.nav.gps_ok))]
+                     s.control_mode, len(s.plates), int(s.fix is not None or s.nav.gps_ok),
+                     *flown)]
     for p in s.plates:
         out.append(enc.frame(mav.MAVLink_swarm_plate_truth_message, us,
                              p.heading_world(pose.heading_rad), p.last_rate_rps, s.sysid,
@@ -356,9 +365,16 @@ def handle(scn: Scenario, state: VehicleState, msgs: list,
             if msg.coordinate_frame != mav.MAV_FRAME_LOCAL_NED or \
                     (msg.type_mask & POSITION_IGNORED) != POSITION_IGNORED:
                 res.replies.append(mav.MAVLink_statustext_message(
-                    mav.MAV_SEVERITY_WARNING, b"only LOCAL_NED velocity setpoints"))
+                    mav.MAV_SEVERITY_WARNING, b"only LOCAL_NED velocity or acceleration setpoints"))
                 continue
-            if math.isfinite(msg.vx) and math.isfinite(msg.vy):
+            if (msg.type_mask & VELOCITY_IGNORED) == VELOCITY_IGNORED:
+                if state.flight is None:
+                    res.replies.append(mav.MAVLink_statustext_message(
+                        mav.MAV_SEVERITY_WARNING, b"acceleration setpoints need dynamics"))
+                elif math.isfinite(msg.afx) and math.isfinite(msg.afy):
+                    res.state = command_acceleration(res.state, msg.afy, msg.afx,
+                                                     setpoint_hold_s(scn.run.dt_s))
+            elif math.isfinite(msg.vx) and math.isfinite(msg.vy):
                 res.state = command_velocity(res.state, msg.vy, msg.vx,
                                              setpoint_hold_s(scn.run.dt_s))
     return res

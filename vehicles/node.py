@@ -49,7 +49,8 @@ class VehicleNode:
         self.streams = sim.Streams(
             random_streams.stream(seed, sysid, random_streams.MOBILITY),
             random_streams.stream(seed, sysid, random_streams.GPS),
-            random_streams.stream(seed, sysid, random_streams.GPS_VELOCITY))
+            random_streams.stream(seed, sysid, random_streams.GPS_VELOCITY),
+            random_streams.stream(seed, sysid, random_streams.DYNAMICS))
         self.intervals = {name: interval_ticks(rate, scn.run.dt_s)
                           for name, rate in scn.telemetry.rates_hz}
         self.params = params.defaults(scn)

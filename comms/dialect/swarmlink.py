@@ -6544,22 +6544,22 @@ class MAVLink_swarm_truth_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_SWARM_TRUTH
     msgname = "SWARM_TRUTH"
-    fieldnames = ["time_usec", "x_m", "y_m", "z_m", "heading_rad", "speed_mps", "turn_rate_rps", "sysid", "control_mode", "plate_count", "gps_fix"]
-    ordered_fieldnames = ["time_usec", "x_m", "y_m", "z_m", "heading_rad", "speed_mps", "turn_rate_rps", "sysid", "control_mode", "plate_count", "gps_fix"]
-    fieldtypes = ["uint64_t", "double", "double", "double", "double", "double", "double", "uint8_t", "uint8_t", "uint8_t", "uint8_t"]
+    fieldnames = ["time_usec", "x_m", "y_m", "z_m", "heading_rad", "speed_mps", "turn_rate_rps", "sysid", "control_mode", "plate_count", "gps_fix", "drag_per_s", "accel_east_mps2", "accel_north_mps2"]
+    ordered_fieldnames = ["time_usec", "x_m", "y_m", "z_m", "heading_rad", "speed_mps", "turn_rate_rps", "sysid", "control_mode", "plate_count", "gps_fix", "drag_per_s", "accel_east_mps2", "accel_north_mps2"]
+    fieldtypes = ["uint64_t", "double", "double", "double", "double", "double", "double", "uint8_t", "uint8_t", "uint8_t", "uint8_t", "double", "double", "double"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
-    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "x_m": "m", "y_m": "m", "z_m": "m", "heading_rad": "rad", "speed_mps": "m/s", "turn_rate_rps": "rad/s"}
-    native_format = bytearray(b"<QddddddBBBB")
-    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "x_m": "m", "y_m": "m", "z_m": "m", "heading_rad": "rad", "speed_mps": "m/s", "turn_rate_rps": "rad/s", "drag_per_s": "1/s", "accel_east_mps2": "m/s/s", "accel_north_mps2": "m/s/s"}
+    native_format = bytearray(b"<QddddddBBBBddd")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 217
-    unpacker = struct.Struct("<QddddddBBBB")
+    unpacker = struct.Struct("<QddddddBBBBddd")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_usec: int, x_m: float, y_m: float, z_m: float, heading_rad: float, speed_mps: float, turn_rate_rps: float, sysid: int, control_mode: int, plate_count: int, gps_fix: int):
+    def __init__(self, time_usec: int, x_m: float, y_m: float, z_m: float, heading_rad: float, speed_mps: float, turn_rate_rps: float, sysid: int, control_mode: int, plate_count: int, gps_fix: int, drag_per_s: float = 0, accel_east_mps2: float = 0, accel_north_mps2: float = 0):
         MAVLink_message.__init__(self, MAVLink_swarm_truth_message.id, MAVLink_swarm_truth_message.msgname)
         self._fieldnames = MAVLink_swarm_truth_message.fieldnames
         self._instance_field = MAVLink_swarm_truth_message.instance_field
@@ -6575,9 +6575,12 @@ class MAVLink_swarm_truth_message(MAVLink_message):
         self.control_mode = control_mode
         self.plate_count = plate_count
         self.gps_fix = gps_fix
+        self.drag_per_s = drag_per_s
+        self.accel_east_mps2 = accel_east_mps2
+        self.accel_north_mps2 = accel_north_mps2
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.x_m, self.y_m, self.z_m, self.heading_rad, self.speed_mps, self.turn_rate_rps, self.sysid, self.control_mode, self.plate_count, self.gps_fix), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.x_m, self.y_m, self.z_m, self.heading_rad, self.speed_mps, self.turn_rate_rps, self.sysid, self.control_mode, self.plate_count, self.gps_fix, self.drag_per_s, self.accel_east_mps2, self.accel_north_mps2), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17548,7 +17551,7 @@ class MAVLink(object):
         m._header = MAVLink_header(msgId, incompat_flags, compat_flags, mlen, seq, srcSystem, srcComponent)
         return m
 
-    def swarm_truth_encode(self, time_usec: int, x_m: float, y_m: float, z_m: float, heading_rad: float, speed_mps: float, turn_rate_rps: float, sysid: int, control_mode: int, plate_count: int, gps_fix: int) -> MAVLink_swarm_truth_message:
+    def swarm_truth_encode(self, time_usec: int, x_m: float, y_m: float, z_m: float, heading_rad: float, speed_mps: float, turn_rate_rps: float, sysid: int, control_mode: int, plate_count: int, gps_fix: int, drag_per_s: float = 0, accel_east_mps2: float = 0, accel_north_mps2: float = 0) -> MAVLink_swarm_truth_message:
         """
         Simulation ground truth of one vehicle (ENU local tangent plane, SI
         units, double precision). Read only by the channel model, the
@@ -17562,14 +17565,17 @@ class MAVLink(object):
         speed_mps                 : Ground speed. [m/s] (type:double)
         turn_rate_rps             : Turn rate, counter-clockwise positive. [rad/s] (type:double)
         sysid                     : System id of the vehicle. (type:uint8_t)
-        control_mode              : 0: mobility model, 1: hold, 2: velocity override. (type:uint8_t)
+        control_mode              : 0: mobility model, 1: hold, 2: velocity or acceleration setpoint. (type:uint8_t)
         plate_count               : Number of antenna plates (one SWARM_PLATE_TRUTH each). (type:uint8_t)
         gps_fix                   : 1 if the GPS had a fix this tick, 0 if denied. (type:uint8_t)
+        drag_per_s                : A dynamics vehicle's drag K over the last step (v' = -K v + a); 0 for a kinematic vehicle. [1/s] (type:double)
+        accel_east_mps2           : A dynamics vehicle's acceleration a flown over the last step, east; 0 for a kinematic vehicle. [m/s/s] (type:double)
+        accel_north_mps2          : The same, north. [m/s/s] (type:double)
 
         """
-        return MAVLink_swarm_truth_message(time_usec, x_m, y_m, z_m, heading_rad, speed_mps, turn_rate_rps, sysid, control_mode, plate_count, gps_fix)
+        return MAVLink_swarm_truth_message(time_usec, x_m, y_m, z_m, heading_rad, speed_mps, turn_rate_rps, sysid, control_mode, plate_count, gps_fix, drag_per_s, accel_east_mps2, accel_north_mps2)
 
-    def swarm_truth_send(self, time_usec: int, x_m: float, y_m: float, z_m: float, heading_rad: float, speed_mps: float, turn_rate_rps: float, sysid: int, control_mode: int, plate_count: int, gps_fix: int, force_mavlink1: bool = False) -> None:
+    def swarm_truth_send(self, time_usec: int, x_m: float, y_m: float, z_m: float, heading_rad: float, speed_mps: float, turn_rate_rps: float, sysid: int, control_mode: int, plate_count: int, gps_fix: int, drag_per_s: float = 0, accel_east_mps2: float = 0, accel_north_mps2: float = 0, force_mavlink1: bool = False) -> None:
         """
         Simulation ground truth of one vehicle (ENU local tangent plane, SI
         units, double precision). Read only by the channel model, the
@@ -17583,12 +17589,15 @@ class MAVLink(object):
         speed_mps                 : Ground speed. [m/s] (type:double)
         turn_rate_rps             : Turn rate, counter-clockwise positive. [rad/s] (type:double)
         sysid                     : System id of the vehicle. (type:uint8_t)
-        control_mode              : 0: mobility model, 1: hold, 2: velocity override. (type:uint8_t)
+        control_mode              : 0: mobility model, 1: hold, 2: velocity or acceleration setpoint. (type:uint8_t)
         plate_count               : Number of antenna plates (one SWARM_PLATE_TRUTH each). (type:uint8_t)
         gps_fix                   : 1 if the GPS had a fix this tick, 0 if denied. (type:uint8_t)
+        drag_per_s                : A dynamics vehicle's drag K over the last step (v' = -K v + a); 0 for a kinematic vehicle. [1/s] (type:double)
+        accel_east_mps2           : A dynamics vehicle's acceleration a flown over the last step, east; 0 for a kinematic vehicle. [m/s/s] (type:double)
+        accel_north_mps2          : The same, north. [m/s/s] (type:double)
 
         """
-        self.send(self.swarm_truth_encode(time_usec, x_m, y_m, z_m, heading_rad, speed_mps, turn_rate_rps, sysid, control_mode, plate_count, gps_fix), force_mavlink1=force_mavlink1)
+        self.send(self.swarm_truth_encode(time_usec, x_m, y_m, z_m, heading_rad, speed_mps, turn_rate_rps, sysid, control_mode, plate_count, gps_fix, drag_per_s, accel_east_mps2, accel_north_mps2), force_mavlink1=force_mavlink1)
 
     def swarm_plate_truth_encode(self, time_usec: int, heading_rad: float, plate_rate_rps: float, sysid: int, plate_id: int, peer_sysid: int) -> MAVLink_swarm_plate_truth_message:
         """

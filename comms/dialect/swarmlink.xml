@@ -16,9 +16,13 @@
       <field type="double" name="speed_mps" units="m/s">Ground speed.</field>
       <field type="double" name="turn_rate_rps" units="rad/s">Turn rate, counter-clockwise positive.</field>
       <field type="uint8_t" name="sysid">System id of the vehicle.</field>
-      <field type="uint8_t" name="control_mode">0: mobility model, 1: hold, 2: velocity override.</field>
+      <field type="uint8_t" name="control_mode">0: mobility model, 1: hold, 2: velocity or acceleration setpoint.</field>
       <field type="uint8_t" name="plate_count">Number of antenna plates (one SWARM_PLATE_TRUTH each).</field>
       <field type="uint8_t" name="gps_fix">1 if the GPS had a fix this tick, 0 if denied.</field>
+      <extensions/>
+      <field type="double" name="drag_per_s" units="1/s">A dynamics vehicle's drag K over the last step (v' = -K v + a); 0 for a kinematic vehicle.</field>
+      <field type="double" name="accel_east_mps2" units="m/s/s">A dynamics vehicle's acceleration a flown over the last step, east; 0 for a kinematic vehicle.</field>
+      <field type="double" name="accel_north_mps2" units="m/s/s">The same, north.</field>
     </message>
     <message id="52501" name="SWARM_PLATE_TRUTH">
       <description>True world-frame boresight heading of one antenna plate.</description>

@@ -38,7 +38,9 @@ def to_toml_dict(s: Scenario) -> dict[str, Any]:
         model = v.mobility.model
         d["mobility"] = {"model": model,
                          **{k: getattr(v.mobility, k) for k in MOBILITY_KEYS[model]}}
-        del d["onboard"], d["apps"], d["params"], d["external_companion"]
+        del d["onboard"], d["apps"], d["params"], d["external_companion"], d["dynamics"]
+        if v.dynamics.enabled:
+            d["dynamics"] = v.dynamics.to_toml()
         if v.external_companion:
             d["companion"] = {"external": v.external_companion}
         if v.onboard or v.apps or v.params:

@@ -48,6 +48,9 @@ def _route(key: str) -> tuple[int, str] | None:
 
 
 TRUTH_COLUMNS = ("tick", "t_s", "sysid", *VEHICLE_SERIES)
+#: dynamics.csv (only when some [[vehicle]] has dynamics): the drag K and the acceleration
+#: flown over the step that ended at the tick
+DYNAMICS_COLUMNS = ("tick", "t_s", "sysid", "drag_per_s", "accel_east_mps2", "accel_north_mps2")
 PLATE_COLUMNS = ("tick", "t_s", "sysid", "plate_id", "peer_sysid", "heading_rad",
                  "plate_rate_rps")
 ESTIMATE_COLUMNS = ("tick", "t_s", "observer", "target", "estimator", "x_m", "y_m",
@@ -86,6 +89,10 @@ class Recorder:
         self.formation_csv = csv_stream(
             csv("formation.csv") if self.formation else None,
             formation_monitor.columns(self._followers))
+        # dynamics vehicles: the drag's truth and the flown acceleration (docs/models.md 9)
+        self._dynamics = {v.sysid for v in scn.vehicles if v.dynamics.enabled}
+        self.dynamics_csv = csv_stream(csv("dynamics.csv") if self._dynamics else None,
+                                       DYNAMICS_COLUMNS)
         self._tick_xy: dict[int, dict[int, tuple[float, float]]] = {}
         self._colliding: set[tuple[int, int]] = set()
         self._avoiding: dict[int, bool] = {}
@@ -168,7 +175,8 @@ class Recorder:
                 self._formation_samples(t, view)
             self._collisions(t)
             self._judge_estimates(t)
-        for stream in (self.truth_csv, self.plate_csv, self.estimate_csv, self.formation_csv):
+        for stream in (self.truth_csv, self.plate_csv, self.estimate_csv, self.formation_csv,
+                       self.dynamics_csv):
             stream.closed(tick)
         self.events_file.closed(tick * self.scn.run.dt_s)
         self.ticks_closed = max(self.ticks_closed, tick + 1)
@@ -291,6 +299,9 @@ class Recorder:
         row = (tick, t_s, sysid, msg.x_m, msg.y_m, msg.z_m, msg.heading_rad,
                msg.speed_mps, msg.turn_rate_rps, msg.control_mode, msg.gps_fix)
         self.truth_csv.add(row)
+        if sysid in self._dynamics:
+            self.dynamics_csv.add((tick, t_s, sysid, msg.drag_per_s, msg.accel_east_mps2,
+                                   msg.accel_north_mps2))
         for path, who, col in self._vehicle_series:
             if who == sysid:
                 self.series[path].append((t_s, float(row[col])))
@@ -381,7 +392,7 @@ class Recorder:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         write_json_atomic(self.out_dir / "metrics.json", metrics)
         for stream in (self.truth_csv, self.plate_csv, self.estimate_csv, self.formation_csv,
-                       self.events_file):
+                       self.dynamics_csv, self.events_file):
             stream.close()
 
 

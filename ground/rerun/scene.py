@@ -70,6 +70,7 @@ class RerunRecorder:
         self.positions: dict[int, dict[int, tuple]] = defaultdict(dict)  # tick -> sysid -> xyz
         self.leader = scn.cooperative.leader if scn.cooperative.enabled else None
         self.leader_heading: dict[int, float] = {}  # tick -> the leader's true heading
+        self.dynamics = {v.sysid for v in scn.vehicles if v.dynamics.enabled}
         self.pending_links: dict[int, np.ndarray] = {}  # tick -> link table awaiting positions
         self.expected = set(scn.sysids)  # vehicles whose positions a tick's strips wait for
         self.link_lag_ticks = ticks_in(LINK_LAG_S, scn.run.dt_s, minimum=5)
@@ -160,6 +161,9 @@ class RerunRecorder:
                     strips=[beam_fan(p, m.heading_rad, self.fan_offsets, FAN_RANGE_M)
                             for m in plates],
                     colors=[(*own, 140)])
+            if sysid in self.dynamics:  # the drag's truth: never onboard, here and plotted
+                add(f"plots/dynamics/{sysid}/drag_per_s", rr.Scalars, tick, "scalars",
+                    scalars=[body.drag_per_s])
             if self.circle is not None:
                 add(f"world/uav/{sysid}/sensing", rr.LineStrips3D, tick, "strips",
                     strips=[self.circle + np.array(p)], colors=[(160, 160, 160)])

@@ -44,7 +44,8 @@ def test_a_setpoint_needs_its_position_ignored_and_the_local_ned_frame():
                 setpoint(VELOCITY_ONLY, mav.MAV_FRAME_GLOBAL)):
         res = fc_wire.handle(scn, s, [bad])
         assert res.state is s
-        assert [r.text for r in res.replies] == ["only LOCAL_NED velocity setpoints"]
+        assert [r.text for r in res.replies] == [
+            "only LOCAL_NED velocity or acceleration setpoints"]
 
 
 def test_hold_is_acked_and_the_ground_station_heartbeat_is_recognised():
