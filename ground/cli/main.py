@@ -14,6 +14,7 @@ from comms.scenario import (
 )
 from controllers.variant import batched_by_default
 from ground import GroundError
+from ground.cli.game import cmd_game
 from ground.cli.hosts import cmd_agent, cmd_bridge, cmd_certs
 from ground.cli.inputs import (
     EXIT_BAD_INPUT,
@@ -26,8 +27,8 @@ from ground.cli.runs import cmd_batch, cmd_check, cmd_run, cmd_scenarios, cmd_te
 from ground.cli.studies import cmd_airspace, cmd_margins
 
 #: the arguments that name files or folders (attribute, as the user wrote it)
-PATH_ARGUMENTS = (("scenario", "SCENARIO"), ("targets", "PATH_OR_NAME"), ("run", "RUN"),
-                  ("dir", "DIR"), ("out", "--out"), ("screenshot", "--screenshot"),
+PATH_ARGUMENTS = (("scenario", "SCENARIO"), ("game", "NAME|FILE"), ("targets", "PATH_OR_NAME"),
+                  ("run", "RUN"), ("dir", "DIR"), ("out", "--out"), ("screenshot", "--screenshot"),
                   ("junit", "--junit"), ("certs", "--certs"), ("logs", "--logs"))
 MAX_ERRORS_SHOWN = 20  # a scenario with thousands of errors prints these, then "and N more"
 
@@ -151,6 +152,20 @@ def build_parser() -> argparse.ArgumentParser:
                            "unless given")
     out_options(marg, "runs/margins, replaced each time")
     marg.set_defaults(func=cmd_margins)
+
+    game = sub.add_parser("game", help="solve and learn a differential game under random "
+                                       "parameters (docs/models.md 9)")
+    game.add_argument("game", metavar="NAME|FILE",
+                      help="a game TOML file or a built-in game (aircraft, aircraft_weather, "
+                           "pursuit_axis, nash_pair)")
+    game.add_argument("--points", type=int, help="MPCM points per parameter (over [learn])")
+    game.add_argument("--monte-carlo", type=int, dest="monte_carlo", metavar="DRAWS",
+                      help="Monte Carlo draws per state instead of MPCM points (0: MPCM)")
+    game.add_argument("--off-policy", action="store_const", const=True, dest="off_policy",
+                      help="learn off-policy from intervals recorded once (fixed parameters)")
+    game.add_argument("--seed", type=int, help="the sampled states' seed (over [learn])")
+    game.add_argument("--json", action="store_true", help="one JSON object instead of text")
+    game.set_defaults(func=cmd_game)
 
     agent = sub.add_parser("agent", help="on another host: run the nodes a launcher assigns")
     agent.add_argument("--connect", required=True, metavar="tls/HOST:PORT",

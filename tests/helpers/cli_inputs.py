@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from comms.scenario import builtin_names
 
 COMMANDS = ("run", "check", "batch", "test", "airspace", "margins", "view", "certs", "agent",
-            "bridge", "new-app")
+            "bridge", "new-app", "game")
 
 # text a user might type: ASCII, a few Unicode digits and letters, separators, quotes
 _ALPHABET = st.characters(codec="utf-8", categories=("L", "N", "P", "S", "Zs"),
@@ -108,6 +108,10 @@ _SPECS: dict[str, tuple[list[st.SearchStrategy], dict]] = {
     "bridge": ([paths], {"--gcs": endpoints, "--per-vehicle": None}),
     "new-app": ([paths], {"--slot": st.one_of(st.sampled_from(
         ["antenna_controller", "estimator"]), text), "--name": names}),
+    "game": ([st.one_of(paths, st.sampled_from(["aircraft", "aircraft_weather", "nash_pair",
+                                                "a-game.toml", "nope"]))],
+             {"--points": numbers, "--monte-carlo": numbers, "--off-policy": None,
+              "--seed": numbers, "--json": None}),
 }
 
 
@@ -141,6 +145,7 @@ GOOD = {
     "agent": ["agent", "--connect", "tcp/127.0.0.1:7447", "--name", "b"],
     "bridge": ["bridge", "a-live-run", "--gcs", "udp:127.0.0.1:14550"],
     "new-app": ["new-app", "my-app"],
+    "game": ["game", "aircraft_weather"],
 }
 
 

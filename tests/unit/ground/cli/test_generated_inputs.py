@@ -101,6 +101,8 @@ def _folder(where: Path, good_rrd: bytes, live_router: str) -> None:
     (where / "full-folder" / "notes.txt").write_text("mine\n")
     (where / "a-scenario.toml").write_text('[run]\nname = "tiny"\nduration_s = 1\n'
                                            "[[vehicle]]\nsysid = 1\n")
+    (where / "a-game.toml").write_text('kind = "zero_sum"\na = [[-1.0]]\nb = [[1.0]]\n'
+                                       'c = [[1.0]]\nq = [[1.0]]\nr = [[1.0]]\ngamma = 0.5\n')
     run = where / "a-run"
     run.mkdir()
     (run / "run.rrd").write_bytes(b"RRF2\x00\x29\x00\x00" + b"\x01" * 40)
