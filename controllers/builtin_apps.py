@@ -9,7 +9,9 @@ and returns an `AppOutput`).
 * ``formation``: ``cooperative`` (`Formation`: a follower's law of the scenario's
   ``[cooperative]`` section, `controllers.formation`; nothing for other UAVs);
 * ``antenna_controller``: ``mpcm_pi``, ``gps_align``, ``fixed`` (`AntennaController`,
-  `controllers.antenna`).
+  `controllers.antenna`);
+* extra apps (``[onboard] apps``): ``game`` (`GamePlayer`: the pursuer's or the evader's
+  learned policy of the scenario's ``[game]``, `controllers.pursuit`).
 """
 
 from __future__ import annotations
@@ -21,10 +23,18 @@ from collections.abc import Mapping
 
 from comms.dialect import swarmlink as mav
 from comms.scenario import ANTENNA_CONTROLLERS, AVOIDANCE, ESTIMATORS
-from comms.units import msec32
+from comms.units import msec32, usec
 from controllers import companion_wire as wire
+from controllers import pursuit
 from controllers.antenna import AntennaControl
-from controllers.apps import AppContext, AppInput, AppOutput, Navigation, NeighbourEstimate
+from controllers.apps import (
+    AppContext,
+    AppError,
+    AppInput,
+    AppOutput,
+    Navigation,
+    NeighbourEstimate,
+)
 from controllers.formation import FRAME_HEADING, FRAME_RATE, AgentState, FollowerControl
 from controllers.sense_avoid import SenseAndAvoid
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
@@ -212,6 +222,59 @@ class AntennaController:
                          rssi_models=dict(self.control.changed_models), messages=learned)
 
 
+class GamePlayer:
+    """The pursuer's or the evader's side of the scenario's ``[game]``: at start it learns
+    the game by integral RL with the drags' pdfs at MPCM points (`controllers.pursuit`),
+    and reports the learned value beside the expected-value reference (SWARM_GAME); each
+    tick it flies its policy's acceleration from its own navigation and its estimate of
+    the other player (what the directional link delivered, the estimate predicted to now,
+    with the relayed Doppler velocity where it is fresh). Nothing while the other player
+    is not yet estimated, or while avoidance steers."""
+
+    def __init__(self, ctx: AppContext) -> None:
+        cfg = ctx.plan.game
+        if not cfg.enabled or ctx.sysid not in (cfg.pursuer, cfg.evader):
+            raise AppError(f"app game: expected the sysid of [game]'s pursuer or evader, "
+                           f"found {ctx.sysid} (pursuer {cfg.pursuer}, evader {cfg.evader})")
+        self.role = pursuit.PURSUER if ctx.sysid == cfg.pursuer else pursuit.EVADER
+        self.opponent = cfg.evader if self.role == pursuit.PURSUER else cfg.pursuer
+        dyn = {v.sysid: v.dynamics for v in ctx.plan.vehicles}
+        self.policy = pursuit.learn_policy(cfg, dyn[cfg.pursuer], dyn[cfg.evader], self.role,
+                                           int(ctx.rng.integers(2**32)))
+        self.limit = dyn[ctx.sysid].accel_max_mps2
+        self.reported = False
+
+    def _report(self, t_s: float) -> list:
+        p = self.policy
+        return [mav.MAVLink_swarm_game_message(
+            usec(t_s), p.learned.cost.intervals, p.relative_error,
+            pursuit.upper(p.learned.values[0]), pursuit.upper(p.reference.values[0]),
+            [float(k) for k in p.gain], p.learned.iterations,
+            p.learned.cost.points_per_interval, self.opponent, self.role,
+            int(p.learned.converged))]
+
+    def step(self, inp: AppInput) -> AppOutput:
+        messages = [] if self.reported else self._report(inp.t_s)
+        self.reported = True
+        own_xy, own_v = inp.own.position_xy, inp.own.velocity_xy
+        nb = inp.neighbours.get(self.opponent)
+        if own_xy is None or own_v is None or nb is None or inp.avoiding:
+            return AppOutput(messages=messages)
+        x = nb.x_reported
+        h = inp.heard.get(self.opponent)
+        if h is not None and h.gps_velocity_xy is not None and h.gps_time_s == nb.t_s:
+            vx, vy = h.gps_velocity_xy  # measured, where the filter's velocity is inferred
+            x = (x[0], x[1], math.atan2(vy, vx), math.hypot(vx, vy), x[4])
+        other = AgentState.from_estimate(x, inp.t_s - nb.t_s)
+        me = (*own_xy, *own_v)
+        them = (other.x_m, other.y_m, other.vx_mps, other.vy_mps)
+        pair = (me, them) if self.role == pursuit.PURSUER else (them, me)
+        xe, xn = pursuit.axis_states(*pair)
+        accel = self.policy.accel(xe, xn, self.limit)
+        return AppOutput(acceleration_setpoint=accel, messages=messages,
+                         values={"g_range": math.hypot(float(xe[0]), float(xn[0]))})
+
+
 def builtins() -> Mapping[str, Mapping[str, object]]:
     """Slot -> built-in name -> factory(ctx): what `controllers.app_loading` registers
     (the names are the scenario's, `comms.scenario.records`; "none" is an empty slot)."""
@@ -222,4 +285,5 @@ def builtins() -> Mapping[str, Mapping[str, object]]:
         "formation": {"cooperative": Formation},
         "antenna_controller": {k: functools.partial(AntennaController, kind=k)
                                for k in ANTENNA_CONTROLLERS},
+        "app": {"game": GamePlayer},
     }

@@ -6323,6 +6323,7 @@ MAVLINK_MSG_ID_SWARM_ESTIMATE = 52503
 MAVLINK_MSG_ID_SWARM_INTENTION = 52504
 MAVLINK_MSG_ID_SWARM_LEARNED_MODEL = 52505
 MAVLINK_MSG_ID_LINK_REMOTE_RSSI = 52506
+MAVLINK_MSG_ID_SWARM_GAME = 52507
 MAVLINK_MSG_ID_SYS_STATUS = 1
 MAVLINK_MSG_ID_SYSTEM_TIME = 2
 MAVLINK_MSG_ID_PING = 4
@@ -6863,6 +6864,57 @@ class MAVLink_link_remote_rssi_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_link_remote_rssi_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_swarm_game_message(MAVLink_message):
+    """
+    The policy a companion learned for a differential game
+    (docs/models.md 9) and the reference it is checked against: the
+    value matrix P of one axis's state (p_evader - p_pursuer,
+    v_pursuer, v_evader), upper triangle row by row.
+    """
+
+    id = MAVLINK_MSG_ID_SWARM_GAME
+    msgname = "SWARM_GAME"
+    fieldnames = ["time_usec", "intervals", "relative_error", "learned", "reference", "gain", "iterations", "points", "opponent_sysid", "role", "converged"]
+    ordered_fieldnames = ["time_usec", "intervals", "relative_error", "learned", "reference", "gain", "iterations", "points", "opponent_sysid", "role", "converged"]
+    fieldtypes = ["uint64_t", "uint32_t", "float", "float", "float", "float", "uint16_t", "uint16_t", "uint8_t", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us"}
+    native_format = bytearray(b"<QIffffHHBBB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
+    lengths = [1, 1, 1, 6, 6, 3, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 6, 6, 3, 0, 0, 0, 0, 0]
+    crc_extra = 26
+    unpacker = struct.Struct("<QIf6f6f3fHHBBB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_usec: int, intervals: int, relative_error: float, learned: Sequence[float], reference: Sequence[float], gain: Sequence[float], iterations: int, points: int, opponent_sysid: int, role: int, converged: int):
+        MAVLink_message.__init__(self, MAVLink_swarm_game_message.id, MAVLink_swarm_game_message.msgname)
+        self._fieldnames = MAVLink_swarm_game_message.fieldnames
+        self._instance_field = MAVLink_swarm_game_message.instance_field
+        self._instance_offset = MAVLink_swarm_game_message.instance_offset
+        self.time_usec = time_usec
+        self.intervals = intervals
+        self.relative_error = relative_error
+        self.learned = learned
+        self.reference = reference
+        self.gain = gain
+        self.iterations = iterations
+        self.points = points
+        self.opponent_sysid = opponent_sysid
+        self.role = role
+        self.converged = converged
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.intervals, self.relative_error, self.learned[0], self.learned[1], self.learned[2], self.learned[3], self.learned[4], self.learned[5], self.reference[0], self.reference[1], self.reference[2], self.reference[3], self.reference[4], self.reference[5], self.gain[0], self.gain[1], self.gain[2], self.iterations, self.points, self.opponent_sysid, self.role, self.converged), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_swarm_game_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sys_status_message(MAVLink_message):
@@ -16945,6 +16997,7 @@ mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_SWARM_INTENTION: MAVLink_swarm_intention_message,
     MAVLINK_MSG_ID_SWARM_LEARNED_MODEL: MAVLink_swarm_learned_model_message,
     MAVLINK_MSG_ID_LINK_REMOTE_RSSI: MAVLink_link_remote_rssi_message,
+    MAVLINK_MSG_ID_SWARM_GAME: MAVLink_swarm_game_message,
     MAVLINK_MSG_ID_SYS_STATUS: MAVLink_sys_status_message,
     MAVLINK_MSG_ID_SYSTEM_TIME: MAVLink_system_time_message,
     MAVLINK_MSG_ID_PING: MAVLink_ping_message,
@@ -17804,6 +17857,50 @@ class MAVLink(object):
 
         """
         self.send(self.link_remote_rssi_encode(time_usec, rssi_dbm, peer_sysid, antenna_id), force_mavlink1=force_mavlink1)
+
+    def swarm_game_encode(self, time_usec: int, intervals: int, relative_error: float, learned: Sequence[float], reference: Sequence[float], gain: Sequence[float], iterations: int, points: int, opponent_sysid: int, role: int, converged: int) -> MAVLink_swarm_game_message:
+        """
+        The policy a companion learned for a differential game (docs/models.md
+        9) and the reference it is checked against: the value matrix P
+        of one axis's state (p_evader - p_pursuer, v_pursuer,
+        v_evader), upper triangle row by row.
+
+        time_usec                 : Simulation time. [us] (type:uint64_t)
+        intervals                 : Simulated intervals the learning cost (all iterations). (type:uint32_t)
+        relative_error            : max |P_learned - P_reference| / max |P_reference|. (type:float)
+        learned                   : Learned P, upper triangle. (type:float)
+        reference                 : The expected-value reference P, upper triangle. (type:float)
+        gain                      : This player's gain K (its acceleration per axis is -K x). (type:float)
+        iterations                : Policy iterations. (type:uint16_t)
+        points                    : Parameter points per interval (MPCM). (type:uint16_t)
+        opponent_sysid            : The other player. (type:uint8_t)
+        role                      : 0: pursuer (minimises), 1: evader (maximises). (type:uint8_t)
+        converged                 : 1 if the iteration converged. (type:uint8_t)
+
+        """
+        return MAVLink_swarm_game_message(time_usec, intervals, relative_error, learned, reference, gain, iterations, points, opponent_sysid, role, converged)
+
+    def swarm_game_send(self, time_usec: int, intervals: int, relative_error: float, learned: Sequence[float], reference: Sequence[float], gain: Sequence[float], iterations: int, points: int, opponent_sysid: int, role: int, converged: int, force_mavlink1: bool = False) -> None:
+        """
+        The policy a companion learned for a differential game (docs/models.md
+        9) and the reference it is checked against: the value matrix P
+        of one axis's state (p_evader - p_pursuer, v_pursuer,
+        v_evader), upper triangle row by row.
+
+        time_usec                 : Simulation time. [us] (type:uint64_t)
+        intervals                 : Simulated intervals the learning cost (all iterations). (type:uint32_t)
+        relative_error            : max |P_learned - P_reference| / max |P_reference|. (type:float)
+        learned                   : Learned P, upper triangle. (type:float)
+        reference                 : The expected-value reference P, upper triangle. (type:float)
+        gain                      : This player's gain K (its acceleration per axis is -K x). (type:float)
+        iterations                : Policy iterations. (type:uint16_t)
+        points                    : Parameter points per interval (MPCM). (type:uint16_t)
+        opponent_sysid            : The other player. (type:uint8_t)
+        role                      : 0: pursuer (minimises), 1: evader (maximises). (type:uint8_t)
+        converged                 : 1 if the iteration converged. (type:uint8_t)
+
+        """
+        self.send(self.swarm_game_encode(time_usec, intervals, relative_error, learned, reference, gain, iterations, points, opponent_sysid, role, converged), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

@@ -85,5 +85,19 @@
       <field type="uint8_t" name="peer_sysid">The neighbour that received.</field>
       <field type="uint8_t" name="antenna_id">This vehicle's transmitting antenna (plate id, 1-based).</field>
     </message>
+    <message id="52507" name="SWARM_GAME">
+      <description>The policy a companion learned for a differential game (docs/models.md 9) and the reference it is checked against: the value matrix P of one axis's state (p_evader - p_pursuer, v_pursuer, v_evader), upper triangle row by row.</description>
+      <field type="uint64_t" name="time_usec" units="us">Simulation time.</field>
+      <field type="uint32_t" name="intervals">Simulated intervals the learning cost (all iterations).</field>
+      <field type="float" name="relative_error">max |P_learned - P_reference| / max |P_reference|.</field>
+      <field type="float[6]" name="learned">Learned P, upper triangle.</field>
+      <field type="float[6]" name="reference">The expected-value reference P, upper triangle.</field>
+      <field type="float[3]" name="gain">This player's gain K (its acceleration per axis is -K x).</field>
+      <field type="uint16_t" name="iterations">Policy iterations.</field>
+      <field type="uint16_t" name="points">Parameter points per interval (MPCM).</field>
+      <field type="uint8_t" name="opponent_sysid">The other player.</field>
+      <field type="uint8_t" name="role">0: pursuer (minimises), 1: evader (maximises).</field>
+      <field type="uint8_t" name="converged">1 if the iteration converged.</field>
+    </message>
   </messages>
 </mavlink>

@@ -1,4 +1,5 @@
-"""Cross-checks of the sections that tie vehicles together: ``[cooperative]`` and ``[hosts]``.
+"""Cross-checks of the sections that tie vehicles together: ``[cooperative]``, ``[game]``
+and ``[hosts]``.
 
 Run by the scenario parser once every section has parsed without error, so the
 records are complete; each problem goes to ``issues`` with its key path.
@@ -8,6 +9,22 @@ from __future__ import annotations
 
 from comms.scenario.records import Scenario
 from comms.scenario.schema import Issues
+
+
+def game_checks(s: Scenario, issues: Issues) -> None:
+    """The pursuer and the evader are two vehicles of the scenario, each with dynamics."""
+    g = s.game
+    if not g.enabled and not g.evader:
+        return
+    ids = set(s.sysids)
+    for role, who in (("pursuer", g.pursuer), ("evader", g.evader)):
+        if who not in ids:
+            issues.add(f"game.{role}", "the sysid of a vehicle in the scenario", f"{who}")
+        elif not s.vehicle(who).dynamics.enabled:
+            issues.add(f"game.{role}", "a vehicle with [[vehicle]] dynamics (the game's plant "
+                       "is v' = -K v + a)", f"vehicle {who} without dynamics")
+    if g.pursuer == g.evader:
+        issues.add("game.evader", "a vehicle other than the pursuer", f"{g.evader}")
 
 
 def cooperative_checks(s: Scenario, issues: Issues) -> None:

@@ -25,7 +25,7 @@ def to_toml_dict(s: Scenario) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for f in fields(s):
         if f.name in ("source", "vehicles", "telemetry", "script", "expect", "cooperative",
-                      "hosts"):
+                      "game", "hosts"):
             continue
         out[f.name] = _clean(asdict(getattr(s, f.name)))
     out["onboard"]["params"] = _params(s.onboard.params)
@@ -54,6 +54,8 @@ def to_toml_dict(s: Scenario) -> dict[str, Any]:
         coop = _clean(asdict(s.cooperative))
         coop["follower"] = coop.pop("followers")
         out["cooperative"] = coop
+    if s.game.enabled:
+        out["game"] = asdict(s.game)
     if s.world.airspace.kind == "open":
         out["world"]["airspace"] = {"kind": "open"}
     return out

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import replace
+from dataclasses import fields, replace
 from typing import Any
 
 from comms.keys import AGENT_NAME, AGENT_NAME_RULE
@@ -52,6 +52,7 @@ from comms.scenario.records import (
     Dynamics,
     Environment,
     Follower,
+    GameConfig,
     HostConfig,
     Mobility,
     Offset,
@@ -259,6 +260,12 @@ def vehicle(r: Reader) -> VehicleConfig:
     for sub in (start, mobility, environment, onboard, companion, dynamics):
         sub.finish()
     return v
+
+
+def game(r: Reader) -> GameConfig:
+    """``[game]`` (cross-checked by the scenario parser: two vehicles with dynamics)."""
+    return GameConfig(**{f.name: r.integer(f.name) if isinstance(f.default, int) else
+                         r.number(f.name) for f in fields(GameConfig)})
 
 
 def _follower(r: Reader) -> Follower:

@@ -13,7 +13,7 @@ import re
 from typing import Any
 
 from comms.scenario.actions import EventExpect, ScriptFields
-from comms.scenario.checks import cooperative_checks, host_checks
+from comms.scenario.checks import cooperative_checks, game_checks, host_checks
 from comms.scenario.errors import ScenarioError
 from comms.scenario.items import (
     app_name,
@@ -21,6 +21,7 @@ from comms.scenario.items import (
     app_params,
     cooperative,
     expect,
+    game,
     hosts,
     script,
     sysid_list,
@@ -39,6 +40,7 @@ from comms.scenario.records import (
     BusSection,
     CooperativeConfig,
     DenialWindow,
+    GameConfig,
     GcsConfig,
     GpsConfig,
     OnboardConfig,
@@ -299,6 +301,7 @@ def _cross_checks(s: Scenario, issues: Issues) -> None:
         # scenario with --set run.duration_s must not turn it invalid
         _known(issues, f"gps.denied[{i}].sysids", w.sysids, ids)
     cooperative_checks(s, issues)
+    game_checks(s, issues)
     host_checks(s, issues, ids)
     ports = {}
     for i, v in enumerate(s.vehicles):
@@ -321,7 +324,8 @@ def _cross_checks(s: Scenario, issues: Issues) -> None:
 
 SECTIONS = {"world": WorldConfig, "gps": GpsConfig, "radio": RadioConfig,
             "antenna": AntennaConfig, "onboard": OnboardConfig, "telemetry": TelemetryConfig,
-            "bus": BusSection, "gcs": GcsConfig, "cooperative": CooperativeConfig, "hosts": None}
+            "bus": BusSection, "gcs": GcsConfig, "cooperative": CooperativeConfig,
+            "game": GameConfig, "hosts": None}
 
 
 def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
@@ -347,6 +351,7 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
         radio=_radio(sec["radio"]), antenna=_antenna(sec["antenna"]),
         onboard=_onboard(sec["onboard"]), telemetry=_telemetry(sec["telemetry"], run.dt_s),
         bus=_bus(sec["bus"]), gcs=_gcs(sec["gcs"]), cooperative=cooperative(sec["cooperative"]),
+        game=game(sec["game"]),
         hosts=hosts(sec["hosts"]),
         script=tuple(a for a in tables(top, "script", script, record=ScriptFields) if a),
         expect=tuple(e for e in tables(top, "expect", expect) if e),

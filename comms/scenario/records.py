@@ -392,6 +392,31 @@ class CooperativeConfig:
 
 
 @dataclass(frozen=True)
+class GameConfig:
+    """``[game]``: a pursuit-evasion game between two dynamics vehicles (docs/models.md 9).
+    Per axis, x = (p_evader - p_pursuer, v_pursuer, v_evader) with each UAV's
+    v' = -K v + a; the pursuer's acceleration u minimises and the evader's d maximises
+    J = int (q_position p^2 + q_velocity (v_P^2 + v_E^2) + r u^2 - gamma^2 d^2) dt. The
+    companions' ``game`` app learns the policies (integral RL, the drags' pdfs at
+    ``points`` MPCM points each, intervals of ``horizon_s``) and flies them; a capture is
+    a true distance of at most ``capture_m``."""
+
+    pursuer: int = bounded(0, 0, MAX_VEHICLES)  # 0: no game
+    evader: int = bounded(0, 0, MAX_VEHICLES)
+    q_position: float = bounded(1.0, 0.0, 1e6, exclusive_minimum=True)
+    q_velocity: float = bounded(0.1, 0.0, 1e6)
+    r: float = bounded(1.0, 0.0, 1e6, exclusive_minimum=True)
+    gamma: float = bounded(4.0, 0.0, 1e6, exclusive_minimum=True)
+    horizon_s: float = bounded(0.5, 0.0, 100.0, exclusive_minimum=True)
+    points: int = bounded(3, 1, 10)
+    capture_m: float = bounded(5.0, 0.0, 1e5, exclusive_minimum=True)
+
+    @property
+    def enabled(self) -> bool:
+        return self.pursuer > 0
+
+
+@dataclass(frozen=True)
 class Scenario:
     run: RunConfig
     vehicles: tuple[VehicleConfig, ...]
@@ -404,6 +429,7 @@ class Scenario:
     bus: BusSection = BusSection()
     gcs: GcsConfig = GcsConfig()
     cooperative: CooperativeConfig = CooperativeConfig()
+    game: GameConfig = GameConfig()
     hosts: tuple[HostConfig, ...] = ()  # agents on other hosts; empty: everything local
     script: tuple[ScriptAction, ...] = ()
     expect: tuple[Expect, ...] = ()

@@ -28,13 +28,15 @@ from comms.truth import decode_truth
 from comms.units import seconds
 from ground.record import formation_monitor
 from ground.record.expect import VEHICLE_SERIES, Outcome, check_all, series_source
+from ground.record.game_monitor import GameMonitor
 from ground.record.linkstats import LinkStats
 from ground.record.outputs import csv_stream, events_stream, write_json_atomic
 from ground.record.tracks import EstimationTrack, VehicleTrack, nees_of
 
 #: what the recorder reads of a companion's onboard report
 _ONBOARD_IDS = frozenset((mav.MAVLINK_MSG_ID_SWARM_ESTIMATE, mav.MAVLINK_MSG_ID_SWARM_LEARNED_MODEL,
-                          mav.MAVLINK_MSG_ID_SWARM_INTENTION, mav.MAVLINK_MSG_ID_NAMED_VALUE_INT))
+                          mav.MAVLINK_MSG_ID_SWARM_INTENTION, mav.MAVLINK_MSG_ID_NAMED_VALUE_INT,
+                          mav.MAVLINK_MSG_ID_SWARM_GAME))
 _READ = ("fc/tx", "truth", "onboard")
 
 
@@ -93,6 +95,8 @@ class Recorder:
         self._dynamics = {v.sysid for v in scn.vehicles if v.dynamics.enabled}
         self.dynamics_csv = csv_stream(csv("dynamics.csv") if self._dynamics else None,
                                        DYNAMICS_COLUMNS)
+        self.game = GameMonitor(scn) if scn.game.enabled else None
+        self._game_bodies: dict[int, dict[int, Any]] = {}  # tick -> the players' truth
         self._tick_xy: dict[int, dict[int, tuple[float, float]]] = {}
         self._colliding: set[tuple[int, int]] = set()
         self._avoiding: dict[int, bool] = {}
@@ -173,6 +177,9 @@ class Recorder:
                 for e in events:
                     self._record(e)
                 self._formation_samples(t, view)
+            if self.game is not None:
+                for e in self.game.step(t, self._game_bodies.pop(t, {})):
+                    self._record(e)
             self._collisions(t)
             self._judge_estimates(t)
         for stream in (self.truth_csv, self.plate_csv, self.estimate_csv, self.formation_csv,
@@ -204,6 +211,9 @@ class Recorder:
                 self.learning[(sysid, msg.peer_sysid)] = {
                     "gain_max_dbi": msg.gain_max_dbi, "gain_min_dbi": msg.gain_min_dbi,
                     "shift_deg": msg.shift_deg, "converged": bool(msg.converged)}
+            elif msgid == mav.MAVLINK_MSG_ID_SWARM_GAME:
+                if self.game is not None:
+                    self.game.report(sysid, msg)
             elif msgid == mav.MAVLINK_MSG_ID_SWARM_INTENTION:
                 self.intention[(sysid, msg.target_sysid)] = {
                     "speed_mean_mps": msg.speed_mean_mps, "speed_var": msg.speed_var,
@@ -306,6 +316,8 @@ class Recorder:
             if who == sysid:
                 self.series[path].append((t_s, float(row[col])))
         self._tick_xy.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m)
+        if self.game is not None and sysid in (self.scn.game.pursuer, self.scn.game.evader):
+            self._game_bodies.setdefault(tick, {})[sysid] = msg
         self._truth_hist.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m, msg.heading_rad)
         self._track(track, tick, t_s, sysid, msg)
         for p in truth.plates:
@@ -369,6 +381,8 @@ class Recorder:
             out["learning"] = {f"{i}/{j}": v for (i, j), v in sorted(self.learning.items())}
         if self.formation is not None:
             out["cooperative"] = self.formation.metrics()
+        if self.game is not None:
+            out["game"] = self.game.metrics()
         links = self.link_stats.metrics()
         if links:
             out["links"] = links

@@ -71,6 +71,7 @@ class RerunRecorder:
         self.leader = scn.cooperative.leader if scn.cooperative.enabled else None
         self.leader_heading: dict[int, float] = {}  # tick -> the leader's true heading
         self.dynamics = {v.sysid for v in scn.vehicles if v.dynamics.enabled}
+        self.players = (scn.game.pursuer, scn.game.evader) if scn.game.enabled else ()
         self.pending_links: dict[int, np.ndarray] = {}  # tick -> link table awaiting positions
         self.expected = set(scn.sysids)  # vehicles whose positions a tick's strips wait for
         self.link_lag_ticks = ticks_in(LINK_LAG_S, scn.run.dt_s, minimum=5)
@@ -164,6 +165,12 @@ class RerunRecorder:
             if sysid in self.dynamics:  # the drag's truth: never onboard, here and plotted
                 add(f"plots/dynamics/{sysid}/drag_per_s", rr.Scalars, tick, "scalars",
                     scalars=[body.drag_per_s])
+            if self.players and sysid in self.players:  # [game]: the true distance
+                at = self.positions[tick]
+                if all(s in at for s in self.players):
+                    a, b = (at[s] for s in self.players)
+                    add("plots/game/distance_m", rr.Scalars, tick, "scalars",
+                        scalars=[math.hypot(a[0] - b[0], a[1] - b[1])])
             if self.circle is not None:
                 add(f"world/uav/{sysid}/sensing", rr.LineStrips3D, tick, "strips",
                     strips=[self.circle + np.array(p)], colors=[(160, 160, 160)])
