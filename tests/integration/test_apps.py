@@ -107,3 +107,17 @@ def test_a_package_from_the_template_installs_runs_in_both_runners_and_passes_it
                          capture_output=True, text=True, env=env, cwd=tmp_path / "my-steer",
                          timeout=300)
     assert own.returncode == 0 and "1 passed" in own.stdout, own.stdout[-2000:]
+
+
+def test_the_pursuit_in_the_loop_is_the_same_in_both_runners(tmp_path):
+    """pursuit_pair as processes: the learned policies flown through acceleration setpoints
+    over MAVLink, the drags switching in the vehicles; truth, the drags' truth and the
+    capture equal the in-process run's."""
+    scn = load_scenario("pursuit_pair", ("run.duration_s=30",))
+    one = run_inprocess(scn, tmp_path / "one")
+    result = launch(scn, tmp_path / "two", show_progress=False)
+    assert result.exit_code == 0, result.metrics
+    for name in ("truth.csv", "dynamics.csv"):
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+    assert one["game"]["capture_time_s"] is not None
+    assert result.metrics["game"]["capture_time_s"] == one["game"]["capture_time_s"]
