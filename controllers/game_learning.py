@@ -242,7 +242,7 @@ def _check_gamma(game: Game, points: Points) -> None:
         games.game_riccati(game, a)  # a GameError naming gamma* where it is infeasible
 
 
-def learn(game: Game, horizon_s: float, *, points: int | Sequence[int] | None = 5,
+def learn(game: Game, horizon_s: float, *, points: int | Sequence[int] = 3,
           monte_carlo: int | None = None, basis: Basis | None = None,
           states: int | None = None, steps: int = 20, tolerance: float = 1e-10,
           max_iterations: int = 40, seed: int = 0,
@@ -250,7 +250,8 @@ def learn(game: Game, horizon_s: float, *, points: int | Sequence[int] | None = 
           state_scale: float = 1.0) -> Learned:
     """Learn the game's values by IRL policy iteration (the module docstring).
 
-    ``points``: MPCM points per parameter (ignored for a game without parameters);
+    ``points``: MPCM points per parameter (ignored for a game without parameters; the
+    initial policy is checked at them, also for Monte Carlo);
     ``monte_carlo``: instead, that many draws of the parameters per state (held for the
     whole run: a sample-average problem); ``states``: sampled x(t) per iteration (default
     4 x the basis size), from N(0, state_scale^2 I) with ``seed``; ``initial``: starting
@@ -261,7 +262,7 @@ def learn(game: Game, horizon_s: float, *, points: int | Sequence[int] | None = 
     if basis.n != game.n:
         raise GameError(f"basis: expected {game.n} variables, found {basis.n}")
     rng = np.random.default_rng(seed)
-    check_points = games.mpcm_points(game, 5 if points is None else points)
+    check_points = games.mpcm_points(game, points)
     _check_gamma(game, check_points)
     gains = games.initial_gains(game) if initial is None else tuple(
         np.atleast_2d(np.asarray(k, dtype=float)) for k in initial)

@@ -44,6 +44,9 @@ CHECKED = {
                              "batch_matmul", "batch_expm", "interval_moments", "_radius",
                              "evaluate", "expected_solution"),
     "controllers/game_learning.py": None,
+    "controllers/pursuit.py": None,
+    "vehicles/dynamics.py": None,
+    "ground/record/game_monitor.py": None,
     "estimators/mpcm.py": ("Input", "Uniform", "Normal", "collocate"),
     "ground/record/tracks.py": ("nees_of",),
 }
