@@ -1,0 +1,127 @@
+"""The neighbour filter's error beside what the RSSI readings allow (docs/models.md 5.4;
+`estimators.rssi_information`): the GPS-free case of the issue that asks for a consistent
+RSSI-only filter.
+
+Two smooth-turn UAVs (acda_pair's radio and antennas, GPS sigma 1 m, never denied), dt 1 s,
+45 s, ``--seeds`` seeds, `mpcm_pi` pointing, in process, for each estimator (gps, rssi,
+fusion) in two geometries:
+
+* ``far``: acda_pair's start, 316 m apart;
+* ``close``: 40 m apart, side by side on the same heading (the seed's regime).
+
+For UAV 1's estimate of UAV 2 it prints the mean position error, the mean NEES (3 dof: x,
+y, heading), and the Cramer-Rao bound along the true trajectory (`track_bound`: the
+filter's prior, its kept-maneuver process noise, two readings a tick, both directions; the
+own antenna's true heading from plates.csv): its mean RMS position bound and the error's
+ratio to it. Two bounds: with the filter's own model (the datasheet's, sigma 3.16 dB), and
+with the truth's (the observer's true environment, 1 dB of receiver noise: what the
+readings allow an estimator that knew the environment). The bound knows the maneuver
+switches (module docstring): a ratio near 1 is out of reach for an estimator that must
+detect them, but a ratio of 100 is not a detection problem.
+
+    python benchmarks/bench_rssi_bound.py [--seeds 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from comms.scenario import load_scenario  # noqa: E402
+from estimators.neighbour import ManeuverPrior  # noqa: E402
+from estimators.rssi_information import track_bound  # noqa: E402
+from estimators.rssi_model import RssiModel  # noqa: E402
+from ground.start import run_inprocess  # noqa: E402
+
+BASE = ("run.dt_s=1.0", "run.duration_s=45", "gps.denied=[]")
+GEOMETRIES = {
+    "far": (),
+    "close": ("vehicle.2.start.x_m=0.0", "vehicle.2.start.y_m=40.0",
+              "vehicle.2.start.heading_deg=0.0"),
+}
+ESTIMATORS = ("gps", "rssi", "fusion")
+Q_KEEP = np.diag([0.05, 0.05, 0.003, 0.05, 0.005]) ** 2  # the filter's, per second
+
+
+def rows(path: Path) -> list[dict]:
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def bounds(scn, out: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The RMS position bound of UAV 1's view of UAV 2 per tick: the filter's model, and
+    the truth's."""
+    truth = rows(out / "truth.csv")
+    by = {s: [r for r in truth if r["sysid"] == s] for s in ("1", "2")}
+    target = np.array([[float(r[k]) for k in ("x_m", "y_m", "heading_rad", "speed_mps",
+                                              "turn_rate_rps")] for r in by["2"]])
+    own = np.array([[float(r["x_m"]), float(r["y_m"])] for r in by["1"]])
+    plates = {int(r["tick"]): float(r["heading_rad"]) for r in rows(out / "plates.csv")
+              if r["sysid"] == "1" and r["peer_sysid"] == "2"}
+    heading = np.array([plates[int(r["tick"])] for r in by["1"]])
+    prior = ManeuverPrior.from_mobility(scn.vehicle(2).mobility)
+    p0 = np.diag([9.0, 9.0, 0.04, max(prior.speed_var, 1e-6), max(prior.turn_rate_var, 1e-8)])
+    dt = scn.run.dt_s
+    readings = np.full(len(target), 2)
+    model = RssiModel.datasheet(scn)
+    env = scn.vehicle(1).environment
+    true_model = model.learned(env.gain_max_dbi, env.gain_min_dbi,
+                               -math.radians(env.shift_deg), scn.radio.noise_sigma_db)
+    dz = scn.vehicle(2).start.alt_m - scn.vehicle(1).start.alt_m
+    return tuple(track_bound(target, own, heading, readings, m, dt, Q_KEEP * dt, p0,
+                             dz_m=dz).position_rms_m for m in (model, true_model))
+
+
+def run_case(geometry: str, estimator: str, seed: int) -> dict:
+    scn = load_scenario("acda_pair", (*BASE, *GEOMETRIES[geometry],
+                                      f'onboard.estimator="{estimator}"'), seed=seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        run_inprocess(scn, out)
+        est = [r for r in rows(out / "estimates.csv")
+               if r["observer"] == "1" and r["target"] == "2"]
+        err = np.array([float(r["position_error_m"]) for r in est])
+        nees = np.array([float(r["nees"]) for r in est])
+        b_model, b_true = bounds(scn, out)
+    return {"error_m": float(err.mean()), "nees": float(np.mean(nees[np.isfinite(nees)])),
+            "bound_model_m": float(b_model.mean()), "bound_true_m": float(b_true.mean())}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    args = ap.parse_args()
+    results = {}
+    print(f"UAV 1's estimate of UAV 2, dt 1 s, 45 s, seeds 1-{args.seeds} (means over runs)")
+    print(f"{'geometry':<8} {'estimator':<9} {'error m':>9} {'NEES':>8} {'bound m':>9} "
+          f"{'x bound':>8} {'true bound m':>12} {'x bound':>8}")
+    for geometry in GEOMETRIES:
+        for estimator in ESTIMATORS:
+            runs = [run_case(geometry, estimator, s) for s in range(1, args.seeds + 1)]
+            mean = {k: float(np.mean([r[k] for r in runs])) for k in runs[0]}
+            results[f"{geometry}/{estimator}"] = {"mean": mean, "runs": runs}
+            print(f"{geometry:<8} {estimator:<9} {mean['error_m']:>9.3f} {mean['nees']:>8.2f} "
+                  f"{mean['bound_model_m']:>9.3f} "
+                  f"{mean['error_m'] / mean['bound_model_m']:>8.1f} "
+                  f"{mean['bound_true_m']:>12.3f} "
+                  f"{mean['error_m'] / mean['bound_true_m']:>8.1f}")
+    print("(the bound is the RSSI readings' alone: for gps and fusion it is not theirs)")
+    path = ROOT / "benchmarks" / "results" / "bench_rssi_bound.json"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps(results, indent=1) + "\n")
+    print(f"wrote {path.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
