@@ -1,16 +1,24 @@
-"""The neighbour filter's error beside what the RSSI readings allow (docs/models.md 5.4;
+"""The neighbour filters' errors beside what the RSSI readings allow (docs/models.md 5.4;
 `estimators.rssi_information`): the GPS-free case of the issue that asks for a consistent
-RSSI-only filter.
+RSSI-only filter. Two parts.
 
-Two smooth-turn UAVs (acda_pair's radio and antennas, GPS sigma 1 m, never denied), dt 1 s,
-45 s, ``--seeds`` seeds, `mpcm_pi` pointing, in process, for each estimator (gps, rssi,
-fusion) in two geometries:
+**On the filters' model** (`ground.studies.rssi_pair`, ``--study-seeds`` seeds of 45 s, dt 1
+and 0.1 s, close (40 m, side by side) and far (360 m)): the readings drawn from the model
+the particle filter assumes (its shift and level errors included), the UKF + MPCM IMM and
+the particle filter on the same readings (one a tick, as the UKF takes them; the particle
+filter also with both directions'), beside the Cramer-Rao bound of that model: RMS
+position error, its ratio to the bound, mean NEES over its dimension (3).
+
+**In the swarm.** Two smooth-turn UAVs (acda_pair's radio and antennas, GPS sigma 1 m,
+never denied), dt 1 s, 45 s, ``--seeds`` seeds, `mpcm_pi` pointing, in process, for each
+estimator (gps, rssi, fusion) in two geometries:
 
 * ``far``: acda_pair's start, 316 m apart;
 * ``close``: 40 m apart, side by side on the same heading (the seed's regime).
 
-For UAV 1's estimate of UAV 2 it prints the mean position error, the mean NEES (3 dof: x,
-y, heading), and the Cramer-Rao bound along the true trajectory (`track_bound`: the
+The companions' ``rssi`` mode runs the particle filter. For UAV 1's estimate of UAV 2 it
+prints the mean position error, the mean NEES (3 dof: x, y, heading), and the Cramer-Rao
+bound along the true trajectory (`track_bound`: the
 filter's prior, its kept-maneuver process noise, two readings a tick, both directions; the
 own antenna's true heading from plates.csv): its mean RMS position bound and the error's
 ratio to it. Two bounds: with the filter's own model (the datasheet's, sigma 3.16 dB), and
@@ -19,7 +27,7 @@ readings allow an estimator that knew the environment). The bound knows the mane
 switches (module docstring): a ratio near 1 is out of reach for an estimator that must
 detect them, but a ratio of 100 is not a detection problem.
 
-    python benchmarks/bench_rssi_bound.py [--seeds 10]
+    python benchmarks/bench_rssi_bound.py [--seeds 10] [--study-seeds 20]
 """
 
 from __future__ import annotations
@@ -42,6 +50,7 @@ from estimators.neighbour import ManeuverPrior  # noqa: E402
 from estimators.rssi_information import track_bound  # noqa: E402
 from estimators.rssi_model import RssiModel  # noqa: E402
 from ground.start import run_inprocess  # noqa: E402
+from ground.studies.rssi_pair import PairCase, simulate  # noqa: E402
 
 BASE = ("run.dt_s=1.0", "run.duration_s=45", "gps.denied=[]")
 GEOMETRIES = {
@@ -97,12 +106,42 @@ def run_case(geometry: str, estimator: str, seed: int) -> dict:
             "bound_model_m": float(b_model.mean()), "bound_true_m": float(b_true.mean())}
 
 
+def study(seeds: int) -> dict:
+    scn = load_scenario("acda_pair")
+    prior = ManeuverPrior.from_mobility(scn.vehicle(2).mobility)
+    model = RssiModel.datasheet(scn)
+    out = {}
+    print(f"on the filters' model: {seeds} seeds of 45 s; RMS error, x the bound (the model's "
+          f"shift and level unknown), mean NEES / 3")
+    print(f"{'dt s':>5} {'geometry':<8} {'filter':<22} {'RMS error m':>11} {'x bound':>8} "
+          f"{'NEES/3':>7}")
+    for dt in (1.0, 0.1):
+        for name, offset in (("close", (0.0, 40.0)), ("far", (300.0, 200.0))):
+            for readings in (1, 2):
+                case = PairCase(dt_s=dt, steps=int(round(45 / dt)), start_offset_m=offset,
+                                readings=readings)
+                filters = ("ukf", "particles") if readings == 1 else ("particles",)
+                runs = [simulate(case, prior, model, s, filters) for s in range(seeds)]
+                bound = math.sqrt(np.mean([np.mean(r.bound_unknown_m**2) for r in runs]))
+                for f in filters:
+                    rms = math.sqrt(np.mean([np.mean(r.errors_m[f] ** 2) for r in runs]))
+                    nees = float(np.mean([np.mean(r.nees[f]) for r in runs]))
+                    label = f"{f}, {readings} reading{'s' if readings > 1 else ''}"
+                    out[f"{dt}/{name}/{label}"] = {"rms_error_m": rms, "bound_m": bound,
+                                                   "mean_nees": nees}
+                    print(f"{dt:>5} {name:<8} {label:<22} {rms:>11.2f} {rms / bound:>8.2f} "
+                          f"{nees / 3:>7.2f}")
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--study-seeds", type=int, default=20, dest="study_seeds")
     args = ap.parse_args()
-    results = {}
-    print(f"UAV 1's estimate of UAV 2, dt 1 s, 45 s, seeds 1-{args.seeds} (means over runs)")
+    results = {"study": study(args.study_seeds)}
+    print(f"\nin the swarm: UAV 1's estimate of UAV 2, dt 1 s, 45 s, seeds 1-{args.seeds} "
+          f"(means over runs)")
     print(f"{'geometry':<8} {'estimator':<9} {'error m':>9} {'NEES':>8} {'bound m':>9} "
           f"{'x bound':>8} {'true bound m':>12} {'x bound':>8}")
     for geometry in GEOMETRIES:

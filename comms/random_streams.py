@@ -16,10 +16,16 @@ CHANNEL = 3
 ONBOARD = 4
 GPS_VELOCITY = 5  # the receiver's Doppler velocity noise (its own stream: the fixes keep theirs)
 DYNAMICS = 6  # a dynamics vehicle's drag process
+PARTICLES = 7  # a companion's particle filter of one neighbour (`peer_stream`)
 
 
 def stream(seed: int, sysid: int, purpose: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sysid, purpose)))
+
+
+def peer_stream(seed: int, sysid: int, purpose: int, peer: int) -> np.random.Generator:
+    """UAV ``sysid``'s stream for ``purpose`` about neighbour ``peer`` (one per pair)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sysid, purpose, peer)))
 
 
 def app_stream(seed: int, sysid: int, app: str) -> np.random.Generator:

@@ -53,7 +53,7 @@ def neighbours_of(est: OnboardEstimators) -> dict[int, NeighbourEstimate]:
         res = tr.last
         if res is None:
             continue
-        out[peer] = NeighbourEstimate(tr.ukf.x.copy(), res.x, res.P, tr.t_s,
+        out[peer] = NeighbourEstimate(tr.filter.x.copy(), res.x, res.P, tr.t_s,
                                       tr.intention.current_prior(), tr.peer_altitude_m,
                                       res.switch_probability, res.used_gps, res.used_rssi,
                                       tr.last_gps)
@@ -91,7 +91,7 @@ class Estimator:
             for peer in sorted(est.tracks):
                 h = heard.get(peer, wire.Heard())
                 steps[peer] = est.neighbour_step(peer, t_s, h.gps_xy, h.gps_time_s, h.rssi_dbm,
-                                                 h.altitude_m)
+                                                 h.altitude_m, h.remote_rssi_dbm)
         for peer in sorted(est.tracks):
             res = steps[peer]
             if res is None:

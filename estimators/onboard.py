@@ -11,6 +11,13 @@ Per tick k the companion knows (and nothing else: never truth):
 So the own-state filter runs at t_k, and each neighbour filter runs one tick
 behind, at t_k-1, where its relayed GPS belongs; the RSSI of t_k-1 (kept from
 the previous tick with the own geometry of that moment) is fused there too.
+
+The neighbour filters are the UKF + MPCM IMM (`estimators.neighbour`) in the ``gps`` and
+``fusion`` modes; in the ``rssi`` mode, where the readings are the only measurement, a
+particle filter of the same model (`estimators.neighbour_particles`), which takes both
+directions' readings (LINK_RSSI and the neighbour's LINK_REMOTE_RSSI, with the own
+antenna's heading of the tick) and stays consistent where the UKF's one Gaussian does not
+(docs/models.md 5.4).
 Each neighbour filter gets its MPCM points from its intention estimator once
 that has seen enough segments, and from the scenario's declared mobility
 model until then.
@@ -23,12 +30,14 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from comms import random_streams
 from comms.angles import compass_deg_to_enu_rad, wrap_angle
 from comms.geometry import torus_delta
 from comms.scenario import Scenario
 from estimators import neighbour_compiled
 from estimators.intention import IntentionEstimate, IntentionEstimator
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement, StepResult
+from estimators.neighbour_particles import NeighbourParticles
 from estimators.own_filter_compiled import OwnStateFilter
 from estimators.rssi_model import RssiModel
 
@@ -66,15 +75,17 @@ class NeighbourInputs:
     gps_time_s: float | None = None
     rssi_dbm: float | None = None
     altitude_m: float | None = None
+    remote_rssi_dbm: float | None = None  # the neighbour's reading of us (LINK_REMOTE_RSSI)
 
 
 @dataclass
 class NeighbourTrack:
     peer: int
-    ukf: NeighbourUkf
+    filter: NeighbourUkf | NeighbourParticles  # particles in the rssi mode
     intention: IntentionEstimator
     t_s: float  # time of the filter's state
     pending_rssi: RssiMeasurement | None = None  # taken at the previous tick, used now
+    pending_remote: RssiMeasurement | None = None  # the neighbour's reading, the same tick
     last: StepResult | None = None
     last_gps: tuple[float, float] | None = None
     peer_altitude_m: float | None = None
@@ -118,8 +129,14 @@ class OnboardEstimators:
             # first relayed fix (t=0); the launch plan is the only prior knowledge
             x0 = (v.start.x_m - prior.speed_mean * math.cos(phi0) * self.dt_s,
                   v.start.y_m - prior.speed_mean * math.sin(phi0) * self.dt_s, phi0)
-            ukf = NeighbourUkf(x0, prior, self.dt_s, self.mode, gps_sigma, self.rssi_model)
-            self.tracks[peer] = NeighbourTrack(peer, ukf, IntentionEstimator(prior, self.dt_s),
+            if self.mode == "rssi":
+                filt = NeighbourParticles(x0, prior, self.dt_s, self.rssi_model,
+                                          random_streams.peer_stream(
+                                              scn.run.seed, sysid, random_streams.PARTICLES,
+                                              peer))
+            else:
+                filt = NeighbourUkf(x0, prior, self.dt_s, self.mode, gps_sigma, self.rssi_model)
+            self.tracks[peer] = NeighbourTrack(peer, filt, IntentionEstimator(prior, self.dt_s),
                                                -self.dt_s, peer_altitude_m=v.start.alt_m)
 
     # ------------------------------------------------------------------ own
@@ -152,11 +169,12 @@ class OnboardEstimators:
             self.rssi_model = model
         for p, tr in self.tracks.items():
             if peer is None or p == peer:
-                tr.ukf.rssi_model = model
+                tr.filter.rssi_model = model
 
     def neighbour_step(self, peer: int, t_s: float, gps_xy: tuple[float, float] | None,
                        gps_time_s: float | None, rssi_dbm: float | None,
-                       peer_altitude_m: float | None = None) -> StepResult | None:
+                       peer_altitude_m: float | None = None,
+                       remote_rssi_dbm: float | None = None) -> StepResult | None:
         """Advance neighbour ``peer``'s filter to t_s - dt with what arrived at tick t_s.
 
         ``gps_xy`` counts only if it was taken at t_s - dt (a stale or future fix
@@ -168,29 +186,37 @@ class OnboardEstimators:
             return None
         if self._due(tr, t_s, peer_altitude_m):
             gps = self._fix(t_s, gps_xy, gps_time_s)
-            self._advance(tr, t_s, tr.ukf.step(self._nearest_image(gps, tr.ukf.x),
-                                               tr.pending_rssi, tr.intention.current_prior()),
-                          gps)
-        self._keep_rssi(tr, rssi_dbm)
+            self._advance(tr, t_s, self._step_one(tr, gps), gps)
+        self._keep_rssi(tr, rssi_dbm, remote_rssi_dbm)
         return tr.last
+
+    def _step_one(self, tr: NeighbourTrack, gps) -> StepResult:
+        f = tr.filter
+        readings = [tr.pending_rssi, tr.pending_remote] if isinstance(f, NeighbourParticles) \
+            else tr.pending_rssi
+        return f.step(self._nearest_image(gps, f.x), readings, tr.intention.current_prior())
 
     def neighbours_step(self, t_s: float, heard: Mapping[int, NeighbourInputs]
                         ) -> dict[int, StepResult | None]:
         """`neighbour_step` for every track, with all due filters in one batched step
         (`estimators.neighbour_compiled`); a track missing from ``heard`` heard nothing."""
-        due = []
+        due, particles = [], []
         for peer, tr in sorted(self.tracks.items()):
             h = heard.get(peer, NeighbourInputs())
             if self._due(tr, t_s, h.altitude_m):
-                due.append((tr, self._fix(t_s, h.gps_xy, h.gps_time_s)))
-        steps = neighbour_compiled.step_all([tr.ukf for tr, _ in due],
-                                        [self._nearest_image(g, tr.ukf.x) for tr, g in due],
-                                        [tr.pending_rssi for tr, _ in due],
-                                        [tr.intention.current_prior() for tr, _ in due])
+                gps = self._fix(t_s, h.gps_xy, h.gps_time_s)
+                (particles if isinstance(tr.filter, NeighbourParticles) else due).append(
+                    (tr, gps))
+        steps = neighbour_compiled.step_all(
+            [tr.filter for tr, _ in due], [self._nearest_image(g, tr.filter.x) for tr, g in due],
+            [tr.pending_rssi for tr, _ in due], [tr.intention.current_prior() for tr, _ in due])
         for (tr, gps), res in zip(due, steps, strict=True):
             self._advance(tr, t_s, res, gps)
+        for tr, gps in particles:  # numpy across the particles already
+            self._advance(tr, t_s, self._step_one(tr, gps), gps)
         for peer, tr in self.tracks.items():
-            self._keep_rssi(tr, heard.get(peer, NeighbourInputs()).rssi_dbm)
+            h = heard.get(peer, NeighbourInputs())
+            self._keep_rssi(tr, h.rssi_dbm, h.remote_rssi_dbm)
         return {peer: tr.last for peer, tr in self.tracks.items()}
 
     def _due(self, tr: NeighbourTrack, t_s: float, peer_altitude_m: float | None) -> bool:
@@ -207,21 +233,25 @@ class OnboardEstimators:
 
     def _advance(self, tr: NeighbourTrack, t_s: float, res: StepResult, gps) -> None:
         tr.last = res
-        self._wrap_into_torus(tr.ukf.x)
+        self._wrap_into_torus(tr.filter.x)
         tr.last_gps = gps if res.used_gps else None
         tr.t_s = t_s - self.dt_s
         tr.intention.update(tr.t_s, float(res.keep[3]), float(res.keep[4]))
 
-    def _keep_rssi(self, tr: NeighbourTrack, rssi_dbm: float | None) -> None:
-        """This tick's RSSI, with the own geometry of now, for the track's next step."""
-        tr.pending_rssi = None
+    def _keep_rssi(self, tr: NeighbourTrack, rssi_dbm: float | None,
+                   remote_rssi_dbm: float | None = None) -> None:
+        """This tick's readings (own and the neighbour's of us), with the own geometry of
+        now, for the track's next step."""
+        tr.pending_rssi = self._reading(tr, rssi_dbm)
+        tr.pending_remote = self._reading(tr, remote_rssi_dbm)
+
+    def _reading(self, tr: NeighbourTrack, rssi_dbm: float | None) -> RssiMeasurement | None:
         antenna = self.own_antenna.get(tr.peer)
-        if rssi_dbm is not None and antenna is not None \
-                and rssi_dbm >= self.scn.radio.sensitivity_dbm:
-            own = self.own.x
-            dz = (tr.peer_altitude_m or 0.0) - self.own_altitude_m
-            tr.pending_rssi = RssiMeasurement(rssi_dbm, (float(own[0]), float(own[1])), antenna,
-                                              dz)
+        if rssi_dbm is None or antenna is None or rssi_dbm < self.scn.radio.sensitivity_dbm:
+            return None
+        own = self.own.x
+        dz = (tr.peer_altitude_m or 0.0) - self.own_altitude_m
+        return RssiMeasurement(rssi_dbm, (float(own[0]), float(own[1])), antenna, dz)
 
     def _nearest_image(self, xy: tuple[float, float] | None,
                        estimate) -> tuple[float, float] | None:

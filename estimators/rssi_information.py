@@ -140,24 +140,55 @@ class TrackBound:
 
 def track_bound(truth: np.ndarray, own_xy: np.ndarray, own_heading_rad: np.ndarray,
                 readings: np.ndarray, model: RssiModel, dt_s: float, q: np.ndarray,
-                p0: np.ndarray, sigma_db: float | None = None,
-                dz_m: float = 0.0) -> TrackBound:
+                p0: np.ndarray, sigma_db: float | None = None, dz_m: float = 0.0,
+                shift_sd_rad: float = 0.0, level_sd_db: float = 0.0,
+                level_tau_s: float = math.inf) -> TrackBound:
     """The bound of the module docstring along ``truth`` (K, 5): the neighbour's true
     states at the ticks, the own positions (K, 2) and antenna headings (K,) the readings
     were taken with, ``readings`` (K,) per tick (0: none arrived), the process noise ``q``
-    per step and the prior covariance ``p0`` of the first tick (before its readings)."""
+    per step and the prior covariance ``p0`` of the first tick (before its readings).
+
+    ``shift_sd_rad``, ``level_sd_db``: the model's shift and level known only to these sds
+    (as `estimators.neighbour_particles` carries them: the shift a constant, the level a
+    Gauss-Markov process of correlation time ``level_tau_s``, constant if infinite): the
+    state is augmented with the two, dh/d(shift) = G' and dh/d(level) = 1, and the bound
+    returned is the state's, with them marginalised."""
     sigma = model.sigma_db if sigma_db is None else sigma_db
+    extra = [sd for sd in (shift_sd_rad, level_sd_db) if sd > 0.0]
+    n = 5 + len(extra)
     k_n = len(truth)
     out = np.empty((k_n, 5, 5))
-    p = np.asarray(p0, dtype=float)
+    p = np.zeros((n, n))
+    p[:5, :5] = np.asarray(p0, dtype=float)
+    for i, sd in enumerate(extra):
+        p[5 + i, 5 + i] = sd * sd
+    q_full = np.zeros((n, n))
+    q_full[:5, :5] = q
+    keep = math.exp(-dt_s / level_tau_s)
+    if level_sd_db > 0.0:
+        q_full[n - 1, n - 1] = level_sd_db**2 * (1.0 - keep**2)
     for k in range(k_n):
         if k > 0:
-            f = unicycle_jacobian(truth[k - 1], dt_s)
-            p = smallmat.matmul(smallmat.matmul(f, p), np.ascontiguousarray(f.T)) + q
+            f = np.eye(n)
+            f[:5, :5] = unicycle_jacobian(truth[k - 1], dt_s)
+            if level_sd_db > 0.0:
+                f[n - 1, n - 1] = keep
+            p = smallmat.matmul(smallmat.matmul(f, p), np.ascontiguousarray(f.T)) + q_full
         if readings[k] > 0:
-            g = gradient(model, own_xy[k], own_heading_rad[k], truth[k, :2], dz_m)
+            d_rho, d_beta, rho, beta = polar_slopes(model, own_xy[k], own_heading_rad[k],
+                                                    truth[k, :2], dz_m)
+            c, s = math.cos(float(beta)), math.sin(float(beta))
+            across = float(d_beta) / float(rho)
+            h = np.zeros(n)
+            h[0], h[1] = float(d_rho) * c - across * s, float(d_rho) * s + across * c
+            col = 5
+            if shift_sd_rad > 0.0:
+                h[col] = float(d_beta)
+                col += 1
+            if level_sd_db > 0.0:
+                h[col] = 1.0
             info = smallmat.spd_inverse(0.5 * (p + p.T))
-            info[:2, :2] += readings[k] * g[:, None] * g[None, :] / sigma**2
+            info += readings[k] * h[:, None] * h[None, :] / sigma**2
             p = smallmat.spd_inverse(0.5 * (info + info.T))
-        out[k] = p
+        out[k] = p[:5, :5]
     return TrackBound(out)

@@ -50,7 +50,7 @@ def _state(node: CompanionNode) -> dict[str, np.ndarray]:
     est = node.estimators
     out = {("own", "x"): est.own.x, ("own", "P"): est.own.P}
     for peer, tr in est.tracks.items():
-        f = tr.ukf
+        f = tr.filter
         out |= {(peer, "x"): f.x, (peer, "P"): f.P, (peer, "means"): f.means,
                 (peer, "covs"): f.covs, (peer, "mu"): f.mu}
     for peer, c in node.antennas.controllers.items():

@@ -29,6 +29,8 @@ CHECKED = {
     "estimators/own_filter_compiled.py": None,
     "estimators/neighbour_compiled.py": None,
     "estimators/least_squares.py": None,
+    "estimators/neighbour_particles.py": None,  # the rssi mode's neighbour filter
+    "estimators/rssi_information.py": None,
     "controllers/pointing_compiled.py": None,
     "controllers/rssi_learning.py": None,
     "controllers/formation.py": ("FollowerControl", "gains", "loop_margins", "sampled_plant"),

@@ -1,0 +1,243 @@
+"""A particle filter for a neighbour from RSSI readings: the companion's neighbour filter in
+the ``rssi`` mode (docs/models.md 5.4).
+
+The motion is the neighbour UKF's (`estimators.neighbour`): the state (x, y, phi, v,
+omega), the maneuver redrawn from its pdfs (`ManeuverPrior`: v ~ U, kappa ~ N, omega =
+v kappa) with probability P = 1 - exp(-dt / mean hold) per step and otherwise flown on
+with the kept mode's random walk, the unicycle of docs/models.md 1.1. A reading is
+
+    z = h(p; shift + delta) + b + w,    w ~ N(0, sigma^2),
+
+`estimators.rssi_model.RssiModel`'s prediction with two constants the model cannot know,
+carried by every particle and so marginalised: ``delta``, an error of the model's shift
+(N(0, shift_sd^2): the datasheet's shift is 0 within the learner's +-20 deg, sd 11.5 deg),
+and ``b``, an error of its level (N(0, level_sd^2): the gains' loss, the neighbour's
+pointing). Without them a model off by a constant is trusted as if its error were white,
+and the filter is overconfident: acda_pair's true 18 deg shift, at 316 m, moved the
+estimate 100 m sideways (measured: mean NEES 16 of 3 with the shift, 3.0 without it).
+With RSSI only a constant shift and the bearing cannot be told apart (h depends on
+beta + shift): the covariance must say so, and it does.
+
+Where the UKF must summarise the posterior by one Gaussian per mode, the particles carry
+what the readings leave (`estimators.rssi_information`): a bearing seen only up to its
+sign near boresight, a range known to tens of metres. Both directions' readings
+(LINK_RSSI and the neighbour's LINK_REMOTE_RSSI) weight the particles, each with the own
+antenna's heading of its tick.
+
+Per step: propagate (a switch redraws the maneuver; position, heading and the kept
+maneuver get the process noise), weight by the readings' likelihood, resample
+systematically when the effective sample size falls below half, with the regularised
+filter's jitter. The summary (mean, covariance; the heading's by the wrapped deviation
+from its circular mean) is consistent where the particles represent the posterior
+(`tests/unit/estimators/test_neighbour_particles.py`, over seeds). Deterministic for a
+given ``rng``; every sum is elementwise numpy (no BLAS kernel).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from comms.angles import wrap_angle
+from estimators.neighbour import ManeuverPrior, RssiMeasurement, StepResult
+from estimators.rssi_model import RssiModel
+from estimators.ukf import unicycle
+
+DIM = 5  # the state
+SHIFT, LEVEL = 5, 6  # the particles' columns of the model's unknown constants
+COLUMNS = 7
+SHIFT_SD_RAD = math.radians(20.0) / math.sqrt(3.0)  # uniform on the learner's +-20 deg
+LEVEL_SD_DB = 3.0
+LEVEL_TAU_S = 5.0  # the level error's correlation time (Gauss-Markov)
+JITTER = 0.5  # of the kernel's optimal width at 1 s steps (see _resample)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    x: np.ndarray  # (5,): mean, heading the circular mean
+    P: np.ndarray  # noqa: N815 - (5, 5)
+    effective_size: float
+    shift_offset_rad: tuple[float, float]  # the posterior mean and sd of delta
+    level_offset_db: tuple[float, float]  # of b
+
+
+class NeighbourParticles:
+    def __init__(self, x0: tuple[float, float, float], prior: ManeuverPrior, dt_s: float,
+                 rssi_model: RssiModel, rng: np.random.Generator, particles: int = 4000,
+                 position_sigma0_m: float = 3.0, heading_sigma0_rad: float = 0.2,
+                 q_speed: float = 0.05, q_turn_rate: float = 0.005, q_position: float = 0.05,
+                 q_heading: float = 0.003, shift_sd_rad: float = SHIFT_SD_RAD,
+                 level_sd_db: float = LEVEL_SD_DB, level_tau_s: float = LEVEL_TAU_S) -> None:
+        if particles < 2:
+            raise ValueError(f"particles: expected at least 2, found {particles}")
+        self.prior, self.dt_s, self._model, self.rng = prior, dt_s, rssi_model, rng
+        self.mode = "rssi"
+        self.q = np.array([q_position, q_position, q_heading, q_speed, q_turn_rate]) \
+            * math.sqrt(dt_s)
+        self.level_keep = math.exp(-dt_s / level_tau_s)
+        self.level_noise = level_sd_db * math.sqrt(1.0 - self.level_keep**2)
+        n = particles
+        s = np.zeros((n, COLUMNS))
+        s[:, 0] = x0[0] + position_sigma0_m * rng.standard_normal(n)
+        s[:, 1] = x0[1] + position_sigma0_m * rng.standard_normal(n)
+        s[:, 2] = wrap_angle(x0[2] + heading_sigma0_rad * rng.standard_normal(n))
+        s[:, 3], s[:, 4] = self._maneuvers(n)
+        s[:, SHIFT] = shift_sd_rad * rng.standard_normal(n)
+        s[:, LEVEL] = level_sd_db * rng.standard_normal(n)
+        self.states = s
+        self.log_w = np.full(n, -math.log(n))
+        self.jumped = np.zeros(n, dtype=bool)
+        first = self.estimate()
+        self.x, self.P = first.x, first.P
+
+    @property
+    def rssi_model(self) -> RssiModel:
+        return self._model
+
+    @rssi_model.setter
+    def rssi_model(self, model: RssiModel) -> None:
+        """A new (learned) model: each particle keeps the shift and level it believes in,
+        its offsets moved by the model's change. With RSSI the only measurement the learner
+        fitted the model to this filter's own estimates, so what it says is not new
+        information about the environment; taking its shift at face value would count the
+        filter's readings twice (measured: mean NEES in the hundreds at dt 0.1)."""
+        if hasattr(self, "states"):
+            self.states[:, SHIFT] += self._model.shift_rad - model.shift_rad
+            self.states[:, LEVEL] += self._model.gain_max_dbi - model.gain_max_dbi
+        self._model = model
+
+    def _maneuvers(self, n: int, prior: ManeuverPrior | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        p = self.prior if prior is None else prior
+        v = self.rng.uniform(p.speed_min_mps, p.speed_max_mps, n) \
+            if p.speed_max_mps > p.speed_min_mps else np.full(n, p.speed_min_mps)
+        kappa = p.curvature_mean_per_m + math.sqrt(p.curvature_var) * self.rng.standard_normal(n)
+        return v, v * kappa
+
+    def predict(self, prior: ManeuverPrior | None = None) -> None:
+        """One step of the model; ``prior``: the maneuver pdfs of now (the intention
+        estimator's, once it has learned them), else the declared ones."""
+        prior = self.prior if prior is None else prior
+        s, n = self.states, len(self.states)
+        p_switch = 0.0 if prior.static else prior.switch_probability(self.dt_s)
+        jump = self.rng.random(n) < p_switch
+        v, w = self._maneuvers(n, prior)
+        s[jump, 3], s[jump, 4] = v[jump], w[jump]
+        self.jumped = jump
+        moved = unicycle(s, s[:, 3], s[:, 4], self.dt_s)
+        moved[:, :DIM] += self.q * self.rng.standard_normal((n, DIM))
+        moved[:, 2] = wrap_angle(moved[:, 2])
+        moved[:, LEVEL] = self.level_keep * moved[:, LEVEL] \
+            + self.level_noise * self.rng.standard_normal(n)
+        self.states = moved
+
+    def predict_rssi(self, r: RssiMeasurement) -> np.ndarray:
+        """Each particle's expected reading (its own shift and level errors)."""
+        m, s = self.rssi_model, self.states
+        dx, dy = s[:, 0] - r.own_xy[0], s[:, 1] - r.own_xy[1]
+        d = np.sqrt(dx * dx + dy * dy + r.dz_m * r.dz_m)
+        optimum = np.arctan2(dy, dx) + m.shift_rad + s[:, SHIFT]
+        return m.free_space_db(d) + m.peer_gain_dbi + m.gain_dbi(optimum - r.own_antenna_rad) \
+            + s[:, LEVEL]
+
+    def update(self, readings: Sequence[RssiMeasurement], before_resample: bool = False) -> None:
+        """Weight by the readings, then resample if degenerate (unless ``before_resample``:
+        the caller reads the weights first)."""
+        log_l = np.zeros(len(self.states))
+        for r in readings:
+            log_l -= 0.5 * ((r.rssi_dbm - self.predict_rssi(r)) / self.rssi_model.sigma_db) ** 2
+        self.log_w = self.log_w + log_l
+        self.log_w -= self.log_w.max()
+        self.log_w -= math.log(float(np.sum(np.exp(self.log_w))))
+        if not before_resample:
+            self._resample_if_degenerate()
+
+    def step(self, gps_xy: tuple[float, float] | None,
+             readings: Sequence[RssiMeasurement | None] | RssiMeasurement | None,
+             prior: ManeuverPrior | None = None) -> StepResult:
+        """`NeighbourUkf.step`'s contract for the companion: predict, weight by the readings
+        that arrived (RSSI only: a GPS fix is not this filter's measurement), summarise.
+        ``switch_probability`` is the posterior weight of the particles that switched on
+        this step; ``keep`` the posterior mean (its maneuver: the intention estimator's
+        input)."""
+        del gps_xy  # the RSSI-only filter
+        self.predict(prior)
+        if isinstance(readings, RssiMeasurement):
+            readings = [readings]
+        readings = [r for r in (readings or []) if r is not None]
+        if readings:
+            self.update(readings, before_resample=True)
+        w_jump = float(np.sum(np.exp(self.log_w)[self.jumped]))
+        if readings:
+            self._resample_if_degenerate()
+        est = self.estimate()
+        self.x, self.P = est.x, est.P
+        return StepResult(est.x.copy(), est.P.copy(), w_jump, est.x.copy(), False,
+                          bool(readings))
+
+    @property
+    def speed_mps(self) -> float:
+        return float(self.x[3])
+
+    @property
+    def turn_rate_rps(self) -> float:
+        return float(self.x[4])
+
+    def effective_size(self) -> float:
+        w = np.exp(self.log_w)
+        return float(1.0 / np.sum(w * w))
+
+    def _resample_if_degenerate(self) -> None:
+        if self.effective_size() < 0.5 * len(self.states):
+            self._resample()
+
+    def _resample(self) -> None:
+        """Systematic resampling, then the regularised filter's jitter (Musso, Oudjane and
+        Le Gland 2001): each column moved by h times its weighted spread, with the
+        Gaussian kernel's optimal h = (4 / (n (d + 2)))^(1 / (d + 4)), so that copies of
+        one particle spread again (without it a lost track stayed lost: one seed of 20
+        kept a NEES of 320). h is scaled by sqrt(dt / 1 s) below 1 s: the jitter is a
+        random walk added at each resampling, which comes more often at small steps
+        (without the scaling the NEES fell to 0.45 of its dimension at dt 0.1)."""
+        n = len(self.states)
+        w = np.exp(self.log_w)
+        spread = np.sqrt(np.maximum(self._weighted_variances(w), 0.0))
+        cum = np.cumsum(w)
+        cum[-1] = 1.0
+        picks = np.searchsorted(cum, (self.rng.random() + np.arange(n)) / n)
+        states = self.states[picks].copy()
+        h = JITTER * (4.0 / (n * (COLUMNS + 2))) ** (1.0 / (COLUMNS + 4)) \
+            * min(1.0, self.dt_s) ** 0.25
+        states += h * spread * self.rng.standard_normal((n, COLUMNS))
+        states[:, 2] = wrap_angle(states[:, 2])
+        self.states = states
+        self.log_w = np.full(n, -math.log(n))
+
+    def _weighted_variances(self, w: np.ndarray) -> np.ndarray:
+        s = self.states
+        mean = np.sum(w[:, None] * s, axis=0)
+        dev = s - mean
+        dev[:, 2] = wrap_angle(s[:, 2] - self._circular_mean(w))
+        return np.sum(w[:, None] * dev * dev, axis=0)
+
+    def _circular_mean(self, w: np.ndarray) -> float:
+        s = self.states
+        return math.atan2(float(np.sum(w * np.sin(s[:, 2]))), float(np.sum(w * np.cos(s[:, 2]))))
+
+    def estimate(self) -> Estimate:
+        w = np.exp(self.log_w)
+        s = self.states[:, :DIM]
+        mean = np.sum(w[:, None] * s, axis=0)
+        mean[2] = self._circular_mean(w)
+        dev = s - mean
+        dev[:, 2] = wrap_angle(dev[:, 2])
+        wd = w[:, None] * dev
+        cov = np.array([[float(np.sum(wd[:, i] * dev[:, j])) for j in range(DIM)]
+                        for i in range(DIM)])
+        var = self._weighted_variances(w)
+        extra = [(float(np.sum(w * self.states[:, c])), math.sqrt(max(float(var[c]), 0.0)))
+                 for c in (SHIFT, LEVEL)]
+        return Estimate(mean, 0.5 * (cov + cov.T), self.effective_size(), *extra)

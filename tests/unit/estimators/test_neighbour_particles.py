@@ -1,0 +1,82 @@
+"""The RSSI-only neighbour filter (docs/models.md 5.4): consistent where the readings are the
+only measurement, within reach of the Cramer-Rao bound of its model, deterministic, and the
+companion's filter in the rssi mode."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from comms.scenario import load_scenario
+from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement
+from estimators.neighbour_particles import NeighbourParticles
+from estimators.onboard import NeighbourInputs, OnboardEstimators, OwnInputs
+from estimators.rssi_model import RssiModel
+from ground.studies.rssi_pair import PairCase, simulate
+
+
+@pytest.fixture(scope="module")
+def setting():
+    scn = load_scenario("acda_pair")
+    return ManeuverPrior.from_mobility(scn.vehicle(2).mobility), RssiModel.datasheet(scn)
+
+
+@pytest.mark.parametrize("offset", [(0.0, 40.0), (300.0, 200.0)], ids=["close", "far"])
+def test_consistent_and_near_the_bound_on_the_model_it_assumes(setting, offset):
+    """10 seeded pairs of 45 s at dt 1 s, two readings a tick (the dither sweeps the
+    bearing), the readings drawn with the model errors the filter assumes: the mean NEES
+    (x, y, heading) within [0.5, 1.5] x 3 (measured 2.0 and 1.7), and the RMS position
+    error within 1.5 x the Cramer-Rao bound of the same model (its shift and level
+    unknown to the filter's prior sds; measured 0.99 and 0.92). The UKF on the same
+    readings: benchmarks/bench_rssi_bound.py."""
+    prior, model = setting
+    case = PairCase(start_offset_m=offset, readings=2)
+    runs = [simulate(case, prior, model, seed, filters=("particles",)) for seed in range(10)]
+    nees = np.mean([r.nees["particles"].mean() for r in runs])
+    rms = math.sqrt(np.mean([np.mean(r.errors_m["particles"] ** 2) for r in runs]))
+    bound = math.sqrt(np.mean([np.mean(r.bound_unknown_m**2) for r in runs]))
+    assert 0.5 * 3 <= nees <= 1.5 * 3, nees
+    assert rms <= 1.5 * bound, (rms, bound)
+
+
+def test_deterministic_and_a_new_model_keeps_what_the_particles_believe(setting):
+    prior, model = setting
+
+    def run(seed):
+        pf = NeighbourParticles((0.0, 40.0, 0.0), prior, 1.0, model,
+                                np.random.default_rng(seed), particles=500)
+        out = [pf.step(None, [RssiMeasurement(-60.0 - k, (0.0, 0.0), 1.5)], prior).x
+               for k in range(5)]
+        return pf, np.array(out)
+
+    pf, a = run(3)
+    assert run(3)[1].tobytes() == a.tobytes()
+    reading = RssiMeasurement(-61.0, (10.0, 0.0), 1.2)
+    before = pf.predict_rssi(reading)
+    pf.rssi_model = model.learned(11.0, -12.0, math.radians(15.0), 3.5)
+    assert pf.predict_rssi(reading) == pytest.approx(before, abs=1e-9)
+
+
+def test_the_companion_runs_it_in_the_rssi_mode_batched_or_not():
+    scn = load_scenario("acda_pair", ('onboard.estimator="rssi"', "run.dt_s=1.0"))
+    batched, reference = (OnboardEstimators(scn, 1) for _ in range(2))
+    assert isinstance(batched.tracks[2].filter, NeighbourParticles)
+    fusion = OnboardEstimators(load_scenario("acda_pair"), 1)
+    assert isinstance(fusion.tracks[2].filter, NeighbourUkf)  # fusion keeps the UKF
+
+    for k in range(6):
+        t = float(k)
+        own = OwnInputs(t, (12.0 * k, 0.0), 0.0, 12.0, 0.0, {2: 0.3})
+        heard = NeighbourInputs(rssi_dbm=-70.0 - k, remote_rssi_dbm=-71.0 - k)
+        for est in (batched, reference):
+            est.own_step(own)
+        a = batched.neighbours_step(t, {2: heard})[2]
+        b = reference.neighbour_step(2, t, None, None, heard.rssi_dbm, None,
+                                     heard.remote_rssi_dbm)
+        if a is None:
+            assert b is None
+            continue
+        assert a.x.tobytes() == b.x.tobytes() and a.P.tobytes() == b.P.tobytes()
+        assert a.used_rssi and not a.used_gps
