@@ -12,15 +12,16 @@ So the own-state filter runs at t_k, and each neighbour filter runs one tick
 behind, at t_k-1, where its relayed GPS belongs; the RSSI of t_k-1 (kept from
 the previous tick with the own geometry of that moment) is fused there too.
 
+Each neighbour filter gets its MPCM points from its intention estimator once
+that has seen enough segments, and from the scenario's declared mobility
+model until then.
+
 The neighbour filters are the UKF + MPCM IMM (`estimators.neighbour`) in the ``gps`` and
 ``fusion`` modes; in the ``rssi`` mode, where the readings are the only measurement, a
 particle filter of the same model (`estimators.neighbour_particles`), which takes both
 directions' readings (LINK_RSSI and the neighbour's LINK_REMOTE_RSSI, with the own
-antenna's heading of the tick) and stays consistent where the UKF's one Gaussian does not
-(docs/models.md 5.4).
-Each neighbour filter gets its MPCM points from its intention estimator once
-that has seen enough segments, and from the scenario's declared mobility
-model until then.
+antenna's heading of the tick) and is consistent on its model where the UKF's one Gaussian
+is not (docs/models.md 5.4).
 """
 
 from __future__ import annotations
