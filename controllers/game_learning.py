@@ -17,7 +17,8 @@ parameter held and drawn from its pdf,
   known, A(a) is not used), until W stops changing.
 * **Off-policy** (`learn(..., off_policy=True)`, a fixed a, quadratic basis): the data
   are recorded once, under a behaviour policy u_b,j = -K_0,j x + e_j(t) with exploring
-  sums of sinusoids e_j, and every iteration re-uses them. Along the behaviour path
+  sums of four sinusoids e_j (random frequencies in [0.5, 5] rad/s, each of amplitude
+  ``state_scale``), and every iteration re-uses them. Along the behaviour path
   x' = A_pi x + sum_j B_j (u_b,j - u_pi,j), so with U_ij = B_j^T P_i,
 
       x^T P_i x |_t^{t+T} - 2 sum_j int (u_b,j + K_j x)^T U_ij x dt = -int x^T Q_c,i x dt,
