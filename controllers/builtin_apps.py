@@ -37,6 +37,7 @@ from controllers.apps import (
 )
 from controllers.formation import FRAME_HEADING, FRAME_RATE, AgentState, FollowerControl
 from controllers.sense_avoid import SenseAndAvoid
+from estimators.neighbour_particles import ANTENNA_NAME
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
 
 
@@ -91,7 +92,7 @@ class Estimator:
             for peer in sorted(est.tracks):
                 h = heard.get(peer, wire.Heard())
                 steps[peer] = est.neighbour_step(peer, t_s, h.gps_xy, h.gps_time_s, h.rssi_dbm,
-                                                 h.altitude_m, h.remote_rssi_dbm)
+                                                 h.altitude_m, h.remote_rssi_dbm, h.named)
         for peer in sorted(est.tracks):
             res = steps[peer]
             if res is None:
@@ -103,8 +104,13 @@ class Estimator:
             intent = est.intention(peer)
             if intent is not None:
                 out.append(wire.intention_message(t_s, peer, intent))
+        air = []
+        if est.mode == "rssi":  # the neighbours' particle filters model our gain with it
+            air = [mav.MAVLink_named_value_float_message(
+                msec32(t_s), (ANTENNA_NAME % peer).encode(), heading)
+                for peer, heading in sorted(est.own_antenna.items())]
         return AppOutput(navigation=navigation_of(est), neighbours=neighbours_of(est),
-                         messages=out)
+                         messages=out, over_air=air)
 
 
 class SenseAvoid:

@@ -171,6 +171,9 @@ class RssiMeasurement:
     own_xy: tuple[float, float]
     own_antenna_rad: float  # world-frame boresight of the antenna serving this neighbour
     dz_m: float = 0.0
+    # the neighbour's antenna serving us, as it shared it (the rssi mode's particle filter
+    # models the neighbour's gain with it); None: the neighbour taken at its peak gain
+    peer_antenna_rad: float | None = None
 
 
 @dataclass

@@ -47,8 +47,11 @@ from estimators.rssi_model import RssiModel
 from estimators.ukf import unicycle
 
 DIM = 5  # the state
-SHIFT, LEVEL = 5, 6  # the particles' columns of the model's unknown constants
-COLUMNS = 7
+SHIFT, LEVEL, PEER_SHIFT = 5, 6, 7  # the particles' columns of what the model cannot know
+COLUMNS = 8
+#: the NAMED_VALUE_FLOAT a companion in the rssi mode shares over the air, per neighbour:
+#: the world heading of its antenna serving that neighbour (``ANTENNA_NAME % sysid``)
+ANTENNA_NAME = "ant%d"
 SHIFT_SD_RAD = math.radians(20.0) / math.sqrt(3.0)  # uniform on the learner's +-20 deg
 LEVEL_SD_DB = 3.0
 LEVEL_TAU_S = 5.0  # the level error's correlation time (Gauss-Markov)
@@ -87,6 +90,7 @@ class NeighbourParticles:
         s[:, 3], s[:, 4] = self._maneuvers(n)
         s[:, SHIFT] = shift_sd_rad * rng.standard_normal(n)
         s[:, LEVEL] = level_sd_db * rng.standard_normal(n)
+        s[:, PEER_SHIFT] = shift_sd_rad * rng.standard_normal(n)
         self.states = s
         self.log_w = np.full(n, -math.log(n))
         self.jumped = np.zeros(n, dtype=bool)
@@ -135,12 +139,20 @@ class NeighbourParticles:
         self.states = moved
 
     def predict_rssi(self, r: RssiMeasurement) -> np.ndarray:
-        """Each particle's expected reading (its own shift and level errors)."""
+        """Each particle's expected reading (its own shift and level errors). With the
+        neighbour's shared antenna heading the neighbour's gain is its pattern at its
+        pointing error (the datasheet's shape up to the peer's gain, its own unknown shift
+        carried by the particles), else its peak."""
         m, s = self.rssi_model, self.states
         dx, dy = s[:, 0] - r.own_xy[0], s[:, 1] - r.own_xy[1]
         d = np.sqrt(dx * dx + dy * dy + r.dz_m * r.dz_m)
-        optimum = np.arctan2(dy, dx) + m.shift_rad + s[:, SHIFT]
-        return m.free_space_db(d) + m.peer_gain_dbi + m.gain_dbi(optimum - r.own_antenna_rad) \
+        los = np.arctan2(dy, dx)
+        optimum = los + m.shift_rad + s[:, SHIFT]
+        peer = m.peer_gain_dbi
+        if r.peer_antenna_rad is not None:  # the neighbour looks back along los + pi
+            peer = m.pattern.gain_dbi(los + math.pi + s[:, PEER_SHIFT] - r.peer_antenna_rad,
+                                      m.peer_gain_dbi, m.gain_min_dbi)
+        return m.free_space_db(d) + peer + m.gain_dbi(optimum - r.own_antenna_rad) \
             + s[:, LEVEL]
 
     def update(self, readings: Sequence[RssiMeasurement], before_resample: bool = False) -> None:

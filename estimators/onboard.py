@@ -38,7 +38,7 @@ from comms.scenario import Scenario
 from estimators import neighbour_compiled
 from estimators.intention import IntentionEstimate, IntentionEstimator
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement, StepResult
-from estimators.neighbour_particles import NeighbourParticles
+from estimators.neighbour_particles import ANTENNA_NAME, NeighbourParticles
 from estimators.own_filter_compiled import OwnStateFilter
 from estimators.rssi_model import RssiModel
 
@@ -77,6 +77,9 @@ class NeighbourInputs:
     rssi_dbm: float | None = None
     altitude_m: float | None = None
     remote_rssi_dbm: float | None = None  # the neighbour's reading of us (LINK_REMOTE_RSSI)
+    # what the neighbour's apps shared over the air: name -> (value, its time); the rssi
+    # mode reads the neighbour's antenna heading serving us (`neighbour_particles`)
+    named: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 @dataclass
@@ -175,7 +178,9 @@ class OnboardEstimators:
     def neighbour_step(self, peer: int, t_s: float, gps_xy: tuple[float, float] | None,
                        gps_time_s: float | None, rssi_dbm: float | None,
                        peer_altitude_m: float | None = None,
-                       remote_rssi_dbm: float | None = None) -> StepResult | None:
+                       remote_rssi_dbm: float | None = None,
+                       named: Mapping[str, tuple[float, float]] | None = None
+                       ) -> StepResult | None:
         """Advance neighbour ``peer``'s filter to t_s - dt with what arrived at tick t_s.
 
         ``gps_xy`` counts only if it was taken at t_s - dt (a stale or future fix
@@ -188,8 +193,14 @@ class OnboardEstimators:
         if self._due(tr, t_s, peer_altitude_m):
             gps = self._fix(t_s, gps_xy, gps_time_s)
             self._advance(tr, t_s, self._step_one(tr, gps), gps)
-        self._keep_rssi(tr, rssi_dbm, remote_rssi_dbm)
+        self._keep_rssi(tr, rssi_dbm, remote_rssi_dbm, self._peer_antenna(named))
         return tr.last
+
+    def _peer_antenna(self, named: Mapping[str, tuple[float, float]] | None) -> float | None:
+        """The neighbour's antenna heading serving this UAV, if it shared one (its latest:
+        a tick old, as everything it sends)."""
+        shared = (named or {}).get(ANTENNA_NAME % self.sysid)
+        return None if shared is None else shared[0]
 
     def _step_one(self, tr: NeighbourTrack, gps) -> StepResult:
         f = tr.filter
@@ -217,7 +228,7 @@ class OnboardEstimators:
             self._advance(tr, t_s, self._step_one(tr, gps), gps)
         for peer, tr in self.tracks.items():
             h = heard.get(peer, NeighbourInputs())
-            self._keep_rssi(tr, h.rssi_dbm, h.remote_rssi_dbm)
+            self._keep_rssi(tr, h.rssi_dbm, h.remote_rssi_dbm, self._peer_antenna(h.named))
         return {peer: tr.last for peer, tr in self.tracks.items()}
 
     def _due(self, tr: NeighbourTrack, t_s: float, peer_altitude_m: float | None) -> bool:
@@ -240,19 +251,22 @@ class OnboardEstimators:
         tr.intention.update(tr.t_s, float(res.keep[3]), float(res.keep[4]))
 
     def _keep_rssi(self, tr: NeighbourTrack, rssi_dbm: float | None,
-                   remote_rssi_dbm: float | None = None) -> None:
+                   remote_rssi_dbm: float | None = None,
+                   peer_antenna_rad: float | None = None) -> None:
         """This tick's readings (own and the neighbour's of us), with the own geometry of
-        now, for the track's next step."""
-        tr.pending_rssi = self._reading(tr, rssi_dbm)
-        tr.pending_remote = self._reading(tr, remote_rssi_dbm)
+        now and the neighbour's shared antenna heading, for the track's next step."""
+        tr.pending_rssi = self._reading(tr, rssi_dbm, peer_antenna_rad)
+        tr.pending_remote = self._reading(tr, remote_rssi_dbm, peer_antenna_rad)
 
-    def _reading(self, tr: NeighbourTrack, rssi_dbm: float | None) -> RssiMeasurement | None:
+    def _reading(self, tr: NeighbourTrack, rssi_dbm: float | None,
+                 peer_antenna_rad: float | None) -> RssiMeasurement | None:
         antenna = self.own_antenna.get(tr.peer)
         if rssi_dbm is None or antenna is None or rssi_dbm < self.scn.radio.sensitivity_dbm:
             return None
         own = self.own.x
         dz = (tr.peer_altitude_m or 0.0) - self.own_altitude_m
-        return RssiMeasurement(rssi_dbm, (float(own[0]), float(own[1])), antenna, dz)
+        return RssiMeasurement(rssi_dbm, (float(own[0]), float(own[1])), antenna, dz,
+                               peer_antenna_rad)
 
     def _nearest_image(self, xy: tuple[float, float] | None,
                        estimate) -> tuple[float, float] | None:

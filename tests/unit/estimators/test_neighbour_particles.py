@@ -80,3 +80,40 @@ def test_the_companion_runs_it_in_the_rssi_mode_batched_or_not():
             continue
         assert a.x.tobytes() == b.x.tobytes() and a.P.tobytes() == b.P.tobytes()
         assert a.used_rssi and not a.used_gps
+
+
+def test_the_neighbours_shared_antenna_sets_its_gain(setting):
+    """With the neighbour's antenna heading the particle's prediction takes the neighbour's
+    pattern at its pointing error (its own look-back direction los + pi), not its peak."""
+    prior, model = setting
+    pf = NeighbourParticles((100.0, 0.0, 0.0), prior, 1.0, model, np.random.default_rng(0),
+                            particles=3)
+    pf.states[:, :] = 0.0
+    pf.states[:, 0] = 100.0  # every particle 100 m east, no model errors
+    peak = pf.predict_rssi(RssiMeasurement(-60.0, (0.0, 0.0), 0.0))
+    facing = pf.predict_rssi(RssiMeasurement(-60.0, (0.0, 0.0), 0.0, 0.0, math.pi))
+    assert facing == pytest.approx(peak)  # looking straight back at us: its peak
+    off = pf.predict_rssi(RssiMeasurement(-60.0, (0.0, 0.0), 0.0, 0.0,
+                                          math.pi + math.radians(40.0)))
+    loss = model.peer_gain_dbi - float(model.pattern.gain_dbi(
+        np.array([math.radians(40.0)]), model.peer_gain_dbi, model.gain_min_dbi)[0])
+    assert peak - off == pytest.approx(np.full(3, loss))
+    assert loss > 5.0
+
+
+def test_a_companion_in_the_rssi_mode_shares_its_antenna_headings():
+    from comms.codec import decode
+    from controllers.companion import Companion, Tick
+    from controllers.companion_wire import OwnTelemetry, RadioTick
+
+    def shared(estimator: str) -> dict[str, float]:
+        c = Companion(load_scenario("acda_pair", (f'onboard.estimator="{estimator}"',)), 1,
+                      batched=True)
+        out = c.step(Tick(0, 0.0, OwnTelemetry(heading_rad=0.5, plate_yaw={2: 0.25}),
+                          RadioTick()))
+        return {m.name: m.value for f in out.radio for m in decode(f)
+                if m.get_type() == "NAMED_VALUE_FLOAT"}
+
+    got = shared("rssi")
+    assert list(got) == ["ant2"] and got["ant2"] == pytest.approx(0.75, abs=1e-6)
+    assert shared("fusion") == {}
