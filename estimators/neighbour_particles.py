@@ -22,7 +22,10 @@ Where the UKF must summarise the posterior by one Gaussian per mode, the particl
 what the readings leave (`estimators.rssi_information`): a bearing seen only up to its
 sign near boresight, a range known to tens of metres. Both directions' readings
 (LINK_RSSI and the neighbour's LINK_REMOTE_RSSI) weight the particles, each with the own
-antenna's heading of its tick.
+antenna's heading of its tick. A neighbour in the rssi mode shares its antennas' world
+headings over the air (NAMED_VALUE_FLOAT ``ANTENNA_NAME % sysid``); with one, the
+neighbour's gain is its pattern at its pointing error from its look-back direction, its
+own unknown shift a third per-particle constant (N(0, shift_sd^2)), instead of its peak.
 
 Per step: propagate (a switch redraws the maneuver; position, heading and the kept
 maneuver get the process noise), weight by the readings' likelihood, resample
