@@ -3,7 +3,7 @@
 
 For each game (the built-ins ``aircraft_weather``, one drag ~ U(0.5, 1.5), and
 ``pursuit_axis``, two drags ~ U(0.3, 0.9)) the reference is the expected-value solution for
-the interval T (`controllers.games.expected_solution`, 40 Gauss points per parameter; its
+the interval T (`controllers.game_expectation.expected_solution`, 40 Gauss points per parameter; its
 own quadrature error is printed). Then:
 
 * MPCM: on-policy integral-RL policy iteration with 1, 2, 3, 5 and 10 points per parameter;
@@ -36,9 +36,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from controllers.game_expectation import expected_solution  # noqa: E402
 from controllers.game_learning import learn  # noqa: E402
 from controllers.game_spec import load_game  # noqa: E402
-from controllers.games import expected_solution  # noqa: E402
 
 GAMES = ("aircraft_weather", "pursuit_axis")
 MPCM_POINTS = (1, 2, 3, 5, 10)

@@ -2,14 +2,14 @@
 expectation over random parameters taken at MPCM points (docs/models.md section 9).
 
 The value of the current policies is V_i(x) = W_i^T phi(x) on a polynomial basis
-(`Basis`: every monomial of even degree 2..D). Over an interval of length T, with the
-parameter held and drawn from its pdf,
+(`controllers.game_basis.Basis`: every monomial of even degree 2..D). Over an interval of
+length T, with the parameter held and drawn from its pdf,
 
     V_i(x(t)) = E_a[ int_t^{t+T} r_i dt + V_i(x(t+T)) ].                         (IRL)
 
 * **On-policy** (`learn`): from each of S sampled states x(t), the plant is simulated
   over [t, t + T] at every point of a (MPCM: the Gauss points and weights of
-  `controllers.games.mpcm_points`; or Monte Carlo draws, equal weights), and the
+  `controllers.game_expectation.mpcm_points`; or Monte Carlo draws, equal weights), and the
   weighted mean of int r_i + V_i(x(t+T)) gives V_i(x(t)). W_i is the least-squares
   solution over the states, with phi(x(t)) as instruments (the LSTD form, which stays
   unbiased when x(t+T) is random: ordinary least squares would regress on a noisy
@@ -27,7 +27,7 @@ parameter held and drawn from its pdf,
 
 For a quadratic basis and a fixed a the fixed point is the Riccati solution
 (`controllers.games.reference`), for any T; under random a it is the expected-value
-solution for T (`controllers.games.expected_solution`) with the expectation as exact as
+solution for T (`controllers.game_expectation.expected_solution`) with the expectation as exact as
 the points are (MPCM: exact for integrands of degree 2n-1 in each parameter).
 
 The plant is integrated by classical Runge-Kutta, ``steps`` per interval, the running
@@ -39,7 +39,6 @@ comparison (benchmarks/bench_games.py). Every sum is elementwise numpy or a
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -47,69 +46,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from comms import smallmat
-from controllers import games
-from controllers.games import Game, GameError, Points
+from controllers import game_expectation, games
+from controllers.game_basis import Basis
+from controllers.game_expectation import Points, weighted_sum
+from controllers.games import Game, GameError
 from estimators.least_squares import gram, project
-
-
-@dataclass(frozen=True)
-class Basis:
-    """Every monomial of even degree 2..``degree`` in n variables; a term is the tuple of
-    its variables' indices (with repetition), e.g. (0, 1) = x_0 x_1."""
-    n: int
-    terms: tuple[tuple[int, ...], ...]
-
-    @classmethod
-    def polynomial(cls, n: int, degree: int = 2) -> Basis:
-        if not isinstance(degree, int) or degree < 2 or degree % 2:
-            raise GameError(f"basis degree: expected an even integer >= 2, found {degree!r}")
-        return cls(n, tuple(t for d in range(2, degree + 1, 2)
-                            for t in itertools.combinations_with_replacement(range(n), d)))
-
-    @property
-    def quadratic(self) -> bool:
-        return all(len(t) == 2 for t in self.terms)
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        """phi(x), (..., p)."""
-        out = []
-        for t in self.terms:
-            v = x[..., t[0]]
-            for i in t[1:]:
-                v = v * x[..., i]
-            out.append(v)
-        return np.stack(out, axis=-1)
-
-    def gradient(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """dV/dx of V = w^T phi(x), (..., n), the terms added in order."""
-        grad = np.zeros(x.shape)
-        for wk, t in zip(w, self.terms, strict=True):
-            if wk == 0.0:
-                continue
-            for pos, i in enumerate(t):
-                v = np.full(x.shape[:-1], wk)
-                for other, l in enumerate(t):  # noqa: E741
-                    if other != pos:
-                        v = v * x[..., l]
-                grad[..., i] = grad[..., i] + v
-        return grad
-
-    def quadratic_weights(self, p: np.ndarray) -> np.ndarray:
-        """The weights of x^T P x (zero on the higher-degree terms)."""
-        return np.array([(p[t[0], t[0]] if t[0] == t[1] else 2.0 * p[t[0], t[1]])
-                         if len(t) == 2 else 0.0 for t in self.terms])
-
-    def quadratic_matrix(self, w: np.ndarray) -> np.ndarray:
-        """P with x^T P x the degree-2 part of w^T phi(x)."""
-        p = np.zeros((self.n, self.n))
-        for wk, t in zip(w, self.terms, strict=True):
-            if len(t) == 2:
-                i, j = t
-                if i == j:
-                    p[i, i] = wk
-                else:
-                    p[i, j] = p[j, i] = wk / 2.0
-        return p
 
 
 @dataclass(frozen=True)
@@ -263,11 +204,11 @@ def learn(game: Game, horizon_s: float, *, points: int | Sequence[int] = 3,
     if basis.n != game.n:
         raise GameError(f"basis: expected {game.n} variables, found {basis.n}")
     rng = np.random.default_rng(seed)
-    check_points = games.mpcm_points(game, points)
+    check_points = game_expectation.mpcm_points(game, points)
     _check_gamma(game, check_points)
     gains = games.initial_gains(game) if initial is None else tuple(
         np.atleast_2d(np.asarray(k, dtype=float)) for k in initial)
-    radius = games.mean_square_radius(game, gains, horizon_s, check_points)
+    radius = game_expectation.mean_square_radius(game, gains, horizon_s, check_points)
     if radius >= 1.0:
         raise GameError(f"initial policy: expected it stabilising in the mean, found the "
                         f"mean-square spectral radius {radius:.4g} >= 1 over an interval")
@@ -282,14 +223,14 @@ def learn(game: Game, horizon_s: float, *, points: int | Sequence[int] = 3,
                             f"{monte_carlo!r}")
         if not game.parameters:
             raise GameError("monte_carlo: expected a game with random parameters, found none")
-        draws = np.stack([np.stack([games.sample(inp, rng, monte_carlo)
+        draws = np.stack([np.stack([game_expectation.sample(inp, rng, monte_carlo)
                                     for inp in game.parameters], axis=-1) for _ in range(s)])
         a_pts = game.a_at(draws.reshape(-1, len(game.parameters))).reshape(
             s, monte_carlo, game.n, game.n).transpose(1, 0, 2, 3)  # (draws, states, n, n)
         weights = np.full(monte_carlo, 1.0 / monte_carlo)
         method, per = "monte_carlo", monte_carlo
     else:
-        pts = games.mpcm_points(game, points)
+        pts = game_expectation.mpcm_points(game, points)
         a_pts = game.a_at(pts.values)[:, None]  # (points, 1, n, n): shared by the states
         weights, method, per = pts.weights, pts.method, len(pts.weights)
     x_batch = np.broadcast_to(x0, (per, s, game.n))
@@ -299,8 +240,8 @@ def learn(game: Game, horizon_s: float, *, points: int | Sequence[int] = 3,
     h = horizon_s / steps
     for _ in range(max_iterations):
         x_end, rho = _rk4(_dynamics(game, a_pts, policy), x_batch, 0.0, h, steps)
-        mean_phi_end = _weighted(weights, basis(x_end))  # (s, p)
-        mean_rho = _weighted(weights, rho)  # (s, values)
+        mean_phi_end = weighted_sum(weights, basis(x_end))  # (s, p)
+        mean_rho = weighted_sum(weights, rho)  # (s, values)
         nxt = tuple(_solve_lstd(phi0, phi0 - mean_phi_end, mean_rho[:, i])
                     for i in range(game.values))
         change = _change(nxt, ws)
@@ -312,17 +253,9 @@ def learn(game: Game, horizon_s: float, *, points: int | Sequence[int] = 3,
             break
     cost = Cost(method, per, s, len(history) * per * s, len(history) * per * s * steps)
     final = games.policy_gains(game, [basis.quadratic_matrix(w) for w in ws])
-    radius = (games.mean_square_radius(game, final, horizon_s, check_points)
+    radius = (game_expectation.mean_square_radius(game, final, horizon_s, check_points)
               if basis.quadratic else math.nan)
     return Learned(basis, ws, tuple(history), converged, cost, radius)
-
-
-def _weighted(weights: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """sum_k w_k values[k], in order."""
-    out = weights[0] * values[0]
-    for w, v in zip(weights[1:], values[1:], strict=True):
-        out = out + w * v
-    return out
 
 
 def _change(nxt, prev) -> float:
@@ -403,7 +336,7 @@ def _learn_off_policy(game, horizon_s, basis, states, steps, tolerance, max_iter
             converged = True
             break
     cost = Cost("off_policy", 1, s, s, s * steps)  # recorded once, re-used every iteration
-    radius = games.mean_square_radius(game, current, horizon_s, check_points)
+    radius = game_expectation.mean_square_radius(game, current, horizon_s, check_points)
     return Learned(basis, ws, tuple(history), converged, cost, radius)
 
 

@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from comms.scenario import Pdf, ScenarioError, read_raw
-from comms.scenario.items import pdf as read_pdf
+from comms.scenario.dynamics import pdf as read_pdf
 from comms.scenario.schema import Issues, Reader, bounded, describe, join, tables
 from controllers import games
 from controllers.games import GameError

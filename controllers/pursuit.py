@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from comms.scenario import Dynamics, GameConfig
-from controllers import games
+from controllers import game_expectation, games
 from controllers.game_learning import Learned, learn, learned_gains
 from controllers.game_spec import mpcm_input
 
@@ -60,7 +60,7 @@ class Policy:
     role: int
     gain: np.ndarray  # (3,): this player's acceleration on an axis is -gain . x
     learned: Learned
-    reference: games.Solution
+    reference: game_expectation.Solution
 
     @property
     def relative_error(self) -> float:
@@ -82,10 +82,10 @@ def learn_policy(cfg: GameConfig, pursuer: Dynamics, evader: Dynamics, role: int
                  seed: int) -> Policy:
     """Learn the game by integral RL with the drags' expectation at ``cfg.points`` MPCM
     points each (`controllers.game_learning.learn`), and solve the expected-value reference
-    (`controllers.games.expected_solution`, 20 points per drag)."""
+    (`controllers.game_expectation.expected_solution`, 20 points per drag)."""
     game = axis_game(cfg, pursuer, evader)
     learned = learn(game, cfg.horizon_s, points=cfg.points, seed=seed)
-    reference = games.expected_solution(game, cfg.horizon_s, points=REFERENCE_POINTS)
+    reference = game_expectation.expected_solution(game, cfg.horizon_s, points=REFERENCE_POINTS)
     gain = learned_gains(game, learned)[role][0]
     return Policy(role, gain, learned, reference)
 

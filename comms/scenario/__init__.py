@@ -21,6 +21,7 @@ from comms.scenario.actions import (
     ScriptAction,
 )
 from comms.scenario.dump import dump_scenario, to_toml_dict
+from comms.scenario.dynamics import Dynamics, Pdf, RandomParameter
 from comms.scenario.errors import ScenarioError
 from comms.scenario.files import builtin_dir, builtin_names, load_scenario, read_raw, resolve_path
 from comms.scenario.overrides import apply_override, parse_override_value
@@ -41,7 +42,6 @@ from comms.scenario.records import (
     BusSection,
     CooperativeConfig,
     DenialWindow,
-    Dynamics,
     Environment,
     Follower,
     GameConfig,
@@ -50,9 +50,7 @@ from comms.scenario.records import (
     HostConfig,
     Mobility,
     OnboardConfig,
-    Pdf,
     RadioConfig,
-    RandomParameter,
     RunConfig,
     Scenario,
     Start,

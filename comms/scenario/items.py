@@ -6,7 +6,6 @@ Each takes a `Reader` made with its record, so defaults and bounds come from
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import fields, replace
 from typing import Any
@@ -34,6 +33,8 @@ from comms.scenario.actions import (
     SetChannel,
     SetParam,
 )
+from comms.scenario.dynamics import Dynamics
+from comms.scenario.dynamics import dynamics as read_dynamics
 from comms.scenario.records import (
     ANTENNA_CONTROLLERS,
     APP_SLOTS,
@@ -45,20 +46,15 @@ from comms.scenario.records import (
     FORMATION_LAWS,
     MOBILITY_KEYS,
     MOBILITY_MODELS,
-    PDF_KINDS,
-    RANDOM_PARAMETER_MODELS,
     AntennaMount,
     CooperativeConfig,
-    Dynamics,
     Environment,
     Follower,
     GameConfig,
     HostConfig,
     Mobility,
     Offset,
-    Pdf,
     Perturbation,
-    RandomParameter,
     Start,
     VehicleConfig,
 )
@@ -89,71 +85,6 @@ def _mobility(r: Reader) -> Mobility:
         r.check(not m.speed_min_mps > m.speed_max_mps, "speed_max_mps",
                 f"a speed >= speed_min_mps = {m.speed_min_mps:g}", describe(m.speed_max_mps))
     return m
-
-
-def pdf(r: Reader, key: str) -> Pdf | None:
-    """``key = { uniform = [low, high] }`` (low < high), ``{ normal = [mean, std] }``
-    (std > 0) or ``{ exponential = rate }`` (rate > 0); None (and an issue) if wrong."""
-    t = r.table_of(key)
-    where = t.path
-    given = [k for k in PDF_KINDS if k in t.table]
-    if len(given) != 1:
-        r.issues.add(where, "one of { uniform = [low, high] }, { normal = [mean, std] } or "
-                     "{ exponential = rate }", describe(t.table))
-        t.used.update(t.table)
-        return None
-    kind = given[0]
-    raw = t.raw(kind)
-    values = raw if isinstance(raw, list) else [raw]
-    want = 1 if kind == "exponential" else 2
-    ok = len(values) == want and all(isinstance(v, int | float) and not isinstance(v, bool)
-                                     and math.isfinite(v) for v in values)
-    if ok and kind == "uniform":
-        ok = values[0] < values[1]
-    elif ok:
-        ok = values[-1] > 0
-    if not ok:
-        expected = {"uniform": "[low, high] with low < high", "normal": "[mean, std] with "
-                    "std > 0", "exponential": "a rate > 0"}[kind]
-        r.issues.add(join(where, kind), expected, describe(raw))
-        t.finish()
-        return None
-    t.finish()
-    return Pdf(kind, tuple(float(v) for v in values))
-
-
-def _random_parameter(r: Reader, key: str, lowest: float) -> RandomParameter | None:
-    """``key = { model = "constant", value = ... }`` or ``{ model = "switching", pdf = ...,
-    mean_hold_s = ... }``; ``lowest``: the smallest value the parameter may take (a
-    normal pdf must put it 4 standard deviations below the mean)."""
-    if key not in r.table:
-        r.used.add(key)
-        return None
-    t = r.table_of(key, record=RandomParameter)
-    model = t.string("model", choices=RANDOM_PARAMETER_MODELS)
-    if model == "switching":
-        density = pdf(t, "pdf")
-        if density is None and "pdf" not in t.table:
-            t.issues.add(join(t.path, "pdf"), "a value (required for model = \"switching\")",
-                         "nothing")
-        if density is not None:
-            low = {"uniform": density.values[0], "exponential": 0.0,
-                   "normal": density.values[0] - 4 * density.values[-1]}[density.kind]
-            t.check(low >= lowest, "pdf", f"values >= {lowest:g} (a normal pdf: mean - 4 std)",
-                    str(density.to_toml()))
-        p = RandomParameter("switching", pdf=density, mean_hold_s=t.number("mean_hold_s"))
-    else:
-        p = RandomParameter("constant", value=t.number("value"))
-    t.finish()
-    return p
-
-
-def _dynamics(r: Reader) -> Dynamics:
-    d = Dynamics(drag=_random_parameter(r, "drag", 0.0),
-                 accel_max_mps2=r.number("accel_max_mps2"), track_s=r.number("track_s"))
-    if r.table and d.drag is None:
-        r.issues.add(join(r.path, "drag"), "a value (the dynamics' drag K, 1/s)", "nothing")
-    return d
 
 
 def _start(r: Reader) -> Start:
@@ -255,7 +186,7 @@ def vehicle(r: Reader) -> VehicleConfig:
         antennas=tuple(tables(r, "antennas", _mount, record=AntennaMount)),
         environment=_environment(environment),
         onboard=slots, apps=apps, params=params, external_companion=external,
-        dynamics=_dynamics(dynamics),
+        dynamics=read_dynamics(dynamics),
     )
     for sub in (start, mobility, environment, onboard, companion, dynamics):
         sub.finish()

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from comms.scenario.actions import Expect, ScriptAction
+from comms.scenario.dynamics import Dynamics
 from comms.scenario.schema import bounded
 from comms.timebase import tick_at
 
@@ -244,73 +245,6 @@ class Environment:
     gain_max_dbi: float | None = bounded(None, -60.0, 60.0)  # None: the datasheet value
     gain_min_dbi: float | None = bounded(None, -60.0, 60.0)
     shift_deg: float = bounded(0.0, -90.0, 90.0)
-
-
-PDF_KINDS = ("uniform", "normal", "exponential")
-RANDOM_PARAMETER_MODELS = ("constant", "switching")
-
-
-@dataclass(frozen=True)
-class Pdf:
-    """A parameter's density, ``{ uniform = [low, high] }``, ``{ normal = [mean, std] }`` or
-    ``{ exponential = rate }``: what the swarm's truth draws from and what the onboard
-    game learner takes its MPCM points of."""
-
-    kind: str = "uniform"
-    values: tuple[float, ...] = (0.0, 1.0)
-
-    @property
-    def mean(self) -> float:
-        if self.kind == "exponential":
-            return 1.0 / self.values[0]
-        return (self.values[0] + self.values[1]) / 2.0 if self.kind == "uniform" \
-            else self.values[0]
-
-    def to_toml(self) -> dict[str, Any]:
-        return {self.kind: self.values[0] if self.kind == "exponential" else list(self.values)}
-
-
-@dataclass(frozen=True)
-class RandomParameter:
-    """A vehicle parameter that is constant or switches at random: at each step it is
-    redrawn from ``pdf`` with probability 1 - exp(-dt / mean_hold_s) (docs/models.md 9)."""
-
-    model: str = "constant"
-    value: float = bounded(0.0, 0.0, 100.0)  # constant
-    pdf: Pdf | None = None  # switching
-    mean_hold_s: float = bounded(5.0, 0.0, 1e6, exclusive_minimum=True)  # switching
-
-    def to_toml(self) -> dict[str, Any]:
-        if self.model == "constant":
-            return {"model": "constant", "value": self.value}
-        return {"model": "switching", "pdf": self.pdf.to_toml(),
-                "mean_hold_s": self.mean_hold_s}
-
-
-@dataclass(frozen=True)
-class Dynamics:
-    """``[[vehicle]] dynamics = { drag = {...} }``: the vehicle's velocity is a state,
-    v' = -K(t) v + a, with a the commanded acceleration (an acceleration setpoint, or the
-    autopilot's velocity hold: a = K_nominal v_target + (v_target - v) / track_s), |a| at
-    most accel_max_mps2. No drag (the default): the kinematic vehicle of section 1."""
-
-    drag: RandomParameter | None = None
-    accel_max_mps2: float = bounded(5.0, 0.0, 100.0, exclusive_minimum=True)
-    track_s: float = bounded(1.0, 0.0, 60.0, exclusive_minimum=True)
-
-    @property
-    def enabled(self) -> bool:
-        return self.drag is not None
-
-    @property
-    def nominal_drag(self) -> float:
-        """What the autopilot assumes: the constant, or the pdf's mean."""
-        d = self.drag
-        return 0.0 if d is None else (d.value if d.model == "constant" else d.pdf.mean)
-
-    def to_toml(self) -> dict[str, Any]:
-        return {"drag": self.drag.to_toml(), "accel_max_mps2": self.accel_max_mps2,
-                "track_s": self.track_s}
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from ground.cli.inputs import EXIT_FAILED, EXIT_OK, BadInput
 
 
 def cmd_game(args) -> int:
-    from controllers import game_learning, games
+    from controllers import game_expectation, game_learning, games
     from controllers.game_learning import Basis
     from controllers.game_spec import load_game
 
@@ -29,7 +29,7 @@ def cmd_game(args) -> int:
             tolerance=opt.tolerance, max_iterations=opt.max_iterations, seed=opt.seed,
             off_policy=opt.off_policy, state_scale=opt.state_scale)
         if g.parameters:
-            ref = games.expected_solution(g, opt.horizon_s, points=opt.reference_points)
+            ref = game_expectation.expected_solution(g, opt.horizon_s, points=opt.reference_points)
             ref_values, ref_gains, ref_kind, ref_error = ref.values, ref.gains, "expected", \
                 ref.reference_error
         else:

@@ -42,9 +42,9 @@ CHECKED = {
     "comms/eigen.py": None,
     # (not the games' checks: _check_weights, _hurwitz, _stabilising)
     "controllers/games.py": ("Game", "_solve", "_kron", "lyapunov", "policy_gains",
-                             "closed_loop", "stage_weights", "initial_gains", "nash_riccati",
-                             "batch_matmul", "batch_expm", "interval_moments", "_radius",
-                             "evaluate", "expected_solution"),
+                             "closed_loop", "stage_weights", "initial_gains", "nash_riccati"),
+    "controllers/game_expectation.py": None,
+    "controllers/game_basis.py": None,
     "controllers/game_learning.py": None,
     "controllers/pursuit.py": None,
     "vehicles/dynamics.py": None,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import linalg
 
-from controllers import games
+from controllers import game_expectation, games
 from controllers.game_learning import Basis, learn
 from controllers.games import GameError
 from estimators import mpcm
@@ -135,13 +135,13 @@ def test_a_quartic_basis_learns_the_quadratic_value_with_zero_higher_terms():
 
 def test_the_expected_solution_is_exact_without_parameters_and_tends_to_the_mean_plant():
     g = aircraft()
-    assert rel(games.expected_solution(g, 0.5).values[0], games.game_riccati(g)) <= 1e-10
+    assert rel(game_expectation.expected_solution(g, 0.5).values[0], games.game_riccati(g)) <= 1e-10
     gr = aircraft(random=True)
     mean_a = gr.a_at(gr.mean_parameters()[None, :])[0]
-    fine = games.expected_solution(gr, 0.005)
+    fine = game_expectation.expected_solution(gr, 0.005)
     # a redrawn every T: the interval's second-order terms in T vanish as T -> 0
     assert rel(fine.values[0], games.game_riccati(gr, mean_a)) <= 1e-3
-    coarse = games.expected_solution(gr, 2.0)
+    coarse = game_expectation.expected_solution(gr, 2.0)
     assert rel(coarse.values[0], games.game_riccati(gr, mean_a)) > 1e-2
     assert coarse.reference_error <= 1e-12
 
@@ -152,7 +152,7 @@ def test_mpcm_learning_reaches_the_expected_reference_where_monte_carlo_does_not
     more than 100x MPCM's error in every one of 5 seeds (its error falls as
     1/sqrt(draws): ~9 % at one draw per state)."""
     g = aircraft(random=True)
-    ref = games.expected_solution(g, 0.5).values[0]
+    ref = game_expectation.expected_solution(g, 0.5).values[0]
     mp = learn(g, 0.5, points=3, seed=0)
     err_mpcm = rel(mp.values[0], ref)
     assert err_mpcm <= 1e-5
@@ -169,7 +169,7 @@ def test_two_random_parameters_on_a_tensor_grid():
     terms = [np.diag([-1.0, 0, 0, 0]), np.diag([0, 0, -1.0, 0])]
     g = games.zero_sum(a, b, c, np.eye(4), np.eye(2), 3.0, a_terms=terms,
                        parameters=[mpcm.Uniform(-0.3, 0.3), mpcm.Normal(0.0, 0.2)])
-    ref = games.expected_solution(g, 0.5, points=20)
+    ref = game_expectation.expected_solution(g, 0.5, points=20)
     got = learn(g, 0.5, points=[3, 3], seed=4)
     assert got.cost.points_per_interval == 9
     assert rel(got.values[0], ref.values[0]) <= 1e-3

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from comms.scenario import Dynamics, GameConfig, Pdf, RandomParameter, load_scenario
-from controllers import games, pursuit
+from controllers import game_expectation, pursuit
 from controllers.apps import AppContext, AppError
 from controllers.builtin_apps import GamePlayer
 
@@ -43,7 +43,7 @@ def test_states_policy_and_clip():
     evader = pursuit.learn_policy(cfg, SWITCH, SWITCH, pursuit.EVADER, seed=3)
     ex, _ = evader.accel(np.array([10.0, 0, 0]), np.array([0.0, 0, 0]), 100.0)
     assert ex > 0  # the evader east of the pursuer runs further east
-    ref = games.expected_solution(pursuit.axis_game(cfg, SWITCH, SWITCH), cfg.horizon_s)
+    ref = game_expectation.expected_solution(pursuit.axis_game(cfg, SWITCH, SWITCH), cfg.horizon_s)
     assert np.abs(pol.reference.values[0] - ref.values[0]).max() <= 1e-9 * np.abs(
         ref.values[0]).max()  # 20 points per drag are as good as 40
     assert pursuit.from_upper(pursuit.upper(ref.values[0])) == pytest.approx(ref.values[0])
