@@ -126,7 +126,10 @@ class NodeProcess:
 
     def send_signal(self, sig: int) -> None:
         if self.returncode is None:  # an exited node's pid may be another process's now
-            os.kill(self.pid, sig)
+            try:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:  # exited and reaped, its exit code not yet told:
+                pass  # nothing left to signal (a teardown raced it once in make test)
 
     def kill(self) -> None:
         self.send_signal(signal.SIGKILL)
