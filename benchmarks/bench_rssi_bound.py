@@ -47,10 +47,10 @@ sys.path.insert(0, str(ROOT))
 
 from comms.scenario import load_scenario  # noqa: E402
 from estimators.neighbour import ManeuverPrior  # noqa: E402
-from estimators.rssi_information import track_bound  # noqa: E402
 from estimators.rssi_model import RssiModel  # noqa: E402
 from ground.start import run_inprocess  # noqa: E402
 from ground.studies.rssi_pair import PairCase, simulate  # noqa: E402
+from ground.studies.track_bounds import observed_track, position_bound, true_model  # noqa: E402
 
 BASE = ("run.dt_s=1.0", "run.duration_s=45", "gps.denied=[]")
 GEOMETRIES = {
@@ -59,7 +59,6 @@ GEOMETRIES = {
               "vehicle.2.start.heading_deg=0.0"),
 }
 ESTIMATORS = ("gps", "rssi", "fusion")
-Q_KEEP = np.diag([0.05, 0.05, 0.003, 0.05, 0.005]) ** 2  # the filter's, per second
 
 
 def rows(path: Path) -> list[dict]:
@@ -68,27 +67,11 @@ def rows(path: Path) -> list[dict]:
 
 
 def bounds(scn, out: Path) -> tuple[np.ndarray, np.ndarray]:
-    """The RMS position bound of UAV 1's view of UAV 2 per tick: the filter's model, and
-    the truth's."""
-    truth = rows(out / "truth.csv")
-    by = {s: [r for r in truth if r["sysid"] == s] for s in ("1", "2")}
-    target = np.array([[float(r[k]) for k in ("x_m", "y_m", "heading_rad", "speed_mps",
-                                              "turn_rate_rps")] for r in by["2"]])
-    own = np.array([[float(r["x_m"]), float(r["y_m"])] for r in by["1"]])
-    plates = {int(r["tick"]): float(r["heading_rad"]) for r in rows(out / "plates.csv")
-              if r["sysid"] == "1" and r["peer_sysid"] == "2"}
-    heading = np.array([plates[int(r["tick"])] for r in by["1"]])
-    prior = ManeuverPrior.from_mobility(scn.vehicle(2).mobility)
-    p0 = np.diag([9.0, 9.0, 0.04, max(prior.speed_var, 1e-6), max(prior.turn_rate_var, 1e-8)])
-    dt = scn.run.dt_s
-    readings = np.full(len(target), 2)
-    model = RssiModel.datasheet(scn)
-    env = scn.vehicle(1).environment
-    true_model = model.learned(env.gain_max_dbi, env.gain_min_dbi,
-                               -math.radians(env.shift_deg), scn.radio.noise_sigma_db)
-    dz = scn.vehicle(2).start.alt_m - scn.vehicle(1).start.alt_m
-    return tuple(track_bound(target, own, heading, readings, m, dt, Q_KEEP * dt, p0,
-                             dz_m=dz).position_rms_m for m in (model, true_model))
+    """The RMS position bound of UAV 1's view of UAV 2 per tick, RSSI alone: the filter's
+    model, and the truth's (`ground.studies.track_bounds`)."""
+    track = observed_track(out, 1, 2)
+    return tuple(position_bound(scn, track, m, use_fixes=False)
+                 for m in (RssiModel.datasheet(scn), true_model(scn, 1, 2)))
 
 
 def run_case(geometry: str, estimator: str, seed: int) -> dict:

@@ -142,7 +142,8 @@ def track_bound(truth: np.ndarray, own_xy: np.ndarray, own_heading_rad: np.ndarr
                 readings: np.ndarray, model: RssiModel, dt_s: float, q: np.ndarray,
                 p0: np.ndarray, sigma_db: float | None = None, dz_m: float = 0.0,
                 shift_sd_rad: float = 0.0, level_sd_db: float = 0.0,
-                level_tau_s: float = math.inf) -> TrackBound:
+                level_tau_s: float = math.inf, fixes: np.ndarray | None = None,
+                gps_sigma_m: float = 1.0) -> TrackBound:
     """The bound of the module docstring along ``truth`` (K, 5): the neighbour's true
     states at the ticks, the own positions (K, 2) and antenna headings (K,) the readings
     were taken with, ``readings`` (K,) per tick (0: none arrived), the process noise ``q``
@@ -152,7 +153,11 @@ def track_bound(truth: np.ndarray, own_xy: np.ndarray, own_heading_rad: np.ndarr
     (as `estimators.neighbour_particles` carries them: the shift a constant, the level a
     Gauss-Markov process of correlation time ``level_tau_s``, constant if infinite): the
     state is augmented with the two, dh/d(shift) = G' and dh/d(level) = 1, and the bound
-    returned is the state's, with them marginalised."""
+    returned is the state's, with them marginalised.
+
+    ``fixes`` (K,) of bools: the ticks at which a GPS fix of the neighbour's position
+    (sd ``gps_sigma_m`` per axis) arrived as well, the fusion filter's other measurement
+    (H = [I_2 0]); ``readings`` of 0 everywhere then gives the GPS-only bound."""
     sigma = model.sigma_db if sigma_db is None else sigma_db
     extra = [sd for sd in (shift_sd_rad, level_sd_db) if sd > 0.0]
     n = 5 + len(extra)
@@ -174,6 +179,11 @@ def track_bound(truth: np.ndarray, own_xy: np.ndarray, own_heading_rad: np.ndarr
             if level_sd_db > 0.0:
                 f[n - 1, n - 1] = keep
             p = smallmat.matmul(smallmat.matmul(f, p), np.ascontiguousarray(f.T)) + q_full
+        if fixes is not None and fixes[k]:
+            info = smallmat.spd_inverse(0.5 * (p + p.T))
+            info[0, 0] += 1.0 / gps_sigma_m**2
+            info[1, 1] += 1.0 / gps_sigma_m**2
+            p = smallmat.spd_inverse(0.5 * (info + info.T))
         if readings[k] > 0:
             d_rho, d_beta, rho, beta = polar_slopes(model, own_xy[k], own_heading_rad[k],
                                                     truth[k, :2], dz_m)

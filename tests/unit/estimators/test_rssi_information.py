@@ -50,11 +50,13 @@ def test_the_information_of_a_reading_is_its_gradient_squared_over_the_noise(mod
     assert float(rho) == 50.0
 
 
-def test_the_track_bound_is_the_inverse_of_the_whole_tracks_information(model):
+@pytest.mark.parametrize("fixes", [None, np.array([1, 0, 1, 1, 0, 0], dtype=bool)],
+                         ids=["rssi", "rssi+gps"])
+def test_the_track_bound_is_the_inverse_of_the_whole_tracks_information(model, fixes):
     """For the linearised model (F_k, H_k at the truth) the recursion must equal the last
     block of the inverse of the joint information of x_0..x_K (block tridiagonal: the
-    prior, the transitions' Q^-1 couplings and the readings), computed here by brute force
-    on a 6-tick track."""
+    prior, the transitions' Q^-1 couplings, the readings and, where given, GPS fixes of
+    sd 1.5 m), computed here by brute force on a 6-tick track."""
     dt, k_n = 1.0, 6
     truth = np.zeros((k_n, 5))
     truth[0] = [120.0, 40.0, 0.3, 12.0, 0.05]
@@ -67,7 +69,8 @@ def test_the_track_bound_is_the_inverse_of_the_whole_tracks_information(model):
     readings = np.array([2, 1, 0, 2, 2, 1])
     q = np.diag([0.05, 0.05, 0.003, 0.05, 0.005]) ** 2 * dt
     p0 = np.diag([9.0, 9.0, 0.04, 2.0, 1e-4])
-    bound = ri.track_bound(truth, own, heading, readings, model, dt, q, p0)
+    bound = ri.track_bound(truth, own, heading, readings, model, dt, q, p0, fixes=fixes,
+                           gps_sigma_m=1.5)
     n = 5
     joint = np.zeros((k_n * n, k_n * n))
     qi = np.linalg.inv(q)
@@ -78,6 +81,8 @@ def test_the_track_bound_is_the_inverse_of_the_whole_tracks_information(model):
         h = np.zeros((1, n))
         h[0, :2] = g
         joint[s, s] += readings[k] * h.T @ h / model.sigma_db**2
+        if fixes is not None and fixes[k]:
+            joint[k * n:k * n + 2, k * n:k * n + 2] += np.eye(2) / 1.5**2
         if k > 0:
             f = ri.unicycle_jacobian(truth[k - 1], dt)
             sp = slice((k - 1) * n, k * n)
