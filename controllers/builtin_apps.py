@@ -23,6 +23,7 @@ from collections.abc import Mapping
 
 from comms.dialect import swarmlink as mav
 from comms.scenario import ANTENNA_CONTROLLERS, AVOIDANCE, ESTIMATORS
+from comms.timebase import interval_ticks, tick_at
 from comms.units import msec32, usec
 from controllers import companion_wire as wire
 from controllers import pursuit
@@ -37,7 +38,7 @@ from controllers.apps import (
 )
 from controllers.formation import FRAME_HEADING, FRAME_RATE, AgentState, FollowerControl
 from controllers.sense_avoid import SenseAndAvoid
-from estimators.neighbour_particles import ANTENNA_NAME
+from estimators.neighbour_particles import ANTENNA_NAME, SHIFT_NAME
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
 
 
@@ -75,6 +76,7 @@ class Estimator:
         self.estimators = OnboardEstimators(plan, ctx.sysid, compiled=ctx.batched)
         self.code = ESTIMATOR_CODES[mode]
         self._models: dict[int, object] = {}  # the model each peer's filter has now
+        self._shift_sent: dict[int, object] = {}  # the model whose shift each peer last got
 
     def step(self, inp: AppInput) -> AppOutput:
         est, t_s, heard = self.estimators, inp.t_s, inp.heard
@@ -104,13 +106,31 @@ class Estimator:
             intent = est.intention(peer)
             if intent is not None:
                 out.append(wire.intention_message(t_s, peer, intent))
-        air = []
-        if est.mode == "rssi":  # the neighbours' particle filters model our gain with it
-            air = [mav.MAVLink_named_value_float_message(
-                msec32(t_s), (ANTENNA_NAME % peer).encode(), heading)
-                for peer, heading in sorted(est.own_antenna.items())]
         return AppOutput(navigation=navigation_of(est), neighbours=neighbours_of(est),
-                         messages=out, over_air=air)
+                         messages=out, over_air=self._shared(t_s))
+
+    def _shared(self, t_s: float) -> list:
+        """What the neighbours' filters model our gain with (`estimators.neighbour_particles`):
+        each antenna's world heading every tick, in the rssi and fusion modes; in the fusion
+        mode also the shift learned for it, once learned, when it changes and once a second
+        (a fit on GPS geometry; in the rssi mode the fit is on our own RSSI-only estimates,
+        which the neighbour's readings already are)."""
+        est = self.estimators
+        if est.mode not in ("rssi", "fusion"):
+            return []
+        ms = msec32(t_s)
+        second = tick_at(t_s, est.dt_s) % interval_ticks(1.0, est.dt_s) == 0
+        air = []
+        for peer, heading in sorted(est.own_antenna.items()):
+            air.append(mav.MAVLink_named_value_float_message(
+                ms, (ANTENNA_NAME % peer).encode(), heading))
+            model = self._models.get(peer)
+            if est.mode == "fusion" and model is not None and model.source == "learned" \
+                    and (second or self._shift_sent.get(peer) is not model):
+                self._shift_sent[peer] = model
+                air.append(mav.MAVLink_named_value_float_message(
+                    ms, (SHIFT_NAME % peer).encode(), model.shift_rad))
+        return air
 
 
 class SenseAvoid:

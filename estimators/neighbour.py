@@ -171,9 +171,11 @@ class RssiMeasurement:
     own_xy: tuple[float, float]
     own_antenna_rad: float  # world-frame boresight of the antenna serving this neighbour
     dz_m: float = 0.0
-    # the neighbour's antenna serving us, as it shared it (the rssi mode's particle filter
-    # models the neighbour's gain with it); None: the neighbour taken at its peak gain
+    # the neighbour's antenna serving us, as it shared it (the particle filters model the
+    # neighbour's gain with it); None: the neighbour taken at its peak gain
     peer_antenna_rad: float | None = None
+    # the shift the neighbour learned for that antenna, as it shared it (fusion mode)
+    peer_shift_rad: float | None = None
 
 
 @dataclass
@@ -245,6 +247,14 @@ class NeighbourUkf:
         self.q_jump = np.diag([q_position**2 * dt_s, q_position**2 * dt_s, q_heading**2 * dt_s,
                                1e-6, 1e-8])
         self.last: StepResult | None = None
+        #: the reading's noise sd for the next step, if not the model's (the fusion mode
+        #: widens it by what its level tracker and the patterns' depths leave unknown)
+        self.sigma_override_db: float | None = None
+
+    @property
+    def rssi_sigma_db(self) -> float:
+        return self.rssi_model.sigma_db if self.sigma_override_db is None \
+            else self.sigma_override_db
 
     # ------------------------------------------------------------------ model
     def _branches(self, x0: np.ndarray, p0: np.ndarray, prior: ManeuverPrior,
@@ -320,7 +330,7 @@ class NeighbourUkf:
             z = np.array(([gps_xy[0], gps_xy[1]] if use_gps else [])
                          + ([rssi.rssi_dbm] if use_rssi else []))
             r = np.diag([self.r_gps] * (2 * use_gps)
-                        + ([self.rssi_model.sigma_db**2] if use_rssi else []))
+                        + ([self.rssi_sigma_db**2] if use_rssi else []))
             means, covs, log_lik = self._update(means, covs, z, r, use_gps,
                                                 rssi if use_rssi else None)
         mode_means, mode_covs = np.empty((3, DIM)), np.empty((3, DIM, DIM))

@@ -95,6 +95,7 @@ def step_all(filters: Sequence[NeighbourUkf], gps: Sequence[tuple[float, float] 
         if use_rssi:
             meas[i, 3:8] = r.rssi_dbm, r.own_xy[0], r.own_xy[1], r.own_antenna_rad, r.dz_m
             meas[i, 8:14] = f.rssi_model.scalars()
+            meas[i, 13] = f.rssi_sigma_db
     pattern = next(iter(patterns), None)
     mu, means, covs = _steps(
         np.stack([f.mu for f in filters]), np.stack([f.means for f in filters]),

@@ -22,10 +22,13 @@ Where the UKF must summarise the posterior by one Gaussian per mode, the particl
 what the readings leave (`estimators.rssi_information`): a bearing seen only up to its
 sign near boresight, a range known to tens of metres. Both directions' readings
 (LINK_RSSI and the neighbour's LINK_REMOTE_RSSI) weight the particles, each with the own
-antenna's heading of its tick. A neighbour in the rssi mode shares its antennas' world
-headings over the air (NAMED_VALUE_FLOAT ``ANTENNA_NAME % sysid``); with one, the
+antenna's heading of its tick. A neighbour in the rssi or fusion mode shares its antennas'
+world headings over the air (NAMED_VALUE_FLOAT ``ANTENNA_NAME % sysid``); with one, the
 neighbour's gain is its pattern at its pointing error from its look-back direction, its
 own unknown shift a third per-particle constant (N(0, shift_sd^2)), instead of its peak.
+In the fusion mode it also shares the shift it learned (``SHIFT_NAME``), and the constant
+is that one's error. This filter is also the fusion mode's through a gap in the fixes
+(`estimators.neighbour_fusion`), started from the UKF bank (``mixture``).
 
 Per step: propagate (a switch redraws the maneuver; position, heading and the kept
 maneuver get the process noise), weight by the readings' likelihood, resample
@@ -44,7 +47,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from comms import smallmat
 from comms.angles import wrap_angle
+from comms.radio import free_space_offset_db, free_space_one, gain_one
 from estimators.neighbour import ManeuverPrior, RssiMeasurement, StepResult
 from estimators.rssi_model import RssiModel
 from estimators.ukf import unicycle
@@ -55,10 +60,16 @@ COLUMNS = 8
 #: the NAMED_VALUE_FLOAT a companion in the rssi mode shares over the air, per neighbour:
 #: the world heading of its antenna serving that neighbour (``ANTENNA_NAME % sysid``)
 ANTENNA_NAME = "ant%d"
+#: and, in the fusion mode, the shift it learned for that antenna (a model fitted on GPS
+#: geometry: information the neighbour has and we do not)
+SHIFT_NAME = "shf%d"
 SHIFT_SD_RAD = math.radians(20.0) / math.sqrt(3.0)  # uniform on the learner's +-20 deg
 LEVEL_SD_DB = 3.0
 LEVEL_TAU_S = 5.0  # the level error's correlation time (Gauss-Markov)
 JITTER = 0.5  # of the kernel's optimal width at 1 s steps (see _resample)
+#: how well a pattern's depth (G_max - G_min) is known: the learner's prior on it
+#: (`controllers.rssi_learning`), which its +-15 deg dither never reaches far enough to fit
+DEPTH_SD_DB = 5.0
 
 
 @dataclass(frozen=True)
@@ -70,13 +81,105 @@ class Estimate:
     level_offset_db: tuple[float, float]  # of b
 
 
+def expected_rssi(model: RssiModel, states: np.ndarray, r: RssiMeasurement) -> np.ndarray:
+    """The expected reading for each row of ``states`` (n, COLUMNS): the model's prediction
+    with the row's shift and level errors. With the neighbour's shared antenna heading the
+    neighbour's gain is its pattern at its pointing error (the datasheet's shape up to the
+    peer's gain; its shift the one it shared, if it did, plus the row's PEER_SHIFT: the
+    shift itself, or that one's error), else its peak."""
+    return prediction(model, states, r)[0]
+
+
+def depth_variance(model: RssiModel, own_loss, peer_loss):
+    """The variance a reading's prediction owes to the patterns' depths, from each side's
+    gain below its peak (`prediction`): a gain is G_min + (G_max - G_min) u in dB
+    (`comms.radio.Pattern`), so a depth known to ``DEPTH_SD_DB`` puts (1 - u) DEPTH_SD_DB =
+    loss / depth DEPTH_SD_DB on a gain ``loss`` dB below its peak, each side's
+    independently. Near the peak, where the learner's dither fits the model, it is nothing;
+    in a null or the back lobe several dB. (The fusion mode's UKF widens its noise by it.
+    The particles do not: on gps_denied_pair's close pair it made their errors larger,
+    15 -> 25 m at dt 0.1 s, and their NEES no nearer 3.)"""
+    own = own_loss / max(model.gain_max_dbi - model.gain_min_dbi, 1e-9)
+    peer = peer_loss / max(model.peer_gain_dbi - model.gain_min_dbi, 1e-9)
+    return (own * own + peer * peer) * DEPTH_SD_DB**2
+
+
+def prediction(model: RssiModel, states: np.ndarray, r: RssiMeasurement):
+    """`expected_rssi`, and each side's gain below its peak (n,) twice: own, neighbour's."""
+    m, s = model, states
+    dx, dy = s[:, 0] - r.own_xy[0], s[:, 1] - r.own_xy[1]
+    d = np.sqrt(dx * dx + dy * dy + r.dz_m * r.dz_m)
+    los = np.arctan2(dy, dx)
+    optimum = los + m.shift_rad + s[:, SHIFT]
+    peer = np.full(len(s), m.peer_gain_dbi)
+    if r.peer_antenna_rad is not None:  # the neighbour looks back along los + pi
+        shared = 0.0 if r.peer_shift_rad is None else r.peer_shift_rad
+        peer = m.pattern.gain_dbi(los + math.pi + shared + s[:, PEER_SHIFT]
+                                  - r.peer_antenna_rad, m.peer_gain_dbi, m.gain_min_dbi)
+    own = m.gain_dbi(optimum - r.own_antenna_rad)
+    return (m.free_space_db(d) + peer + own + s[:, LEVEL], m.gain_max_dbi - own,
+            m.peer_gain_dbi - peer)
+
+
+def prediction_one(model: RssiModel, xy: Sequence[float], r: RssiMeasurement
+                   ) -> tuple[float, float, float]:
+    """`prediction` of one neighbour position with no model errors, in scalars (the fusion
+    mode's UKF calls it a few times a step, where numpy's per-call cost is most of it)."""
+    m, pattern = model, model.pattern
+    dx, dy = xy[0] - r.own_xy[0], xy[1] - r.own_xy[1]
+    los = math.atan2(dy, dx)
+    shape = (pattern.elements, math.pi * pattern.spacing_wavelengths, pattern.boresight_factor)
+    own = gain_one(los + m.shift_rad - r.own_antenna_rad, m.gain_max_dbi, m.gain_min_dbi,
+                   *shape)
+    peer = m.peer_gain_dbi
+    if r.peer_antenna_rad is not None:
+        shared = 0.0 if r.peer_shift_rad is None else r.peer_shift_rad
+        peer = gain_one(los + math.pi + shared - r.peer_antenna_rad, m.peer_gain_dbi,
+                        m.gain_min_dbi, *shape)
+    offset = free_space_offset_db(m.tx_power_dbm, m.frequency_hz)
+    free = free_space_one(offset, dx * dx + dy * dy + r.dz_m * r.dz_m)
+    return free + peer + own, m.gain_max_dbi - own, m.peer_gain_dbi - peer
+
+
+def _draw_mixture(means: np.ndarray, covs: np.ndarray, weights: np.ndarray, n: int,
+                  rng: np.random.Generator) -> np.ndarray:
+    """n draws from a Gaussian mixture, the components in proportion to their weights
+    (systematically: each gets its share to within one draw)."""
+    cum = np.cumsum(np.asarray(weights, dtype=float) / float(np.sum(weights)))
+    cum[-1] = 1.0
+    comp = np.searchsorted(cum, (rng.random() + np.arange(n)) / n)
+    out = np.empty((n, DIM))
+    for m in range(len(means)):
+        rows = comp == m
+        if rows.any():
+            cov = 0.5 * (covs[m] + covs[m].T)
+            low = smallmat.cholesky(cov + 1e-12 * max(float(np.trace(cov)), 1.0) * np.eye(DIM))
+            z = rng.standard_normal((int(rows.sum()), DIM))
+            draw = np.repeat(np.asarray(means[m], dtype=float)[None], len(z), axis=0)
+            for k in range(DIM):  # L z column by column: elementwise, no BLAS kernel
+                draw += z[:, k:k + 1] * low[:, k]
+            out[rows] = draw
+    return out
+
+
 class NeighbourParticles:
     def __init__(self, x0: tuple[float, float, float], prior: ManeuverPrior, dt_s: float,
                  rssi_model: RssiModel, rng: np.random.Generator, particles: int = 4000,
                  position_sigma0_m: float = 3.0, heading_sigma0_rad: float = 0.2,
                  q_speed: float = 0.05, q_turn_rate: float = 0.005, q_position: float = 0.05,
                  q_heading: float = 0.003, shift_sd_rad: float = SHIFT_SD_RAD,
-                 level_sd_db: float = LEVEL_SD_DB, level_tau_s: float = LEVEL_TAU_S) -> None:
+                 level_sd_db: float = LEVEL_SD_DB, level_tau_s: float = LEVEL_TAU_S,
+                 mixture: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                 level_start: tuple[float, float] | None = None,
+                 peer_shift_sd_rad: float | None = None) -> None:
+        """``mixture``: (means (M, 5), covariances (M, 5, 5), weights (M,)), a Gaussian
+        mixture to draw the particles' states from (a handover from the UKF bank,
+        `estimators.neighbour_fusion`) instead of ``x0`` with the position and heading sds
+        and the maneuver from its pdfs; ``level_start``: the level error's mean and sd to
+        start from (what the readings showed before a handover) instead of 0 and
+        ``level_sd_db``, which stays the process's sd; ``peer_shift_sd_rad``: the sd of the
+        neighbour's shift (of its error, where the neighbour shares what it learned), else
+        ``shift_sd_rad``."""
         if particles < 2:
             raise ValueError(f"particles: expected at least 2, found {particles}")
         self.prior, self.dt_s, self._model, self.rng = prior, dt_s, rssi_model, rng
@@ -87,13 +190,19 @@ class NeighbourParticles:
         self.level_noise = level_sd_db * math.sqrt(1.0 - self.level_keep**2)
         n = particles
         s = np.zeros((n, COLUMNS))
-        s[:, 0] = x0[0] + position_sigma0_m * rng.standard_normal(n)
-        s[:, 1] = x0[1] + position_sigma0_m * rng.standard_normal(n)
-        s[:, 2] = wrap_angle(x0[2] + heading_sigma0_rad * rng.standard_normal(n))
-        s[:, 3], s[:, 4] = self._maneuvers(n)
+        if mixture is None:
+            s[:, 0] = x0[0] + position_sigma0_m * rng.standard_normal(n)
+            s[:, 1] = x0[1] + position_sigma0_m * rng.standard_normal(n)
+            s[:, 2] = x0[2] + heading_sigma0_rad * rng.standard_normal(n)
+            s[:, 3], s[:, 4] = self._maneuvers(n)
+        else:
+            s[:, :DIM] = _draw_mixture(*mixture, n, rng)
+        s[:, 2] = wrap_angle(s[:, 2])
         s[:, SHIFT] = shift_sd_rad * rng.standard_normal(n)
-        s[:, LEVEL] = level_sd_db * rng.standard_normal(n)
-        s[:, PEER_SHIFT] = shift_sd_rad * rng.standard_normal(n)
+        level_mean, level_sd = (0.0, level_sd_db) if level_start is None else level_start
+        s[:, LEVEL] = level_mean + level_sd * rng.standard_normal(n)
+        s[:, PEER_SHIFT] = (shift_sd_rad if peer_shift_sd_rad is None else peer_shift_sd_rad) \
+            * rng.standard_normal(n)
         self.states = s
         self.log_w = np.full(n, -math.log(n))
         self.jumped = np.zeros(n, dtype=bool)
@@ -142,21 +251,9 @@ class NeighbourParticles:
         self.states = moved
 
     def predict_rssi(self, r: RssiMeasurement) -> np.ndarray:
-        """Each particle's expected reading (its own shift and level errors). With the
-        neighbour's shared antenna heading the neighbour's gain is its pattern at its
-        pointing error (the datasheet's shape up to the peer's gain, its own unknown shift
-        carried by the particles), else its peak."""
-        m, s = self.rssi_model, self.states
-        dx, dy = s[:, 0] - r.own_xy[0], s[:, 1] - r.own_xy[1]
-        d = np.sqrt(dx * dx + dy * dy + r.dz_m * r.dz_m)
-        los = np.arctan2(dy, dx)
-        optimum = los + m.shift_rad + s[:, SHIFT]
-        peer = m.peer_gain_dbi
-        if r.peer_antenna_rad is not None:  # the neighbour looks back along los + pi
-            peer = m.pattern.gain_dbi(los + math.pi + s[:, PEER_SHIFT] - r.peer_antenna_rad,
-                                      m.peer_gain_dbi, m.gain_min_dbi)
-        return m.free_space_db(d) + peer + m.gain_dbi(optimum - r.own_antenna_rad) \
-            + s[:, LEVEL]
+        """Each particle's expected reading (`expected_rssi`: its own shift and level
+        errors)."""
+        return expected_rssi(self.rssi_model, self.states, r)
 
     def update(self, readings: Sequence[RssiMeasurement], before_resample: bool = False) -> None:
         """Weight by the readings, then resample if degenerate (unless ``before_resample``:

@@ -16,12 +16,15 @@ Each neighbour filter gets its MPCM points from its intention estimator once
 that has seen enough segments, and from the scenario's declared mobility
 model until then.
 
-The neighbour filters are the UKF + MPCM IMM (`estimators.neighbour`) in the ``gps`` and
-``fusion`` modes; in the ``rssi`` mode, where the readings are the only measurement, a
-particle filter of the same model (`estimators.neighbour_particles`), which takes both
-directions' readings (LINK_RSSI and the neighbour's LINK_REMOTE_RSSI, with the own
-antenna's heading of the tick) and is consistent on its model where the UKF's one Gaussian
-is not (docs/models.md 5.4).
+The neighbour filters are the UKF + MPCM IMM (`estimators.neighbour`) in the ``gps``
+mode; in the ``rssi`` mode, where the readings are the only measurement, a particle filter
+of the same model (`estimators.neighbour_particles`), which takes both directions'
+readings (LINK_RSSI and the neighbour's LINK_REMOTE_RSSI, with the own antenna's heading
+of the tick) and is consistent on its model where the UKF's one Gaussian is not
+(docs/models.md 5.4); in the ``fusion`` mode the UKF while the neighbour's fixes arrive and
+the particles through a gap in them (`estimators.neighbour_fusion`, 5.5). What the
+neighbour shares of its antenna (its heading; in fusion its learned shift) goes with each
+reading, the heading carried to the reading's time.
 """
 
 from __future__ import annotations
@@ -38,7 +41,8 @@ from comms.scenario import Scenario
 from estimators import neighbour_compiled
 from estimators.intention import IntentionEstimate, IntentionEstimator
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement, StepResult
-from estimators.neighbour_particles import ANTENNA_NAME, NeighbourParticles
+from estimators.neighbour_fusion import NeighbourFusion
+from estimators.neighbour_particles import ANTENNA_NAME, SHIFT_NAME, NeighbourParticles
 from estimators.own_filter_compiled import OwnStateFilter
 from estimators.rssi_model import RssiModel
 
@@ -85,7 +89,7 @@ class NeighbourInputs:
 @dataclass
 class NeighbourTrack:
     peer: int
-    filter: NeighbourUkf | NeighbourParticles  # particles in the rssi mode
+    filter: NeighbourUkf | NeighbourParticles | NeighbourFusion  # by the mode
     intention: IntentionEstimator
     t_s: float  # time of the filter's state
     pending_rssi: RssiMeasurement | None = None  # taken at the previous tick, used now
@@ -93,6 +97,10 @@ class NeighbourTrack:
     last: StepResult | None = None
     last_gps: tuple[float, float] | None = None
     peer_altitude_m: float | None = None
+    # the neighbour's last two shared antenna headings (value, its time), to carry the
+    # latest to the time of a reading
+    peer_antenna: tuple[tuple[float, float], ...] = ()
+    peer_shift_rad: float | None = None  # the shift the neighbour last shared
 
 
 class OnboardEstimators:
@@ -133,13 +141,14 @@ class OnboardEstimators:
             # first relayed fix (t=0); the launch plan is the only prior knowledge
             x0 = (v.start.x_m - prior.speed_mean * math.cos(phi0) * self.dt_s,
                   v.start.y_m - prior.speed_mean * math.sin(phi0) * self.dt_s, phi0)
+            rng = random_streams.peer_stream(scn.run.seed, sysid, random_streams.PARTICLES,
+                                             peer)
             if self.mode == "rssi":
-                filt = NeighbourParticles(x0, prior, self.dt_s, self.rssi_model,
-                                          random_streams.peer_stream(
-                                              scn.run.seed, sysid, random_streams.PARTICLES,
-                                              peer))
+                filt = NeighbourParticles(x0, prior, self.dt_s, self.rssi_model, rng)
             else:
                 filt = NeighbourUkf(x0, prior, self.dt_s, self.mode, gps_sigma, self.rssi_model)
+                if self.mode == "fusion":
+                    filt = NeighbourFusion(filt, rng)
             self.tracks[peer] = NeighbourTrack(peer, filt, IntentionEstimator(prior, self.dt_s),
                                                -self.dt_s, peer_altitude_m=v.start.alt_m)
 
@@ -193,42 +202,57 @@ class OnboardEstimators:
         if self._due(tr, t_s, peer_altitude_m):
             gps = self._fix(t_s, gps_xy, gps_time_s)
             self._advance(tr, t_s, self._step_one(tr, gps), gps)
-        self._keep_rssi(tr, rssi_dbm, remote_rssi_dbm, self._peer_antenna(named))
+        self._keep_rssi(tr, t_s, rssi_dbm, remote_rssi_dbm, named)
         return tr.last
 
-    def _peer_antenna(self, named: Mapping[str, tuple[float, float]] | None) -> float | None:
-        """The neighbour's antenna heading serving this UAV, if it shared one (its latest:
-        a tick old, as everything it sends)."""
-        shared = (named or {}).get(ANTENNA_NAME % self.sysid)
-        return None if shared is None else shared[0]
+    def _shared(self, named: Mapping[str, tuple[float, float]] | None,
+                name: str) -> tuple[float, float] | None:
+        """What the neighbour shared about its antenna serving this UAV (``ANTENNA_NAME``,
+        ``SHIFT_NAME``), if it did: its latest value and time (a tick old, as everything it
+        sends)."""
+        return (named or {}).get(name % self.sysid)
 
     def _step_one(self, tr: NeighbourTrack, gps) -> StepResult:
         f = tr.filter
-        readings = [tr.pending_rssi, tr.pending_remote] if isinstance(f, NeighbourParticles) \
-            else tr.pending_rssi
+        readings = tr.pending_rssi if isinstance(f, NeighbourUkf) \
+            else [tr.pending_rssi, tr.pending_remote]
         return f.step(self._nearest_image(gps, f.x), readings, tr.intention.current_prior())
 
     def neighbours_step(self, t_s: float, heard: Mapping[int, NeighbourInputs]
                         ) -> dict[int, StepResult | None]:
         """`neighbour_step` for every track, with all due filters in one batched step
         (`estimators.neighbour_compiled`); a track missing from ``heard`` heard nothing."""
-        due, particles = [], []
+        due, particles = [], []  # (track, fix, the UKF to batch); (track, fix)
         for peer, tr in sorted(self.tracks.items()):
             h = heard.get(peer, NeighbourInputs())
             if self._due(tr, t_s, h.altitude_m):
                 gps = self._fix(t_s, h.gps_xy, h.gps_time_s)
-                (particles if isinstance(tr.filter, NeighbourParticles) else due).append(
-                    (tr, gps))
+                f = tr.filter
+                routed = None
+                if isinstance(f, NeighbourUkf):
+                    routed = f, tr.pending_rssi
+                elif isinstance(f, NeighbourFusion):
+                    routed = f.route(self._nearest_image(gps, f.x), tr.pending_rssi)
+                if routed is None:
+                    particles.append((tr, gps))
+                else:
+                    due.append((tr, gps, *routed))
         steps = neighbour_compiled.step_all(
-            [tr.filter for tr, _ in due], [self._nearest_image(g, tr.filter.x) for tr, g in due],
-            [tr.pending_rssi for tr, _ in due], [tr.intention.current_prior() for tr, _ in due])
-        for (tr, gps), res in zip(due, steps, strict=True):
+            [u for _, _, u, _ in due], [self._nearest_image(g, u.x) for _, g, u, _ in due],
+            [r for *_, r in due], [tr.intention.current_prior() for tr, *_ in due])
+        for (tr, gps, *_), res in zip(due, steps, strict=True):
+            if isinstance(tr.filter, NeighbourFusion):
+                tr.filter.after_ukf([tr.pending_rssi, tr.pending_remote])
             self._advance(tr, t_s, res, gps)
         for tr, gps in particles:  # numpy across the particles already
-            self._advance(tr, t_s, self._step_one(tr, gps), gps)
+            f = tr.filter
+            res = f.particles.step(None, [tr.pending_rssi, tr.pending_remote],
+                                   tr.intention.current_prior()) \
+                if isinstance(f, NeighbourFusion) else self._step_one(tr, gps)
+            self._advance(tr, t_s, res, gps)
         for peer, tr in self.tracks.items():
             h = heard.get(peer, NeighbourInputs())
-            self._keep_rssi(tr, h.rssi_dbm, h.remote_rssi_dbm, self._peer_antenna(h.named))
+            self._keep_rssi(tr, t_s, h.rssi_dbm, h.remote_rssi_dbm, h.named)
         return {peer: tr.last for peer, tr in self.tracks.items()}
 
     def _due(self, tr: NeighbourTrack, t_s: float, peer_altitude_m: float | None) -> bool:
@@ -250,23 +274,47 @@ class OnboardEstimators:
         tr.t_s = t_s - self.dt_s
         tr.intention.update(tr.t_s, float(res.keep[3]), float(res.keep[4]))
 
-    def _keep_rssi(self, tr: NeighbourTrack, rssi_dbm: float | None,
+    def _keep_rssi(self, tr: NeighbourTrack, t_s: float, rssi_dbm: float | None,
                    remote_rssi_dbm: float | None = None,
-                   peer_antenna_rad: float | None = None) -> None:
+                   named: Mapping[str, tuple[float, float]] | None = None) -> None:
         """This tick's readings (own and the neighbour's of us), with the own geometry of
-        now and the neighbour's shared antenna heading, for the track's next step."""
-        tr.pending_rssi = self._reading(tr, rssi_dbm, peer_antenna_rad)
-        tr.pending_remote = self._reading(tr, remote_rssi_dbm, peer_antenna_rad)
+        now and what the neighbour shared of its antenna, for the track's next step."""
+        shift = self._shared(named, SHIFT_NAME)
+        if shift is not None:  # sent when it changes and once a second: kept until then
+            tr.peer_shift_rad = shift[0]
+        peer = self._peer_antenna_at(tr, t_s, self._shared(named, ANTENNA_NAME)), \
+            tr.peer_shift_rad
+        tr.pending_rssi = self._reading(tr, rssi_dbm, *peer)
+        tr.pending_remote = self._reading(tr, remote_rssi_dbm, *peer)
+
+    def _peer_antenna_at(self, tr: NeighbourTrack, t_s: float,
+                         shared: tuple[float, float] | None) -> float | None:
+        """The neighbour's antenna heading at ``t_s``, the time of this tick's readings: its
+        latest shared heading (sent a tick before) carried on at the rate of its last two,
+        if they are at most two ticks apart (the plate and the airframe both turn: at dt
+        1 s a loitering pair's antennas turn 9 deg a tick, a gain error of half a dB near
+        the peak)."""
+        if shared is None:
+            return None
+        if not tr.peer_antenna or tr.peer_antenna[-1][1] != shared[1]:
+            tr.peer_antenna = (*tr.peer_antenna[-1:], shared)
+        (value, at) = tr.peer_antenna[-1]
+        if len(tr.peer_antenna) < 2 or at - tr.peer_antenna[0][1] > 2.5 * self.dt_s:
+            return value
+        before, at_before = tr.peer_antenna[0]
+        rate = wrap_angle(value - before) / (at - at_before)
+        return float(wrap_angle(value + rate * (t_s - at)))
 
     def _reading(self, tr: NeighbourTrack, rssi_dbm: float | None,
-                 peer_antenna_rad: float | None) -> RssiMeasurement | None:
+                 peer_antenna_rad: float | None, peer_shift_rad: float | None
+                 ) -> RssiMeasurement | None:
         antenna = self.own_antenna.get(tr.peer)
         if rssi_dbm is None or antenna is None or rssi_dbm < self.scn.radio.sensitivity_dbm:
             return None
         own = self.own.x
         dz = (tr.peer_altitude_m or 0.0) - self.own_altitude_m
         return RssiMeasurement(rssi_dbm, (float(own[0]), float(own[1])), antenna, dz,
-                               peer_antenna_rad)
+                               peer_antenna_rad, peer_shift_rad)
 
     def _nearest_image(self, xy: tuple[float, float] | None,
                        estimate) -> tuple[float, float] | None:

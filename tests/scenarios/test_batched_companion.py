@@ -31,11 +31,12 @@ from comms.keys import Keys, companion_node
 from comms.scenario import load_scenario
 from comms.scenario.generate import ring
 from controllers.node import CompanionNode
+from estimators.neighbour_fusion import NeighbourFusion
 from ground.run.inprocess import PREFIX
 from ground.run.replay import record_inputs, replay
 
 TOL = {"x": 5e-6, "P": 5e-6, "means": 5e-6, "covs": 5e-6, "mu": 5e-6, "policy": 1e-3,
-       "value": 3e-3, "sweeps": 0.0, "model": 5e-3}
+       "value": 3e-3, "sweeps": 0.0, "model": 5e-3, "level": 5e-3}
 FIELD_TOL = 5e-3  # float fields of the frames (float32 on the wire, from the values above)
 
 
@@ -51,8 +52,11 @@ def _state(node: CompanionNode) -> dict[str, np.ndarray]:
     out = {("own", "x"): est.own.x, ("own", "P"): est.own.P}
     for peer, tr in est.tracks.items():
         f = tr.filter
-        out |= {(peer, "x"): f.x, (peer, "P"): f.P, (peer, "means"): f.means,
-                (peer, "covs"): f.covs, (peer, "mu"): f.mu}
+        bank = f.ukf if isinstance(f, NeighbourFusion) else f  # fusion: its UKF's bank
+        out |= {(peer, "x"): f.x, (peer, "P"): f.P, (peer, "means"): bank.means,
+                (peer, "covs"): bank.covs, (peer, "mu"): bank.mu}
+        if isinstance(f, NeighbourFusion):
+            out[(peer, "level")] = np.array([f.level.mean, f.level.var])
     for peer, c in node.antennas.controllers.items():
         out |= {(peer, "policy"): c.policy, (peer, "value"): np.array([c.value]),
                 (peer, "sweeps"): np.array([c.sweeps], dtype=float)}

@@ -64,7 +64,7 @@ def test_the_companion_runs_it_in_the_rssi_mode_batched_or_not():
     batched, reference = (OnboardEstimators(scn, 1) for _ in range(2))
     assert isinstance(batched.tracks[2].filter, NeighbourParticles)
     fusion = OnboardEstimators(load_scenario("acda_pair"), 1)
-    assert isinstance(fusion.tracks[2].filter, NeighbourUkf)  # fusion keeps the UKF
+    assert isinstance(fusion.tracks[2].filter.ukf, NeighbourUkf)  # fusion: the UKF first
 
     for k in range(6):
         t = float(k)
@@ -101,14 +101,17 @@ def test_the_neighbours_shared_antenna_sets_its_gain(setting):
     assert loss > 5.0
 
 
-def test_a_companion_in_the_rssi_mode_shares_its_antenna_headings():
+def test_a_companion_shares_its_antenna_headings_and_in_fusion_its_learned_shifts():
     from comms.codec import decode
     from controllers.companion import Companion, Tick
     from controllers.companion_wire import OwnTelemetry, RadioTick
 
-    def shared(estimator: str) -> dict[str, float]:
-        c = Companion(load_scenario("acda_pair", (f'onboard.estimator="{estimator}"',)), 1,
-                      batched=True)
+    def shared(estimator: str, learned: bool = False) -> dict[str, float]:
+        scn = load_scenario("acda_pair", (f'onboard.estimator="{estimator}"',))
+        c = Companion(scn, 1, batched=True)
+        if learned:  # as the antenna controller hands it over once its fit has converged
+            app = c.app("estimator")
+            app._models[2] = RssiModel.datasheet(scn).learned(11.0, -12.0, 0.3, 3.3)
         out = c.step(Tick(0, 0.0, OwnTelemetry(heading_rad=0.5, plate_yaw={2: 0.25}),
                           RadioTick()))
         return {m.name: m.value for f in out.radio for m in decode(f)
@@ -116,4 +119,8 @@ def test_a_companion_in_the_rssi_mode_shares_its_antenna_headings():
 
     got = shared("rssi")
     assert list(got) == ["ant2"] and got["ant2"] == pytest.approx(0.75, abs=1e-6)
-    assert shared("fusion") == {}
+    assert shared("rssi", learned=True) == got  # an RSSI-only fit is not news to the peer
+    assert shared("fusion") == got
+    fused = shared("fusion", learned=True)
+    assert list(fused) == ["ant2", "shf2"] and fused["shf2"] == pytest.approx(0.3, abs=1e-6)
+    assert shared("gps", learned=True) == {}
