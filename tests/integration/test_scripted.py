@@ -105,13 +105,13 @@ def test_swarmlink_test_of_a_builtin_passes_and_writes_junit(tmp_path, capsys):
 def test_swarmlink_test_over_the_builtins_passes_and_writes_junit(tmp_path, capsys):
     xml = tmp_path / "junit.xml"
     assert main(["test", "builtins", "--junit", str(xml), "--out", str(tmp_path / "o")]) == 0
-    assert "6 passed, 0 failed" in capsys.readouterr().out
+    assert "8 passed, 0 failed" in capsys.readouterr().out
     suite = ET.parse(xml).getroot()
-    assert suite.tag == "testsuite" and suite.get("tests") == "6"
+    assert suite.tag == "testsuite" and suite.get("tests") == "8"
     assert suite.get("failures") == "0" and suite.get("errors") == "0"
     names = {c.get("name") for c in suite.iter("testcase")}
-    assert names == {"acda_network5", "acda_pair", "airspace_rd", "formation5", "scripted_swarm",
-                     "swarm_small"}
+    assert names == {"acda_network5", "acda_pair", "airspace_rd", "formation5", "gps_denied_pair",
+                     "pursuit_pair", "scripted_swarm", "swarm_small"}  # those with [[expect]]
 
 
 def test_freeze_and_pause_actions_in_both_runners(tmp_path):
