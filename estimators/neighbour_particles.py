@@ -57,8 +57,8 @@ from estimators.ukf import unicycle
 DIM = 5  # the state
 SHIFT, LEVEL, PEER_SHIFT = 5, 6, 7  # the particles' columns of what the model cannot know
 COLUMNS = 8
-#: the NAMED_VALUE_FLOAT a companion in the rssi mode shares over the air, per neighbour:
-#: the world heading of its antenna serving that neighbour (``ANTENNA_NAME % sysid``)
+#: the NAMED_VALUE_FLOAT a companion in the rssi or fusion mode shares over the air, per
+#: neighbour: the world heading of its antenna serving it (``ANTENNA_NAME % sysid``)
 ANTENNA_NAME = "ant%d"
 #: and, in the fusion mode, the shift it learned for that antenna (a model fitted on GPS
 #: geometry: information the neighbour has and we do not)
