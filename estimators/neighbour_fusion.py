@@ -150,10 +150,11 @@ class NeighbourFusion:
         return self.ukf, self._ukf_reading(reading)
 
     def _ukf_reading(self, r: RssiMeasurement | None) -> RssiMeasurement | None:
-        """The own reading as the UKF takes it: the level tracked so far and the neighbour's
-        gain below its peak (where it shared its antenna heading; the UKF's model takes the
-        neighbour at its peak) taken out, the noise widened by the level's uncertainty and
-        the patterns' depths (`neighbour_particles.depth_variance`); none at all where, at
+        """The own reading as the UKF takes it: the level tracked so far taken out, the
+        neighbour's gain below its peak put back (where it shared its antenna heading; the
+        UKF's model takes the neighbour at its peak), the noise widened by the level's
+        uncertainty and the patterns' depths (`neighbour_particles.depth_variance`); none at
+        all where, at
         the estimate, the two sides' gains are more than ``TRUSTED_LOSS_DB`` below their
         peaks: past the main lobe the pattern turns (a null near 60 deg), and one
         Gaussian's sigma points straddle it. A model off by a constant must not pull the
