@@ -81,15 +81,6 @@ class Estimate:
     level_offset_db: tuple[float, float]  # of b
 
 
-def expected_rssi(model: RssiModel, states: np.ndarray, r: RssiMeasurement) -> np.ndarray:
-    """The expected reading for each row of ``states`` (n, COLUMNS): the model's prediction
-    with the row's shift and level errors. With the neighbour's shared antenna heading the
-    neighbour's gain is its pattern at its pointing error (the datasheet's shape up to the
-    peer's gain; its shift the one it shared, if it did, plus the row's PEER_SHIFT: the
-    shift itself, or that one's error), else its peak."""
-    return prediction(model, states, r)[0]
-
-
 def depth_variance(model: RssiModel, own_loss, peer_loss):
     """The variance a reading's prediction owes to the patterns' depths, from each side's
     gain below its peak (`prediction`): a gain is G_min + (G_max - G_min) u in dB
@@ -105,7 +96,12 @@ def depth_variance(model: RssiModel, own_loss, peer_loss):
 
 
 def prediction(model: RssiModel, states: np.ndarray, r: RssiMeasurement):
-    """`expected_rssi`, and each side's gain below its peak (n,) twice: own, neighbour's."""
+    """The expected reading for each row of ``states`` (n, COLUMNS), and each side's gain
+    below its peak (own, neighbour's; (n,) each): the model's prediction with the row's
+    shift and level errors. With the neighbour's shared antenna heading the neighbour's
+    gain is its pattern at its pointing error (the datasheet's shape up to the peer's gain;
+    its shift the one it shared, if it did, plus the row's PEER_SHIFT: the shift itself, or
+    that one's error), else its peak."""
     m, s = model, states
     dx, dy = s[:, 0] - r.own_xy[0], s[:, 1] - r.own_xy[1]
     d = np.sqrt(dx * dx + dy * dy + r.dz_m * r.dz_m)
@@ -251,9 +247,8 @@ class NeighbourParticles:
         self.states = moved
 
     def predict_rssi(self, r: RssiMeasurement) -> np.ndarray:
-        """Each particle's expected reading (`expected_rssi`: its own shift and level
-        errors)."""
-        return expected_rssi(self.rssi_model, self.states, r)
+        """Each particle's expected reading (`prediction`: its own shift and level errors)."""
+        return prediction(self.rssi_model, self.states, r)[0]
 
     def update(self, readings: Sequence[RssiMeasurement], before_resample: bool = False) -> None:
         """Weight by the readings, then resample if degenerate (unless ``before_resample``:

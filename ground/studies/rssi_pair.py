@@ -38,8 +38,7 @@ from estimators.neighbour_particles import (
 )
 from estimators.rssi_information import track_bound
 from estimators.rssi_model import RssiModel
-
-Q_KEEP = np.array([0.05, 0.05, 0.003, 0.05, 0.005])  # the filters' defaults, per sqrt(s)
+from ground.studies.track_bounds import filter_noise_and_prior
 
 
 @dataclass(frozen=True)
@@ -137,10 +136,9 @@ def simulate(case: PairCase, prior: ManeuverPrior, model: RssiModel, seed: int,
             errs.append(math.hypot(e.x[0] - truth[k, 0], e.x[1] - truth[k, 1]))
             ns.append(_nees(e.x, e.P, truth[k]))
         errors["particles"], nees["particles"] = np.array(errs), np.array(ns)
-    p0 = np.diag([9.0, 9.0, 0.04, max(prior.speed_var, 1e-6), max(prior.turn_rate_var, 1e-8)])
     # the bound's prior is the filters' after their first step's prediction
     args = (truth, own[:, :2], antenna, np.full(n, case.readings), model, dt,
-            np.diag(Q_KEEP**2) * dt, p0)
+            *filter_noise_and_prior(prior, dt))
     known = track_bound(*args)
     unknown = track_bound(*args, shift_sd_rad=SHIFT_SD_RAD, level_sd_db=LEVEL_SD_DB,
                           level_tau_s=LEVEL_TAU_S)

@@ -42,6 +42,14 @@ from estimators.rssi_model import RssiModel
 Q_DENSITIES = (0.05, 0.05, 0.003, 0.05, 0.005)
 
 
+def filter_noise_and_prior(prior: ManeuverPrior, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbour filters' kept-maneuver process noise per step and their launch
+    covariance (3 m, 0.2 rad, the maneuver pdfs' variances): what a bound of them takes."""
+    q = np.diag(Q_DENSITIES) ** 2 * dt_s
+    p0 = np.diag([9.0, 9.0, 0.04, max(prior.speed_var, 1e-6), max(prior.turn_rate_var, 1e-8)])
+    return q, p0
+
+
 @dataclass(frozen=True)
 class ObservedTrack:
     """One observer's view of one neighbour, a row per tick."""
@@ -105,8 +113,7 @@ def position_bound(scn: Scenario, track: ObservedTrack, model: RssiModel, *,
     model's shift and level unknown to the sds given (`track_bound`)."""
     dt = scn.run.dt_s
     prior = ManeuverPrior.from_mobility(scn.vehicle(track.neighbour).mobility)
-    q = np.diag(Q_DENSITIES) ** 2 * dt
-    p0 = np.diag([9.0, 9.0, 0.04, max(prior.speed_var, 1e-6), max(prior.turn_rate_var, 1e-8)])
+    q, p0 = filter_noise_and_prior(prior, dt)
     readings = np.full(len(track.ticks), readings_per_tick)
     return track_bound(track.target, track.own_xy, track.antenna_rad, readings, model, dt, q,
                        p0, dz_m=track.dz_m, shift_sd_rad=shift_sd_rad,
