@@ -22,7 +22,8 @@ SET_KEY = re.compile(r"vehicle\.(\d+)\.environment\.(shift_deg|gain_max_dbi|gain
 SCRIPT_ACTIONS = ("gps_deny", "gps_restore", "command", "set", "kill", "freeze", "pause")
 SCRIPT_COMMANDS = ("hold", "resume", "plate_yaw", "param")
 OPS = ("<", "<=", "==", "!=", ">=", ">")
-SERIES_STATS = ("mean", "min", "max")
+# abs_mean: the mean of |x|; abs_p95: the 95th percentile of |x| (95 % of samples at most it)
+SERIES_STATS = ("mean", "min", "max", "abs_mean", "abs_p95")
 
 def _table(obj: Any, **tags: str) -> dict[str, Any]:
     out: dict[str, Any] = dict(tags)

@@ -6,6 +6,7 @@ Each check reports what it found, so a failing scenario test says why:
 
 from __future__ import annotations
 
+import math
 import operator
 from dataclasses import dataclass
 from typing import Any
@@ -65,6 +66,20 @@ def _event_matches(e: dict[str, Any], x: EventExpect) -> bool:
     return True
 
 
+def series_stat(stat: str, samples: list[float]) -> float:
+    """One of `comms.scenario.SERIES_STATS` of a non-empty series."""
+    if stat == "mean":
+        return sum(samples) / len(samples)
+    if stat == "min":
+        return min(samples)
+    if stat == "max":
+        return max(samples)
+    size = sorted(abs(v) for v in samples)
+    if stat == "abs_mean":
+        return sum(size) / len(size)
+    return size[math.ceil(0.95 * len(size)) - 1]  # abs_p95
+
+
 def check(x: Expect, metrics: dict[str, Any], events: list[dict[str, Any]],
           series: dict[str, list[tuple[float, float]]]) -> Outcome:
     label = x.describe()
@@ -82,8 +97,7 @@ def check(x: Expect, metrics: dict[str, Any], events: list[dict[str, Any]],
     samples = [v for t, v in series.get(x.series, []) if x.between_s[0] <= t <= x.between_s[1]]
     if not samples:
         return Outcome(label, False, f"no samples of {x.series} in the window")
-    found = {"mean": sum(samples) / len(samples), "min": min(samples),
-             "max": max(samples)}[x.stat]
+    found = series_stat(x.stat, samples)
     return Outcome(label, _compare(x.op, found, x.value), found)
 
 

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
+
 from comms.scenario.actions import EventExpect, MetricExpect, SeriesExpect
-from ground.record.expect import check, metric_value
+from ground.record.expect import check, metric_value, series_stat
 
 METRICS = {"links": {"1->2": {"delivered_ratio": 0.42}}, "mode": "inprocess"}
 EVENTS = [{"t_s": 2.0, "kind": "vehicle_lost", "sysid": 2},
@@ -68,3 +70,13 @@ def test_names_the_scenario_does_not_have_are_found_before_the_run():
     assert [p.split(":")[0] for p in problems] == ["expect[0].series", "expect[1].metric",
                                                    "expect[2].metric"]
     assert "(no link 1->7)" in problems[1] and "(no observer/target pair 1/8)" in problems[2]
+
+
+def test_the_absolute_series_stats():
+    """abs_mean and abs_p95 (the 95th percentile of |x|: at least 95 % of samples at or
+    below it), for a pointing error's share within a band."""
+    samples = [0.01 * (-1) ** k * k for k in range(1, 101)]  # |x| = 0.01 .. 1.00
+    assert series_stat("abs_mean", samples) == pytest.approx(0.505)
+    assert series_stat("abs_p95", samples) == pytest.approx(0.95)
+    assert series_stat("abs_p95", [-0.3]) == pytest.approx(0.3)
+    assert series_stat("mean", [1.0, -3.0]) == -1.0
