@@ -22,13 +22,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from comms.scenario import Scenario
 from controllers import pointing_compiled
 from controllers.apps import Navigation, NeighbourEstimate
 from controllers.pointing import NeighbourBelief, OwnPath, PointingController, gps_align_heading
-from controllers.rssi_learning import RssiLearner, Sample
+from controllers.rssi_learning import RssiLearner, Sample, dither_slots
+from estimators.neighbour_particles import ANTENNA_NAME, SHIFT_NAME
 from estimators.rssi_model import RssiModel
 from estimators.ukf import unicycle
 
@@ -47,24 +48,34 @@ class PlateCommand:
     heading_rad: float  # world frame, ENU
 
 
+def antenna_learner(scn: Scenario, sysid: int) -> RssiLearner:
+    """The RSSI learner of one of ``sysid``'s antennas: its dither slot (no two UAVs with a
+    link between them at once), no samples before the longest slew (180 deg at the plate's
+    rate), the radio's noise."""
+    slots, count = dither_slots(scn.sysids, scn.links())
+    rate = math.radians(scn.antenna.plate_rate_max_dps)
+    return RssiLearner(RssiModel.datasheet(scn), scn.run.dt_s, slot=slots[sysid], slots=count,
+                       settle_s=math.pi / rate, noise_db=scn.radio.noise_sigma_db)
+
+
 class AntennaControl:
     def __init__(self, scn: Scenario, sysid: int, kind: str, batched: bool = True) -> None:
         self.batched = batched  # all antennas' pointing in one step; False: the reference
         self.kind = kind
+        self.sysid = sysid
         self.dt = scn.run.dt_s
         self.sensitivity_dbm = scn.radio.sensitivity_dbm
         self.changed_models: dict[int, RssiModel] = {}  # learned this tick, by peer
-        datasheet = RssiModel.datasheet(scn)
         self.plates = {m.peer: i + 1 for i, m in enumerate(scn.vehicle(sysid).antennas)}
         rate = math.radians(scn.antenna.plate_rate_max_dps)
         self.learners: dict[int, RssiLearner] = {}
+        # each learner's sample of the last tick, waiting for the neighbour's antenna heading
+        # at it (shared over the air a tick later): (t_s, sample, remote reading)
+        self._pending: dict[int, tuple[float, Sample, float | None]] = {}
         self.controllers: dict[int, PointingController] = {}
         if self.kind == "mpcm_pi":
-            slot = scn.sysids.index(sysid)  # dither slots: one UAV at a time (rssi_learning)
             for peer in self.plates:
-                self.learners[peer] = RssiLearner(datasheet, self.dt, slot=slot,
-                                                  slots=len(scn.sysids), settle_s=math.pi / rate,
-                                                  noise_db=scn.radio.noise_sigma_db)
+                self.learners[peer] = antenna_learner(scn, sysid)
                 self.controllers[peer] = PointingController(self.dt, rate)
         # the launch plan is every neighbour's first fix (t = 0): where to look before any
         # frame has arrived, and no reason to probe for it yet
@@ -76,9 +87,12 @@ class AntennaControl:
     def decide(self, t_s: float, own_speed_mps: float, own_turn_rate_rps: float,
                rssi_dbm: dict[int, float], gps_xy: dict[int, tuple[float, float]],
                remote_rssi_dbm: dict[int, float] | None, navigation: Navigation,
-               neighbours: Mapping[int, NeighbourEstimate]) -> list[PlateCommand]:
+               neighbours: Mapping[int, NeighbourEstimate],
+               named: Mapping[int, Mapping[str, tuple[float, float]]] | None = None
+               ) -> list[PlateCommand]:
         """Plate headings for the next tick from this tick's estimates and measurements
-        (``remote_rssi_dbm``: at which each neighbour received us this tick, its radio's)."""
+        (``remote_rssi_dbm``: at which each neighbour received us this tick, its radio's;
+        ``named``: what each neighbour's apps shared, (value, its time) by name)."""
         self.changed_models = {}
         self.last_gps.update(gps_xy)
         self.gps_time.update({p: t_s for p in gps_xy})
@@ -98,7 +112,7 @@ class AntennaControl:
                 continue
             plan = self._plan(t_s, peer, theta0, own_xy, rssi_dbm.get(peer),
                               (remote_rssi_dbm or {}).get(peer), neighbours.get(peer),
-                              navigation.altitude_m)
+                              navigation.altitude_m, (named or {}).get(peer, {}))
             if plan is not None:
                 plans.append((plate, peer, plan))
         if not plans:
@@ -121,13 +135,34 @@ class AntennaControl:
         rng = math.hypot(x[0] - own_xy[0], x[1] - own_xy[1])
         return math.sqrt(max(p[0, 0] + p[1, 1], 0.0)) / max(rng, 1.0)
 
+    def _learn(self, t_s: float, peer: int, shared: Mapping[str, tuple[float, float]]) -> None:
+        """Give the learner the last tick's sample with the neighbour's antenna heading at it
+        (NAMED_VALUE_FLOAT ``ant``: its plate when the reading was taken, sent at that tick,
+        heard at this one; None if that frame was lost: its gain is then taken at its peak),
+        and the shift it learned (``shf``: kept until it changes)."""
+        learner = self.learners[peer]
+        shift = shared.get(SHIFT_NAME % self.sysid)
+        if shift is not None:
+            learner.peer_shift_rad = shift[0]
+        pending = self._pending.pop(peer, None)
+        if pending is None:
+            return
+        taken_s, sample, remote = pending
+        heading = shared.get(ANTENNA_NAME % self.sysid)
+        at = heading[0] if heading is not None and abs(heading[1] - taken_s) < 0.5 * self.dt \
+            else None
+        if learner.add(replace(sample, peer_antenna_rad=at), taken_s, remote):
+            self.changed_models[peer] = learner.model
+
     def _plan(self, t_s, peer, theta0, own_xy, rssi, remote_rssi,
-              nb: NeighbourEstimate | None, own_altitude_m: float):
-        """Learn from this tick's RSSI, and from the neighbour's reading of ours (the channel
-        is reciprocal: the same two gains and path, an independent noise draw, so a second
-        sample of the same geometry); what the antenna's pointing step takes, after
-        ``theta0``: the belief, the learned model, the dither and the altitude difference
-        (None before the neighbour's filter has run)."""
+              nb: NeighbourEstimate | None, own_altitude_m: float,
+              shared: Mapping[str, tuple[float, float]]):
+        """Learn from the last tick's RSSI (`_learn`) and keep this tick's, with the
+        neighbour's reading of ours (the channel is reciprocal: the same two gains and path,
+        an independent noise draw, so a second sample of the same geometry); what the
+        antenna's pointing step takes, after ``theta0``: the belief, the learned model, the
+        dither and the altitude difference (None before the neighbour's filter has run)."""
+        self._learn(t_s, peer, shared)
         if nb is None:
             return None
         learner = self.learners[peer]
@@ -139,11 +174,11 @@ class AntennaControl:
             sample = Sample(rssi, own_xy, theta0, (float(now[0]), float(now[1])), dz)
             if remote_rssi is not None and remote_rssi < self.sensitivity_dbm:
                 remote_rssi = None
-            if learner.add(sample, t_s, remote_rssi):
-                self.changed_models[peer] = learner.model
+            self._pending[peer] = (t_s, sample, remote_rssi)
         belief = NeighbourBelief(tuple(float(v) for v in state), nb.intention, lag_steps=1)
         # without the neighbour's GPS only RSSI locates it, and a symmetric beam gives no
         # bearing unless the pointing varies: keep probing while its fixes are missing
         blind = t_s - self.gps_time.get(peer, -math.inf) > BLIND_AFTER_S
-        dither = learner.dither_rad(t_s, PROBE_RAD if blind else 0.0)
+        # the command takes the plate there by the next tick: the dither of that tick's slot
+        dither = learner.dither_rad(t_s + self.dt, PROBE_RAD if blind else 0.0)
         return theta0, belief, learner.model, dither, dz

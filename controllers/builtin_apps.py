@@ -75,6 +75,13 @@ class Estimator:
         self.sysid, self.batched = ctx.sysid, ctx.batched
         self.estimators = OnboardEstimators(plan, ctx.sysid, compiled=ctx.batched)
         self.code = ESTIMATOR_CODES[mode]
+        # what the neighbours model our gain with: their rssi and fusion filters and their
+        # RSSI learners (mpcm_pi) our antennas' headings; their learners and fusion
+        # filters the shift we learned (an rssi-mode fit is in the frame of our RSSI-only
+        # estimates, which their readings already are)
+        self.share_antenna = mode in ("rssi", "fusion") \
+            or ctx.plan.onboard.antenna_controller == "mpcm_pi"
+        self.share_shift = mode != "rssi"
         self._models: dict[int, object] = {}  # the model each peer's filter has now
         self._shift_sent: dict[int, object] = {}  # the model whose shift each peer last got
 
@@ -110,13 +117,12 @@ class Estimator:
                          messages=out, over_air=self._shared(t_s))
 
     def _shared(self, t_s: float) -> list:
-        """What the neighbours' filters model our gain with (`estimators.neighbour_particles`):
-        each antenna's world heading every tick, in the rssi and fusion modes; in the fusion
-        mode also the shift learned for it, once learned, when it changes and once a second
-        (a fit on GPS geometry; in the rssi mode the fit is on our own RSSI-only estimates,
-        which the neighbour's readings already are)."""
+        """What the neighbours' filters (`estimators.neighbour_particles`) and learners
+        (`controllers.antenna`) model our gain with: each antenna's world heading every
+        tick, and the shift learned for it, once learned, when it changes and once a
+        second (``share_antenna``, ``share_shift``)."""
         est = self.estimators
-        if est.mode not in ("rssi", "fusion"):
+        if not self.share_antenna:
             return []
         ms = msec32(t_s)
         second = tick_at(t_s, est.dt_s) % interval_ticks(1.0, est.dt_s) == 0
@@ -125,7 +131,7 @@ class Estimator:
             air.append(mav.MAVLink_named_value_float_message(
                 ms, (ANTENNA_NAME % peer).encode(), heading))
             model = self._models.get(peer)
-            if est.mode == "fusion" and model is not None and model.source == "learned" \
+            if self.share_shift and model is not None and model.source == "learned" \
                     and (second or self._shift_sent.get(peer) is not model):
                 self._shift_sent[peer] = model
                 air.append(mav.MAVLink_named_value_float_message(
@@ -240,8 +246,11 @@ class AntennaController:
                   if h.remote_rssi_dbm is not None}
         gps = {p: h.gps_xy for p, h in heard.items() if h.gps_xy is not None}
         commands = self.control.decide(inp.t_s, own.speed_mps, own.turn_rate_rps, rssi, gps,
-                                       remote, inp.navigation, inp.neighbours)
-        learned = [wire.learned_model_message(inp.t_s, peer, learner.model, learner.converged)
+                                       remote, inp.navigation, inp.neighbours,
+                                       {p: h.named for p, h in heard.items()})
+        learned = [wire.learned_model_message(inp.t_s, peer, learner.model, learner.converged,
+                                              learner.diagnostics.shift_sd_rad,
+                                              learner.diagnostics.at_bound)
                    for peer, learner in sorted(self.control.learners.items())
                    if learner.diagnostics is not None]
         return AppOutput(plate_headings={c.plate_id: c.heading_rad for c in commands},

@@ -210,11 +210,13 @@ def intention_message(t_s: float, target: int, intent):
         target)
 
 
-def learned_model_message(t_s: float, peer: int, model, converged: bool):
-    """SWARM_LEARNED_MODEL of an `estimators.rssi_model.RssiModel` (shift clockwise, deg)."""
+def learned_model_message(t_s: float, peer: int, model, converged: bool,
+                          shift_sd_rad: float = math.nan, at_bound: bool = False):
+    """SWARM_LEARNED_MODEL of an `estimators.rssi_model.RssiModel` (shift clockwise, deg),
+    with the fit's shift sd and whether it sits on a bound."""
     return mav.MAVLink_swarm_learned_model_message(
         usec(t_s), model.gain_max_dbi, model.gain_min_dbi, -math.degrees(model.shift_rad), peer,
-        int(converged))
+        int(converged), math.degrees(shift_sd_rad), int(at_bound))
 
 
 def plate_command(sysid: int, plate_id: int, heading_enu_rad: float):

@@ -1,65 +1,34 @@
-"""Learning the environment-specific RSSI model of the own antenna (docs/models.md section 6.1).
+"""Learning the environment-specific RSSI model of the own antenna (docs/models.md section
+6.1, which has the measurements behind each choice).
 
-Unknowns of the own receiving side: G_max, G_min and the shift angle
-theta_env. Each sample is an RSSI reading with the geometry it was taken in:
-the own position and antenna heading, the neighbour's estimated position.
-The model is `estimators.rssi_model.RssiModel` (the transmitter's term is its
-peak gain: the neighbour points at us), so
+Unknowns of the own receiving side: G_max, G_min and the shift angle theta_env. Each
+sample is an RSSI reading with the geometry it was taken in: the own position and
+antenna heading, the neighbour's estimated position, and the neighbour's antenna
+heading as it shared it (NAMED_VALUE_FLOAT ``ant``). The residual
 
-    r_i(p) = z_i - [free(d_i) + G_peer + G(los_i + shift - theta_i; G_max, G_min)]
+    r_i(p) = z_i - [free(d_i) + G_peer - L_peer,i + (G_max - G_max,ds)
+                    + G(los_i + shift - theta_i; G_max, G_min)]
 
 is minimised over a sliding window by bounded Levenberg-Marquardt
-(`estimators.least_squares`: a fixed order of operations, so the same fit on
-every machine), warm-started from the previous solution, with bounds
-``G_max <= datasheet``, ``|shift| <= 20 deg`` and ``G_min`` at least 1 dB below
-``G_max`` (the fit's parameter is the depth G_max - G_min, in [1, datasheet depth
-+ 20] dB).
+(`estimators.least_squares`: a fixed order of operations), warm-started, with
+``G_max <= datasheet``, ``|shift| <= 45 deg`` and the depth G_max - G_min in
+[1, datasheet depth + 20] dB; an estimate on the shift's or the depth's bound is
+reported (`Diagnostics.at_bound`) and never counts as converged.
 
-The environment's parameters are constants, so what a sample says must not be lost when
-it leaves the window. A sample leaving it is marginalised, as sliding-window
-estimators do: its residual, linearised at the estimate of the moment, joins a
-quadratic prior on the parameters (information Lambda = sum J^T J, and sum J^T a for
-the linearised residuals a + J p). Its part on the pattern's shape (depth and shift,
-G_max marginalised out: the level also carries the neighbour's pointing) enters every
-later fit as two rows ``L^T q + L^-1 b`` with ``L L^T = Lambda``. The prior fades
-with the time constant ``memory_s``, so the estimate can still follow a slow change.
-Without it the sd grew back past its target as the dithered samples left the window,
-and the dither resumed once or twice a minute (measured on the step-size issue's
-pairs: 8-16 % of a 2 min run spent dithering, against 3-10 % with the prior at the
-same +-25 deg; the dither was most of the controller's loss against perfect pointing).
-
-Learning needs excitation: while the estimate is uncertain the controller adds
-a dither to its pointing (`dither_rad`), a slow sine that sweeps the pointing
-error across the main lobe; the dither stops once the standard deviations of
-the shift and of G_max (from the Gauss-Newton covariance at the solution, with
-the residual variance) are below their targets, and comes back if they grow.
-The dither costs RSSI while it runs, so it is short: +-15 deg (near the peak a
-sample's information on the shift and its loss both grow as the offset squared, so
-a wide sweep buys nothing per dB lost), and a first fit after 2 s of samples. Measured
-on the step-size issue's pairs, against +-25 deg and 4 s: +0.2 dB of mean RSSI. Its
-price: the pattern's depth is weakly seen at +-15 deg. The datasheet's depth is
-therefore a prior of the fit (sd ``depth_sd_db``, one residual row scaled by the
-radio's ``noise_db``); without it the depth ran to its bound in one acda_pair run and
-took an 18 deg shift to 9.5. Even so acda_pair's 18 deg shift is learned as 19.3-20
-over 10 seeds (16-19 at +-25 deg, with less RSSI).
-
-The received RSSI also carries the transmitter's gain, so a neighbour that
-dithers at the same time corrupts the fit (measured: a 12 degree shift learned
-as 1 to 5 degrees). Dithering is therefore time-slotted: UAV number ``slot``
-of ``slots`` (its index among the scenario's vehicles) dithers, and records
-samples, only during its own dither periods, when every neighbour holds its
-antenna steady; and none before ``settle_s`` (the controller passes the longest
-slew, 180 deg at the plates' rate limit), while the plates' first slews onto their
-neighbours, the neighbour's too, change the received power in ways the own model
-cannot explain (measured: a 13 deg shift learned as 6 from them, and then kept).
-
-A tick can bring two readings of one geometry: the own LINK_RSSI, and the
-neighbour's reading of our transmission (LINK_REMOTE_RSSI, as a telemetry radio
-returns it). The channel is reciprocal (the same two gains and path) and draws its
-noise per direction, so both join the window as samples; the first fit still waits
-for ``min_samples_s`` of ticks, since a second reading adds no excitation. Measured
-on the step-size issue's pairs: -0.02 dB of mean RSSI at dt 0.1, +0.08 at 0.5 and
-+0.34 at 1 s, where samples are fewest.
+* ``L_peer``: the neighbour's gain below its peak, the datasheet's pattern at the heading
+  it shared for the reading against its optimum by the shift it shares (``shf``, the
+  latest): a neighbour re-pointing between the own slots is then not fitted as the own
+  pattern's shape.
+* ``(G_max - G_max,ds)``: one link sees only the sum of both ends' peaks; the neighbour's
+  is taken as far below its datasheet as the own (the even split), and the learned model
+  predicts with that peer gain.
+* Samples leaving the window are marginalised into a quadratic prior on the pattern's
+  shape (G_max projected out), faded with ``memory_s``.
+* The sd: the larger of the Gauss-Newton one and a leverage-corrected block sandwich over
+  ``BLOCK_S`` blocks of consecutive samples (`_sd`).
+* Excitation: while uncertain, a +-10 deg sine dither in the own slot
+  (`dither_slots`: a colouring of the link graph; `dither_period`), none before
+  ``settle_s``; both readings of a tick (LINK_RSSI and LINK_REMOTE_RSSI) are samples.
 """
 
 from __future__ import annotations
@@ -75,7 +44,11 @@ from comms.timebase import ticks_in
 from estimators.least_squares import apply, bounded_least_squares, gram, project
 from estimators.rssi_model import RssiModel
 
-SHIFT_BOUND_RAD = math.radians(20.0)
+# the fit's box: a shift within the main lobe's half-width (a search range, not a belief:
+# an estimate on it is reported as such and is never converged)
+SHIFT_BOUND_RAD = math.radians(45.0)
+BOUND_TOL = 1e-3  # an estimate this close to a bound (its units) is at it
+BLOCK_S = 1.0  # the sandwich covariance's blocks of consecutive samples
 PEER_POINTING_DB = 3.0  # what the neighbour's pointing adds to a learned model's error
 
 
@@ -86,6 +59,9 @@ class Sample:
     antenna_rad: float  # own boresight, world frame
     peer_xy: tuple[float, float]
     dz_m: float = 0.0
+    # the neighbour's antenna heading at the reading, as it shares it over the air (world
+    # frame); None: not shared, its gain is taken at its peak
+    peer_antenna_rad: float | None = None
 
 
 @dataclass(frozen=True)
@@ -100,16 +76,43 @@ class Diagnostics:
     converged: bool
     fits: int
     status: int  # `estimators.least_squares.Solution.status` (> 0: a solution)
+    at_bound: bool = False  # the shift or the depth on its box
+    shift_sd_white_rad: float = math.inf  # the Gauss-Newton sd alone (white residuals)
+
+
+def dither_period(dt_s: float) -> float:
+    """The dither's period, which is also a slot's length: 2 s, so that a network's slots
+    all take a turn early (acda_network5's three within 6 s: at 4 s its third slot came
+    at 8-12 s and its antennas pointed 15 deg off until then); at least 8 ticks, so the
+    sine has points to sweep (at 4 ticks a tick of 0.5 s samples it at 0, +A, 0, -A; at
+    dt 1 s a 2 s period would sample it at its zeros only); at most 4 s, what the step-
+    size issue measured at dt 0.5 and 1 s."""
+    return min(4.0, max(2.0, 8.0 * dt_s))
+
+
+def dither_slots(sysids, links) -> tuple[dict[int, int], int]:
+    """Each UAV's dither slot and the number of slots: a greedy colouring of the link
+    graph in sysid order, so that no two UAVs with a link between them dither at once
+    (UAVs without one may: neither sees the other's antenna)."""
+    near: dict[int, set[int]] = {s: set() for s in sysids}
+    for a, b in links:
+        near[a].add(b)
+        near[b].add(a)
+    slot: dict[int, int] = {}
+    for s in sorted(sysids):
+        taken = {slot[p] for p in near[s] if p in slot}
+        slot[s] = next(k for k in range(len(sysids)) if k not in taken)
+    return slot, max(slot.values(), default=0) + 1
 
 
 class RssiLearner:
     def __init__(self, datasheet: RssiModel, dt_s: float, *, window_s: float = 15.0,
                  window_samples: int = 150, min_samples_s: float = 2.0, refit_every_s: float = 1.0,
                  shift_sd_target_rad: float = math.radians(1.5),
-                 gain_sd_target_db: float = 0.5, dither_amplitude_rad: float = math.radians(15.0),
-                 dither_period_s: float = 4.0, memory_s: float = 120.0, settle_s: float = 0.0,
-                 noise_db: float = 1.0, depth_sd_db: float = 5.0, slot: int = 0,
-                 slots: int = 1) -> None:
+                 gain_sd_target_db: float = 0.5, dither_amplitude_rad: float = math.radians(10.0),
+                 dither_period_s: float | None = None, memory_s: float = 120.0,
+                 settle_s: float = 0.0, noise_db: float = 1.0, depth_sd_db: float = 5.0,
+                 slot: int = 0, slots: int = 1) -> None:
         self.datasheet = datasheet
         # a sample a tick: the window, the fit's minimum and the refit interval, in ticks. The
         # window spans window_s and holds at least window_samples: the fit's precision is set
@@ -117,6 +120,7 @@ class RssiLearner:
         # window lengthens rather than the estimate coarsening (the environment's parameters
         # are constants; what the window forgets is the neighbour's slowly varying pointing)
         self.samples: deque[Sample] = deque(maxlen=max(ticks_in(window_s, dt_s), window_samples))
+        self._times: deque[float] = deque(maxlen=self.samples.maxlen)  # each sample's t_s
         # the first fit waits for min_samples_s of distinct geometries (ticks), however many
         # readings each brought: a second reading of the same geometry adds no excitation
         self.min_ticks = ticks_in(min_samples_s, dt_s, minimum=4)
@@ -125,7 +129,8 @@ class RssiLearner:
         self.shift_sd_target = shift_sd_target_rad
         self.gain_sd_target = gain_sd_target_db
         self.dither_amplitude = dither_amplitude_rad
-        self.dither_period_s = dither_period_s
+        self.dither_period_s = dither_period(dt_s) if dither_period_s is None \
+            else dither_period_s
         self.slot, self.slots = slot, max(1, slots)
         # fitted as (G_max, depth = G_max - G_min, shift): a depth >= 1 dB keeps the pattern's
         # peak a peak (box bounds on G_max and G_min alone let G_min pass G_max, and an
@@ -145,6 +150,15 @@ class RssiLearner:
         self.prior_lin = np.zeros(3)
         self._prior_t: float | None = None
         self._leaving: list[Sample] = []
+        self._leaving_t: list[float] = []
+        # the marginalised samples' block scores, sum g_b g_b^T (faded with the prior): the
+        # sandwich's meat for what the prior's rows hold
+        self.prior_meat = np.zeros((3, 3))
+        # the shift the neighbour learned for its antenna serving us, as it last shared it
+        self.peer_shift_rad = 0.0
+        # a list to append every `add`'s inputs to, (t_s, sample, remote, peer_shift_rad),
+        # for replay studies (`ground.studies.learning`); None: nothing kept
+        self.trace: list | None = None
 
     @property
     def converged(self) -> bool:
@@ -155,13 +169,15 @@ class RssiLearner:
         return int(math.floor(t_s / self.dither_period_s + 1e-9)) % self.slots == self.slot
 
     def dither_rad(self, t_s: float, probe_rad: float = 0.0) -> float:
-        """The pointing offset to add now: a sine while uncertain, in the own slot; else 0.
+        """The pointing offset to add at ``t_s``: a sine while uncertain, in the own slot
+        after ``settle_s``; else 0.
 
         ``probe_rad``: the amplitude to keep even once converged (the pointing
         controller probes with it when RSSI is all it has to find the neighbour by).
         """
         amplitude = probe_rad if self.converged else self.dither_amplitude
-        if amplitude == 0.0 or not self.in_slot(t_s):
+        # none before the plates have settled: no sample is taken then
+        if amplitude == 0.0 or not self.in_slot(t_s) or t_s < self.settle_s:
             return 0.0
         return amplitude * math.sin(2.0 * math.pi * t_s / self.dither_period_s)
 
@@ -172,6 +188,8 @@ class RssiLearner:
 
         True when the model changed.
         """
+        if self.trace is not None:
+            self.trace.append((t_s, sample, remote_rssi_dbm, self.peer_shift_rad))
         if not self.in_slot(t_s) or t_s < self.settle_s:
             return False
         readings = [sample] if remote_rssi_dbm is None else [
@@ -179,7 +197,9 @@ class RssiLearner:
         for reading in readings:
             if len(self.samples) == self.samples.maxlen:
                 self._leaving.append(self.samples[0])
+                self._leaving_t.append(self._times[0])
             self.samples.append(reading)
+            self._times.append(t_s)
         self._ticks += 1
         self._since_fit += 1
         if self._ticks < self.min_ticks or self._since_fit < self.refit_every:
@@ -189,8 +209,11 @@ class RssiLearner:
         return self.fit()
 
     def _residual(self, p, z, base, offset):
-        pattern = self.datasheet.pattern
-        return z - base - pattern.gain_dbi(offset + p[2], p[0], p[0] - p[1])
+        ds = self.datasheet
+        # the neighbour's peak is taken as far below its datasheet as ours is: a link's
+        # readings see only the sum of both ends' peaks (PEAK_SPLIT)
+        return z - base - (p[0] - ds.gain_max_dbi) - ds.pattern.gain_dbi(offset + p[2], p[0],
+                                                                        p[0] - p[1])
 
     def _marginalise(self, t_s: float) -> None:
         """Fade the prior to ``t_s``, then fold in the samples that left the window, each
@@ -199,11 +222,13 @@ class RssiLearner:
             fade = math.exp(-(t_s - self._prior_t) / self.memory_s)
             self.prior_info *= fade
             self.prior_lin *= fade
+            self.prior_meat *= fade
         self._prior_t = t_s
         if not self._leaving:
             return
         z, base, offset = self._arrays(self._leaving)
-        self._leaving = []
+        times = np.array(self._leaving_t)
+        self._leaving, self._leaving_t = [], []
         p = self.params
         jac = np.empty((len(z), 3))
         for i, h in enumerate((1e-4, 1e-4, 1e-5)):
@@ -214,6 +239,18 @@ class RssiLearner:
         a = self._residual(p, z, base, offset) - apply(jac, p)  # r(q) ~ a + J q
         self.prior_info += gram(jac)
         self.prior_lin += project(jac, a)
+        self.prior_meat += self._block_meat(jac, self._residual(p, z, base, offset), times)
+
+    @staticmethod
+    def _block_meat(jac: np.ndarray, r: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """sum over blocks of ``BLOCK_S`` of g_b g_b^T, g_b = J_b^T r_b (a block's score)."""
+        blocks = np.floor(times / BLOCK_S)
+        meat = np.zeros((jac.shape[1], jac.shape[1]))
+        for b in np.unique(blocks):
+            rows = np.flatnonzero(blocks == b)
+            g = project(jac[rows], r[rows])
+            meat += g[:, None] * g[None, :]  # the outer product, elementwise
+        return meat
 
     def _prior_rows(self):
         """The prior on the pattern's shape (depth, shift) as two residual rows on p[1:]:
@@ -238,8 +275,76 @@ class RssiLearner:
         dz = np.array([x.dz_m for x in s])
         d = np.sqrt(((peer - own) ** 2).sum(axis=1) + dz * dz)
         los = np.arctan2(peer[:, 1] - own[:, 1], peer[:, 0] - own[:, 0])
-        base = self.datasheet.free_space_db(d) + self.datasheet.peer_gain_dbi
+        base = self.datasheet.free_space_db(d) + self.datasheet.peer_gain_dbi \
+            - self._peer_loss(s, los)
         return z, base, los - theta
+
+    def _sd(self, jac: np.ndarray, fun: np.ndarray, n: int, rms: float
+            ) -> tuple[np.ndarray, float]:
+        """The sd of G_max, G_min and the shift at the solution, and the shift's Gauss-Newton
+        sd alone. The first is the larger of the Gauss-Newton one (white residuals of the
+        window's rms) and a block sandwich, which holds for residuals correlated within
+        ``BLOCK_S`` of consecutive samples: the window's blocks by `_block_shifts`, the
+        marginalised ones as H^-1 (sum_b g_b g_b^T) H^-1 with g_b = J_b^T r_b their scores
+        when they left (G_max projected out, as the prior's rows have it), and the depth
+        prior's row as white."""
+        try:
+            info_all = gram(jac)  # the prior's rows add its information
+            h_inv = smallmat.spd_inverse(info_all)
+        except np.linalg.LinAlgError:
+            return np.full(3, math.inf), math.inf
+        meat = np.zeros((3, 3))
+        meat[1, 1] += rms**2 * jac[n, 1] ** 2  # the datasheet depth's row
+        info = self.prior_info
+        if n + 1 < len(jac) and info[0, 0] > 0.0:
+            # the prior's rows hold the shape part of the marginalised samples (G_max
+            # projected out, as in `_prior_rows`): their scores the same way
+            proj = np.hstack([-info[1:, :1] / info[0, 0], np.eye(2)])
+            meat[1:, 1:] += smallmat.matmul(smallmat.matmul(proj, self.prior_meat), proj.T)
+        white = float(math.sqrt(max(h_inv[2, 2], 0.0)) * rms)
+        window = self._block_shifts(jac[:n], fun[:n], np.array(self._times), info_all)
+        if not np.isfinite(window).all():  # one block holds all there is of a parameter
+            return np.full(3, math.inf), white
+        sd = np.zeros(3)
+        for cov in (h_inv * rms**2,
+                    smallmat.matmul(smallmat.matmul(h_inv, meat), h_inv) + window):
+            # G_min = G_max - depth: its variance from the pair's covariance
+            var_min = cov[0, 0] + cov[1, 1] - 2.0 * cov[0, 1]
+            sd = np.maximum(sd, np.sqrt(np.maximum([cov[0, 0], var_min, cov[2, 2]], 0.0)))
+        return sd, white
+
+    @staticmethod
+    def _block_shifts(jac: np.ndarray, r: np.ndarray, times: np.ndarray,
+                      info: np.ndarray) -> np.ndarray:
+        """sum over the window's blocks of d_b d_b^T, d_b = (H - J_b^T J_b)^-1 J_b^T r_b: how
+        far the estimate moves when block b is left out (to first order), the block
+        sandwich with each block's leverage taken out (CR3; with few blocks the plain
+        sandwich, on residuals the fit has already bent towards, misses most of it)."""
+        blocks = np.floor(times / BLOCK_S)
+        out = np.zeros((3, 3))
+        for b in np.unique(blocks):
+            rows = np.flatnonzero(blocks == b)
+            try:
+                d = smallmat.cho_solve(smallmat.cholesky(info - gram(jac[rows])),
+                                       project(jac[rows], r[rows]))
+            except np.linalg.LinAlgError:  # the block holds all there is of a parameter
+                return np.full((3, 3), math.inf)
+            out += d[:, None] * d[None, :]
+        return out
+
+    def _peer_loss(self, s, los: np.ndarray) -> np.ndarray:
+        """The neighbour's gain below its peak at each sample (the datasheet's pattern): at
+        the heading it shared then, against its optimum by the shift it shares now."""
+        ds = self.datasheet
+        heading = np.array([np.nan if x.peer_antenna_rad is None else x.peer_antenna_rad
+                            for x in s])
+        known = ~np.isnan(heading)
+        loss = np.zeros(len(heading))
+        if known.any():
+            err = los[known] + math.pi + self.peer_shift_rad - heading[known]
+            loss[known] = ds.peer_gain_dbi - ds.pattern.gain_dbi(err, ds.peer_gain_dbi,
+                                                                 ds.gain_min_dbi)
+        return loss
 
     def fit(self) -> bool:
         z, base, offset = self._arrays()
@@ -262,23 +367,21 @@ class RssiLearner:
         self.fits += 1
         dof = max(len(z) - 3, 1)
         rms = float(math.sqrt(np.sum(sol.fun[:len(z)] ** 2) / dof))
-        jtj = gram(sol.jac)  # the prior's rows add its information
-        try:
-            cov = smallmat.spd_inverse(jtj) * rms**2
-            # G_min = G_max - depth: its variance from the pair's covariance
-            var_min = cov[0, 0] + cov[1, 1] - 2.0 * cov[0, 1]
-            sd = np.sqrt(np.maximum([cov[0, 0], var_min, cov[2, 2]], 0.0))
-        except np.linalg.LinAlgError:
-            sd = np.full(3, math.inf)
-        converged = bool(sol.success and sd[2] < self.shift_sd_target
+        sd, white = self._sd(sol.jac, sol.fun, len(z), rms)
+        x = sol.x
+        at_bound = bool(min(x[1] - lower[1], upper[1] - x[1]) < BOUND_TOL
+                        or min(x[2] - lower[2], upper[2] - x[2]) < BOUND_TOL)
+        converged = bool(sol.success and not at_bound and sd[2] < self.shift_sd_target
                          and sd[0] < self.gain_sd_target)
         self.diagnostics = Diagnostics(len(z), rms, float(sd[0]), float(sd[1]), float(sd[2]),
-                                       converged, self.fits, int(sol.status))
+                                       converged, self.fits, int(sol.status), at_bound,
+                                       white)
         if not sol.success:
             return False
         self.params = sol.x
         # the fit saw a steady transmitter; in use the neighbour's own pointing varies
         # by a few dB that the model cannot know: widen the noise by that much
         self.model = ds.learned(float(sol.x[0]), float(sol.x[0] - sol.x[1]), float(sol.x[2]),
-                                math.hypot(rms, PEER_POINTING_DB))
+                                math.hypot(rms, PEER_POINTING_DB),
+                                ds.peer_gain_dbi + float(sol.x[0]) - ds.gain_max_dbi)
         return True

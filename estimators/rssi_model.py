@@ -53,9 +53,11 @@ class RssiModel:
                    math.hypot(r.noise_sigma_db, model_error_db))
 
     def learned(self, gain_max_dbi: float, gain_min_dbi: float, shift_rad: float,
-                sigma_db: float) -> RssiModel:
+                sigma_db: float, peer_gain_dbi: float | None = None) -> RssiModel:
+        peer = self.peer_gain_dbi if peer_gain_dbi is None else peer_gain_dbi
         return replace(self, gain_max_dbi=gain_max_dbi, gain_min_dbi=gain_min_dbi,
-                       shift_rad=shift_rad, sigma_db=sigma_db, source="learned")
+                       shift_rad=shift_rad, sigma_db=sigma_db, peer_gain_dbi=peer,
+                       source="learned")
 
     def free_space_db(self, distance_m) -> np.ndarray:
         return free_space_dbm(self.tx_power_dbm, self.frequency_hz, distance_m)

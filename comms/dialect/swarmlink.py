@@ -6784,22 +6784,22 @@ class MAVLink_swarm_learned_model_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_SWARM_LEARNED_MODEL
     msgname = "SWARM_LEARNED_MODEL"
-    fieldnames = ["time_usec", "gain_max_dbi", "gain_min_dbi", "shift_deg", "peer_sysid", "converged"]
-    ordered_fieldnames = ["time_usec", "gain_max_dbi", "gain_min_dbi", "shift_deg", "peer_sysid", "converged"]
-    fieldtypes = ["uint64_t", "float", "float", "float", "uint8_t", "uint8_t"]
+    fieldnames = ["time_usec", "gain_max_dbi", "gain_min_dbi", "shift_deg", "peer_sysid", "converged", "shift_sd_deg", "at_bound"]
+    ordered_fieldnames = ["time_usec", "gain_max_dbi", "gain_min_dbi", "shift_deg", "peer_sysid", "converged", "shift_sd_deg", "at_bound"]
+    fieldtypes = ["uint64_t", "float", "float", "float", "uint8_t", "uint8_t", "float", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
-    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "gain_max_dbi": "dBi", "gain_min_dbi": "dBi", "shift_deg": "deg"}
-    native_format = bytearray(b"<QfffBB")
-    orders = [0, 1, 2, 3, 4, 5]
-    lengths = [1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0]
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "gain_max_dbi": "dBi", "gain_min_dbi": "dBi", "shift_deg": "deg", "shift_sd_deg": "deg"}
+    native_format = bytearray(b"<QfffBBfB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 197
-    unpacker = struct.Struct("<QfffBB")
+    unpacker = struct.Struct("<QfffBBfB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_usec: int, gain_max_dbi: float, gain_min_dbi: float, shift_deg: float, peer_sysid: int, converged: int):
+    def __init__(self, time_usec: int, gain_max_dbi: float, gain_min_dbi: float, shift_deg: float, peer_sysid: int, converged: int, shift_sd_deg: float = 0, at_bound: int = 0):
         MAVLink_message.__init__(self, MAVLink_swarm_learned_model_message.id, MAVLink_swarm_learned_model_message.msgname)
         self._fieldnames = MAVLink_swarm_learned_model_message.fieldnames
         self._instance_field = MAVLink_swarm_learned_model_message.instance_field
@@ -6810,9 +6810,11 @@ class MAVLink_swarm_learned_model_message(MAVLink_message):
         self.shift_deg = shift_deg
         self.peer_sysid = peer_sysid
         self.converged = converged
+        self.shift_sd_deg = shift_sd_deg
+        self.at_bound = at_bound
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.gain_max_dbi, self.gain_min_dbi, self.shift_deg, self.peer_sysid, self.converged), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.gain_max_dbi, self.gain_min_dbi, self.shift_deg, self.peer_sysid, self.converged, self.shift_sd_deg, self.at_bound), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17792,7 +17794,7 @@ class MAVLink(object):
         """
         self.send(self.swarm_intention_encode(time_usec, speed_mean_mps, speed_var, curvature_mean_per_m, curvature_var, mean_hold_s, segments, target_sysid), force_mavlink1=force_mavlink1)
 
-    def swarm_learned_model_encode(self, time_usec: int, gain_max_dbi: float, gain_min_dbi: float, shift_deg: float, peer_sysid: int, converged: int) -> MAVLink_swarm_learned_model_message:
+    def swarm_learned_model_encode(self, time_usec: int, gain_max_dbi: float, gain_min_dbi: float, shift_deg: float, peer_sysid: int, converged: int, shift_sd_deg: float = 0, at_bound: int = 0) -> MAVLink_swarm_learned_model_message:
         """
         The RSSI model a companion has learned for its antenna towards one
         neighbour (own side's environment: gains and the shift of the
@@ -17804,11 +17806,13 @@ class MAVLink(object):
         shift_deg                 : Learned shift of the optimum, clockwise like the scenario's environment.shift_deg. [deg] (type:float)
         peer_sysid                : The neighbour the antenna points at. (type:uint8_t)
         converged                 : 1 once the fit has converged. (type:uint8_t)
+        shift_sd_deg              : The shift's standard deviation (the larger of the Gauss-Newton and the block-sandwich estimates). [deg] (type:float)
+        at_bound                  : 1 if the shift or the pattern's depth sits on the fit's box (never converged then). (type:uint8_t)
 
         """
-        return MAVLink_swarm_learned_model_message(time_usec, gain_max_dbi, gain_min_dbi, shift_deg, peer_sysid, converged)
+        return MAVLink_swarm_learned_model_message(time_usec, gain_max_dbi, gain_min_dbi, shift_deg, peer_sysid, converged, shift_sd_deg, at_bound)
 
-    def swarm_learned_model_send(self, time_usec: int, gain_max_dbi: float, gain_min_dbi: float, shift_deg: float, peer_sysid: int, converged: int, force_mavlink1: bool = False) -> None:
+    def swarm_learned_model_send(self, time_usec: int, gain_max_dbi: float, gain_min_dbi: float, shift_deg: float, peer_sysid: int, converged: int, shift_sd_deg: float = 0, at_bound: int = 0, force_mavlink1: bool = False) -> None:
         """
         The RSSI model a companion has learned for its antenna towards one
         neighbour (own side's environment: gains and the shift of the
@@ -17820,9 +17824,11 @@ class MAVLink(object):
         shift_deg                 : Learned shift of the optimum, clockwise like the scenario's environment.shift_deg. [deg] (type:float)
         peer_sysid                : The neighbour the antenna points at. (type:uint8_t)
         converged                 : 1 once the fit has converged. (type:uint8_t)
+        shift_sd_deg              : The shift's standard deviation (the larger of the Gauss-Newton and the block-sandwich estimates). [deg] (type:float)
+        at_bound                  : 1 if the shift or the pattern's depth sits on the fit's box (never converged then). (type:uint8_t)
 
         """
-        self.send(self.swarm_learned_model_encode(time_usec, gain_max_dbi, gain_min_dbi, shift_deg, peer_sysid, converged), force_mavlink1=force_mavlink1)
+        self.send(self.swarm_learned_model_encode(time_usec, gain_max_dbi, gain_min_dbi, shift_deg, peer_sysid, converged, shift_sd_deg, at_bound), force_mavlink1=force_mavlink1)
 
     def link_remote_rssi_encode(self, time_usec: int, rssi_dbm: float, peer_sysid: int, antenna_id: int) -> MAVLink_link_remote_rssi_message:
         """

@@ -77,6 +77,9 @@
       <field type="float" name="shift_deg" units="deg">Learned shift of the optimum, clockwise like the scenario's environment.shift_deg.</field>
       <field type="uint8_t" name="peer_sysid">The neighbour the antenna points at.</field>
       <field type="uint8_t" name="converged">1 once the fit has converged.</field>
+      <extensions/>
+      <field type="float" name="shift_sd_deg" units="deg">The shift's standard deviation (the larger of the Gauss-Newton and the block-sandwich estimates).</field>
+      <field type="uint8_t" name="at_bound">1 if the shift or the pattern's depth sits on the fit's box (never converged then).</field>
     </message>
     <message id="52506" name="LINK_REMOTE_RSSI">
       <description>Remote RSSI, as a telemetry radio reports it (RADIO_STATUS.remrssi, per neighbour and in dBm): the signal strength at which a neighbour received this vehicle's transmission, returned by the neighbour's radio over the reverse link. Reported by the channel model to the transmitter, on a tick when the reverse link delivered a frame.</description>

@@ -15,7 +15,8 @@ from estimators.neighbour import ManeuverPrior
 from estimators.rssi_model import RssiModel
 
 DATASHEET = RssiModel(Pattern(8, 0.1), 20.0, 5.8e9, 13.0, -10.0, 0.0, 13.0, 1.0)
-TRUE = DATASHEET.learned(11.5, -12.0, math.radians(12.0), 1.0)
+# the environment costs both ends the same peak gain (a link sees only the sum: rssi_learning)
+TRUE = DATASHEET.learned(11.5, -12.0, math.radians(12.0), 1.0, peer_gain_dbi=11.5)
 RATE = math.radians(90.0)
 STILL = ManeuverPrior(0.0, 0.0, 0.0, 0.0, math.inf)
 ST = ManeuverPrior(10.0, 15.0, 0.0, 1e-4, 20.0)
@@ -112,6 +113,7 @@ def test_learning_recovers_the_true_parameters_from_dithered_samples():
     learner = RssiLearner(DATASHEET, 0.1)
     rng = np.random.default_rng(2)
     own, peer = np.array([0.0, 0.0]), np.array([250.0, 80.0])
+    quiet = []  # the dither's offset at the ticks the learner had converged
     for k in range(300):
         t = k * 0.1
         peer_k = peer + np.array([0.0, 12.0 * t])
@@ -119,14 +121,17 @@ def test_learning_recovers_the_true_parameters_from_dithered_samples():
         antenna = los + learner.model.shift_rad + learner.dither_rad(t)
         z = float(TRUE.predict(own, antenna, peer_k[None])[0]) + rng.normal(0.0, 1.0)
         learner.add(Sample(z, tuple(own), antenna, tuple(peer_k)), t)
+        if learner.converged:
+            quiet.append(learner.dither_rad(t + 0.05))
     d = learner.diagnostics
-    assert d is not None and d.converged
+    # converged for most of the run (the sd then creeps back to its target as the window
+    # fills with undithered samples, and the dither returns: rssi_learning)
+    assert len(quiet) > 100 and not any(quiet)
     m = learner.model
     assert math.degrees(abs(m.shift_rad - TRUE.shift_rad)) < 1.0
     assert abs(m.gain_max_dbi - 11.5) < 0.5
     assert abs(m.gain_min_dbi + 12.0) < 3.0
     assert d.residual_rms_db == pytest.approx(1.0, abs=0.2)
-    assert learner.dither_rad(12.3) == 0.0  # converged: no more dither
 
 
 def test_learning_without_excitation_does_not_claim_convergence():

@@ -102,12 +102,17 @@ def test_the_neighbours_shared_antenna_sets_its_gain(setting):
 
 
 def test_a_companion_shares_its_antenna_headings_and_in_fusion_its_learned_shifts():
+    """The rssi and fusion filters of the neighbour model our gain with our antennas'
+    headings, and the fusion one and its RSSI learner (mpcm_pi) with the shift we learned;
+    with neither (gps and gps_align) nothing is sent."""
     from comms.codec import decode
     from controllers.companion import Companion, Tick
     from controllers.companion_wire import OwnTelemetry, RadioTick
 
-    def shared(estimator: str, learned: bool = False) -> dict[str, float]:
-        scn = load_scenario("acda_pair", (f'onboard.estimator="{estimator}"',))
+    def shared(estimator: str, learned: bool = False,
+               antennas: str = "mpcm_pi") -> dict[str, float]:
+        scn = load_scenario("acda_pair", (f'onboard.estimator="{estimator}"',
+                                          f'onboard.antenna_controller="{antennas}"'))
         c = Companion(scn, 1, batched=True)
         if learned:  # as the antenna controller hands it over once its fit has converged
             app = c.app("estimator")
@@ -123,4 +128,6 @@ def test_a_companion_shares_its_antenna_headings_and_in_fusion_its_learned_shift
     assert shared("fusion") == got
     fused = shared("fusion", learned=True)
     assert list(fused) == ["ant2", "shf2"] and fused["shf2"] == pytest.approx(0.3, abs=1e-6)
-    assert shared("gps", learned=True) == {}
+    assert shared("gps", learned=True) == fused  # for the neighbour's learner
+    assert shared("gps", learned=True, antennas="gps_align") == {}
+    assert shared("rssi", antennas="gps_align") == got
