@@ -60,6 +60,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_games.py
 	$(BIN)/python benchmarks/bench_rssi_bound.py
 	$(BIN)/python benchmarks/bench_gps_denied.py
+	$(BIN)/python benchmarks/bench_learning.py
 	$(BIN)/python benchmarks/bench_lockstep.py
 	$(BIN)/python benchmarks/bench_companion.py
 	$(BIN)/python benchmarks/bench_companion.py --api-cost --instructions --duration-s 30

@@ -15,7 +15,8 @@ both controllers. Per dt prints, over the seeds and both links:
   pointing at the line of sight, from the pattern and the drawn shifts (the most
   any controller can gain over gps_align on these seeds).
 
-    python benchmarks/bench_antenna_dt.py [--seeds 6] [--dts 0.1,0.5,1.0] [--jobs 2]
+    python benchmarks/bench_antenna_dt.py [--seeds 6] [--first-seed 1] [--dts 0.1,0.5,1.0]
+        [--jobs 2]
 """
 
 from __future__ import annotations
@@ -72,11 +73,13 @@ def one(args: tuple[int, float, str]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--first-seed", type=int, default=1, help="seeds first..first+seeds-1")
     ap.add_argument("--dts", default="0.1,0.5,1.0")
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
     dts = [float(x) for x in args.dts.split(",")]
-    jobs = [(seed, dt, ctl) for dt in dts for seed in range(1, args.seeds + 1)
+    jobs = [(seed, dt, ctl) for dt in dts
+            for seed in range(args.first_seed, args.first_seed + args.seeds)
             for ctl in ("mpcm_pi", "gps_align")]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         rows = list(pool.map(one, jobs))
