@@ -211,7 +211,7 @@ class RssiLearner:
     def _residual(self, p, z, base, offset):
         ds = self.datasheet
         # the neighbour's peak is taken as far below its datasheet as ours is: a link's
-        # readings see only the sum of both ends' peaks (PEAK_SPLIT)
+        # readings see only the sum of both ends' peaks (docs/models.md 6.1, the peaks)
         return z - base - (p[0] - ds.gain_max_dbi) - ds.pattern.gain_dbi(offset + p[2], p[0],
                                                                         p[0] - p[1])
 
