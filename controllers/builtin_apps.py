@@ -76,12 +76,9 @@ class Estimator:
         self.estimators = OnboardEstimators(plan, ctx.sysid, compiled=ctx.batched)
         self.code = ESTIMATOR_CODES[mode]
         # what the neighbours model our gain with: their rssi and fusion filters and their
-        # RSSI learners (mpcm_pi) our antennas' headings; their learners and fusion
-        # filters the shift we learned (an rssi-mode fit is in the frame of our RSSI-only
-        # estimates, which their readings already are)
+        # RSSI learners (mpcm_pi) our antennas' headings and the shifts we learned
         self.share_antenna = mode in ("rssi", "fusion") \
             or ctx.plan.onboard.antenna_controller == "mpcm_pi"
-        self.share_shift = mode != "rssi"
         self._models: dict[int, object] = {}  # the model each peer's filter has now
         self._shift_sent: dict[int, object] = {}  # the model whose shift each peer last got
 
@@ -120,7 +117,7 @@ class Estimator:
         """What the neighbours' filters (`estimators.neighbour_particles`) and learners
         (`controllers.antenna`) model our gain with: each antenna's world heading every
         tick, and the shift learned for it, once learned, when it changes and once a
-        second (``share_antenna``, ``share_shift``)."""
+        second (``share_antenna``)."""
         est = self.estimators
         if not self.share_antenna:
             return []
@@ -131,7 +128,7 @@ class Estimator:
             air.append(mav.MAVLink_named_value_float_message(
                 ms, (ANTENNA_NAME % peer).encode(), heading))
             model = self._models.get(peer)
-            if self.share_shift and model is not None and model.source == "learned" \
+            if model is not None and model.source == "learned" \
                     and (second or self._shift_sent.get(peer) is not model):
                 self._shift_sent[peer] = model
                 air.append(mav.MAVLink_named_value_float_message(

@@ -279,8 +279,11 @@ class OnboardEstimators:
                    named: Mapping[str, tuple[float, float]] | None = None) -> None:
         """This tick's readings (own and the neighbour's of us), with the own geometry of
         now and what the neighbour shared of its antenna, for the track's next step."""
-        shift = self._shared(named, SHIFT_NAME)
-        if shift is not None:  # sent when it changes and once a second: kept until then
+        # sent when it changes and once a second: kept until then. Not in the rssi mode: a
+        # neighbour's fit there is in the frame of its RSSI-only estimates of us, which our
+        # readings already are (its learner uses it: `controllers.antenna`)
+        shift = self._shared(named, SHIFT_NAME) if self.mode == "fusion" else None
+        if shift is not None:
             tr.peer_shift_rad = shift[0]
         peer = self._peer_antenna_at(tr, t_s, self._shared(named, ANTENNA_NAME)), \
             tr.peer_shift_rad

@@ -102,9 +102,9 @@ def test_the_neighbours_shared_antenna_sets_its_gain(setting):
 
 
 def test_a_companion_shares_its_antenna_headings_and_in_fusion_its_learned_shifts():
-    """The rssi and fusion filters of the neighbour model our gain with our antennas'
-    headings, and the fusion one and its RSSI learner (mpcm_pi) with the shift we learned;
-    with neither (gps and gps_align) nothing is sent."""
+    """The rssi and fusion filters of the neighbour and its RSSI learner (mpcm_pi) model our
+    gain with our antennas' headings and the shifts we learned (the rssi mode's filter
+    leaves the shift out); with neither (gps and gps_align) nothing is sent."""
     from comms.codec import decode
     from controllers.companion import Companion, Tick
     from controllers.companion_wire import OwnTelemetry, RadioTick
@@ -124,7 +124,7 @@ def test_a_companion_shares_its_antenna_headings_and_in_fusion_its_learned_shift
 
     got = shared("rssi")
     assert list(got) == ["ant2"] and got["ant2"] == pytest.approx(0.75, abs=1e-6)
-    assert shared("rssi", learned=True) == got  # an RSSI-only fit is not news to the peer
+    assert shared("rssi", learned=True) == shared("fusion", learned=True)
     assert shared("fusion") == got
     fused = shared("fusion", learned=True)
     assert list(fused) == ["ant2", "shf2"] and fused["shf2"] == pytest.approx(0.3, abs=1e-6)
