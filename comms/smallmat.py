@@ -269,3 +269,24 @@ def sym3_inverse_quadratic(upper, vec) -> np.ndarray:
         out = quad / det
     out[det == 0.0] = math.inf
     return out
+
+
+def sym3_solve(upper, vec) -> np.ndarray:
+    """C^-1 e for a stack of symmetric positive definite 3 x 3 matrices C, each given by
+    its upper triangle (c00, c01, c02, c11, c12, c22), shape (B, 6), and vectors e,
+    (B, 3): adj(C) e / det C, elementwise over the stack (as `sym3_inverse_quadratic`).
+    inf in the rows whose C is not positive definite (a leading minor <= 0)."""
+    c = np.asarray(upper, dtype=float)
+    e = np.asarray(vec, dtype=float)
+    a, b, cc, d, f, g = (c[:, k] for k in range(6))  # [[a b cc] [b d f] [cc f g]]
+    x, y, z = e[:, 0], e[:, 1], e[:, 2]
+    adj00, adj01, adj02 = d * g - f * f, cc * f - b * g, b * f - cc * d
+    adj11, adj12, adj22 = a * g - cc * cc, b * cc - a * f, a * d - b * b
+    det = a * adj00 + b * adj01 + cc * adj02
+    out = np.stack([x * adj00 + y * adj01 + z * adj02, x * adj01 + y * adj11 + z * adj12,
+                    x * adj02 + y * adj12 + z * adj22], axis=1)
+    definite = (a > 0.0) & (adj22 > 0.0) & (det > 0.0)  # Sylvester's criterion
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = out / det[:, None]
+    out[~definite] = math.inf
+    return out

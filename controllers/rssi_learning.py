@@ -242,15 +242,22 @@ class RssiLearner:
         self.prior_meat += self._block_meat(jac, self._residual(p, z, base, offset), times)
 
     @staticmethod
-    def _block_meat(jac: np.ndarray, r: np.ndarray, times: np.ndarray) -> np.ndarray:
-        """sum over blocks of ``BLOCK_S`` of g_b g_b^T, g_b = J_b^T r_b (a block's score)."""
+    def _blocks(jac: np.ndarray, r: np.ndarray, times: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Per block of ``BLOCK_S`` (the samples are in time order, so a block's rows are
+        consecutive): J_b^T J_b as its upper triangle (B, 6), and the score J_b^T r_b (B, 3)."""
         blocks = np.floor(times / BLOCK_S)
-        meat = np.zeros((jac.shape[1], jac.shape[1]))
-        for b in np.unique(blocks):
-            rows = np.flatnonzero(blocks == b)
-            g = project(jac[rows], r[rows])
-            meat += g[:, None] * g[None, :]  # the outer product, elementwise
-        return meat
+        starts = np.flatnonzero(np.concatenate([[True], blocks[1:] != blocks[:-1]]))
+        upper = np.stack([np.add.reduceat(jac[:, i] * jac[:, j], starts)
+                          for i in range(3) for j in range(i, 3)], axis=1)
+        score = np.stack([np.add.reduceat(jac[:, i] * r, starts) for i in range(3)], axis=1)
+        return upper, score
+
+    @classmethod
+    def _block_meat(cls, jac: np.ndarray, r: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """sum over blocks of ``BLOCK_S`` of g_b g_b^T, g_b = J_b^T r_b (a block's score)."""
+        _, g = cls._blocks(jac, r, times)
+        return np.sum(g[:, :, None] * g[:, None, :], axis=0)  # outer products, elementwise
 
     def _prior_rows(self):
         """The prior on the pattern's shape (depth, shift) as two residual rows on p[1:]:
@@ -313,24 +320,20 @@ class RssiLearner:
             sd = np.maximum(sd, np.sqrt(np.maximum([cov[0, 0], var_min, cov[2, 2]], 0.0)))
         return sd, white
 
-    @staticmethod
-    def _block_shifts(jac: np.ndarray, r: np.ndarray, times: np.ndarray,
+    @classmethod
+    def _block_shifts(cls, jac: np.ndarray, r: np.ndarray, times: np.ndarray,
                       info: np.ndarray) -> np.ndarray:
         """sum over the window's blocks of d_b d_b^T, d_b = (H - J_b^T J_b)^-1 J_b^T r_b: how
         far the estimate moves when block b is left out (to first order), the block
         sandwich with each block's leverage taken out (CR3; with few blocks the plain
-        sandwich, on residuals the fit has already bent towards, misses most of it)."""
-        blocks = np.floor(times / BLOCK_S)
-        out = np.zeros((3, 3))
-        for b in np.unique(blocks):
-            rows = np.flatnonzero(blocks == b)
-            try:
-                d = smallmat.cho_solve(smallmat.cholesky(info - gram(jac[rows])),
-                                       project(jac[rows], r[rows]))
-            except np.linalg.LinAlgError:  # the block holds all there is of a parameter
-                return np.full((3, 3), math.inf)
-            out += d[:, None] * d[None, :]
-        return out
+        sandwich, on residuals the fit has already bent towards, misses most of it). inf
+        where a block holds all there is of a parameter."""
+        upper, g = cls._blocks(jac, r, times)
+        rest = np.array([info[i, j] for i in range(3) for j in range(i, 3)])[None, :] - upper
+        d = smallmat.sym3_solve(rest, g)
+        if not np.isfinite(d).all():
+            return np.full((3, 3), math.inf)
+        return np.sum(d[:, :, None] * d[:, None, :], axis=0)
 
     def _peer_loss(self, s, los: np.ndarray) -> np.ndarray:
         """The neighbour's gain below its peak at each sample (the datasheet's pattern): at

@@ -86,6 +86,22 @@ def test_the_closed_form_nees_equals_a_solve_and_a_singular_covariance_is_inf():
     assert out[-1] == math.inf
 
 
+def test_the_closed_form_solve_equals_a_solve_and_an_indefinite_matrix_is_inf():
+    rng = np.random.default_rng(10)
+    covs, vecs = [], []
+    for _ in range(50):
+        c = spd(rng, 3)
+        covs.append([c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2]])
+        vecs.append(rng.normal(size=3))
+    covs += [[1.0, 0.0, 0.0, -1.0, 0.0, 1.0], [1.0, 2.0, 0.0, 1.0, 0.0, 1.0]]  # indefinite
+    vecs += [np.ones(3), np.ones(3)]
+    out = smallmat.sym3_solve(covs, vecs)
+    for u, e, got in zip(covs[:-2], vecs[:-2], out[:-2], strict=True):
+        c = np.array([[u[0], u[1], u[2]], [u[1], u[3], u[4]], [u[2], u[4], u[5]]])
+        np.testing.assert_allclose(got, np.linalg.solve(c, e), rtol=1e-9, atol=1e-12)
+    assert np.isinf(out[-2:]).all()
+
+
 def test_eigvals_match_lapack_on_general_and_graph_matrices():
     rng = np.random.default_rng(5)
     for n in range(1, 13):
