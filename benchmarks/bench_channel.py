@@ -6,10 +6,13 @@ delivery probability of every link, from the link geometry arrays) against a
 per-link Python loop of the same formulas from the same inputs, measured in
 the same run, checks that both agree, and prints the speed-up. It also
 prints the time to assemble the geometry arrays from per-vehicle truth
-(``assembly_ms``: node overhead, proportional to the number of antennas).
-Results also go to ``benchmarks/results/bench_channel.json``.
+(``assembly_ms``: node overhead, proportional to the number of antennas) and a whole
+`Channel.step` (``step_ms``: geometry, evaluation and every frame's delivery draw, three
+frames per UAV a tick). ``--topology ring`` gives each UAV two neighbours (2 N links)
+instead of all N - 1.
+Results also go to ``benchmarks/results/bench_channel[_ring].json``.
 
-    python benchmarks/bench_channel.py [--sizes 8,32,64,128] [--repeat 20]
+    python benchmarks/bench_channel.py [--sizes 8,32,64,128] [--repeat 20] [--topology all]
 """
 
 from __future__ import annotations
@@ -30,18 +33,23 @@ from comms.channel import Channel, VehicleTruth  # noqa: E402
 from comms.scenario import parse_scenario  # noqa: E402
 
 
-def scenario(n: int, rng: np.random.Generator):
+def scenario(n: int, rng: np.random.Generator, topology: str = "all"):
     vehicles = []
+    ring = [(i, i % n + 1) for i in range(1, n + 1)]
     for i in range(n):
         sysid = i + 1
+        peers = [p for p in range(1, n + 1) if p != sysid] if topology == "all" else \
+            sorted({b for a, b in ring if a == sysid} | {a for a, b in ring if b == sysid})
         vehicles.append({
             "sysid": sysid,
             "start": {"x_m": float(rng.uniform(0, 2000)), "y_m": float(rng.uniform(0, 2000))},
-            "antennas": [{"peer": p, "yaw_deg": 0.0} for p in range(1, n + 1) if p != sysid],
+            "antennas": [{"peer": p, "yaw_deg": 0.0} for p in peers],
             "environment": {"gain_max_dbi": 12.0, "gain_min_dbi": -11.0,
                             "shift_deg": float(rng.uniform(-20, 20))},
         })
-    return parse_scenario({"run": {"name": f"ch{n}"}, "vehicle": vehicles}, "<bench>")
+    radio = {} if topology == "all" else {"topology": [list(p) for p in ring]}
+    return parse_scenario({"run": {"name": f"ch{n}"}, "radio": radio, "vehicle": vehicles},
+                          "<bench>")
 
 
 def truths(scn, rng) -> dict[int, VehicleTruth]:
@@ -103,13 +111,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="8,32,64,128")
     parser.add_argument("--repeat", type=int, default=20)
+    parser.add_argument("--topology", choices=("all", "ring"), default="all")
     args = parser.parse_args()
     rows = []
     print(f"{'N':>4} {'links':>6} {'vector_ms':>10} {'loop_ms':>9} {'speed-up':>9} "
-          f"{'max_diff_db':>11} {'assembly_ms':>11} {'end_to_end':>10}")
+          f"{'max_diff_db':>11} {'assembly_ms':>11} {'end_to_end':>10} {'step_ms':>8}")
     for n in (int(s) for s in args.sizes.split(",")):
         rng = np.random.default_rng(n)
-        scn = scenario(n, rng)
+        scn = scenario(n, rng, args.topology)
         ch = Channel(scn)
         tr = truths(scn, rng)
 
@@ -129,17 +138,21 @@ def main() -> int:
         t_vec = best_of(vector, args.repeat)
         t_loop = best_of(lambda s=scn, t=tr, z=noise: loop_channel(s, t, z),
                          max(3, args.repeat // 5))
+        frames = {s: 3 for s in scn.sysids}
+        t_step = best_of(lambda ch=ch, tr=tr, f=frames, r=stream: ch.step(tr, f, r), args.repeat)
         row = {"vehicles": n, "links": ch.n, "vector_ms": 1e3 * t_vec, "loop_ms": 1e3 * t_loop,
                "speedup": t_loop / t_vec, "max_abs_diff_db": diff,
-               "assembly_ms": 1e3 * t_geo, "end_to_end_speedup": t_loop / (t_vec + t_geo)}
+               "assembly_ms": 1e3 * t_geo, "end_to_end_speedup": t_loop / (t_vec + t_geo),
+               "step_ms": 1e3 * t_step, "topology": args.topology}
         rows.append(row)
         print(f"{n:>4} {ch.n:>6} {row['vector_ms']:>10.3f} {row['loop_ms']:>9.2f} "
               f"{row['speedup']:>9.1f} {diff:>11.1e} {row['assembly_ms']:>11.3f} "
-              f"{row['end_to_end_speedup']:>10.1f}")
+              f"{row['end_to_end_speedup']:>10.1f} {row['step_ms']:>8.3f}")
     out = ROOT / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_channel.json").write_text(json.dumps(rows, indent=2) + "\n")
-    print(f"wrote {out / 'bench_channel.json'}")
+    name = "bench_channel.json" if args.topology == "all" else "bench_channel_ring.json"
+    (out / name).write_text(json.dumps(rows, indent=2) + "\n")
+    print(f"wrote {out / name}")
     return 0
 
 

@@ -234,14 +234,14 @@ class Channel:
         moved = self._moved(truths) if self.scn.radio.shadowing_sigma_db > 0 else None
         rssi, mean, err, p = self.evaluate(pos, heading, rng, moved)
         p = np.where(active, p, 0.0)
-        masks = []
-        delivered = np.zeros(self.n, dtype=int)
-        dropped = np.zeros(self.n, dtype=int)
-        for k in range(self.n):  # draw order: links sorted, then frames in order
-            count = frames_from.get(int(self.tx[k]), 0) if active[k] else 0
-            mask = rng.random(count) < p[k]
-            masks.append(mask)
-            delivered[k] = int(mask.sum())
-            dropped[k] = count - delivered[k]
+        # draw order: links sorted, then frames in order, as one draw of all of them (the
+        # stream's doubles come out the same one at a time or together)
+        sent = np.array([frames_from.get(s, 0) for s in self.sysids], dtype=int)[self.tx_i]
+        counts = np.where(active, sent, 0)
+        hit = rng.random(int(counts.sum())) < np.repeat(p, counts)
+        masks = np.split(hit, np.cumsum(counts)[:-1])
+        delivered = np.bincount(np.repeat(np.arange(self.n), counts), weights=hit,
+                                minlength=self.n).astype(int)
+        dropped = counts - delivered
         table = LinkTable(self.tx, self.rx, active, rssi, mean, err, p, delivered, dropped)
         return table, masks
