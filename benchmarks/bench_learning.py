@@ -64,7 +64,8 @@ def one(args: tuple[str, int, float]) -> dict:
         replayed = {v: math.degrees(replay(scn, rec, own, peer, v, seed).params[2] - shift)
                     for v in VARIANTS}
         antennas[key] = {"shift_err_deg": -got["shift_deg"] - math.degrees(shift),
-                         "sd_deg": got["shift_sd_deg"], "gmax_err_db": got["gain_max_dbi"] - gmax,
+                         "sd_deg": math.inf if got["shift_sd_deg"] is None
+                         else got["shift_sd_deg"], "gmax_err_db": got["gain_max_dbi"] - gmax,
                          "gmin_err_db": got["gain_min_dbi"] - gmin,
                          "at_bound": got["at_bound"], "converged": got["converged"],
                          "replayed": replayed}

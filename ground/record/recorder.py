@@ -210,7 +210,8 @@ class Recorder:
             elif msgid == mav.MAVLINK_MSG_ID_SWARM_LEARNED_MODEL:  # the antenna's, per peer
                 self.learning[(sysid, msg.peer_sysid)] = {
                     "gain_max_dbi": msg.gain_max_dbi, "gain_min_dbi": msg.gain_min_dbi,
-                    "shift_deg": msg.shift_deg, "shift_sd_deg": msg.shift_sd_deg,
+                    "shift_deg": msg.shift_deg,  # the sd null while not finite (no fit yet)
+                    "shift_sd_deg": msg.shift_sd_deg if math.isfinite(msg.shift_sd_deg) else None,
                     "at_bound": bool(msg.at_bound), "converged": bool(msg.converged)}
             elif msgid == mav.MAVLINK_MSG_ID_SWARM_GAME:
                 if self.game is not None:

@@ -34,7 +34,7 @@ def test_every_antenna_learns_its_shift_and_points_within_the_band():
         gmax, _, shift = true_side(scn, int(key.split("/")[0]))
         err = -got["shift_deg"] - math.degrees(shift)  # the metric's shift is clockwise
         errors.append(abs(err))
-        covered += abs(err) <= 1.96 * got["shift_sd_deg"]
+        covered += got["shift_sd_deg"] is not None and abs(err) <= 1.96 * got["shift_sd_deg"]
         assert not got["at_bound"] and abs(got["gain_max_dbi"] - gmax) < 1.0, (key, got)
     assert max(errors) < 5.0 and sum(e <= 3.0 for e in errors) >= 0.9 * len(errors), errors
     assert covered >= 0.9 * len(errors), covered

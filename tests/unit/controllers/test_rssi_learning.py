@@ -101,10 +101,11 @@ def test_the_block_sandwich_covers_correlated_residuals():
     ticks' residuals, which the Gauss-Newton sd does not know. Over 20 seeds at 1 dB the
     95 % interval of the reported sd (the larger of the Gauss-Newton and the leverage-
     corrected block sandwich) holds the truth on 16 (measured; the Gauss-Newton sd alone:
-    11; a plain sandwich, without the leverage, 13), and at 2 dB the reported sd is 2.1x the Gauss-Newton one
-    (median over 10 seeds); with white residuals 1.13x (the sandwich's price: it slows
-    the convergence a little). Tolerances: at least 15 of 20 against at most 13 for the
-    Gauss-Newton sd, a median ratio above 1.6 at 2 dB and below 1.3 when white."""
+    11; a plain sandwich, without the leverage, 13), and at 2 dB the reported sd is 2.1x
+    the Gauss-Newton one (median over 10 seeds); with white residuals 1.13x (the
+    sandwich's price: it slows the convergence a little). Tolerances: at least 15 of 20
+    against at most 13 for the Gauss-Newton sd, a median ratio above 1.6 at 2 dB and
+    below 1.3 when white."""
     covered = white = 0
     for seed in range(20):
         d = _learn(100 + seed, True, block_level_sd_db=1.0, seconds=30.0)
