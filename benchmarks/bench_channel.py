@@ -8,8 +8,10 @@ the same run, checks that both agree, and prints the speed-up. It also
 prints the time to assemble the geometry arrays from per-vehicle truth
 (``assembly_ms``: node overhead, proportional to the number of antennas) and a whole
 `Channel.step` (``step_ms``: geometry, evaluation and every frame's delivery draw, three
-frames per UAV a tick). ``--topology ring`` gives each UAV two neighbours (2 N links)
-instead of all N - 1.
+frames per UAV a tick) and the channel node's framing of what each receiver gets
+(``deliver_ms``, `comms.channel_wire.deliveries`: a LINK_RSSI per active link, the
+delivered frames, the LINK_REMOTE_RSSI). ``--topology ring`` gives each UAV two
+neighbours (2 N links) instead of all N - 1.
 Results also go to ``benchmarks/results/bench_channel[_ring].json``.
 
     python benchmarks/bench_channel.py [--sizes 8,32,64,128] [--repeat 20] [--topology all]
@@ -30,6 +32,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from comms.channel import Channel, VehicleTruth  # noqa: E402
+from comms.channel_wire import deliveries  # noqa: E402
+from comms.codec import Encoder  # noqa: E402
+from comms.dialect import swarmlink as mav  # noqa: E402
 from comms.scenario import parse_scenario  # noqa: E402
 
 
@@ -115,7 +120,8 @@ def main() -> int:
     args = parser.parse_args()
     rows = []
     print(f"{'N':>4} {'links':>6} {'vector_ms':>10} {'loop_ms':>9} {'speed-up':>9} "
-          f"{'max_diff_db':>11} {'assembly_ms':>11} {'end_to_end':>10} {'step_ms':>8}")
+          f"{'max_diff_db':>11} {'assembly_ms':>11} {'end_to_end':>10} {'step_ms':>8} "
+          f"{'deliver_ms':>10}")
     for n in (int(s) for s in args.sizes.split(",")):
         rng = np.random.default_rng(n)
         scn = scenario(n, rng, args.topology)
@@ -140,14 +146,22 @@ def main() -> int:
                          max(3, args.repeat // 5))
         frames = {s: 3 for s in scn.sysids}
         t_step = best_of(lambda ch=ch, tr=tr, f=frames, r=stream: ch.step(tr, f, r), args.repeat)
+        table, masks = ch.step(tr, frames, stream)
+        sent = {s: [bytes(60)] * 3 for s in scn.sysids}  # what a radio forwards, unread
+        enc = Encoder(255, mav.MAV_COMP_ID_TELEMETRY_RADIO)
+        ids = {(v.sysid, m.peer): i + 1 for v in scn.vehicles for i, m in enumerate(v.antennas)}
+        args_ = (table, sent, masks, ch.rev, ids, enc, 0.0, scn.sysids)
+        t_deliver = best_of(lambda a=args_: deliveries(*a), max(3, args.repeat // 5))
         row = {"vehicles": n, "links": ch.n, "vector_ms": 1e3 * t_vec, "loop_ms": 1e3 * t_loop,
                "speedup": t_loop / t_vec, "max_abs_diff_db": diff,
                "assembly_ms": 1e3 * t_geo, "end_to_end_speedup": t_loop / (t_vec + t_geo),
-               "step_ms": 1e3 * t_step, "topology": args.topology}
+               "step_ms": 1e3 * t_step, "deliver_ms": 1e3 * t_deliver,
+               "topology": args.topology}
         rows.append(row)
         print(f"{n:>4} {ch.n:>6} {row['vector_ms']:>10.3f} {row['loop_ms']:>9.2f} "
               f"{row['speedup']:>9.1f} {diff:>11.1e} {row['assembly_ms']:>11.3f} "
-              f"{row['end_to_end_speedup']:>10.1f} {row['step_ms']:>8.3f}")
+              f"{row['end_to_end_speedup']:>10.1f} {row['step_ms']:>8.3f} "
+              f"{row['deliver_ms']:>10.2f}")
     out = ROOT / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
     name = "bench_channel.json" if args.topology == "all" else "bench_channel_ring.json"
