@@ -39,13 +39,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from comms.bus import BusConfig, ZenohBus  # noqa: E402
+from comms.bus import (  # noqa: E402
+    BusConfig,
+    ZenohBus,
+    free_port,  # noqa: E402
+)
 from comms.keys import Keys  # noqa: E402
 from comms.lockstep import ClockMessage, Mode, Phase, encode_ack  # noqa: E402
 from comms.scenario import parse_scenario  # noqa: E402
 from comms.shell import NodeShell  # noqa: E402
 from ground.live.clock import Master  # noqa: E402
-from ground.live.launcher import NODE_MODE, endpoint, free_port  # noqa: E402
+from ground.live.launcher import NODE_MODE, endpoint  # noqa: E402
 from ground.start import launch  # noqa: E402
 
 

@@ -20,7 +20,10 @@ from __future__ import annotations
 
 import json
 import logging
+import os
+import random
 import re
+import socket
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,6 +36,44 @@ log = logging.getLogger(__name__)
 
 Callback = Callable[[str, bytes, bytes | None], None]
 LivelinessCallback = Callable[[str, bool], None]
+
+
+EPHEMERAL_DEFAULT = (32768, 60999)  # Linux's ip_local_port_range, if it cannot be read
+_handed_out: set[int] = set()  # the ports free_port gave this process
+
+
+def _ephemeral_range() -> tuple[int, int]:
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            low, high = (int(x) for x in f.read().split())
+        return low, high
+    except (OSError, ValueError):
+        return EPHEMERAL_DEFAULT
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now, for a listener opened
+    next. It is drawn below the kernel's ephemeral range: a port the kernel handed out as
+    free (bind to 0) can be taken as some outgoing connection's source port before the
+    listener opens (it failed a clean-clone CI run: "Address already in use"). A port
+    given once is not given again by this process."""
+    low, _ = _ephemeral_range()
+    first = max(1024, low - 12000)
+    rng = random.Random(os.getpid() ^ int.from_bytes(os.urandom(4), "little"))
+    for _ in range(200):
+        port = rng.randrange(first, low)
+        if port in _handed_out:
+            continue
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        _handed_out.add(port)
+        return port
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:  # a crowded range
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 class BusError(CommsError):

@@ -16,7 +16,6 @@ import json
 import logging
 import queue
 import signal
-import socket
 import threading
 import time
 import uuid
@@ -24,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from comms.bus import BusConfig, ZenohBus, ZError, error_text
+from comms.bus import BusConfig, ZenohBus, ZError, error_text, free_port
 from comms.keys import RECORDER_NODE, Keys
 from comms.lockstep import Mode, decode_stamp
 from comms.scenario import Scenario
@@ -50,13 +49,6 @@ RECORDER_DRAIN_S = 120.0  # the Rerun recorder may take this long to log its que
 
 class LaunchError(GroundError):
     pass
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def endpoint(port: int) -> str:

@@ -19,13 +19,13 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from comms.bus import free_port
 from ground.cli.inputs import BadInput, comma_list
 
 LOAD_TIMEOUT_S = 120.0
@@ -141,17 +141,11 @@ def screenshot_folder(text: str) -> Path:
     return path
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def open_viewer(rrd: Path, web: bool) -> int:
     """The native viewer (or the web viewer on loopback); returns when it is closed."""
     cmd = [rerun_binary(), str(rrd)]
     if web:
-        http, grpc = _free_port(), _free_port()
+        http, grpc = free_port(), free_port()
         cmd += ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(http),
                 "--port", str(grpc)]
         print(f"web viewer: http://127.0.0.1:{http}?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A"
@@ -166,7 +160,7 @@ def screenshots(rrd: Path, last_tick: int, out_dir: Path, times: list[float],
 
     require_vulkan()
     out_dir.mkdir(parents=True, exist_ok=True)
-    port = _free_port()
+    port = free_port()
     viewer = subprocess.Popen(
         [rerun_binary(), "--headless", "--bind", "127.0.0.1", "--port", str(port),
          "--window-size", size, str(rrd.resolve())], env={**os.environ, "RERUN_ANALYTICS": "0"},

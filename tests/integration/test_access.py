@@ -14,12 +14,11 @@ import threading
 
 import pytest
 
-from comms.bus import BusConfig, ZenohBus
+from comms.bus import BusConfig, ZenohBus, free_port
 from comms.keys import AGENTS_ROOT, Keys, agent_alive, agent_assign
 from comms.scenario import load_scenario
 from ground.live.access import host_nodes, node_output_keys, router_access
 from ground.live.certs import make_certs
-from tests.integration.test_hosts import free_loopback_port
 
 pytestmark = pytest.mark.integration
 WAIT_S = 20.0  # generous: a busy machine; the waits end as soon as the message is in
@@ -51,7 +50,7 @@ def run(tmp_path):
     loopback; its router as the launcher makes it, with a loopback TCP endpoint too."""
     certs = tmp_path / "certs"
     make_certs(certs, [], ["b", "c", "d"])  # d: a valid certificate, but no agent of the run
-    tls_port, tcp_port = free_loopback_port(), free_loopback_port()
+    tls_port, tcp_port = free_port(), free_port()
     scn = load_scenario("swarm_small", (
         f'bus.listen=["tls/127.0.0.1:{tls_port}"]', f'bus.tls.ca="{certs / "ca.pem"}"',
         f'bus.tls.cert="{certs / "router.pem"}"', f'bus.tls.key="{certs / "router.key"}"',

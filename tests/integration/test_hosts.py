@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import tomli_w
 
-from comms.bus import BusConfig, ZenohBus
+from comms.bus import BusConfig, ZenohBus, free_port
 from comms.scenario import read_raw, resolve_path
 from ground.live.certs import make_certs
 from ground.start import run_inprocess
@@ -181,7 +181,7 @@ def test_an_unauthenticated_client_cannot_subscribe_over_the_tls_endpoint(tmp_pa
     good, other = tmp_path / "good", tmp_path / "other"
     make_certs(good, [], ["b"])
     make_certs(other, [], ["b"])
-    endpoint = f"tls/127.0.0.1:{free_loopback_port()}"
+    endpoint = f"tls/127.0.0.1:{free_port()}"
     router_tls = (str(good / "ca.pem"), str(good / "router.pem"), str(good / "router.key"))
     with ZenohBus(BusConfig("t", mode="router", listen=(endpoint,), tls=router_tls)):
         agent = (str(good / "ca.pem"), str(good / "b.pem"), str(good / "b.key"))
@@ -198,14 +198,6 @@ def test_an_unauthenticated_client_cannot_subscribe_over_the_tls_endpoint(tmp_pa
         stranger = (str(other / "ca.pem"), str(other / "b.pem"), str(other / "b.key"))
         with pytest.raises(zenoh.ZError):
             ZenohBus(BusConfig("t", mode="client", connect=(endpoint,), tls=stranger)).__enter__()
-
-
-def free_loopback_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def launch_with_loopback_agent(scn, name: str, port: int, tmp_path: Path):
@@ -229,7 +221,7 @@ def test_an_agent_on_loopback_can_run_the_channel_and_a_vehicle(tmp_path):
     its companion) placed on it, plain TCP on loopback; the one-host truth again."""
     from comms.scenario import load_scenario
 
-    port = free_loopback_port()
+    port = free_port()
     scn = load_scenario("swarm_small", ("run.duration_s=8", f'bus.listen=["tcp/127.0.0.1:{port}"]',
                                         "hosts.c.channel=true", 'hosts.c.sysids="1"'))
     res = launch_with_loopback_agent(scn, "c", port, tmp_path)
@@ -248,7 +240,7 @@ def test_kill_and_freeze_reach_the_nodes_on_an_agent(tmp_path, pack):
     vehicles 3 and 4 are one pod on the agent, and each is lost alone."""
     from comms.scenario import parse_scenario
 
-    port = free_loopback_port()
+    port = free_port()
     raw = read_raw(resolve_path("swarm_small"))
     raw.pop("expect", None)
     raw["run"].update(duration_s=6.0, ack_timeout_s=2.0, pack=pack)
@@ -281,7 +273,7 @@ def test_a_run_whose_agent_never_joins_leaves_its_reason(tmp_path, capsys):
     says why (metrics.json's start_failed and a start_failed event)."""
     from ground.cli import main as cli
 
-    port = free_loopback_port()
+    port = free_port()
     code = cli.main(["run", "swarm_small", "--hosts", "b=3-4", "--out", str(tmp_path / "o"),
                      "--set", f'bus.listen=["tcp/127.0.0.1:{port}"]',
                      "--set", "run.join_timeout_s=1"])
@@ -300,7 +292,7 @@ def test_an_agent_ends_cleanly_on_sigint_and_sigterm(tmp_path):
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         agent = subprocess.Popen([SWARMLINK, "agent", "--connect",
-                                  f"tcp/127.0.0.1:{free_loopback_port()}", "--name", "b",
+                                  f"tcp/127.0.0.1:{free_port()}", "--name", "b",
                                   "--logs", str(tmp_path / "logs")], stderr=subprocess.PIPE,
                                  stdout=subprocess.DEVNULL, stdin=subprocess.DEVNULL, text=True)
         try:

@@ -6,10 +6,10 @@ import threading
 
 import pytest
 
-from comms.bus import BusConfig, MemoryBus, ZenohBus, key_matches, zenoh_config
+from comms.bus import BusConfig, MemoryBus, ZenohBus, free_port, key_matches, zenoh_config
 from comms.keys import Keys
 from comms.lockstep import ClockMessage, Mode, Phase, decode_stamp, encode_stamp, expected_stamp
-from ground.live.launcher import endpoint, free_port
+from ground.live.launcher import endpoint
 
 
 @pytest.mark.parametrize("expr,key,ok", [
@@ -106,3 +106,18 @@ def test_direct_callbacks_run_on_zenohs_receive_thread(direct):
     assert seen, "no sample arrived in 10 s"
     foreign = isinstance(seen[0], threading._DummyThread)  # not started by Python
     assert foreign == direct
+
+
+def test_free_ports_are_below_the_ephemeral_range_bindable_and_never_repeated():
+    """An ephemeral port can become an outgoing connection's source before a listener
+    opens on it ("Address already in use" in a clean-clone CI run): free_port draws
+    below the kernel's range, and never the same port twice in a process."""
+    import socket
+
+    from comms.bus import _ephemeral_range
+
+    low, _ = _ephemeral_range()
+    ports = [free_port() for _ in range(50)]
+    assert len(set(ports)) == 50 and all(1024 <= p < low for p in ports)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", ports[-1]))
