@@ -250,19 +250,27 @@ def logdet_from_cholesky(low) -> float:
     return 2.0 * acc
 
 
+def _sym3_adjugate(upper):
+    """The adjugate's upper triangle (adj00, adj01, adj02, adj11, adj12, adj22), the
+    determinant and c00 of a stack of symmetric 3 x 3 matrices given by their upper
+    triangles (B, 6), elementwise."""
+    c = np.asarray(upper, dtype=float)
+    a, b, cc, d, f, g = (c[:, k] for k in range(6))  # [[a b cc] [b d f] [cc f g]]
+    adj00, adj01, adj02 = d * g - f * f, cc * f - b * g, b * f - cc * d
+    adj11, adj12, adj22 = a * g - cc * cc, b * cc - a * f, a * d - b * b
+    det = a * adj00 + b * adj01 + cc * adj02
+    return (adj00, adj01, adj02, adj11, adj12, adj22), det, a
+
+
 def sym3_inverse_quadratic(upper, vec) -> np.ndarray:
     """e^T C^-1 e for a stack of symmetric 3 x 3 matrices C, each given by its upper triangle
     (c00, c01, c02, c11, c12, c22), shape (B, 6), and vectors e, (B, 3): in closed form,
     e^T adj(C) e / det C, elementwise over the stack (numpy's elementwise operations round
     the same on every machine; a batched ``np.linalg.solve`` is LAPACK's). inf where
     det C = 0."""
-    c = np.asarray(upper, dtype=float)
+    (adj00, adj01, adj02, adj11, adj12, adj22), det, _ = _sym3_adjugate(upper)
     e = np.asarray(vec, dtype=float)
-    a, b, cc, d, f, g = (c[:, k] for k in range(6))  # [[a b cc] [b d f] [cc f g]]
     x, y, z = e[:, 0], e[:, 1], e[:, 2]
-    adj00, adj01, adj02 = d * g - f * f, cc * f - b * g, b * f - cc * d
-    adj11, adj12, adj22 = a * g - cc * cc, b * cc - a * f, a * d - b * b
-    det = a * adj00 + b * adj01 + cc * adj02
     quad = (x * x * adj00 + y * y * adj11 + z * z * adj22
             + 2.0 * (x * y * adj01 + x * z * adj02 + y * z * adj12))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -276,13 +284,9 @@ def sym3_solve(upper, vec) -> np.ndarray:
     its upper triangle (c00, c01, c02, c11, c12, c22), shape (B, 6), and vectors e,
     (B, 3): adj(C) e / det C, elementwise over the stack (as `sym3_inverse_quadratic`).
     inf in the rows whose C is not positive definite (a leading minor <= 0)."""
-    c = np.asarray(upper, dtype=float)
+    (adj00, adj01, adj02, adj11, adj12, adj22), det, a = _sym3_adjugate(upper)
     e = np.asarray(vec, dtype=float)
-    a, b, cc, d, f, g = (c[:, k] for k in range(6))  # [[a b cc] [b d f] [cc f g]]
     x, y, z = e[:, 0], e[:, 1], e[:, 2]
-    adj00, adj01, adj02 = d * g - f * f, cc * f - b * g, b * f - cc * d
-    adj11, adj12, adj22 = a * g - cc * cc, b * cc - a * f, a * d - b * b
-    det = a * adj00 + b * adj01 + cc * adj02
     out = np.stack([x * adj00 + y * adj01 + z * adj02, x * adj01 + y * adj11 + z * adj12,
                     x * adj02 + y * adj12 + z * adj22], axis=1)
     definite = (a > 0.0) & (adj22 > 0.0) & (det > 0.0)  # Sylvester's criterion
