@@ -93,6 +93,16 @@ def matvec(a, x):
 @register_jitable
 def cholesky(a):
     """The lower factor L of a symmetric positive definite A = L L^T (A's lower half is read)."""
+    low, ok = cholesky_checked(a)
+    if not ok:
+        raise np.linalg.LinAlgError("Matrix is not positive definite")
+    return low
+
+
+@register_jitable
+def cholesky_checked(a):
+    """`cholesky` that says instead of raising: (L, True), or (a partial L, False) when A is
+    not positive definite (for compiled code, which cannot catch the error)."""
     n = a.shape[0]
     low = np.zeros((n, n))
     for i in range(n):
@@ -102,11 +112,11 @@ def cholesky(a):
                 acc -= low[i, k] * low[j, k]
             if i == j:
                 if not acc > 0.0:  # also NaN
-                    raise np.linalg.LinAlgError("Matrix is not positive definite")
+                    return low, False
                 low[i, i] = math.sqrt(acc)
             else:
                 low[i, j] = acc / low[j, j]
-    return low
+    return low, True
 
 
 @register_jitable

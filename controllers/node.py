@@ -31,7 +31,7 @@ from controllers import pointing_compiled
 from controllers.companion import Companion, Tick
 from controllers.companion_wire import Neighbour, OwnTelemetry
 from controllers.variant import batched_by_default
-from estimators import neighbour_compiled, own_filter_compiled
+from estimators import least_squares, neighbour_compiled, own_filter_compiled
 
 log = logging.getLogger(__name__)
 
@@ -108,6 +108,7 @@ def warm_up() -> None:
     pointing_compiled.warm_up()
     neighbour_compiled.warm_up()
     own_filter_compiled.warm_up()
+    least_squares.warm_up()  # the RSSI learner's box step
 
 
 STUCK_AFTER_S = 1.0  # an app's step running this long (wall time) is logged, by name

@@ -209,11 +209,13 @@ class RssiLearner:
         return self.fit()
 
     def _residual(self, p, z, base, offset):
+        """The samples' residuals at ``p`` (3,), or at each row of ``p`` (k, 3) as rows."""
         ds = self.datasheet
+        g_max, depth, shift = p[..., 0:1], p[..., 1:2], p[..., 2:3]  # (1,) or (k, 1)
         # the neighbour's peak is taken as far below its datasheet as ours is: a link's
         # readings see only the sum of both ends' peaks (docs/models.md 6.1, the peaks)
-        return z - base - (p[0] - ds.gain_max_dbi) - ds.pattern.gain_dbi(offset + p[2], p[0],
-                                                                        p[0] - p[1])
+        return z - base - (g_max - ds.gain_max_dbi) - ds.pattern.gain_dbi(offset + shift, g_max,
+                                                                          g_max - depth)
 
     def _marginalise(self, t_s: float) -> None:
         """Fade the prior to ``t_s``, then fold in the samples that left the window, each
@@ -357,16 +359,17 @@ class RssiLearner:
         # the datasheet's depth as a prior, sd depth_sd_db, in the residuals' units (noise_db)
         depth_weight = self.noise_db / self.depth_sd_db
 
-        def residual(p):
-            rows = [self._residual(p, z, base, offset), [depth_weight * (p[1] - depth)]]
+        def residuals(ps):  # each row of ps (k, 3): the Jacobian's points in one call
+            rows = [self._residual(ps, z, base, offset), depth_weight * (ps[:, 1:2] - depth)]
             if prior is not None:
-                rows.append(smallmat.matvec(prior[0], p[1:]) + prior[1])
-            return np.concatenate(rows)
+                rows.append(np.stack([smallmat.matvec(prior[0], q[1:]) + prior[1] for q in ps]))
+            return np.concatenate(rows, axis=1)
 
         lower = [ds.gain_min_dbi + 1.0 - 20.0, 1.0, -SHIFT_BOUND_RAD]
         upper = [ds.gain_max_dbi, depth + 20.0, SHIFT_BOUND_RAD]
         x0 = np.clip(self.params, np.array(lower) + 1e-9, np.array(upper) - 1e-9)
-        sol = bounded_least_squares(residual, x0, lower, upper, x_scale=[1.0, 1.0, 0.1])
+        sol = bounded_least_squares(lambda p: residuals(p[None, :])[0], x0, lower, upper,
+                                    x_scale=[1.0, 1.0, 0.1], fun_many=residuals)
         self.fits += 1
         dof = max(len(z) - 3, 1)
         rms = float(math.sqrt(np.sum(sol.fun[:len(z)] ** 2) / dof))

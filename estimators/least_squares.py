@@ -38,7 +38,9 @@ import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cache
 
+import numba
 import numpy as np
 
 from comms import smallmat
@@ -65,18 +67,21 @@ class Solution:
 
 
 def gram(jac: np.ndarray) -> np.ndarray:
-    """J^T J, each entry a pairwise sum over the rows."""
+    """J^T J, each entry a pairwise sum over the rows (the products of all the pairs of
+    columns as rows of one array, each row summed as `np.sum` sums a vector)."""
     n = jac.shape[1]
+    cols = np.ascontiguousarray(jac.T)
+    i, j = np.tril_indices(n)
+    sums = np.add.reduce(cols[i] * cols[j], axis=1)
     out = np.empty((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            out[i, j] = out[j, i] = np.sum(jac[:, i] * jac[:, j])
+    out[i, j] = sums
+    out[j, i] = sums
     return out
 
 
 def project(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
     """J^T r, each entry a pairwise sum over the rows."""
-    return np.array([np.sum(jac[:, i] * r) for i in range(jac.shape[1])])
+    return np.add.reduce(np.ascontiguousarray(jac.T) * r, axis=1)
 
 
 def apply(jac: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -88,58 +93,125 @@ def apply(jac: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def jacobian(fun: Callable[[np.ndarray], np.ndarray], p: np.ndarray, lower: np.ndarray,
-             upper: np.ndarray, f0: np.ndarray | None = None) -> np.ndarray:
+             upper: np.ndarray, f0: np.ndarray | None = None,
+             fun_many: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
     """Central differences of ``fun`` at ``p``, one-sided where a bound is nearer than the
-    step (``f0``: fun(p), needed only then)."""
-    cols = []
+    step (``f0``: fun(p), needed only then). ``fun_many``, if given, evaluates several
+    points at once, (k, n) -> (k, m), each row as ``fun`` would: one call for all of them."""
+    steps = []  # (up, down) points of each parameter
     for i in range(len(p)):
         h = EPS_CBRT * max(1.0, abs(float(p[i])))
         up, down = p.copy(), p.copy()
         up[i] = min(p[i] + h, upper[i])
         down[i] = max(p[i] - h, lower[i])
-        f_up = fun(up) if up[i] > p[i] else (fun(p) if f0 is None else f0)
-        f_down = fun(down) if down[i] < p[i] else (fun(p) if f0 is None else f0)
+        steps.append((up, down))
+    moved = [x for i, pair in enumerate(steps) for x in pair if x[i] != p[i]]
+    if fun_many is not None and moved:
+        values = iter(fun_many(np.stack(moved)))
+        evaluate = lambda _x: next(values)  # noqa: E731 - in the order of ``moved``
+    else:
+        evaluate = fun
+    centre = f0
+    cols = []
+    for i, (up, down) in enumerate(steps):
+        f_up = evaluate(up) if up[i] > p[i] else None
+        f_down = evaluate(down) if down[i] < p[i] else None
+        if (f_up is None or f_down is None) and centre is None:
+            centre = fun(p)
+        f_up = centre if f_up is None else f_up
+        f_down = centre if f_down is None else f_down
         cols.append((f_up - f_down) / (up[i] - down[i]))
     return np.stack(cols, axis=1)
 
 
+@cache
+def _faces(n: int) -> np.ndarray:
+    """Every face of an n-box but the interior, as rows of -1 (at the lower bound), 0 (free)
+    and 1 (at the upper), in `itertools.product`'s order."""
+    return np.array(list(itertools.product((0, -1, 1), repeat=n))[1:], dtype=np.int64)
+
+
 def _box_step(a: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """argmin_d g.d + 1/2 d^T A d over lo <= d <= hi, A positive definite (see the module)."""
-    n = len(g)
-    try:  # the unconstrained minimum, when it is inside the box, is the box's minimum too
-        d = smallmat.cho_solve(smallmat.cholesky(a), -g)
-        if all(lo[i] <= d[i] <= hi[i] for i in range(n)):
+    return _box_step_compiled(a, g, lo, hi, _faces(len(g)))
+
+
+@numba.njit(cache=True)
+def _box_step_compiled(a, g, lo, hi, faces):
+    """`_box_step`, compiled: its faces tried in ``faces``' order (each a few 3 x 3 solves;
+    in Python, most of a fit's time went to the calls around them)."""
+    n = g.shape[0]
+    # the unconstrained minimum, when it is inside the box, is the box's minimum too
+    low, ok = smallmat.cholesky_checked(a)
+    if ok:
+        d = smallmat.cho_solve(low, -g)
+        inside = True
+        for i in range(n):
+            if not (lo[i] <= d[i] <= hi[i]):
+                inside = False
+        if inside:
             return d
-    except np.linalg.LinAlgError:
-        pass
-    best, best_value = None, math.inf
-    # every other face (each parameter free, at lo or at hi); the first, all free, is above
-    for faces in itertools.islice(itertools.product((0, -1, 1), repeat=n), 1, None):
-        d = np.array([0.0 if f == 0 else (lo[i] if f < 0 else hi[i])
-                      for i, f in enumerate(faces)])
-        free = [i for i, f in enumerate(faces) if f == 0]
-        if free:
-            fixed = [i for i, f in enumerate(faces) if f != 0]
-            rhs = np.array([-g[i] - sum(a[i, j] * d[j] for j in fixed) for i in free])
-            try:
-                low = smallmat.cholesky(a[np.ix_(free, free)])
-            except np.linalg.LinAlgError:
+    best, best_value, found = np.zeros(n), math.inf, False
+    for f in range(faces.shape[0]):
+        d = np.zeros(n)
+        n_free = 0
+        for i in range(n):
+            if faces[f, i] < 0:
+                d[i] = lo[i]
+            elif faces[f, i] > 0:
+                d[i] = hi[i]
+            else:
+                n_free += 1
+        if n_free:
+            free = np.empty(n_free, dtype=np.int64)
+            k = 0
+            for i in range(n):
+                if faces[f, i] == 0:
+                    free[k] = i
+                    k += 1
+            rhs = np.empty(n_free)
+            sub = np.empty((n_free, n_free))
+            for r in range(n_free):
+                i = free[r]
+                acc = 0.0
+                for j in range(n):  # the fixed parameters, in order
+                    if faces[f, j] != 0:
+                        acc += a[i, j] * d[j]
+                rhs[r] = -g[i] - acc
+                for c in range(n_free):
+                    sub[r, c] = a[i, free[c]]
+            low, ok = smallmat.cholesky_checked(sub)
+            if not ok:
                 continue
-            d[free] = smallmat.cho_solve(low, rhs)
-            if any(d[i] < lo[i] or d[i] > hi[i] for i in free):
+            x = smallmat.cho_solve(low, rhs)
+            feasible = True
+            for r in range(n_free):
+                d[free[r]] = x[r]
+                if x[r] < lo[free[r]] or x[r] > hi[free[r]]:
+                    feasible = False
+            if not feasible:
                 continue
         value = smallmat.dot(g, d) + 0.5 * smallmat.dot(d, smallmat.matvec(a, d))
         if value < best_value:
-            best, best_value = d, value
-    return np.zeros(n) if best is None else best
+            best, best_value, found = d, value, True
+    return best if found else np.zeros(n)
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the box step, before a fork server forks."""
+    _box_step(np.eye(3), np.array([5.0, 0.0, -5.0]), -np.ones(3), np.ones(3))
 
 
 def bounded_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[float],
                           lower: Sequence[float], upper: Sequence[float], *,
                           x_scale: Sequence[float] | None = None, max_iterations: int = 100,
-                          ftol: float = 1e-8, xtol: float = 1e-8,
-                          gtol: float = 1e-8) -> Solution:
-    """Minimise 1/2 ||fun(p)||^2 over the box [lower, upper] from ``x0`` (see the module)."""
+                          ftol: float = 1e-8, xtol: float = 1e-8, gtol: float = 1e-8,
+                          fun_many: Callable[[np.ndarray], np.ndarray] | None = None
+                          ) -> Solution:
+    """Minimise 1/2 ||fun(p)||^2 over the box [lower, upper] from ``x0`` (see the module).
+
+    ``fun_many``: ``fun`` of several points at once, (k, n) -> (k, m), each row to the bit
+    what ``fun`` gives it; the Jacobian's points then go in one call (`jacobian`)."""
     lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     x = np.asarray(x0, dtype=float).copy()
     n = len(x)
@@ -156,7 +228,7 @@ def bounded_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[
     evaluations, lam, status = 1, None, 0
     jac = None  # J at x, None once x has moved
     for _ in range(max_iterations):
-        jac = jacobian(fun, x, lo, hi, r)
+        jac = jacobian(fun, x, lo, hi, r, fun_many)
         evaluations += 2 * n
         a, g = gram(jac), project(jac, r)
         # first-order optimality: the gradient projected on the box
@@ -196,6 +268,6 @@ def bounded_least_squares(fun: Callable[[np.ndarray], np.ndarray], x0: Sequence[
             status = 3
             break
     if jac is None:  # the last step moved x: the caller's covariance needs J there
-        jac = jacobian(fun, x, lo, hi, r)
+        jac = jacobian(fun, x, lo, hi, r, fun_many)
         evaluations += 2 * n
     return Solution(x, r, jac, cost, status, evaluations)

@@ -116,3 +116,11 @@ def test_eigvals_match_lapack_on_general_and_graph_matrices():
     # a triangular matrix: its diagonal, exactly
     tri = np.triu(rng.normal(size=(5, 5)))
     assert sorted(eigvals(tri).real) == sorted(np.diag(tri))
+
+
+def test_the_checked_cholesky_says_what_the_raising_one_raises():
+    s = np.array([[4.0, 2.0], [2.0, 3.0]])
+    low, ok = smallmat.cholesky_checked(s)
+    assert ok and low.tobytes() == smallmat.cholesky(s).tobytes()
+    assert not smallmat.cholesky_checked(np.array([[1.0, 2.0], [2.0, 1.0]]))[1]
+    assert not smallmat.cholesky_checked(np.array([[math.nan]]))[1]
