@@ -17,12 +17,13 @@ its own (the baseline's modules are its own), with the garbage collector's view 
 after start-up as the fork server leaves a node; the two run at once, one per CPU, a
 pass at a time, and swap CPUs each round; a tick's cost is its least over the passes.
 ``--same``: this tree on both sides (A/A), the floor of what that can resolve here.
+``--baseline REV``: against that revision instead of the one before the API.
 ``--instructions``: instead of timing, the instructions each side executes per tick
 (valgrind's cachegrind, PYTHONHASHSEED fixed): deterministic, so a difference of a
 fraction of a percent is resolved where this machine's timing is not.
 
     python benchmarks/bench_companion.py [--rounds 3] [--duration-s 60]
-        [--api-cost [--passes 10] [--same] [--instructions] [--case ring]]
+        [--api-cost [--passes 10] [--same] [--instructions] [--case ring] [--baseline REV]]
 """
 
 from __future__ import annotations
@@ -123,8 +124,9 @@ def instructions(root: Path, blob: Path, k: int) -> int:
 
 
 def api_cost(rounds: int, passes: int, duration_s: float, same: bool, count: bool,
-             only: str = "") -> None:
-    """This tree's companion against the pre-API one, same inputs, at the same time.
+             only: str = "", baseline: str = "") -> None:
+    """This tree's companion against the pre-API one (or ``baseline``, a revision), same
+    inputs, at the same time.
 
     The two replays run at once, each pinned to one of this machine's two CPUs, a pass at
     a time, and swap CPUs every round: the drift of the machine's speed (up to 2x within
@@ -135,13 +137,18 @@ def api_cost(rounds: int, passes: int, duration_s: float, same: bool, count: boo
     import pickle
     import subprocess
 
-    rev = subprocess.run(["git", "log", "--format=%H", "-1", f"--grep={BEFORE_API}"], cwd=ROOT,
-                         capture_output=True, text=True, check=True).stdout.strip()
+    if baseline:
+        rev, before = baseline, f"baseline {baseline}"
+    else:
+        found = subprocess.run(["git", "log", "--format=%H", "-1", f"--grep={BEFORE_API}"],
+                               cwd=ROOT, capture_output=True, text=True, check=True)
+        rev, before = f"{found.stdout.strip()}^", "before the API"
+    after = "this tree" if baseline else "apps"
     tmp = Path(tempfile.mkdtemp())
     base = tmp / "baseline"
-    subprocess.run(["git", "worktree", "add", "--detach", str(base), f"{rev}^"], cwd=ROOT,
+    subprocess.run(["git", "worktree", "add", "--detach", str(base), rev], cwd=ROOT,
                    check=True, capture_output=True)
-    sides = (("before the API", ROOT if same else base), ("apps", ROOT))
+    sides = ((before, ROOT if same else base), (after, ROOT))
     try:
         for label, scn, sysid in cases(duration_s):
             if only and only not in label:
@@ -175,7 +182,7 @@ def api_cost(rounds: int, passes: int, duration_s: float, same: bool, count: boo
                       for impl, root in sides}
                 print(f"{label}: instructions per tick (cachegrind): " + ", ".join(
                     f"{impl} {v / 1e6:.3f} M" for impl, v in ir.items())
-                    + f"; apps / before the API {ir['apps'] / ir['before the API']:.4f}",
+                    + f"; {after} / {before} {ir[after] / ir[before]:.4f}",
                     flush=True)
                 continue
             # Noise here only ever adds time (another job, a stolen CPU), so a tick's least
@@ -183,12 +190,12 @@ def api_cost(rounds: int, passes: int, duration_s: float, same: bool, count: boo
             floor = {impl: statistics.fmean(min(c) for c in list(zip(*v, strict=True))[5:])
                      for impl, v in passes_of.items()}
             pass_ratio = [statistics.fmean(a[5:]) / statistics.fmean(b[5:]) for a, b in
-                          zip(passes_of["apps"], passes_of["before the API"], strict=True)]
+                          zip(passes_of[after], passes_of[before], strict=True)]
             for impl, v in floor.items():
                 print(f"{label}, {impl}{' (this tree)' if same else ''}: {v * 1e3:.3f} ms per "
                       f"tick (each tick's least over {len(passes_of[impl])} passes)")
             q = statistics.quantiles(pass_ratio, n=10)
-            print(f"{label}: apps / before the API {floor['apps'] / floor['before the API']:.3f}"
+            print(f"{label}: {after} / {before} {floor[after] / floor[before]:.3f}"
                   f" (per paired pass: median {statistics.median(pass_ratio):.3f}, "
                   f"10-90 % {q[0]:.3f}-{q[-1]:.3f})", flush=True)
     finally:
@@ -206,6 +213,9 @@ def main() -> None:
                     help="--api-cost: count instructions per tick under valgrind instead "
                          "of timing (deterministic; 5-10 min a case)")
     ap.add_argument("--case", default="", help="only the cases whose name contains this")
+    ap.add_argument("--baseline", default="",
+                    help="--api-cost: the revision to compare against (default: the one "
+                         "before the API)")
     ap.add_argument("--same", action="store_true",
                     help="--api-cost: this tree on both sides (A/A: the method's floor)")
     args = ap.parse_args()
@@ -214,7 +224,7 @@ def main() -> None:
                          "valgrind), found none")
     if args.api_cost:
         api_cost(args.rounds, args.passes, args.duration_s, args.same, args.instructions,
-                 args.case)
+                 args.case, args.baseline)
         return
     results = []
     for label, scn, sysid in cases(args.duration_s):

@@ -206,16 +206,30 @@ def _iterate(own, nbs, lags, grids, n_grids, params, theta0, u0, elements, pi_sp
                        u[step] - 0.25 * rate, track)
                 for k in range(n_c):
                     cands[step, k] = min(max(row[k], -rate), rate)
-            # each single-step change: before its step its expected RSSI is u's
+            # each single-step change: before its step its expected RSSI is u's. A candidate
+            # equal to u's own step is u (its value, to the bit: the same sums), and one equal
+            # to an earlier candidate has its value: neither is evaluated again
+            v_u = _discounted(e_u, disc)
             for step in range(n):
                 e_c[:step] = e_u[:step]
                 held = u[step]
                 for k in range(n_c):
-                    u[step] = cands[step, k]
-                    _expected(u, step, t0, cum_u[step], n_b, optimum, base, weights, g_max,
-                              g_min, elements, pi_spacing, boresight, turn, dt, e_c)
-                    tried[step, k] = _discounted(e_c, disc)
-                u[step] = held
+                    c = cands[step, k]
+                    same = -1
+                    for j in range(k):
+                        if cands[step, j] == c:
+                            same = j
+                            break
+                    if same >= 0:
+                        tried[step, k] = tried[step, same]
+                    elif c == held:
+                        tried[step, k] = v_u
+                    else:
+                        u[step] = c
+                        _expected(u, step, t0, cum_u[step], n_b, optimum, base, weights,
+                                  g_max, g_min, elements, pi_spacing, boresight, turn, dt, e_c)
+                        tried[step, k] = _discounted(e_c, disc)
+                        u[step] = held
             combined = np.empty(n)
             for step in range(n):
                 combined[step] = cands[step, np.argmax(tried[step])]

@@ -71,12 +71,18 @@ def gram(jac: np.ndarray) -> np.ndarray:
     columns as rows of one array, each row summed as `np.sum` sums a vector)."""
     n = jac.shape[1]
     cols = np.ascontiguousarray(jac.T)
-    i, j = np.tril_indices(n)
+    i, j = _lower_pairs(n)
     sums = np.add.reduce(cols[i] * cols[j], axis=1)
     out = np.empty((n, n))
     out[i, j] = sums
     out[j, i] = sums
     return out
+
+
+@cache
+def _lower_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """`np.tril_indices(n)`, made once per n (making it took longer than the sums)."""
+    return np.tril_indices(n)
 
 
 def project(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
