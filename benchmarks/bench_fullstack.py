@@ -112,14 +112,21 @@ def _peak_rss_mb(pid: int) -> float | None:
     return None
 
 
-def launcher_threads() -> dict[str, float]:
-    """CPU seconds so far of each of this process's threads, by group: Python's threads by
-    their names (the clock master runs on the main thread, the run recorder on "recorder"),
-    the others by their OS name up to a digit (Zenoh's runtime threads: "rx-1" -> "rx")."""
-    python = {t.native_id: t.name for t in threading.enumerate()}
+def threads_cpu(pid: int | None = None) -> dict[str, float]:
+    """CPU seconds so far of each thread of a process (None: this one), by group. In this
+    process Python's threads by their names (the clock master runs on the main thread, the
+    run recorder on "recorder"); elsewhere the main thread as "MainThread" and the other
+    Python threads as "python"; Zenoh's runtime threads by their OS names up to a digit
+    ("rx-1" -> "zenoh rx")."""
+    python = {t.native_id: t.name for t in threading.enumerate()} if pid is None else {}
     ticks = os.sysconf("SC_CLK_TCK")
     out: dict[str, float] = defaultdict(float)
-    for task in Path("/proc/self/task").iterdir():
+    tasks = Path(f"/proc/{'self' if pid is None else pid}/task")
+    try:
+        listing = list(tasks.iterdir())
+    except OSError:
+        return {}
+    for task in listing:
         try:
             stat = (task / "stat").read_text()
         except OSError:
@@ -127,7 +134,12 @@ def launcher_threads() -> dict[str, float]:
         name = python.get(int(task.name))
         if name is None:
             comm = stat[stat.index("(") + 1:stat.rindex(")")]
-            name = "zenoh " + re.sub(r"[-_]?\d+$", "", comm)
+            if pid is not None and int(task.name) == pid:
+                name = "MainThread"
+            elif comm.startswith("python") or comm.startswith("swarmlink"):
+                name = "python"
+            else:
+                name = "zenoh " + re.sub(r"[-_]?\d+$", "", comm)
         fields = stat[stat.rindex(")") + 2:].split()
         out[name] += (int(fields[11]) + int(fields[12])) / ticks  # utime, stime
     return dict(out)
@@ -159,6 +171,7 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
     cpu_at: dict[int, dict[str, float]] = {}
     wall_at: dict[int, float] = {}
     threads_at: dict[int, dict[str, float]] = {}
+    pod_threads_at: dict[int, dict[str, float]] = {}  # the first companion pod's
 
     def pids(children) -> dict[str, int]:  # per OS process: a pod once
         return {**{name: proc.pid for name, proc in children.procs.items()
@@ -171,7 +184,10 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
             wall_at[tick] = time.monotonic()
             cpu_at[tick] = {name: c for name, pid in pids(children).items()
                             if (c := _cpu_s(pid)) is not None}
-            threads_at[tick] = launcher_threads()
+            threads_at[tick] = threads_cpu()
+            pod = next((pid for name, pid in pids(children).items()
+                        if name.startswith("pod-companion")), None)
+            pod_threads_at[tick] = threads_cpu(pod) if pod is not None else {}
         if tick == window[1]:
             for name, pid in pids(children).items():
                 if (mb := _peak_rss_mb(pid)) is not None:
@@ -196,11 +212,13 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
         for name in a.keys() & b.keys():
             cpu[kind_of(name)].append((b[name] - a[name]) / (window[1] - window[0]) * 1e3)
     late = m.get("late_acks", {})
-    threads = {}
-    if len(threads_at) == 2:
-        a, b = threads_at[window[0]], threads_at[window[1]]
-        threads = {k: (b[k] - a.get(k, 0.0)) / (window[1] - window[0]) * 1e3 for k in b
-                   if b[k] - a.get(k, 0.0) > 0}
+
+    def per_tick(at: dict[int, dict[str, float]]) -> dict[str, float]:
+        if len(at) != 2:
+            return {}
+        a, b = at[window[0]], at[window[1]]
+        return {k: (b[k] - a.get(k, 0.0)) / (window[1] - window[0]) * 1e3 for k in b
+                if b[k] - a.get(k, 0.0) > 0}
     return {"n": n, "mode": mode, "start": start, "companion": companion, "pack": pack,
             "exit_code": res.exit_code, "ticks": m["ticks"],
             "real_time_factor": m["real_time_factor"], "startup_s": m["startup_s"],
@@ -210,7 +228,8 @@ def run_one(n: int, duration_s: float, mode: str = "lockstep", start: str = "for
             "cpu_cores_busy": (sum(sum(v) for v in cpu.values()) * (window[1] - window[0])
                                / 1e3 / (wall_at[window[1]] - wall_at[window[0]])
                                if len(wall_at) == 2 else None),
-            "companion_stages_ms": stages, "launcher_threads_ms": threads,
+            "companion_stages_ms": stages, "launcher_threads_ms": per_tick(threads_at),
+            "companion_pod_threads_ms": per_tick(pod_threads_at),
             "pss_mb_max": {k: max(v) / 2**20 for k, v in memory.items()},
             "pss_mb_total": sum(sum(v) for v in memory.values()) / 2**20,
             "peak_rss_mb_max": {k: max(v) for k, v in peak.items()},
@@ -239,10 +258,11 @@ def show(row: dict) -> None:
     if row["companion_stages_ms"]:
         print("      companion stages ms/tick: " + ", ".join(
             f"{k} {v:.3f}" for k, v in row["companion_stages_ms"].items()))
-    if row.get("launcher_threads_ms"):
-        print("      launcher threads ms/tick: " + ", ".join(
-            f"{k} {v:.2f}" for k, v in sorted(row["launcher_threads_ms"].items(),
-                                             key=lambda kv: -kv[1])))
+    for what in ("launcher", "companion_pod"):
+        if row.get(f"{what}_threads_ms"):
+            print(f"      {what.replace('_', ' ')} threads ms/tick: " + ", ".join(
+                f"{k} {v:.2f}" for k, v in sorted(row[f"{what}_threads_ms"].items(),
+                                                 key=lambda kv: -kv[1])))
     rss = ", ".join(f"{k} {v:.0f}" for k, v in sorted(row["peak_rss_mb_max"].items()))
     print(f"      PSS MB (max per kind): {mem}; total {row['pss_mb_total']:.0f}")
     print(f"      peak RSS MB (max per kind): {rss}; sum {row['peak_rss_mb_total']:.0f} "
