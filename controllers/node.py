@@ -31,7 +31,12 @@ from controllers import pointing_compiled
 from controllers.companion import Companion, Tick
 from controllers.companion_wire import Neighbour, OwnTelemetry
 from controllers.variant import batched_by_default
-from estimators import least_squares, neighbour_compiled, own_filter_compiled
+from estimators import (
+    least_squares,
+    neighbour_compiled,
+    neighbour_particles,
+    own_filter_compiled,
+)
 
 log = logging.getLogger(__name__)
 
@@ -109,6 +114,7 @@ def warm_up() -> None:
     neighbour_compiled.warm_up()
     own_filter_compiled.warm_up()
     least_squares.warm_up()  # the RSSI learner's box step
+    neighbour_particles.warm_up()  # the fusion filter's scalar prediction
 
 
 STUCK_AFTER_S = 1.0  # an app's step running this long (wall time) is logged, by name

@@ -74,7 +74,7 @@ def step_all(ctrls: Sequence[PointingController], actual: Sequence[float], own: 
         np.array([own.xy[0], own.xy[1], own.heading_rad, own.speed_mps, turn]),
         np.array([b.state for b in beliefs], dtype=float),
         np.array([b.lag_steps for b in beliefs], dtype=np.int64), grid, n_grid, params,
-        theta0, np.stack([np.concatenate([c.policy[1:], c.policy[-1:]]) for c in ctrls]),
+        theta0, np.array([np.concatenate([c.policy[1:], c.policy[-1:]]) for c in ctrls]),
         m0.pattern.elements, math.pi * m0.pattern.spacing_wavelengths,
         m0.pattern.boresight_factor, c0.discount ** np.arange(n), dt, c0.rate_max,
         c0.max_sweeps)

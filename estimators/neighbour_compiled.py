@@ -97,12 +97,13 @@ def step_all(filters: Sequence[NeighbourUkf], gps: Sequence[tuple[float, float] 
             meas[i, 8:14] = f.rssi_model.scalars()
             meas[i, 13] = f.rssi_sigma_db
     pattern = next(iter(patterns), None)
+    # np.array of equal-shaped arrays is np.stack's array, at a third of its cost
     mu, means, covs = _steps(
-        np.stack([f.mu for f in filters]), np.stack([f.means for f in filters]),
-        np.stack([f.covs for f in filters]),
-        np.stack([transition_matrix(p, f.r_settle) for f, (_, _, p, _) in
+        np.array([f.mu for f in filters]), np.array([f.means for f in filters]),
+        np.array([f.covs for f in filters]),
+        np.array([transition_matrix(p, f.r_settle) for f, (_, _, p, _) in
                   zip(filters, plans, strict=True)]),
-        grid, n_grid, np.stack([np.stack([f.q_keep, f.q_jump]) for f in filters]), flags, meas,
+        grid, n_grid, np.array([(f.q_keep, f.q_jump) for f in filters]), flags, meas,
         f0.points.Wm, f0.points.Wc, float(f0.points.kappa), f0.dt_s,
         0 if pattern is None else pattern.elements,
         0.0 if pattern is None else math.pi * pattern.spacing_wavelengths,

@@ -45,6 +45,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from comms import smallmat
@@ -120,21 +121,40 @@ def prediction(model: RssiModel, states: np.ndarray, r: RssiMeasurement):
 def prediction_one(model: RssiModel, xy: Sequence[float], r: RssiMeasurement
                    ) -> tuple[float, float, float]:
     """`prediction` of one neighbour position with no model errors, in scalars (the fusion
-    mode's UKF calls it a few times a step, where numpy's per-call cost is most of it)."""
+    mode's UKF calls it a few times a step, where numpy's per-call cost is most of it;
+    compiled, `_prediction_one`: a fifth of the Python's cost)."""
     m, pattern = model, model.pattern
-    dx, dy = xy[0] - r.own_xy[0], xy[1] - r.own_xy[1]
+    peer_antenna = math.nan if r.peer_antenna_rad is None else r.peer_antenna_rad
+    shared = 0.0 if r.peer_shift_rad is None else r.peer_shift_rad
+    return _prediction_one(
+        float(xy[0]) - r.own_xy[0], float(xy[1]) - r.own_xy[1], r.dz_m, r.own_antenna_rad,
+        peer_antenna, shared, m.shift_rad, m.gain_max_dbi, m.gain_min_dbi, m.peer_gain_dbi,
+        free_space_offset_db(m.tx_power_dbm, m.frequency_hz), pattern.elements,
+        math.pi * pattern.spacing_wavelengths, pattern.boresight_factor)
+
+
+@numba.njit(cache=True)
+def _prediction_one(dx: float, dy: float, dz: float, own_antenna: float, peer_antenna: float,
+                    peer_shift: float, shift: float, g_max: float, g_min: float,
+                    peer_gain: float, offset_db: float, elements: int, pi_spacing: float,
+                    boresight: float) -> tuple[float, float, float]:
+    """`prediction_one`'s arithmetic (``peer_antenna`` NaN: none shared, the neighbour at its
+    peak): each formula's scalar form from its home (`comms.radio`)."""
     los = math.atan2(dy, dx)
-    shape = (pattern.elements, math.pi * pattern.spacing_wavelengths, pattern.boresight_factor)
-    own = gain_one(los + m.shift_rad - r.own_antenna_rad, m.gain_max_dbi, m.gain_min_dbi,
-                   *shape)
-    peer = m.peer_gain_dbi
-    if r.peer_antenna_rad is not None:
-        shared = 0.0 if r.peer_shift_rad is None else r.peer_shift_rad
-        peer = gain_one(los + math.pi + shared - r.peer_antenna_rad, m.peer_gain_dbi,
-                        m.gain_min_dbi, *shape)
-    offset = free_space_offset_db(m.tx_power_dbm, m.frequency_hz)
-    free = free_space_one(offset, dx * dx + dy * dy + r.dz_m * r.dz_m)
-    return free + peer + own, m.gain_max_dbi - own, m.peer_gain_dbi - peer
+    own = gain_one(los + shift - own_antenna, g_max, g_min, elements, pi_spacing, boresight)
+    peer = peer_gain
+    if not math.isnan(peer_antenna):
+        peer = gain_one(los + math.pi + peer_shift - peer_antenna, peer_gain, g_min, elements,
+                        pi_spacing, boresight)
+    free = free_space_one(offset_db, dx * dx + dy * dy + dz * dz)
+    return free + peer + own, g_max - own, peer_gain - peer
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) `_prediction_one`, before a fork server forks."""
+    _prediction_one(100.0, 10.0, 0.0, 0.1, math.nan, 0.0, 0.0, 13.0, -20.0, 13.0, -40.0, 8,
+                    0.3, 1.0)
+    _prediction_one(100.0, 10.0, 0.0, 0.1, 3.0, 0.0, 0.0, 13.0, -20.0, 13.0, -40.0, 8, 0.3, 1.0)
 
 
 def _draw_mixture(means: np.ndarray, covs: np.ndarray, weights: np.ndarray, n: int,
