@@ -40,7 +40,9 @@ class OrderedStream:
                  when: Callable[[Any], float], key: Callable[[Any], Any],
                  line: Callable[[Any], str]) -> None:
         self.window, self.when, self.key, self.line = window, when, key, line
-        self._held: list = []
+        # the held items by time, each time's in arrival order: a close looks at the times,
+        # not at every item held (5,760 estimates at 240 UAVs, three passes a tick)
+        self._held: dict[float, list] = {}
         self._lock = threading.Lock()
         self._file = None
         if path is not None:
@@ -49,17 +51,23 @@ class OrderedStream:
 
     def add(self, item) -> None:
         with self._lock:
-            self._held.append(item)
+            at = self.when(item)
+            held = self._held.get(at)
+            if held is None:
+                self._held[at] = [item]
+            else:
+                held.append(item)
 
     def closed(self, now: float) -> None:
-        """Write the items of times up to ``now - window``: none can come before them now."""
+        """Write the items of times up to ``now - window``: none can come before them now.
+        (Every sort key starts with the time, so the order of the times' lists among
+        themselves does not matter: the stable sort gives what one list in arrival order
+        would.)"""
         final = now - self.window
         with self._lock:
-            if not any(self.when(i) <= final for i in self._held):
-                return
-            ready = [i for i in self._held if self.when(i) <= final]
-            self._held = [i for i in self._held if self.when(i) > final]
-            self._write(ready)
+            times = [t for t in self._held if t <= final]
+            if times:
+                self._write([i for t in times for i in self._held.pop(t)])
 
     def _write(self, items: list) -> None:
         if self._file is not None and items:
@@ -70,8 +78,8 @@ class OrderedStream:
     def close(self) -> None:
         """Write every held item and close the file (idempotent)."""
         with self._lock:
-            held, self._held = self._held, []
-            self._write(held)
+            held, self._held = self._held, {}
+            self._write([i for items in held.values() for i in items])
             if self._file is not None:
                 os.fsync(self._file.fileno())
                 self._file.close()

@@ -25,7 +25,7 @@ def test_rows_arriving_within_the_window_give_the_sorted_file(tmp_path):
                 rows.append(row)
                 stream.add(row)
         stream.closed(tick)
-        held.append(len(stream._held))
+        held.append(sum(map(len, stream._held.values())))  # rows held, over their times
     stream.close()
     assert (tmp_path / "e.csv").read_text() == sorted_at_the_end(("tick", "t_s", "a", "b"), rows)
     assert max(held) <= 3 * (window + 1)  # memory bounded by the window, not the run
