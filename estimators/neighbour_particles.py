@@ -122,7 +122,7 @@ def prediction_one(model: RssiModel, xy: Sequence[float], r: RssiMeasurement
                    ) -> tuple[float, float, float]:
     """`prediction` of one neighbour position with no model errors, in scalars (the fusion
     mode's UKF calls it a few times a step, where numpy's per-call cost is most of it;
-    compiled, `_prediction_one`: a fifth of the Python's cost)."""
+    compiled, `_prediction_one`: 0.4 times the Python's cost, profiled)."""
     m, pattern = model, model.pattern
     peer_antenna = math.nan if r.peer_antenna_rad is None else r.peer_antenna_rad
     shared = 0.0 if r.peer_shift_rad is None else r.peer_shift_rad
