@@ -142,6 +142,10 @@ def zenoh_config(cfg: BusConfig) -> zenoh.Config:
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", json.dumps(cfg.gossip))
     conf.insert_json5("transport/link/tx/lease", str(int(cfg.lease_s * 1000)))
+    # no shared-memory transport: our payloads are bytes over TCP, and a router's shared
+    # memory holds counters for about 351 sessions ("No available SHM counters"): past
+    # them it refused every new node (240 UAVs at one process each are 482 nodes)
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     if cfg.tls is not None:  # mutual TLS: every party shows a certificate signed by the CA
         ca, cert, key = cfg.tls
         for name, value in (("root_ca_certificate", ca), ("listen_certificate", cert),

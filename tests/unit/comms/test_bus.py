@@ -83,6 +83,14 @@ def test_zenoh_config_listens_on_loopback_only_and_scouts_no_multicast():
         BusConfig("p", connect=("tcp/127.0.0.1:9",))
 
 
+def test_no_session_offers_shared_memory():
+    """A router's shared memory has counters for about 351 sessions, and it refused every
+    session past them (`tests/integration/test_bus_sessions.py` opens 500)."""
+    for mode in ("router", "client", "peer"):
+        cfg = zenoh_config(BusConfig("p", mode=mode))
+        assert cfg.get_json("transport/shared_memory/enabled") == "false"
+
+
 @pytest.mark.parametrize("direct", [True, False])
 def test_direct_callbacks_run_on_zenohs_receive_thread(direct):
     """A direct callback runs on Zenoh's own (non-Python) receive thread; the default one
