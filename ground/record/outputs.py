@@ -31,7 +31,8 @@ class OrderedStream:
     """Items written as they become final, in the order a stable sort at the end gives.
 
     ``when(item)`` is an item's time (a tick, or seconds); an item is final once it is
-    ``window`` older than the last `closed` time. ``key`` orders items, ``line`` renders
+    ``window`` older than the last `closed` time. ``key`` orders items, and must order
+    them by ``when`` first (both streams' keys start with the time); ``line`` renders
     one. With ``path=None`` items are held to the window and discarded. Thread-safe: the clock
     master reports losses while the recorder thread closes ticks.
     """
