@@ -38,6 +38,7 @@ from controllers.apps import (
 )
 from controllers.formation import FRAME_HEADING, FRAME_RATE, AgentState, FollowerControl
 from controllers.sense_avoid import SenseAndAvoid
+from estimators.neighbour_fusion import NeighbourFusion
 from estimators.neighbour_particles import ANTENNA_NAME, SHIFT_NAME
 from estimators.onboard import ESTIMATOR_CODES, OnboardEstimators
 
@@ -112,6 +113,15 @@ class Estimator:
                 out.append(wire.intention_message(t_s, peer, intent))
         return AppOutput(navigation=navigation_of(est), neighbours=neighbours_of(est),
                          messages=out, over_air=self._shared(t_s))
+
+    def summary(self) -> str:
+        """For the companion's end-of-run log line: how often each `fusion` filter handed
+        over to its particles and how many steps they took (a realtime run whose relayed
+        fixes come late spends its CPU there)."""
+        parts = [f"{peer}: {f.handovers} handovers, {f.particle_steps} particle steps"
+                 for peer, tr in sorted(self.estimators.tracks.items())
+                 if isinstance(f := tr.filter, NeighbourFusion)]
+        return "fusion filters: " + "; ".join(parts) if parts else ""
 
     def _shared(self, t_s: float) -> list:
         """What the neighbours' filters (`estimators.neighbour_particles`) and learners

@@ -100,10 +100,13 @@ class CompanionNode:
                  f"{nb.rssi_dbm if nb.rssi_dbm is None else round(nb.rssi_dbm, 1)} dBm"
                  for peer, nb in sorted(self.neighbours.items())]
         a = self.onboard.acks
+        # what a built-in app has to say of its run (the estimator: its filters' handovers)
+        said = [text for placed, app in self.onboard.apps if placed.spec.builtin
+                and callable(getattr(app, "summary", None)) and (text := app.summary())]
         return (f"{self.name} after {self.ticks} ticks: " + ("; ".join(parts) or "none")
                 + f"; commands acked {a.accepted}, refused {a.refused}"
                 + f"; gimbal commands sent {a.gimbal_sent}, acked {a.gimbal_accepted}, "
-                f"refused {a.gimbal_refused}")
+                f"refused {a.gimbal_refused}" + "".join(f"; {t}" for t in said))
 
 
 def warm_up() -> None:

@@ -109,6 +109,8 @@ class NeighbourFusion:
         self.particles: NeighbourParticles | None = None
         self.level = LevelTracker(ukf.dt_s)
         self.without_fix = 0  # steps in a row without a fix
+        self.handovers = 0  # to the particles, since the start
+        self.particle_steps = 0  # steps the particles took, since the start
         self._model = ukf.rssi_model
         self._peer_shift_shared = False  # whether the neighbour shares its learned shift
 
@@ -146,6 +148,7 @@ class NeighbourFusion:
             if self.particles is None and self.without_fix >= self.handover_steps:
                 self._hand_over()
         if self.particles is not None:
+            self.particle_steps += 1
             return None
         return self.ukf, self._ukf_reading(reading)
 
@@ -198,6 +201,7 @@ class NeighbourFusion:
 
     # ---------------------------------------------------------------- handovers
     def _hand_over(self) -> None:
+        self.handovers += 1
         u, model = self.ukf, self._model
         shift_sd = LEARNED_SHIFT_SD_RAD if model.source == "learned" else SHIFT_SD_RAD
         peer_sd = LEARNED_SHIFT_SD_RAD if self._peer_shift_shared else SHIFT_SD_RAD

@@ -57,6 +57,8 @@ def test_hands_over_after_a_second_without_fixes_and_back_at_the_first(setting):
     # the UKF took over the particles' moments, then fused the fix at 25 and went on
     assert np.all(np.isfinite(f.x)) and np.linalg.eigvalsh(f.P).min() > 0.0
     assert not np.allclose(f.x, before[0])
+    # counted for the companion's log: one handover, the particles stepped at 22, 23, 24
+    assert (f.handovers, f.particle_steps) == (1, 3)
 
 
 def test_the_level_tracker_is_the_scalar_kalman_filter_of_its_model():
