@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from comms.angles import wrap_angle
 from comms.channel import table_from_bytes
 from comms.codec import decode, scan, values
 from comms.dialect import swarmlink as mav
@@ -23,15 +22,14 @@ from comms.geometry import pair_deltas, pairs_of, torus_delta
 from comms.keys import uav_of
 from comms.scenario import Scenario
 from comms.scenario.actions import SeriesExpect
-from comms.timebase import tick_at
 from comms.truth import decode_truth
-from comms.units import seconds
 from ground.record import formation_monitor
+from ground.record.estimates import TRUTH_HISTORY_TICKS, EstimateJudge
 from ground.record.expect import VEHICLE_SERIES, Outcome, check_all, series_source
 from ground.record.game_monitor import GameMonitor
 from ground.record.linkstats import LinkStats
 from ground.record.outputs import csv_stream, events_stream, write_json_atomic
-from ground.record.tracks import EstimationTrack, VehicleTrack, nees_of
+from ground.record.tracks import VehicleTrack
 
 #: what the recorder reads of a companion's onboard report
 _ONBOARD_IDS = frozenset((mav.MAVLINK_MSG_ID_SWARM_ESTIMATE, mav.MAVLINK_MSG_ID_SWARM_LEARNED_MODEL,
@@ -55,11 +53,6 @@ TRUTH_COLUMNS = ("tick", "t_s", "sysid", *VEHICLE_SERIES)
 DYNAMICS_COLUMNS = ("tick", "t_s", "sysid", "drag_per_s", "accel_east_mps2", "accel_north_mps2")
 PLATE_COLUMNS = ("tick", "t_s", "sysid", "plate_id", "peer_sysid", "heading_rad",
                  "plate_rate_rps")
-ESTIMATE_COLUMNS = ("tick", "t_s", "observer", "target", "estimator", "x_m", "y_m",
-                    "heading_rad", "true_x_m", "true_y_m", "true_heading_rad",
-                    "position_error_m", "gps_error_m", "nees", "switch_probability")
-ESTIMATOR_NAMES = {0: "own", 1: "gps", 2: "rssi", 3: "fusion"}
-TRUTH_HISTORY_TICKS = 8  # estimates may refer to a few ticks back (relayed measurements)
 
 
 class Recorder:
@@ -78,8 +71,7 @@ class Recorder:
         csv = (lambda name: out_dir / name) if out_dir is not None else (lambda name: None)
         self.truth_csv = csv_stream(csv("truth.csv"), TRUTH_COLUMNS)
         self.plate_csv = csv_stream(csv("plates.csv"), PLATE_COLUMNS)
-        self.estimate_csv = csv_stream(csv("estimates.csv"), ESTIMATE_COLUMNS,
-                                       window=TRUTH_HISTORY_TICKS)
+        self.estimates = EstimateJudge(scn, csv("estimates.csv"))
         self.events_file = events_stream(csv("events.jsonl"),
                                          (TRUTH_HISTORY_TICKS + 2) * scn.run.dt_s)
         self.late: dict[str, int] = {}  # realtime: late acks per node
@@ -102,9 +94,6 @@ class Recorder:
         self._avoiding: dict[int, bool] = {}
         self.avoidance_ticks: dict[int, int] = {}
         self.collision_ticks = 0
-        self._truth_hist: dict[int, dict[int, tuple[float, float, float]]] = {}
-        self._estimates: list[tuple[int, int, Any]] = []  # (tick received, observer, msg)
-        self.estimation: dict[tuple[int, int], EstimationTrack] = {}
         self.intention: dict[tuple[int, int], dict[str, Any]] = {}
         self.learning: dict[tuple[int, int], dict[str, Any]] = {}
         # time series that expectations ask for: path -> [(t_s, value)]
@@ -169,7 +158,7 @@ class Recorder:
                 else:
                     self._telemetry(sysid, payload)
             if self.formation is not None:
-                lead = self._truth_hist.get(t, {}).get(self.scn.cooperative.leader)
+                lead = self.estimates.truth_at(t, self.scn.cooperative.leader)
                 view, events = self.formation.step(t, table, self._tick_xy.get(t, {}),
                                                    None if lead is None else lead[2])
                 self.formation_csv.add(formation_monitor.row(t, self.scn.run.dt_s, view,
@@ -181,8 +170,8 @@ class Recorder:
                 for e in self.game.step(t, self._game_bodies.pop(t, {})):
                     self._record(e)
             self._collisions(t)
-            self._judge_estimates(t)
-        for stream in (self.truth_csv, self.plate_csv, self.estimate_csv, self.formation_csv,
+            self.estimates.judge(t)
+        for stream in (self.truth_csv, self.plate_csv, self.estimates.csv, self.formation_csv,
                        self.dynamics_csv):
             stream.closed(tick)
         self.events_file.closed(tick * self.scn.run.dt_s)
@@ -206,7 +195,7 @@ class Recorder:
     def _onboard(self, tick: int, sysid: int, payload: bytes) -> None:
         for msgid, msg in values(payload, self.tracks[sysid].decode, _ONBOARD_IDS):
             if msgid == mav.MAVLINK_MSG_ID_SWARM_ESTIMATE:
-                self._estimates.append((tick, sysid, msg))
+                self.estimates.estimate(sysid, msg)
             elif msgid == mav.MAVLINK_MSG_ID_SWARM_LEARNED_MODEL:  # the antenna's, per peer
                 self.learning[(sysid, msg.peer_sysid)] = {
                     "gain_max_dbi": msg.gain_max_dbi, "gain_min_dbi": msg.gain_min_dbi,
@@ -250,47 +239,6 @@ class Recorder:
         self.collision_ticks += bool(colliding)
         self._colliding = colliding
 
-    def _judge_estimates(self, tick: int) -> None:
-        """Compare this tick's onboard estimates with truth at the time each refers to."""
-        dt = self.scn.run.dt_s
-        box = self.scn.world.airspace.torus_m
-        judged = []  # (observer, msg, at, truth, error, gps error)
-        for _received, observer, msg in self._estimates:
-            at = tick_at(seconds(msg.time_usec), dt)
-            truth = self._truth_hist.get(at, {}).get(msg.target_sysid)
-            if truth is None:
-                continue  # before the first truth sample, or a vehicle already lost
-            tx, ty, th = truth
-            ex, ey = msg.x_m - tx, msg.y_m - ty
-            gx, gy = msg.gps_x_m - tx, msg.gps_y_m - ty
-            if box is not None:  # the cyclic difference
-                ex, ey = torus_delta(ex, box), torus_delta(ey, box)
-                if math.isfinite(gx):
-                    gx, gy = torus_delta(gx, box), torus_delta(gy, box)
-            eh = wrap_angle(msg.heading_rad - th)
-            judged.append((observer, msg, at, truth, (ex, ey, eh),
-                           math.hypot(gx, gy) if math.isfinite(gx) else math.nan))
-        for (observer, msg, at, (tx, ty, th), (ex, ey, eh), gps_err), nees in zip(
-                judged, nees_of([e for *_, e, _ in judged], [m.covariance for _, m, *_ in judged]),
-                strict=True):
-            track = self.estimation.setdefault((observer, msg.target_sysid), EstimationTrack())
-            track.estimator = ESTIMATOR_NAMES.get(msg.estimator, str(msg.estimator))
-            track.samples += 1
-            pos_err = math.hypot(ex, ey)
-            track.position_error_sum += pos_err
-            track.heading_error_sum += abs(eh)
-            track.nees_sum += nees
-            if math.isfinite(gps_err):
-                track.gps_samples += 1
-                track.gps_error_sum += gps_err
-            self.estimate_csv.add((at, at * dt, observer, msg.target_sysid,
-                                   track.estimator, msg.x_m, msg.y_m, msg.heading_rad,
-                                   tx, ty, th, pos_err, gps_err, nees,
-                                   msg.switch_probability))
-        self._estimates.clear()
-        for old in [k for k in self._truth_hist if k < tick - TRUTH_HISTORY_TICKS]:
-            del self._truth_hist[old]
-
     def _telemetry(self, sysid: int, payload: bytes) -> None:
         """Count the valid telemetry frames by type (checksums checked, not fully decoded)."""
         track = self.tracks[sysid]
@@ -320,7 +268,7 @@ class Recorder:
         self._tick_xy.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m)
         if self.game is not None and sysid in (self.scn.game.pursuer, self.scn.game.evader):
             self._game_bodies.setdefault(tick, {})[sysid] = msg
-        self._truth_hist.setdefault(tick, {})[sysid] = (msg.x_m, msg.y_m, msg.heading_rad)
+        self.estimates.truth(tick, sysid, msg.x_m, msg.y_m, msg.heading_rad)
         self._track(track, tick, t_s, sysid, msg)
         for p in truth.plates:
             self.plate_csv.add((tick, t_s, sysid, p.plate_id, p.peer_sysid, p.heading_rad,
@@ -374,9 +322,9 @@ class Recorder:
             "avoidance_ratio": {str(s): n / ticks for s, n in sorted(self.avoidance_ticks.items())}
             if ticks else {},
         }
-        if self.estimation:
+        if self.estimates.tracks:
             out["estimation"] = {f"{i}/{j}": tr.metrics()
-                                 for (i, j), tr in sorted(self.estimation.items())}
+                                 for (i, j), tr in sorted(self.estimates.tracks.items())}
         if self.intention:
             out["intention"] = {f"{i}/{j}": v for (i, j), v in sorted(self.intention.items())}
         if self.learning:
@@ -407,7 +355,7 @@ class Recorder:
             return
         self.out_dir.mkdir(parents=True, exist_ok=True)
         write_json_atomic(self.out_dir / "metrics.json", metrics)
-        for stream in (self.truth_csv, self.plate_csv, self.estimate_csv, self.formation_csv,
+        for stream in (self.truth_csv, self.plate_csv, self.estimates.csv, self.formation_csv,
                        self.dynamics_csv, self.events_file):
             stream.close()
 

@@ -18,6 +18,23 @@ def spd(rng, n):
     return a @ a.T + 0.1 * np.eye(n)
 
 
+def sym3_cases(seed, n=50):
+    """n random SPD 3 x 3 matrices as upper triangles (what the sym3_ functions take), and
+    n random vectors."""
+    rng = np.random.default_rng(seed)
+    uppers, vecs = [], []
+    for _ in range(n):
+        c = spd(rng, 3)
+        uppers.append([c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2]])
+        vecs.append(rng.normal(size=3))
+    return uppers, vecs
+
+
+def full3(u):
+    """The symmetric 3 x 3 matrix of an upper triangle."""
+    return np.array([[u[0], u[1], u[2]], [u[1], u[3], u[4]], [u[2], u[4], u[5]]])
+
+
 @pytest.mark.parametrize("n", [1, 2, 3, 5])
 def test_products_and_factorisations_agree_with_numpy_to_rounding(n):
     rng = np.random.default_rng(n)
@@ -71,34 +88,22 @@ def test_not_positive_definite_and_singular_are_refused():
 
 
 def test_the_closed_form_nees_equals_a_solve_and_a_singular_covariance_is_inf():
-    rng = np.random.default_rng(9)
-    covs, errs = [], []
-    for _ in range(50):
-        c = spd(rng, 3)
-        covs.append([c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2]])
-        errs.append(rng.normal(size=3))
+    covs, errs = sym3_cases(9)
     covs.append([0.0] * 6)
     errs.append(np.ones(3))
     out = smallmat.sym3_inverse_quadratic(covs, errs)
     for u, e, got in zip(covs[:-1], errs[:-1], out[:-1], strict=True):
-        c = np.array([[u[0], u[1], u[2]], [u[1], u[3], u[4]], [u[2], u[4], u[5]]])
-        assert got == pytest.approx(float(e @ np.linalg.solve(c, e)), rel=1e-10)
+        assert got == pytest.approx(float(e @ np.linalg.solve(full3(u), e)), rel=1e-10)
     assert out[-1] == math.inf
 
 
 def test_the_closed_form_solve_equals_a_solve_and_an_indefinite_matrix_is_inf():
-    rng = np.random.default_rng(10)
-    covs, vecs = [], []
-    for _ in range(50):
-        c = spd(rng, 3)
-        covs.append([c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2]])
-        vecs.append(rng.normal(size=3))
+    covs, vecs = sym3_cases(10)
     covs += [[1.0, 0.0, 0.0, -1.0, 0.0, 1.0], [1.0, 2.0, 0.0, 1.0, 0.0, 1.0]]  # indefinite
     vecs += [np.ones(3), np.ones(3)]
     out = smallmat.sym3_solve(covs, vecs)
     for u, e, got in zip(covs[:-2], vecs[:-2], out[:-2], strict=True):
-        c = np.array([[u[0], u[1], u[2]], [u[1], u[3], u[4]], [u[2], u[4], u[5]]])
-        np.testing.assert_allclose(got, np.linalg.solve(c, e), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(got, np.linalg.solve(full3(u), e), rtol=1e-9, atol=1e-12)
     assert np.isinf(out[-2:]).all()
 
 
