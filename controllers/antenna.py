@@ -48,14 +48,18 @@ class PlateCommand:
     heading_rad: float  # world frame, ENU
 
 
-def antenna_learner(scn: Scenario, sysid: int) -> RssiLearner:
-    """The RSSI learner of one of ``sysid``'s antennas: its dither slot (no two UAVs with a
-    link between them at once), no samples before the longest slew (180 deg at the plate's
-    rate), the radio's noise."""
+def antenna_learner(scn: Scenario, sysid: int, plate: int = 1) -> RssiLearner:
+    """The RSSI learner of ``sysid``'s antenna on ``plate`` (1-based): its dither slot (no
+    two UAVs with a link between them at once), no samples before the longest slew (180 deg
+    at the plate's rate), the radio's noise, and its index among the scenario's antennas
+    (the fits of a slot's antennas, due at one tick, then run spread over the next ones:
+    at N = 64 a slot's 64 fits of 2-3 ms each otherwise fall in one tick a second)."""
     slots, count = dither_slots(scn.sysids, scn.links())
     rate = math.radians(scn.antenna.plate_rate_max_dps)
+    index = sum(len(scn.vehicle(s).antennas) for s in scn.sysids if s < sysid) + plate - 1
     return RssiLearner(RssiModel.datasheet(scn), scn.run.dt_s, slot=slots[sysid], slots=count,
-                       settle_s=math.pi / rate, noise_db=scn.radio.noise_sigma_db)
+                       settle_s=math.pi / rate, noise_db=scn.radio.noise_sigma_db,
+                       stagger=index)
 
 
 class AntennaControl:
@@ -74,8 +78,8 @@ class AntennaControl:
         self._pending: dict[int, tuple[float, Sample, float | None]] = {}
         self.controllers: dict[int, PointingController] = {}
         if self.kind == "mpcm_pi":
-            for peer in self.plates:
-                self.learners[peer] = antenna_learner(scn, sysid)
+            for peer, plate in self.plates.items():
+                self.learners[peer] = antenna_learner(scn, sysid, plate)
                 self.controllers[peer] = PointingController(self.dt, rate)
         # the launch plan is every neighbour's first fix (t = 0): where to look before any
         # frame has arrived, and no reason to probe for it yet
@@ -141,6 +145,8 @@ class AntennaControl:
         heard at this one; None if that frame was lost: its gain is then taken at its peak),
         and the shift it learned (``shf``: kept until it changes)."""
         learner = self.learners[peer]
+        if learner.poll():  # a fit that fell due at an earlier tick
+            self.changed_models[peer] = learner.model
         shift = shared.get(SHIFT_NAME % self.sysid)
         if shift is not None:
             learner.peer_shift_rad = shift[0]

@@ -29,6 +29,11 @@ reported (`Diagnostics.at_bound`) and never counts as converged.
 * Excitation: while uncertain, a +-10 deg sine dither in the own slot
   (`dither_slots`: a colouring of the link graph; `dither_period`), none before
   ``settle_s``; both readings of a tick (LINK_RSSI and LINK_REMOTE_RSSI) are samples.
+* When: a refit is due every ``refit_every`` own-slot ticks, which ends a dither half-sweep
+  for every antenna of the slot at once. The window is taken then, and the fit on it runs
+  ``stagger`` (an index) modulo the refit interval ticks later (`poll`: a tick has
+  passed), so that a slot's antennas do not all fit in the same tick
+  (`controllers.antenna.antenna_learner` gives each antenna of the scenario its index).
 """
 
 from __future__ import annotations
@@ -62,6 +67,20 @@ class Sample:
     # the neighbour's antenna heading at the reading, as it shares it over the air (world
     # frame); None: not shared, its gain is taken at its peak
     peer_antenna_rad: float | None = None
+
+
+@dataclass(frozen=True)
+class _Window:
+    """What a fit works on, taken when it fell due: the samples' readings, their free-space
+    and peer terms, their pointing offsets and times, and the prior's state then."""
+
+    z: np.ndarray
+    base: np.ndarray
+    offset: np.ndarray
+    times: np.ndarray
+    prior_info: np.ndarray
+    prior_lin: np.ndarray
+    prior_meat: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -112,7 +131,7 @@ class RssiLearner:
                  gain_sd_target_db: float = 0.5, dither_amplitude_rad: float = math.radians(10.0),
                  dither_period_s: float | None = None, memory_s: float = 120.0,
                  settle_s: float = 0.0, noise_db: float = 1.0, depth_sd_db: float = 5.0,
-                 slot: int = 0, slots: int = 1) -> None:
+                 slot: int = 0, slots: int = 1, stagger: int = 0) -> None:
         self.datasheet = datasheet
         # a sample a tick: the window, the fit's minimum and the refit interval, in ticks. The
         # window spans window_s and holds at least window_samples: the fit's precision is set
@@ -126,6 +145,10 @@ class RssiLearner:
         self.min_ticks = ticks_in(min_samples_s, dt_s, minimum=4)
         self._ticks = 0
         self.refit_every = ticks_in(refit_every_s, dt_s)
+        # a due fit runs ``stagger`` (the antenna's index) modulo the refit interval ticks
+        # later, on the window as it was: before the next falls due
+        self.fit_delay = stagger % max(self.refit_every, 1)
+        self._due: list | None = None  # a fit taken, not yet run: [ticks to wait, window]
         self.shift_sd_target = shift_sd_target_rad
         self.gain_sd_target = gain_sd_target_db
         self.dither_amplitude = dither_amplitude_rad
@@ -184,7 +207,7 @@ class RssiLearner:
     def add(self, sample: Sample, t_s: float, remote_rssi_dbm: float | None = None) -> bool:
         """Store a sample taken at ``t_s`` (own slots only), and a second reading of the same
         geometry if given (the neighbour's of our transmission); refit every ``refit_every``
-        ticks.
+        ticks (at once, or from `poll` when staggered).
 
         True when the model changed.
         """
@@ -205,8 +228,35 @@ class RssiLearner:
         if self._ticks < self.min_ticks or self._since_fit < self.refit_every:
             return False
         self._since_fit = 0
+        changed = self.flush()  # one still waiting runs first: the next starts from it
         self._marginalise(t_s)
-        return self.fit()
+        window = self._window()
+        if self.fit_delay == 0:
+            return self.fit(window) or changed
+        self._due = [self.fit_delay, window]
+        return changed
+
+    def poll(self) -> bool:
+        """A tick has passed: run the waiting fit if its delay is up. True when the model
+        changed."""
+        if self._due is None:
+            return False
+        self._due[0] -= 1
+        return self.flush() if self._due[0] <= 0 else False
+
+    def flush(self) -> bool:
+        """Run the fit taken and not yet run, whatever its time (the next one falls due, or
+        the inputs have ended): True when the model changed."""
+        if self._due is None:
+            return False
+        _, window = self._due
+        self._due = None
+        return self.fit(window)
+
+    def _window(self) -> _Window:
+        z, base, offset = self._arrays()
+        return _Window(z, base, offset, np.array(self._times), self.prior_info.copy(),
+                       self.prior_lin.copy(), self.prior_meat.copy())
 
     def _residual(self, p, z, base, offset):
         """The samples' residuals at ``p`` (3,), or at each row of ``p`` (k, 3) as rows."""
@@ -261,13 +311,13 @@ class RssiLearner:
         _, g = cls._blocks(jac, r, times)
         return np.sum(g[:, :, None] * g[:, None, :], axis=0)  # outer products, elementwise
 
-    def _prior_rows(self):
+    @staticmethod
+    def _prior_rows(info: np.ndarray, lin: np.ndarray):
         """The prior on the pattern's shape (depth, shift) as two residual rows on p[1:]:
         ||L^T q + L^-1 b||^2 = q^T Lambda q + 2 b^T q + const. G_max is marginalised out
         (the Schur complement): it also carries the neighbour's transmit gain, which steps
         when the neighbour learns its own shift and re-points (by its pattern's loss at
         that shift, 0.5-2.2 dB for shifts of 10-20 deg), so only the window speaks for it."""
-        info, lin = self.prior_info, self.prior_lin
         if info[0, 0] <= 0.0:
             return None
         k = info[1:, :1] / info[0, 0]
@@ -288,7 +338,7 @@ class RssiLearner:
             - self._peer_loss(s, los)
         return z, base, los - theta
 
-    def _sd(self, jac: np.ndarray, fun: np.ndarray, n: int, rms: float
+    def _sd(self, jac: np.ndarray, fun: np.ndarray, n: int, rms: float, window: _Window
             ) -> tuple[np.ndarray, float]:
         """The sd of G_max, G_min and the shift at the solution, and the shift's Gauss-Newton
         sd alone. The first is the larger of the Gauss-Newton one (white residuals of the
@@ -304,19 +354,19 @@ class RssiLearner:
             return np.full(3, math.inf), math.inf
         meat = np.zeros((3, 3))
         meat[1, 1] += rms**2 * jac[n, 1] ** 2  # the datasheet depth's row
-        info = self.prior_info
+        info = window.prior_info
         if n + 1 < len(jac) and info[0, 0] > 0.0:
             # the prior's rows hold the shape part of the marginalised samples (G_max
             # projected out, as in `_prior_rows`): their scores the same way
             proj = np.hstack([-info[1:, :1] / info[0, 0], np.eye(2)])
-            meat[1:, 1:] += smallmat.matmul(smallmat.matmul(proj, self.prior_meat), proj.T)
+            meat[1:, 1:] += smallmat.matmul(smallmat.matmul(proj, window.prior_meat), proj.T)
         white = float(math.sqrt(max(h_inv[2, 2], 0.0)) * rms)
-        window = self._block_shifts(jac[:n], fun[:n], np.array(self._times), info_all)
-        if not np.isfinite(window).all():  # one block holds all there is of a parameter
+        shifts = self._block_shifts(jac[:n], fun[:n], window.times, info_all)
+        if not np.isfinite(shifts).all():  # one block holds all there is of a parameter
             return np.full(3, math.inf), white
         sd = np.zeros(3)
         for cov in (h_inv * rms**2,
-                    smallmat.matmul(smallmat.matmul(h_inv, meat), h_inv) + window):
+                    smallmat.matmul(smallmat.matmul(h_inv, meat), h_inv) + shifts):
             # G_min = G_max - depth: its variance from the pair's covariance
             var_min = cov[0, 0] + cov[1, 1] - 2.0 * cov[0, 1]
             sd = np.maximum(sd, np.sqrt(np.maximum([cov[0, 0], var_min, cov[2, 2]], 0.0)))
@@ -351,10 +401,12 @@ class RssiLearner:
                                                                  ds.gain_min_dbi)
         return loss
 
-    def fit(self) -> bool:
-        z, base, offset = self._arrays()
+    def fit(self, window: _Window | None = None) -> bool:
+        """Fit the model to ``window`` (by default the samples now): True when it changed."""
+        window = self._window() if window is None else window
+        z, base, offset = window.z, window.base, window.offset
         ds = self.datasheet
-        prior = self._prior_rows()
+        prior = self._prior_rows(window.prior_info, window.prior_lin)
         depth = ds.gain_max_dbi - ds.gain_min_dbi
         # the datasheet's depth as a prior, sd depth_sd_db, in the residuals' units (noise_db)
         depth_weight = self.noise_db / self.depth_sd_db
@@ -373,7 +425,7 @@ class RssiLearner:
         self.fits += 1
         dof = max(len(z) - 3, 1)
         rms = float(math.sqrt(np.sum(sol.fun[:len(z)] ** 2) / dof))
-        sd, white = self._sd(sol.jac, sol.fun, len(z), rms)
+        sd, white = self._sd(sol.jac, sol.fun, len(z), rms, window)
         x = sol.x
         at_bound = bool(min(x[1] - lower[1], upper[1] - x[1]) < BOUND_TOL
                         or min(x[2] - lower[2], upper[2] - x[2]) < BOUND_TOL)

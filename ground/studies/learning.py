@@ -79,7 +79,8 @@ def replay(scn: Scenario, rec: Recorded, sysid: int, peer: int, variant: str,
     ``variant`` way (`VARIANTS`); ``seed``: the ``own`` variant's noise."""
     if variant not in VARIANTS:
         raise ValueError(f"variant: expected one of {', '.join(VARIANTS)}, found {variant!r}")
-    learner = antenna_learner(scn, sysid)
+    plate = 1 + [m.peer for m in scn.vehicle(sysid).antennas].index(peer)
+    learner = antenna_learner(scn, sysid, plate)
     links = {link: k for k, link in enumerate(scn.links())}
     into, out = links[(peer, sysid)], links[(sysid, peer)]  # the own reading, the peer's
     gmax, gmin, _ = true_side(scn, peer)
@@ -103,5 +104,9 @@ def replay(scn: Scenario, rec: Recorded, sysid: int, peer: int, variant: str,
             sample = replace(sample, rssi_dbm=mean + noise * rng.standard_normal(),
                              peer_antenna_rad=None)
             remote = None if remote is None else mean + noise * rng.standard_normal()
+        # a tick passes, then the last tick's sample (the companion polls every tick, and
+        # an input comes nearly every tick)
+        learner.poll()
         learner.add(sample, t_s, remote)
+    learner.flush()
     return learner

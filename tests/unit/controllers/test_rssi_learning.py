@@ -8,6 +8,9 @@ import math
 import numpy as np
 
 from comms.radio import Pattern
+from comms.scenario.generate import ring
+from comms.scenario.parse import parse_scenario
+from controllers.antenna import antenna_learner
 from controllers.rssi_learning import SHIFT_BOUND_RAD, RssiLearner, Sample, dither_slots
 from estimators.rssi_model import RssiModel
 
@@ -123,3 +126,44 @@ def test_the_block_sandwich_covers_correlated_residuals():
 
     assert ratio(2.0) > 1.6
     assert ratio(0.0) < 1.3
+
+
+def test_a_staggered_fit_is_the_same_fit_some_ticks_later():
+    """A learner with a stagger takes its window when a fit falls due and fits it that many
+    ticks later: fed the same samples (open loop, so that the pointing does not depend on
+    the model), its models are the unstaggered learner's, bit for bit, 3 ticks later."""
+    now, later = RssiLearner(DATASHEET, 0.1), RssiLearner(DATASHEET, 0.1, stagger=13)
+    assert later.fit_delay == 3  # 13 modulo the refit interval of 10 ticks
+    rng = np.random.default_rng(5)
+    changes: dict[str, list[tuple[int, tuple]]] = {"now": [], "later": []}
+    for k in range(120):
+        t = k * 0.1
+        peer = (250.0, 80.0 + 12.0 * t)
+        los = math.atan2(peer[1], peer[0])
+        antenna = los + math.radians(10.0) * math.sin(2.0 * math.pi * t / 2.0)
+        z = float(OWN.free_space_db(math.hypot(*peer))) + DATASHEET.peer_gain_dbi \
+            + float(OWN.gain_dbi(np.array([antenna - los - OWN_SHIFT]))[0]) + rng.normal()
+        sample = Sample(z, (0.0, 0.0), antenna, peer)
+        if later.poll():
+            changes["later"].append((k, tuple(later.params)))
+        for name, learner in (("now", now), ("later", later)):
+            if learner.add(sample, t):
+                changes[name].append((k, tuple(learner.params)))
+    assert len(changes["now"]) >= 8
+    assert [(k + 3, p) for k, p in changes["now"]][:-1] == changes["later"]  # the last: k 122
+    assert later.flush() and tuple(later.params) == changes["now"][-1][1]
+
+
+def test_the_antennas_of_a_slot_fit_spread_over_the_refit_interval():
+    """The 64-UAV ring, two antennas each, two dither slots: each slot's 64 antennas fall due
+    at one tick, and their fits then run over the 10 ticks of the refit interval, at most
+    7 in one tick (64 / 10, rounded up, plus the ring's wrap)."""
+    scn = parse_scenario(ring(64))
+    slots, count = dither_slots(scn.sysids, scn.links())
+    assert count == 2
+    for slot in range(count):
+        delays = [antenna_learner(scn, s, plate).fit_delay
+                  for s in scn.sysids if slots[s] == slot
+                  for plate in range(1, len(scn.vehicle(s).antennas) + 1)]
+        per_tick = np.bincount(delays, minlength=10)
+        assert len(delays) == 64 and len(per_tick) == 10 and per_tick.max() <= 7, per_tick
