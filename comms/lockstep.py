@@ -245,7 +245,11 @@ class Inbox:
         """Collect one payload per wanted key; loose (unstamped) payloads are appended.
 
         In lockstep (``wait``) it waits up to ``timeout_s`` for every stamped
-        input; it returns the inputs and the keys that never came.
+        input; it returns the inputs and the keys that never came. In realtime it takes
+        every stamped payload that arrived up to the wanted stamp's tick (late ones
+        included), and leaves those of later ticks for their own steps: a participant
+        working off a backlog then steps each tick on its inputs, not on the frames of
+        ticks it has yet to step with nothing left for those.
         """
         if not wanted:
             return {}, []
@@ -267,8 +271,9 @@ class Inbox:
                 if stamp is not None:
                     if wait:
                         parts.append(self._stamped.pop((key, *stamp), b""))
-                    else:  # realtime: everything that arrived, in stamp order
-                        mine = sorted(s for s in self._stamped if s[0] == key)
+                    else:  # realtime: everything that arrived up to the stamp, in order
+                        mine = sorted(s for s in self._stamped
+                                      if s[0] == key and s[1] <= stamp[0])
                         parts.extend(self._stamped.pop(s) for s in mine)
                 parts.extend(self._loose.pop(key, ()))
                 out[key] = b"".join(parts)

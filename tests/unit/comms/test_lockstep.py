@@ -77,6 +77,18 @@ def test_realtime_takes_everything_that_arrived_in_stamp_order_without_waiting()
     assert (inputs, absent) == ({"a": b"34"}, [])
 
 
+def test_realtime_leaves_a_later_ticks_inputs_for_its_own_step():
+    """A participant behind the clock (its queue holds ticks 3, 4, 5) finds its producer's
+    frames of ticks 3 to 5 already there: each step takes its own tick's (and any late
+    ones'), so no step goes without while another takes three."""
+    inbox = Inbox()
+    for tick in (2, 3, 4, 5):
+        inbox.add("a", b"%d" % tick, encode_stamp(tick, Phase.SENSE))
+    steps = [inbox.take({"a": (tick, Phase.SENSE)}, 5.0, False, NEVER)[0]["a"]
+             for tick in (3, 4, 5, 6)]
+    assert steps == [b"23", b"4", b"5", b""]
+
+
 class Consumer:
     name = "c"
     phases = frozenset({Phase.CHANNEL})
