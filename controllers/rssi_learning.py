@@ -71,13 +71,13 @@ class Sample:
 
 @dataclass(frozen=True)
 class _Window:
-    """What a fit works on, taken when it fell due: the samples' readings, their free-space
-    and peer terms, their pointing offsets and times, and the prior's state then."""
+    """What a fit works on, taken when it fell due: the samples and their times, the
+    neighbour's shift as it shared it then, and the prior's state then (copies: the
+    arrays are built when the fit runs, so that taking a window costs next to nothing)."""
 
-    z: np.ndarray
-    base: np.ndarray
-    offset: np.ndarray
-    times: np.ndarray
+    samples: tuple
+    times: tuple
+    peer_shift_rad: float
     prior_info: np.ndarray
     prior_lin: np.ndarray
     prior_meat: np.ndarray
@@ -254,9 +254,8 @@ class RssiLearner:
         return self.fit(window)
 
     def _window(self) -> _Window:
-        z, base, offset = self._arrays()
-        return _Window(z, base, offset, np.array(self._times), self.prior_info.copy(),
-                       self.prior_lin.copy(), self.prior_meat.copy())
+        return _Window(tuple(self.samples), tuple(self._times), self.peer_shift_rad,
+                       self.prior_info.copy(), self.prior_lin.copy(), self.prior_meat.copy())
 
     def _residual(self, p, z, base, offset):
         """The samples' residuals at ``p`` (3,), or at each row of ``p`` (k, 3) as rows."""
@@ -278,7 +277,7 @@ class RssiLearner:
         self._prior_t = t_s
         if not self._leaving:
             return
-        z, base, offset = self._arrays(self._leaving)
+        z, base, offset = self._arrays(self._leaving, self.peer_shift_rad)
         times = np.array(self._leaving_t)
         self._leaving, self._leaving_t = [], []
         p = self.params
@@ -325,8 +324,7 @@ class RssiLearner:
         lower = smallmat.cholesky(shape + 1e-9 * np.eye(2))
         return lower.T, smallmat.solve_lower(lower, lin[1:] - k[:, 0] * lin[0])
 
-    def _arrays(self, s=None):
-        s = self.samples if s is None else s
+    def _arrays(self, s, peer_shift_rad: float):
         z = np.array([x.rssi_dbm for x in s])
         own = np.array([x.own_xy for x in s])
         peer = np.array([x.peer_xy for x in s])
@@ -335,7 +333,7 @@ class RssiLearner:
         d = np.sqrt(((peer - own) ** 2).sum(axis=1) + dz * dz)
         los = np.arctan2(peer[:, 1] - own[:, 1], peer[:, 0] - own[:, 0])
         base = self.datasheet.free_space_db(d) + self.datasheet.peer_gain_dbi \
-            - self._peer_loss(s, los)
+            - self._peer_loss(s, los, peer_shift_rad)
         return z, base, los - theta
 
     def _sd(self, jac: np.ndarray, fun: np.ndarray, n: int, rms: float, window: _Window
@@ -361,7 +359,7 @@ class RssiLearner:
             proj = np.hstack([-info[1:, :1] / info[0, 0], np.eye(2)])
             meat[1:, 1:] += smallmat.matmul(smallmat.matmul(proj, window.prior_meat), proj.T)
         white = float(math.sqrt(max(h_inv[2, 2], 0.0)) * rms)
-        shifts = self._block_shifts(jac[:n], fun[:n], window.times, info_all)
+        shifts = self._block_shifts(jac[:n], fun[:n], np.array(window.times), info_all)
         if not np.isfinite(shifts).all():  # one block holds all there is of a parameter
             return np.full(3, math.inf), white
         sd = np.zeros(3)
@@ -387,16 +385,17 @@ class RssiLearner:
             return np.full((3, 3), math.inf)
         return np.sum(d[:, :, None] * d[:, None, :], axis=0)
 
-    def _peer_loss(self, s, los: np.ndarray) -> np.ndarray:
+    def _peer_loss(self, s, los: np.ndarray, peer_shift_rad: float) -> np.ndarray:
         """The neighbour's gain below its peak at each sample (the datasheet's pattern): at
-        the heading it shared then, against its optimum by the shift it shares now."""
+        the heading it shared then, against its optimum by ``peer_shift_rad`` (the shift it
+        shared last, when the fit fell due)."""
         ds = self.datasheet
         heading = np.array([np.nan if x.peer_antenna_rad is None else x.peer_antenna_rad
                             for x in s])
         known = ~np.isnan(heading)
         loss = np.zeros(len(heading))
         if known.any():
-            err = los[known] + math.pi + self.peer_shift_rad - heading[known]
+            err = los[known] + math.pi + peer_shift_rad - heading[known]
             loss[known] = ds.peer_gain_dbi - ds.pattern.gain_dbi(err, ds.peer_gain_dbi,
                                                                  ds.gain_min_dbi)
         return loss
@@ -404,7 +403,7 @@ class RssiLearner:
     def fit(self, window: _Window | None = None) -> bool:
         """Fit the model to ``window`` (by default the samples now): True when it changed."""
         window = self._window() if window is None else window
-        z, base, offset = window.z, window.base, window.offset
+        z, base, offset = self._arrays(window.samples, window.peer_shift_rad)
         ds = self.datasheet
         prior = self._prior_rows(window.prior_info, window.prior_lin)
         depth = ds.gain_max_dbi - ds.gain_min_dbi
