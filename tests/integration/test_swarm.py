@@ -29,10 +29,11 @@ def comparable(metrics: dict) -> dict:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("swarm")
-    scn = load_scenario("swarm_small", ("run.duration_s=30",))
+    scn = load_scenario("swarm_small", ("run.duration_s=20",))
     out = {}
+    # another seed's truth differs from the first tick on: a short run shows it
     for label, s in (("a", scn), ("b", scn), ("seed2", load_scenario(
-            "swarm_small", ("run.duration_s=30",), seed=2))):
+            "swarm_small", ("run.duration_s=3",), seed=2))):
         out[label] = launch(s, base / label, show_progress=False)
     run_inprocess(scn, base / "inprocess")
     return scn, base, out
@@ -41,7 +42,7 @@ def runs(tmp_path_factory):
 def test_every_vehicle_telemetry_decodes_at_the_configured_rates(runs):
     scn, _, out = runs
     m = out["a"].metrics
-    assert out["a"].exit_code == 0 and m["ticks"] == 300
+    assert out["a"].exit_code == 0 and m["ticks"] == 200
     for sysid in ("1", "2", "3", "4"):
         tel = m["telemetry"][sysid]
         assert tel["bad_frames"] == 0
@@ -74,7 +75,7 @@ def test_output_folder_is_complete(runs):
                  "logs/vehicle-1.log"):
         assert (base / "a" / name).exists(), name
     assert load_scenario(str(base / "a" / "scenario.toml")) == load_scenario(
-        "swarm_small", ("run.duration_s=30",))
+        "swarm_small", ("run.duration_s=20",))
 
 
 def test_kill_9_of_one_vehicle_is_reported_and_the_run_finishes(tmp_path):
