@@ -135,7 +135,13 @@ class NodeShell:
     def _fail(self, name: str, exc: Exception) -> None:
         """A step raised: log it and end that member (the process, for a single node), so
         that it exits with an error (the launcher reports ``node_crashed`` with the
-        error's line) instead of going silent until its ack times out."""
+        error's line) instead of going silent until its ack times out. A step that fails
+        once the node is stopping (the launcher gone, its session closing under the step:
+        seen at the end of an overloaded realtime run) is no failure of its own: logged as
+        abandoned, the exit code untouched."""
+        if self.stop.is_set():
+            log.info("%s: step abandoned at stop (%s: %s)", name, type(exc).__name__, exc)
+            return
         log.error("%s: step failed", name, exc_info=exc)
         error = f"{type(exc).__module__}.{type(exc).__name__}: {exc}"
         self.failures[name] = error

@@ -130,6 +130,22 @@ def test_a_member_whose_step_raises_ends_with_code_1_and_the_pod_goes_on():
     assert shell.steps == scn.run.ticks  # the other member stepped every tick
 
 
+def test_a_step_that_fails_once_the_node_is_stopping_is_abandoned_not_failed(caplog):
+    """The launcher gone, the session closes under a step still running on Zenoh's thread:
+    its put raises. That is the stop, not a failure: the exit code stays 0 (a step that
+    fails before the stop is a failure, as above)."""
+    scn = load_scenario("swarm_small", ("run.duration_s=0.6", "onboard.companions=false"))
+    shell = NodeShell(MemoryBus(), KEYS, node_specs(scn)[0].build(KEYS), input_timeout_s=1.0)
+    caplog.set_level("INFO")
+    shell.stop.set()
+    shell._fail(shell.name, RuntimeError("session closed"))
+    assert shell.failures == {}
+    assert "vehicle-1: step abandoned at stop (RuntimeError: session closed)" in caplog.text
+    shell.stop.clear()
+    shell._fail(shell.name, RuntimeError("bad"))
+    assert shell.failures == {shell.name: "builtins.RuntimeError: bad"} and shell.stop.is_set()
+
+
 def test_a_signal_a_stopped_pod_never_confirms_is_logged_and_the_run_goes_on(caplog):
     """A pod process stopped as a whole (SIGSTOP from outside) cannot confirm a member's kill:
     the launcher says so and goes on (the clock loses the members by their ack timeout)."""
