@@ -213,7 +213,10 @@ class Inbox:
         # run for every message; the condition shares it for the rare waits
         self._lock = threading.Lock()
         self._cv = threading.Condition(self._lock)
-        self._stamped: dict[tuple[str, int, int], bytes] = {}
+        # per key, its stamped payloads by stamp (tick, phase): a step looks at its own
+        # keys' only (one dict over every key made a pod's realtime step scan all of them,
+        # once per key, and a backlog made that scan longer at every step)
+        self._stamped: dict[str, dict[tuple[int, int], bytes]] = {}
         self._loose: dict[str, list[bytes]] = {}
 
     def add(self, key: str, payload: bytes, attachment: bytes | None) -> None:
@@ -222,14 +225,15 @@ class Inbox:
             if stamp is None:
                 self._loose.setdefault(key, []).append(payload)
             else:
-                self._stamped[(key, stamp[0], stamp[1])] = payload
+                self._stamped.setdefault(key, {})[(stamp[0], stamp[1])] = payload
             self._cv.notify_all()
 
     def _absent(self, wanted: Mapping[str, tuple[int, Phase] | None],
                 loose: Mapping[str, int]) -> list[str]:
         """The keys still awaited (the caller holds the lock)."""
         stamped, have = self._stamped, self._loose
-        return [k for k, s in wanted.items() if s is not None and (k, *s) not in stamped] + \
+        return [k for k, s in wanted.items()
+                if s is not None and tuple(s) not in stamped.get(k, ())] + \
             [k for k, n in loose.items() if len(have.get(k, ())) < n]
 
     def has(self, wanted: Mapping[str, tuple[int, Phase] | None],
@@ -268,17 +272,18 @@ class Inbox:
             for key in sorted(wanted):
                 stamp = wanted[key]
                 parts = []
-                if stamp is not None:
+                mine = self._stamped.get(key)
+                if stamp is not None and mine:
                     if wait:
-                        parts.append(self._stamped.pop((key, *stamp), b""))
+                        parts.append(mine.pop(tuple(stamp), b""))
                     else:  # realtime: everything that arrived up to the stamp, in order
-                        mine = sorted(s for s in self._stamped
-                                      if s[0] == key and s[1] <= stamp[0])
-                        parts.extend(self._stamped.pop(s) for s in mine)
+                        due = sorted(s for s in mine if s[0] <= stamp[0])
+                        parts.extend(mine.pop(s) for s in due)
                 parts.extend(self._loose.pop(key, ()))
                 out[key] = b"".join(parts)
             if awaited and wait:  # forget stale stamped inputs (from ticks already handled)
                 oldest = min(s[0] for s in awaited)
-                for k in [k for k in self._stamped if k[1] < oldest]:
-                    del self._stamped[k]
+                for mine in self._stamped.values():
+                    for s in [s for s in mine if s[0] < oldest]:
+                        del mine[s]
         return out, absent
