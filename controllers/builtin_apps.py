@@ -116,9 +116,10 @@ class Estimator:
 
     def summary(self) -> str:
         """For the companion's end-of-run log line: how often each `fusion` filter handed
-        over to its particles and how many steps they took (a realtime run whose relayed
-        fixes come late spends its CPU there)."""
-        parts = [f"{peer}: {f.handovers} handovers, {f.particle_steps} particle steps"
+        over to its particles, how many steps they took, and how many steps had only a
+        late fix (a realtime run behind the clock)."""
+        parts = [f"{peer}: {f.handovers} handovers, {f.particle_steps} particle steps, "
+                 f"{f.late_fix_steps} on a late fix"
                  for peer, tr in sorted(self.estimators.tracks.items())
                  if isinstance(f := tr.filter, NeighbourFusion)]
         return "fusion filters: " + "; ".join(parts) if parts else ""

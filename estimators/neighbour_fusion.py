@@ -19,6 +19,14 @@ to tens of metres): one Gaussian per mode is overconfident by orders of magnitud
   it learned), the datasheet's +-20 deg otherwise;
 * **back to the UKF** at the first fix: every mode takes the particles' mean and
   covariance, and the step fuses the fix as usual.
+* **neither, on a late fix**: a fix that came but was taken before the step's time (by
+  up to ``LATE_FIX_S``) says the neighbour's GPS is up and its relay came late, as it
+  does when a companion runs behind the realtime clock. It is no measurement of the
+  state the step goes to, and no denial either: the UKF predicts, without the fix and
+  without the reading (RSSI alone is what the particles are for), and the steps
+  without a fix are not counted towards a handover. (Before, a pod a second behind the
+  clock saw every relayed fix late, its filters all handed over, and the particles'
+  3-6 ms a step kept it behind.)
 
 **The UKF's reading.** What a fix tells dwarfs what a reading does at any range (at 40 m
 the Cramer-Rao bound with both is 5 % below the fix's alone; bench_gps_denied.py), so the
@@ -64,6 +72,9 @@ from estimators.rssi_model import RssiModel
 #: with a measured error sd of 2 deg (its reported sd is smaller: the RSSI-learning issue)
 LEARNED_SHIFT_SD_RAD = math.radians(3.0)
 HANDOVER_S = 1.0  # without fixes for this long, the particles take over
+#: a fix at most this old (against the step's time) is a late relay, not a denial: the
+#: realtime clock drops a node silent for its ack timeout, 5 s by default
+LATE_FIX_S = 5.0
 TRUSTED_LOSS_DB = 6.0  # the main lobe: 6 dB below the peak at 33 deg (8 elements, 0.1 wl)
 #: the level error's process after a handover: the readings calibrated it while fixes
 #: arrived, and what moves it then is mostly the neighbour's pointing loss (a few tenths of
@@ -111,6 +122,8 @@ class NeighbourFusion:
         self.without_fix = 0  # steps in a row without a fix
         self.handovers = 0  # to the particles, since the start
         self.particle_steps = 0  # steps the particles took, since the start
+        self.late_fix_steps = 0  # steps on a late fix (predicted only), since the start
+        self._late = False  # this step's: on a late fix
         self._model = ukf.rssi_model
         self._peer_shift_shared = False  # whether the neighbour shares its learned shift
 
@@ -133,12 +146,18 @@ class NeighbourFusion:
         if self.particles is not None:
             self.particles.rssi_model = model
 
-    def route(self, gps_xy: tuple[float, float] | None, reading: RssiMeasurement | None
-              ) -> tuple[NeighbourUkf, RssiMeasurement | None] | None:
+    def route(self, gps_xy: tuple[float, float] | None, reading: RssiMeasurement | None,
+              late: bool = False) -> tuple[NeighbourUkf, RssiMeasurement | None] | None:
         """This step's filter: the UKF and the own reading it takes (level-compensated;
         the caller may step it in a batch with others, then calls `after_ukf`), or None:
         the particles (the caller steps `particles`). Hands over either way as the
-        module docstring says."""
+        module docstring says; ``late``: no fix for this step, but a late one came."""
+        self._late = late and gps_xy is None and self.particles is None
+        if self._late:
+            self.late_fix_steps += 1
+            self.ukf.rssi_model = self._model
+            self.ukf.sigma_override_db = None
+            return self.ukf, None
         if gps_xy is not None:
             self.without_fix = 0
             if self.particles is not None:
@@ -176,9 +195,10 @@ class NeighbourFusion:
 
     def step(self, gps_xy: tuple[float, float] | None,
              readings: Sequence[RssiMeasurement | None],
-             prior: ManeuverPrior | None = None) -> StepResult:
-        """One step with this tick's fix and both directions' readings (own first)."""
-        routed = self.route(gps_xy, readings[0] if readings else None)
+             prior: ManeuverPrior | None = None, late: bool = False) -> StepResult:
+        """One step with this tick's fix and both directions' readings (own first);
+        ``late``: see `route`."""
+        routed = self.route(gps_xy, readings[0] if readings else None, late)
         if routed is None:
             return self.particles.step(None, readings, prior)
         ukf, reading = routed
@@ -188,8 +208,11 @@ class NeighbourFusion:
 
     def after_ukf(self, readings: Sequence[RssiMeasurement | None]) -> None:
         """The level tracker's step on the readings' residuals at the UKF's posterior (those
-        in the main lobe, as the UKF takes them)."""
+        in the main lobe, as the UKF takes them); none on a late fix's step, whose
+        posterior is a prediction."""
         self.level.predict()
+        if self._late:
+            return
         for r in readings:
             if r is None:
                 continue

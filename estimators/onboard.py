@@ -41,7 +41,7 @@ from comms.scenario import Scenario
 from estimators import neighbour_compiled
 from estimators.intention import IntentionEstimate, IntentionEstimator
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement, StepResult
-from estimators.neighbour_fusion import NeighbourFusion
+from estimators.neighbour_fusion import LATE_FIX_S, NeighbourFusion
 from estimators.neighbour_particles import ANTENNA_NAME, SHIFT_NAME, NeighbourParticles
 from estimators.own_filter_compiled import OwnStateFilter
 from estimators.rssi_model import RssiModel
@@ -201,7 +201,7 @@ class OnboardEstimators:
             return None
         if self._due(tr, t_s, peer_altitude_m):
             gps = self._fix(t_s, gps_xy, gps_time_s)
-            self._advance(tr, t_s, self._step_one(tr, gps), gps)
+            self._advance(tr, t_s, self._step_one(tr, gps, self._late(t_s, gps_time_s)), gps)
         self._keep_rssi(tr, t_s, rssi_dbm, remote_rssi_dbm, named)
         return tr.last
 
@@ -212,10 +212,13 @@ class OnboardEstimators:
         sends)."""
         return (named or {}).get(name % self.sysid)
 
-    def _step_one(self, tr: NeighbourTrack, gps) -> StepResult:
+    def _step_one(self, tr: NeighbourTrack, gps, late: bool = False) -> StepResult:
         f = tr.filter
         readings = tr.pending_rssi if isinstance(f, NeighbourUkf) \
             else [tr.pending_rssi, tr.pending_remote]
+        if isinstance(f, NeighbourFusion):
+            return f.step(self._nearest_image(gps, f.x), readings,
+                          tr.intention.current_prior(), late)
         return f.step(self._nearest_image(gps, f.x), readings, tr.intention.current_prior())
 
     def neighbours_step(self, t_s: float, heard: Mapping[int, NeighbourInputs]
@@ -232,7 +235,8 @@ class OnboardEstimators:
                 if isinstance(f, NeighbourUkf):
                     routed = f, tr.pending_rssi
                 elif isinstance(f, NeighbourFusion):
-                    routed = f.route(self._nearest_image(gps, f.x), tr.pending_rssi)
+                    routed = f.route(self._nearest_image(gps, f.x), tr.pending_rssi,
+                                     self._late(t_s, h.gps_time_s))
                 if routed is None:
                     particles.append((tr, gps))
                 else:
@@ -266,6 +270,14 @@ class OnboardEstimators:
         target_s = t_s - self.dt_s
         fresh = gps_time_s is not None and abs(gps_time_s - target_s) < 0.5 * self.dt_s
         return gps_xy if fresh else None
+
+    def _late(self, t_s: float, gps_time_s: float | None) -> bool:
+        """Whether a relayed fix came that was taken before t_s - dt, by up to
+        `neighbour_fusion.LATE_FIX_S`: the neighbour's GPS is up, its relay late."""
+        if gps_time_s is None:
+            return False
+        age = t_s - self.dt_s - gps_time_s
+        return 0.5 * self.dt_s <= age <= LATE_FIX_S
 
     def _advance(self, tr: NeighbourTrack, t_s: float, res: StepResult, gps) -> None:
         tr.last = res

@@ -11,7 +11,12 @@ import pytest
 
 from comms.scenario import load_scenario
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement
-from estimators.neighbour_fusion import TRUSTED_LOSS_DB, LevelTracker, NeighbourFusion
+from estimators.neighbour_fusion import (
+    LATE_FIX_S,
+    TRUSTED_LOSS_DB,
+    LevelTracker,
+    NeighbourFusion,
+)
 from estimators.neighbour_particles import COLUMNS, _draw_mixture, prediction, prediction_one
 from estimators.onboard import NeighbourInputs, OnboardEstimators, OwnInputs
 from estimators.rssi_model import RssiModel
@@ -59,6 +64,45 @@ def test_hands_over_after_a_second_without_fixes_and_back_at_the_first(setting):
     assert not np.allclose(f.x, before[0])
     # counted for the companion's log: one handover, the particles stepped at 22, 23, 24
     assert (f.handovers, f.particle_steps) == (1, 3)
+
+
+def test_a_late_fix_is_no_denial_the_ukf_predicts_and_never_hands_over(setting):
+    """Fixes that come, but late (a companion behind the realtime clock): 30 steps on them
+    and no handover; each step is the UKF's prediction alone (no fix, no reading), so the
+    covariance grows every step and the level tracker only predicts. A fix in time then
+    takes the UKF on; the same 30 steps with no fix at all hand over after 10."""
+    model = setting[1]
+    late, none = _fusion(setting), _fusion(setting)
+    for k in range(1, 10):
+        r, peer = _reading(model, k)
+        for f in (late, none):
+            f.step(tuple(peer), [r, r])
+    level = late.level.mean, late.level.var
+    traces = [np.trace(late.P)]
+    for k in range(10, 40):
+        r, _ = _reading(model, k, bias_db=5.0)  # a reading the UKF would be pulled by
+        late.step(None, [r, r], late=True)
+        none.step(None, [r, r])
+        traces.append(np.trace(late.P))
+    assert late.particles is None and late.handovers == 0 and late.late_fix_steps == 30
+    assert all(b > a for a, b in zip(traces, traces[1:], strict=False)), traces
+    assert late.level.mean == pytest.approx(level[0] * late.level.keep ** 30, rel=1e-12)
+    assert late.level.var > level[1]
+    assert none.handovers == 1 and none.particle_steps == 21  # from step 19 on
+    r, peer = _reading(model, 40)
+    late.step(tuple(peer), [r, r])
+    assert late.particles is None and np.trace(late.P) < traces[-1]
+
+
+def test_a_fix_older_than_its_step_is_late_up_to_the_limit():
+    """The onboard estimator's test for a late fix: taken before t - dt by half a tick or
+    more and by at most LATE_FIX_S; a fix in time, a future one, one older than the limit
+    or none are not."""
+    est = OnboardEstimators(load_scenario("acda_pair"), 1)
+    t = 10.0
+    assert est._late(t, t - 2 * DT) and est._late(t, t - DT - LATE_FIX_S)
+    assert not est._late(t, t - DT) and not est._late(t, t) and not est._late(t, None)
+    assert not est._late(t, t - DT - LATE_FIX_S - DT)
 
 
 def test_the_level_tracker_is_the_scalar_kalman_filter_of_its_model():
