@@ -23,8 +23,9 @@ to tens of metres): one Gaussian per mode is overconfident by orders of magnitud
   up to ``LATE_FIX_S``) says the neighbour's GPS is up and its relay came late, as it
   does when a companion runs behind the realtime clock. It is no measurement of the
   state the step goes to, and no denial either: the UKF predicts, without the fix and
-  without the reading (RSSI alone is what the particles are for), and the steps
-  without a fix are not counted towards a handover. (Before, a pod a second behind the
+  without the reading (RSSI alone is what the particles are for), and the count of
+  steps without a fix starts again, as at a fix (a pod catching up steps several ticks
+  for each relay that reaches it, so steps with nothing at all fall between late ones). (Before, a pod a second behind the
   clock saw every relayed fix late, its filters all handed over, and the particles'
   3-6 ms a step kept it behind.)
 
@@ -153,7 +154,8 @@ class NeighbourFusion:
         the particles (the caller steps `particles`). Hands over either way as the
         module docstring says; ``late``: no fix for this step, but a late one came."""
         self._late = late and gps_xy is None and self.particles is None
-        if self._late:
+        if self._late:  # the GPS is up: the count of steps without a fix starts again
+            self.without_fix = 0
             self.late_fix_steps += 1
             self.ukf.rssi_model = self._model
             self.ukf.sigma_override_db = None

@@ -70,7 +70,8 @@ def test_a_late_fix_is_no_denial_the_ukf_predicts_and_never_hands_over(setting):
     """Fixes that come, but late (a companion behind the realtime clock): 30 steps on them
     and no handover; each step is the UKF's prediction alone (no fix, no reading), so the
     covariance grows every step and the level tracker only predicts. A fix in time then
-    takes the UKF on; the same 30 steps with no fix at all hand over after 10."""
+    takes the UKF on; the same 30 steps with no fix at all hand over after 10, and late
+    fixes 10 steps apart with nothing between never do."""
     model = setting[1]
     late, none = _fusion(setting), _fusion(setting)
     for k in range(1, 10):
@@ -89,6 +90,16 @@ def test_a_late_fix_is_no_denial_the_ukf_predicts_and_never_hands_over(setting):
     assert late.level.mean == pytest.approx(level[0] * late.level.keep ** 30, rel=1e-12)
     assert late.level.var > level[1]
     assert none.handovers == 1 and none.particle_steps == 21  # from step 19 on
+    # late relays with steps of nothing between (a pod catching up): each late one starts
+    # the count again, so 9 empty steps between them never hand over
+    gaps = _fusion(setting)
+    for k in range(1, 10):
+        r, peer = _reading(model, k)
+        gaps.step(tuple(peer), [r, r])
+    for k in range(10, 60):
+        r, _ = _reading(model, k)
+        gaps.step(None, [r, r], late=k % 10 == 0)
+    assert gaps.handovers == 0 and gaps.late_fix_steps == 5
     r, peer = _reading(model, 40)
     late.step(tuple(peer), [r, r])
     assert late.particles is None and np.trace(late.P) < traces[-1]
