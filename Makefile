@@ -62,6 +62,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_gps_denied.py
 	$(BIN)/python benchmarks/bench_learning.py
 	$(BIN)/python benchmarks/bench_lockstep.py
+	$(BIN)/python benchmarks/bench_inbox.py
 	$(BIN)/python benchmarks/bench_companion.py
 	$(BIN)/python benchmarks/bench_companion.py --api-cost --instructions --duration-s 30
 	$(BIN)/python benchmarks/bench_fullstack.py
