@@ -3,9 +3,10 @@ tree against a baseline revision's `Inbox`, in the same run.
 
 The pod is the first companion pod of the 64-UAV ring at pack 32 (32 companions, their
 input keys), ``backlog`` ticks behind its producers: before it takes tick t, every key's
-payloads up to tick t + backlog have arrived (0: a pod on time). Printed: milliseconds per take, each side, and their ratio. The baseline
-(``--baseline``, default 8507e68: one dict over every key's payloads, which a take scanned
-once per wanted key) is loaded from git into a module of its own.
+payloads up to tick t + backlog have arrived (0: a pod on time). Printed: milliseconds
+per take, each side, and their ratio. The baseline (``--baseline``, default 8507e68: one
+dict over every key's payloads, which a take scanned once per wanted key) is loaded from
+git into a module of its own.
 
     python benchmarks/bench_inbox.py [--baseline REV] [--backlogs 0,10,50] [--steps 200]
 """
@@ -24,8 +25,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-import comms.lockstep as this  # noqa: E402
 from bench_fullstack import scenario  # noqa: E402
+
+import comms.lockstep as this  # noqa: E402
 from comms.keys import Keys  # noqa: E402
 from comms.lockstep import InputPlan, Phase, encode_stamp  # noqa: E402
 from ground.run.node_specs import node_specs, pods  # noqa: E402

@@ -25,9 +25,9 @@ to tens of metres): one Gaussian per mode is overconfident by orders of magnitud
   state the step goes to, and no denial either: the UKF predicts, without the fix and
   without the reading (RSSI alone is what the particles are for), and the count of
   steps without a fix starts again, as at a fix (a pod catching up steps several ticks
-  for each relay that reaches it, so steps with nothing at all fall between late ones). (Before, a pod a second behind the
-  clock saw every relayed fix late, its filters all handed over, and the particles'
-  3-6 ms a step kept it behind.)
+  for each relay that reaches it, so steps with nothing at all fall between late ones).
+  Before, a pod a second behind the clock saw every relayed fix late, its filters all
+  handed over, and the particles' 3-6 ms a step kept it behind.
 
 **The UKF's reading.** What a fix tells dwarfs what a reading does at any range (at 40 m
 the Cramer-Rao bound with both is 5 % below the fix's alone; bench_gps_denied.py), so the
