@@ -34,6 +34,7 @@ reported (`Diagnostics.at_bound`) and never counts as converged.
   ``stagger`` (an index) modulo the refit interval ticks later (`poll`: a tick has
   passed), so that a slot's antennas do not all fit in the same tick
   (`controllers.antenna.antenna_learner` gives each antenna of the scenario its index).
+  Once converged, a refit is due every ``converged_refit_every`` such intervals.
 """
 
 from __future__ import annotations
@@ -55,6 +56,8 @@ SHIFT_BOUND_RAD = math.radians(45.0)
 BOUND_TOL = 1e-3  # an estimate this close to a bound (its units) is at it
 BLOCK_S = 1.0  # the sandwich covariance's blocks of consecutive samples
 PEER_POINTING_DB = 3.0  # what the neighbour's pointing adds to a learned model's error
+# once converged, a learner refits every 4th interval (docs/models.md 6.1, when a fit runs)
+CONVERGED_REFIT_EVERY = 4
 
 
 @dataclass(frozen=True)
@@ -131,7 +134,8 @@ class RssiLearner:
                  gain_sd_target_db: float = 0.5, dither_amplitude_rad: float = math.radians(10.0),
                  dither_period_s: float | None = None, memory_s: float = 120.0,
                  settle_s: float = 0.0, noise_db: float = 1.0, depth_sd_db: float = 5.0,
-                 slot: int = 0, slots: int = 1, stagger: int = 0) -> None:
+                 slot: int = 0, slots: int = 1, stagger: int = 0,
+                 converged_refit_every: int = CONVERGED_REFIT_EVERY) -> None:
         self.datasheet = datasheet
         # a sample a tick: the window, the fit's minimum and the refit interval, in ticks. The
         # window spans window_s and holds at least window_samples: the fit's precision is set
@@ -145,6 +149,8 @@ class RssiLearner:
         self.min_ticks = ticks_in(min_samples_s, dt_s, minimum=4)
         self._ticks = 0
         self.refit_every = ticks_in(refit_every_s, dt_s)
+        # once converged, a refit every this many intervals (still at a half-sweep's end)
+        self.converged_refit_every = max(1, converged_refit_every)
         # a due fit runs ``stagger`` (the antenna's index) modulo the refit interval ticks
         # later, on the window as it was: before the next falls due
         self.fit_delay = stagger % max(self.refit_every, 1)
@@ -225,7 +231,8 @@ class RssiLearner:
             self._times.append(t_s)
         self._ticks += 1
         self._since_fit += 1
-        if self._ticks < self.min_ticks or self._since_fit < self.refit_every:
+        every = self.refit_every * (self.converged_refit_every if self.converged else 1)
+        if self._ticks < self.min_ticks or self._since_fit < every:
             return False
         self._since_fit = 0
         changed = self.flush()  # one still waiting runs first: the next starts from it

@@ -167,3 +167,28 @@ def test_the_antennas_of_a_slot_fit_spread_over_the_refit_interval():
                   for plate in range(1, len(scn.vehicle(s).antennas) + 1)]
         per_tick = np.bincount(delays, minlength=10)
         assert len(delays) == 64 and len(per_tick) == 10 and per_tick.max() <= 7, per_tick
+
+
+def test_a_converged_learner_refits_every_fourth_interval():
+    """A learner pointing with its own model and dither: after a fit that says converged the
+    next is 40 ticks on (four refit intervals), after one that does not 10; with
+    ``converged_refit_every=1`` always 10. The learner converges by 4 s either way."""
+    counts = {}
+    for every in (4, 1):
+        learner = RssiLearner(DATASHEET, 0.1, converged_refit_every=every)
+        rng = np.random.default_rng(7)
+        fits: list[tuple[int, bool]] = []  # (tick, converged after it)
+        for k in range(400):
+            t = k * 0.1
+            peer = (250.0, 80.0 + 12.0 * t)
+            los = math.atan2(peer[1], peer[0])
+            antenna = los + learner.model.shift_rad + learner.dither_rad(t)
+            z = float(OWN.free_space_db(math.hypot(*peer))) + DATASHEET.peer_gain_dbi \
+                + float(OWN.gain_dbi(np.array([antenna - los - OWN_SHIFT]))[0]) + rng.normal()
+            if learner.add(Sample(z, (0.0, 0.0), antenna, peer), t):
+                fits.append((k, learner.converged))
+        assert any(c for k, c in fits if k < 40), fits
+        for (k, converged), (k_next, _) in zip(fits, fits[1:], strict=False):
+            assert k_next - k == 10 * (every if converged else 1), (every, fits)
+        counts[every] = len(fits)
+    assert counts[4] < counts[1] / 2, counts
