@@ -31,7 +31,7 @@ def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("swarm")
     scn = load_scenario("swarm_small", ("run.duration_s=20",))
     out = {}
-    # another seed's truth differs from the first tick on: a short run shows it
+    # another seed's truth differs within seconds: a short run shows it
     for label, s in (("a", scn), ("b", scn), ("seed2", load_scenario(
             "swarm_small", ("run.duration_s=3",), seed=2))):
         out[label] = launch(s, base / label, show_progress=False)
@@ -57,7 +57,11 @@ def test_same_seed_gives_identical_outputs_and_another_seed_differs(runs):
     for name in ("truth.csv", "events.jsonl", "plates.csv"):
         assert (base / "a" / name).read_bytes() == (base / "b" / name).read_bytes(), name
     assert comparable(out["a"].metrics) == comparable(out["b"].metrics)
-    assert (base / "a" / "truth.csv").read_bytes() != (base / "seed2" / "truth.csv").read_bytes()
+    # the other seed's 3 s against the first 3 s of this one's: same header, other rows
+    this = (base / "a" / "truth.csv").read_text().splitlines()
+    other = (base / "seed2" / "truth.csv").read_text().splitlines()
+    assert len(other) > 1 and this[0] == other[0]
+    assert this[1:len(other)] != other[1:]
 
 
 def test_in_process_runner_reproduces_the_multi_process_truth(runs):
