@@ -27,8 +27,9 @@ from dataclasses import dataclass, replace
 from comms.scenario import Scenario
 from controllers import pointing_compiled
 from controllers.apps import Navigation, NeighbourEstimate
+from controllers.dither import dither_slots
 from controllers.pointing import NeighbourBelief, OwnPath, PointingController, gps_align_heading
-from controllers.rssi_learning import RssiLearner, Sample, dither_slots
+from controllers.rssi_learning import RssiLearner, Sample
 from estimators.neighbour_particles import ANTENNA_NAME, SHIFT_NAME
 from estimators.rssi_model import RssiModel
 from estimators.ukf import unicycle

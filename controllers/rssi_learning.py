@@ -27,7 +27,7 @@ reported (`Diagnostics.at_bound`) and never counts as converged.
 * The sd: the larger of the Gauss-Newton one and a leverage-corrected block sandwich over
   ``BLOCK_S`` blocks of consecutive samples (`_sd`).
 * Excitation: while uncertain, a +-10 deg sine dither in the own slot
-  (`dither_slots`: a colouring of the link graph; `dither_period`), none before
+  (`controllers.dither`: slots by a colouring of the link graph, the period), none before
   ``settle_s``; both readings of a tick (LINK_RSSI and LINK_REMOTE_RSSI) are samples.
 * When: a refit is due every ``refit_every`` own-slot ticks, which ends a dither half-sweep
   for every antenna of the slot at once. The window is taken then, and the fit on it runs
@@ -47,7 +47,15 @@ import numpy as np
 
 from comms import smallmat
 from comms.timebase import ticks_in
-from estimators.least_squares import apply, bounded_least_squares, gram, project
+from controllers.dither import dither_period
+from estimators.least_squares import (
+    apply,
+    block_meat,
+    block_shifts,
+    bounded_least_squares,
+    gram,
+    project,
+)
 from estimators.rssi_model import RssiModel
 
 # the fit's box: a shift within the main lobe's half-width (a search range, not a belief:
@@ -100,31 +108,6 @@ class Diagnostics:
     status: int  # `estimators.least_squares.Solution.status` (> 0: a solution)
     at_bound: bool = False  # the shift or the depth on its box
     shift_sd_white_rad: float = math.inf  # the Gauss-Newton sd alone (white residuals)
-
-
-def dither_period(dt_s: float) -> float:
-    """The dither's period, which is also a slot's length: 2 s, so that a network's slots
-    all take a turn early (acda_network5's three within 6 s: at 4 s its third slot came
-    at 8-12 s and its antennas pointed 15 deg off until then); at least 8 ticks, so the
-    sine has points to sweep (at 4 ticks a tick of 0.5 s samples it at 0, +A, 0, -A; at
-    dt 1 s a 2 s period would sample it at its zeros only); at most 4 s, what the step-
-    size issue measured at dt 0.5 and 1 s."""
-    return min(4.0, max(2.0, 8.0 * dt_s))
-
-
-def dither_slots(sysids, links) -> tuple[dict[int, int], int]:
-    """Each UAV's dither slot and the number of slots: a greedy colouring of the link
-    graph in sysid order, so that no two UAVs with a link between them dither at once
-    (UAVs without one may: neither sees the other's antenna)."""
-    near: dict[int, set[int]] = {s: set() for s in sysids}
-    for a, b in links:
-        near[a].add(b)
-        near[b].add(a)
-    slot: dict[int, int] = {}
-    for s in sorted(sysids):
-        taken = {slot[p] for p in near[s] if p in slot}
-        slot[s] = next(k for k in range(len(sysids)) if k not in taken)
-    return slot, max(slot.values(), default=0) + 1
 
 
 class RssiLearner:
@@ -297,25 +280,7 @@ class RssiLearner:
         a = self._residual(p, z, base, offset) - apply(jac, p)  # r(q) ~ a + J q
         self.prior_info += gram(jac)
         self.prior_lin += project(jac, a)
-        self.prior_meat += self._block_meat(jac, self._residual(p, z, base, offset), times)
-
-    @staticmethod
-    def _blocks(jac: np.ndarray, r: np.ndarray, times: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """Per block of ``BLOCK_S`` (the samples are in time order, so a block's rows are
-        consecutive): J_b^T J_b as its upper triangle (B, 6), and the score J_b^T r_b (B, 3)."""
-        blocks = np.floor(times / BLOCK_S)
-        starts = np.flatnonzero(np.concatenate([[True], blocks[1:] != blocks[:-1]]))
-        upper = np.stack([np.add.reduceat(jac[:, i] * jac[:, j], starts)
-                          for i in range(3) for j in range(i, 3)], axis=1)
-        score = np.stack([np.add.reduceat(jac[:, i] * r, starts) for i in range(3)], axis=1)
-        return upper, score
-
-    @classmethod
-    def _block_meat(cls, jac: np.ndarray, r: np.ndarray, times: np.ndarray) -> np.ndarray:
-        """sum over blocks of ``BLOCK_S`` of g_b g_b^T, g_b = J_b^T r_b (a block's score)."""
-        _, g = cls._blocks(jac, r, times)
-        return np.sum(g[:, :, None] * g[:, None, :], axis=0)  # outer products, elementwise
+        self.prior_meat += block_meat(jac, self._residual(p, z, base, offset), times, BLOCK_S)
 
     @staticmethod
     def _prior_rows(info: np.ndarray, lin: np.ndarray):
@@ -348,7 +313,7 @@ class RssiLearner:
         """The sd of G_max, G_min and the shift at the solution, and the shift's Gauss-Newton
         sd alone. The first is the larger of the Gauss-Newton one (white residuals of the
         window's rms) and a block sandwich, which holds for residuals correlated within
-        ``BLOCK_S`` of consecutive samples: the window's blocks by `_block_shifts`, the
+        ``BLOCK_S`` of consecutive samples: the window's blocks by `block_shifts`, the
         marginalised ones as H^-1 (sum_b g_b g_b^T) H^-1 with g_b = J_b^T r_b their scores
         when they left (G_max projected out, as the prior's rows have it), and the depth
         prior's row as white."""
@@ -366,7 +331,7 @@ class RssiLearner:
             proj = np.hstack([-info[1:, :1] / info[0, 0], np.eye(2)])
             meat[1:, 1:] += smallmat.matmul(smallmat.matmul(proj, window.prior_meat), proj.T)
         white = float(math.sqrt(max(h_inv[2, 2], 0.0)) * rms)
-        shifts = self._block_shifts(jac[:n], fun[:n], np.array(window.times), info_all)
+        shifts = block_shifts(jac[:n], fun[:n], np.array(window.times), info_all, BLOCK_S)
         if not np.isfinite(shifts).all():  # one block holds all there is of a parameter
             return np.full(3, math.inf), white
         sd = np.zeros(3)
@@ -376,21 +341,6 @@ class RssiLearner:
             var_min = cov[0, 0] + cov[1, 1] - 2.0 * cov[0, 1]
             sd = np.maximum(sd, np.sqrt(np.maximum([cov[0, 0], var_min, cov[2, 2]], 0.0)))
         return sd, white
-
-    @classmethod
-    def _block_shifts(cls, jac: np.ndarray, r: np.ndarray, times: np.ndarray,
-                      info: np.ndarray) -> np.ndarray:
-        """sum over the window's blocks of d_b d_b^T, d_b = (H - J_b^T J_b)^-1 J_b^T r_b: how
-        far the estimate moves when block b is left out (to first order), the block
-        sandwich with each block's leverage taken out (CR3; with few blocks the plain
-        sandwich, on residuals the fit has already bent towards, misses most of it). inf
-        where a block holds all there is of a parameter."""
-        upper, g = cls._blocks(jac, r, times)
-        rest = np.array([info[i, j] for i in range(3) for j in range(i, 3)])[None, :] - upper
-        d = smallmat.sym3_solve(rest, g)
-        if not np.isfinite(d).all():
-            return np.full((3, 3), math.inf)
-        return np.sum(d[:, :, None] * d[:, None, :], axis=0)
 
     def _peer_loss(self, s, los: np.ndarray, peer_shift_rad: float) -> np.ndarray:
         """The neighbour's gain below its peak at each sample (the datasheet's pattern): at
@@ -407,9 +357,8 @@ class RssiLearner:
                                                                  ds.gain_min_dbi)
         return loss
 
-    def fit(self, window: _Window | None = None) -> bool:
-        """Fit the model to ``window`` (by default the samples now): True when it changed."""
-        window = self._window() if window is None else window
+    def fit(self, window: _Window) -> bool:
+        """Fit the model to ``window`` (`_window`): True when it changed."""
         z, base, offset = self._arrays(window.samples, window.peer_shift_rad)
         ds = self.datasheet
         prior = self._prior_rows(window.prior_info, window.prior_lin)

@@ -98,6 +98,42 @@ def apply(jac: np.ndarray, p: np.ndarray) -> np.ndarray:
     return out
 
 
+def block_scores(jac: np.ndarray, r: np.ndarray, times: np.ndarray, block_s: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per block of ``block_s`` of a three-parameter fit's rows (in time order, so a block's
+    rows are consecutive): J_b^T J_b as its upper triangle (B, 6), and the score J_b^T r_b
+    (B, 3)."""
+    blocks = np.floor(times / block_s)
+    starts = np.flatnonzero(np.concatenate([[True], blocks[1:] != blocks[:-1]]))
+    upper = np.stack([np.add.reduceat(jac[:, i] * jac[:, j], starts)
+                      for i in range(3) for j in range(i, 3)], axis=1)
+    score = np.stack([np.add.reduceat(jac[:, i] * r, starts) for i in range(3)], axis=1)
+    return upper, score
+
+
+def block_meat(jac: np.ndarray, r: np.ndarray, times: np.ndarray, block_s: float
+               ) -> np.ndarray:
+    """sum over blocks of ``block_s`` of g_b g_b^T, g_b = J_b^T r_b (a block's score): the
+    block sandwich's meat."""
+    _, g = block_scores(jac, r, times, block_s)
+    return np.sum(g[:, :, None] * g[:, None, :], axis=0)  # outer products, elementwise
+
+
+def block_shifts(jac: np.ndarray, r: np.ndarray, times: np.ndarray, info: np.ndarray,
+                 block_s: float) -> np.ndarray:
+    """sum over the blocks of d_b d_b^T, d_b = (H - J_b^T J_b)^-1 J_b^T r_b (H = ``info``):
+    how far the estimate moves when block b is left out (to first order), the block
+    sandwich with each block's leverage taken out (CR3; with few blocks the plain
+    sandwich, on residuals the fit has already bent towards, misses most of it). inf
+    where a block holds all there is of a parameter."""
+    upper, g = block_scores(jac, r, times, block_s)
+    rest = np.array([info[i, j] for i in range(3) for j in range(i, 3)])[None, :] - upper
+    d = smallmat.sym3_solve(rest, g)
+    if not np.isfinite(d).all():
+        return np.full((3, 3), math.inf)
+    return np.sum(d[:, :, None] * d[:, None, :], axis=0)
+
+
 def jacobian(fun: Callable[[np.ndarray], np.ndarray], p: np.ndarray, lower: np.ndarray,
              upper: np.ndarray, f0: np.ndarray | None = None,
              fun_many: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:

@@ -11,7 +11,8 @@ from comms.radio import Pattern
 from comms.scenario.generate import ring
 from comms.scenario.parse import parse_scenario
 from controllers.antenna import antenna_learner
-from controllers.rssi_learning import SHIFT_BOUND_RAD, RssiLearner, Sample, dither_slots
+from controllers.dither import dither_slots
+from controllers.rssi_learning import SHIFT_BOUND_RAD, RssiLearner, Sample
 from estimators.rssi_model import RssiModel
 
 DATASHEET = RssiModel(Pattern(8, 0.1), 20.0, 5.8e9, 13.0, -10.0, 0.0, 13.0, 1.0)
