@@ -25,8 +25,8 @@ from comms.geo import home_of
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
 from comms.lockstep import MASTER_NODE, Phase
 from comms.params import CHANNEL_SYSID
+from comms.process import node_main
 from comms.scenario import Scenario
-from comms.shell import node_main
 from comms.units import param_text
 
 log = logging.getLogger(__name__)

@@ -2,8 +2,8 @@
 
 `NodeShell` takes clock messages and stamped inputs from the bus, steps the
 participant, publishes its outputs and acks; `serve` runs one on any open bus
-(Zenoh, or the in-memory bus in tests); `node_main` is the body of every node
-process (``python -m vehicles.node`` and the others).
+(Zenoh, or the in-memory bus in tests); `comms.process.node_main` is the body of
+every node process (``python -m vehicles.node`` and the others).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from comms.lockstep import (
     encode_pod_ack,
     encode_stamp,
 )
-from comms.member_logs import MemberLogs, log_folder, member_log
+from comms.member_logs import member_log
 from comms.units import usec
 
 log = logging.getLogger(__name__)
@@ -135,10 +135,8 @@ class NodeShell:
     def _fail(self, name: str, exc: Exception) -> None:
         """A step raised: log it and end that member (the process, for a single node), so
         that it exits with an error (the launcher reports ``node_crashed`` with the
-        error's line) instead of going silent until its ack times out. A step that fails
-        once the node is stopping (the launcher gone, its session closing under the step:
-        seen at the end of an overloaded realtime run) is no failure of its own: logged as
-        abandoned, the exit code untouched."""
+        error's line) instead of going silent until its ack times out. Once stopping (the
+        session closing under a step), a failure is the stop's: logged, not counted."""
         if self.stop.is_set():
             log.info("%s: step abandoned at stop (%s: %s)", name, type(exc).__name__, exc)
             return
@@ -320,9 +318,6 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-LOG_FORMAT = "%(asctime)s %(name)s %(levelname)s %(message)s"  # every node's log
-
-
 def stop_on_signals(stop: threading.Event, what: str = "stopping",
                     level: int = logging.INFO) -> dict:
     """SIGTERM and SIGINT set ``stop`` (and say so in the log at ``level``): how every
@@ -346,59 +341,3 @@ def stopping_on_signals(stop: threading.Event, what: str = "stopping",
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-
-
-def process_start(scenario_path: str, bus_json: str):
-    """What every node process does first (the lockstep nodes' `node_main` and the Rerun
-    recorder's): log to stderr, read the resolved scenario and the bus configuration.
-    Returns (scenario, `comms.bus.BusConfig`, `comms.keys.Keys`)."""
-    import sys
-
-    from comms.bus import BusConfig
-    from comms.keys import Keys
-    from comms.scenario import load_scenario
-
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format=LOG_FORMAT)
-    scn = load_scenario(scenario_path)
-    cfg = BusConfig.from_json(bus_json)
-    return scn, cfg, Keys(cfg.prefix)
-
-
-def node_main(scenario_path: str, bus_json: str, build, after=None, *,
-              pod: str | None = None) -> int:
-    """The body of every lockstep node process: `process_start`, then ``build(scenario,
-    keys)`` under a `NodeShell` on the Zenoh bus until stopped (as `serve` does on any bus).
-
-    A pod (``pod``: its name) gives ``build`` as a list of (member name, its build); each
-    member is built, stepped and summed up (``after``) with its records in its own log
-    (`MemberLogs`, beside the pod's).
-
-    ``after(participant)``, if given, runs once the bus is closed (a last log line). A step
-    that raised ends the process (the member, in a pod) with exit 1 and the error as the
-    log's last line.
-    """
-    from comms.bus import ZenohBus
-
-    scn, cfg, keys = process_start(scenario_path, bus_json)
-    if pod is None:
-        members = [(None, build)]
-    else:
-        members = list(build)
-        logging.getLogger().handlers = [MemberLogs(log_folder(), LOG_FORMAT)]
-    participants = []
-    for name, make in members:
-        with member_log(name) if name else contextlib.nullcontext():
-            participants.append(make(scn, keys))
-    with ZenohBus(cfg) as bus:
-        shell = NodeShell(bus, keys, participants, input_timeout_s=scn.run.ack_timeout_s,
-                          pod=pod)
-        shell.install_signal_handlers()
-        code = shell.run()
-    for p in participants if after is not None else ():
-        with member_log(p.name) if pod else contextlib.nullcontext():
-            after(p)
-    # each failure the last line of its log, where the launcher reads it
-    for name, error in shell.failures.items():
-        with member_log(name) if pod and name in shell.members else contextlib.nullcontext():
-            log.error("%s", error)
-    return code

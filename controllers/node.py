@@ -23,8 +23,8 @@ from comms.geo import home_of
 from comms.keys import COMMS_NODE, Keys, companion_node, vehicle_node
 from comms.lockstep import Phase
 from comms.member_logs import member_log
+from comms.process import node_main
 from comms.scenario import Scenario
-from comms.shell import node_main
 from comms.timebase import ticks_in
 from controllers import companion_wire as wire
 from controllers import pointing_compiled

@@ -17,8 +17,8 @@ from comms import random_streams
 from comms.codec import MAV_COMP_ID_AUTOPILOT1, DecodeStats, Encoder, frames
 from comms.keys import Keys, companion_node, vehicle_node
 from comms.lockstep import Phase
+from comms.process import node_main
 from comms.scenario import Scenario
-from comms.shell import node_main
 from comms.signing import Verifier, parse_key
 from comms.timebase import interval_ticks, ticks_in
 from vehicles import fc_wire as wire

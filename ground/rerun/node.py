@@ -46,7 +46,8 @@ from collections import deque
 from comms.bus import ZenohBus
 from comms.keys import RECORDER_NODE, companion_node, node_of, uav_of
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_acks, decode_stamp
-from comms.shell import process_start, stop_on_signals
+from comms.process import process_start
+from comms.shell import stop_on_signals
 from ground.rerun.scene import RerunRecorder
 from ground.rerun.style import blueprint
 

@@ -8,9 +8,9 @@ scenario's home point in `comms.geo.home_of`, the commands and masks more than o
 side builds in `comms.commands`; bus keys parsed in `comms.keys`; the command line's
 lists in `ground.cli.inputs.comma_list`; the wall-clock metrics in
 `ground.record.recorder.WALL_CLOCK_FIELDS`; free-space loss in `comms.radio`; truth
-decoding in `comms.truth`; a process's log set-up, bus configuration and signal handling in
-`comms.shell`. The patterns below are the shapes the copies that
-were removed had; a new module that writes one of them again fails here.
+decoding in `comms.truth`; a process's log set-up and bus configuration in
+`comms.process`, its signal handling in `comms.shell`. The patterns below are the shapes
+the copies that were removed had; a new module that writes one of them again fails here.
 """
 
 from __future__ import annotations
@@ -59,10 +59,11 @@ RULES = {
                         "comms/radio.py"),
     "truth decoding": (re.compile(r"MAVLINK_MSG_ID_SWARM_TRUTH\b|== \"SWARM_TRUTH\""),
                        "comms/truth.py"),
-    "a process's start and stop": (re.compile(r"BusConfig\.from_json\(|format=\"%\(asctime\)"
-                                             r"|signal\.signal\((signal\.)?SIG(TERM|INT), "
-                                             r"(?!signal\.SIG_)|signal\.signal\(sig, lambda"),
-                                   "comms/shell.py"),
+    "a process's start": (re.compile(r"BusConfig\.from_json\(|format=\"%\(asctime\)"),
+                          "comms/process.py"),
+    "a process's stop": (re.compile(r"signal\.signal\((signal\.)?SIG(TERM|INT), "
+                                    r"(?!signal\.SIG_)|signal\.signal\(sig, lambda"),
+                         "comms/shell.py"),
 }
 
 
@@ -128,9 +129,10 @@ def test_the_rules_catch_the_copies_that_were_removed():
                    'WALL_CLOCK = ("wall_s", "real_time_factor", "startup_s", "barrier")'],
                "free-space loss": ["p = tx - 20.0 * math.log10(4.0 * math.pi)"],
                "truth decoding": ['if msg.get_type() == "SWARM_TRUTH":'],
-               "a process's start and stop": [
+               "a process's start": [
                    "cfg = BusConfig.from_json(args.bus)",
-                   'format="%(asctime)s %(name)s %(levelname)s %(message)s")',
+                   'format="%(asctime)s %(name)s %(levelname)s %(message)s")'],
+               "a process's stop": [
                    "signal.signal(signal.SIGTERM, on_signal)",
                    "signal.signal(sig, lambda *_: stop.set())"]}
     for what, lines in removed.items():
