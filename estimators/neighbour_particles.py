@@ -31,7 +31,8 @@ is that one's error. This filter is also the fusion mode's through a gap in the 
 (`estimators.neighbour_fusion`), started from the UKF bank (``mixture``).
 
 Per step: propagate (a switch redraws the maneuver; position, heading and the kept
-maneuver get the process noise), weight by the readings' likelihood, resample
+maneuver get the process noise), weight by the readings' likelihood (a Student t, robust
+to a burst of model error: `reading_log_likelihood`), resample
 systematically when the effective sample size falls below half, with the regularised
 filter's jitter. The summary (mean, covariance; the heading's by the wrapped deviation
 from its circular mean) is consistent where the particles represent the posterior
@@ -71,6 +72,9 @@ JITTER = 0.5  # of the kernel's optimal width at 1 s steps (see _resample)
 #: how well a pattern's depth (G_max - G_min) is known: the learner's prior on it
 #: (`controllers.rssi_learning`), which its +-15 deg dither never reaches far enough to fit
 DEPTH_SD_DB = 5.0
+#: the degrees of freedom of a reading's error about the model (Student t, scale sigma):
+#: see `reading_log_likelihood`
+READING_DOF = 3.0
 
 
 @dataclass(frozen=True)
@@ -80,6 +84,27 @@ class Estimate:
     effective_size: float
     shift_offset_rad: tuple[float, float]  # the posterior mean and sd of delta
     level_offset_db: tuple[float, float]  # of b
+
+
+def reading_log_likelihood(residual_db: np.ndarray, sigma_db: float,
+                           dof: float = READING_DOF) -> np.ndarray:
+    """The log-likelihood (up to a constant) of readings ``residual_db`` off the model: a
+    Student t of ``dof`` degrees of freedom and scale ``sigma_db``, not a Gaussian.
+
+    A reading's error is its noise plus what the model leaves out, and the second comes in
+    bursts many sigmas wide: the neighbour's gain while the line of sight turns 9 deg a
+    tick (a close pair at 1 s steps), a level that jumped, a null. Under a Gaussian a
+    reading r sigmas off every particle weighs them by exp(-r^2 / 2), so the one particle
+    it fits least badly takes all the weight, and the cloud collapses to the jitter around
+    it, far from the truth: gps_denied_pair close at dt 1 s, seed 42, went to a 0.1 m sd at
+    44 m of error (NEES 1.4e6), and over 50 seeds the mean NEES / 3 was 198 (median 1.51).
+    Under the t a burst costs (dof + 1) / 2 log(1 + r^2 / dof), about (dof + 1) log r, so
+    it moves the weights little; near the model the t is close to the Gaussian. With
+    dof = 3 it is 1.07 (median 0.84; `benchmarks/bench_gps_denied.py`). The
+    price is information: the t's Fisher information about the reading's mean is
+    (dof + 1) / (dof + 3) = 2/3 of the Gaussian's (`estimators.rssi_information` states
+    the Gaussian's, the datasheet model's bound)."""
+    return -0.5 * (dof + 1.0) * np.log1p((residual_db / sigma_db) ** 2 / dof)
 
 
 def depth_variance(model: RssiModel, own_loss, peer_loss):
@@ -275,7 +300,8 @@ class NeighbourParticles:
         the caller reads the weights first)."""
         log_l = np.zeros(len(self.states))
         for r in readings:
-            log_l -= 0.5 * ((r.rssi_dbm - self.predict_rssi(r)) / self.rssi_model.sigma_db) ** 2
+            log_l += reading_log_likelihood(r.rssi_dbm - self.predict_rssi(r),
+                                            self.rssi_model.sigma_db)
         self.log_w = self.log_w + log_l
         self.log_w -= self.log_w.max()
         self.log_w -= math.log(float(np.sum(np.exp(self.log_w))))

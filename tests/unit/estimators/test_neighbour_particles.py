@@ -11,7 +11,7 @@ import pytest
 
 from comms.scenario import load_scenario
 from estimators.neighbour import ManeuverPrior, NeighbourUkf, RssiMeasurement
-from estimators.neighbour_particles import NeighbourParticles
+from estimators.neighbour_particles import NeighbourParticles, reading_log_likelihood
 from estimators.onboard import NeighbourInputs, OnboardEstimators, OwnInputs
 from estimators.rssi_model import RssiModel
 from ground.studies.rssi_pair import PairCase, simulate
@@ -27,9 +27,11 @@ def setting():
 def test_consistent_and_near_the_bound_on_the_model_it_assumes(setting, offset):
     """10 seeded pairs of 45 s at dt 1 s, two readings a tick (the dither sweeps the
     bearing), the readings drawn with the model errors the filter assumes: the mean NEES
-    (x, y, heading) within [0.5, 1.5] x 3 (measured 2.0 and 1.7), and the RMS position
+    (x, y, heading) within [0.5, 1.5] x 3 (measured 1.76 and 1.66), and the RMS position
     error within 1.5 x the Cramer-Rao bound of the same model (its shift and level
-    unknown to the filter's prior sds; measured 0.99 and 0.92). The UKF on the same
+    unknown to the filter's prior sds; measured 1.02 and 0.93: the Student t likelihood
+    takes a little less from Gaussian readings than a Gaussian one, which measured 0.98
+    and 0.92). The UKF on the same
     readings: benchmarks/bench_rssi_bound.py."""
     prior, model = setting
     case = PairCase(start_offset_m=offset, readings=2)
@@ -57,6 +59,30 @@ def test_deterministic_and_a_new_model_keeps_what_the_particles_believe(setting)
     before = pf.predict_rssi(reading)
     pf.rssi_model = model.learned(11.0, -12.0, math.radians(15.0), 3.5)
     assert pf.predict_rssi(reading) == pytest.approx(before, abs=1e-9)
+
+
+def test_a_burst_of_model_error_does_not_collapse_the_cloud(setting):
+    """Two readings 30 dB below what every particle predicts (a null, a level that jumped):
+    under the Student t likelihood the cloud keeps an effective size of hundreds and most
+    of its spread; under a Gaussian the particle fitting least badly takes nearly all the
+    weight, the collapse that put gps_denied_pair's close case at dt 1 s at a mean NEES / 3
+    of 198 (measured here: effective sizes 581 and 1.0 of 2000; after the update and the
+    resampling the t's cloud has 1.1-1.2 x its position sds, the jitter included)."""
+    prior, model = setting
+    pf = NeighbourParticles((0.0, 40.0, 0.0), prior, 1.0, model, np.random.default_rng(5),
+                            particles=2000, position_sigma0_m=8.0)
+    pf.predict(prior)
+    spread = np.sqrt(np.diag(pf.estimate().P))[:2]
+    probe = RssiMeasurement(0.0, (0.0, 0.0), 1.5)
+    burst = RssiMeasurement(float(np.min(pf.predict_rssi(probe))) - 30.0, (0.0, 0.0), 1.5)
+    residual = burst.rssi_dbm - pf.predict_rssi(burst)
+    for log_l, low, high in ((reading_log_likelihood(residual, model.sigma_db), 300, 2000),
+                             (-0.5 * (residual / model.sigma_db) ** 2, 1, 5)):
+        w = np.exp(2 * (log_l - log_l.max()))
+        assert low <= np.sum(w) ** 2 / np.sum(w * w) <= high
+    pf.update([burst, burst])
+    after = np.sqrt(np.diag(pf.estimate().P))[:2]
+    assert np.all(after > 0.6 * spread), (after, spread)
 
 
 def test_the_companion_runs_it_in_the_rssi_mode_batched_or_not():
