@@ -66,6 +66,9 @@ from comms.timebase import ticks_in
 from estimators.neighbour import ManeuverPrior
 
 MIN_SEGMENTS = 3  # below this the scenario's prior is used for the MPCM points
+#: how many segments the scenario's declared pdfs weigh as, once the learned ones are fed
+#: back to the MPCM points (`predictive_prior`)
+PRIOR_SEGMENTS = 3
 CALIBRATION_SAMPLES = 30  # detector noise samples (3 s at 10 Hz) before any switch is declared
 
 
@@ -277,9 +280,51 @@ class IntentionEstimator:
         return 1.0 - 2.0 * math.exp(-b / h) * (1.0 - math.exp(-2.0 * w / h)) * w / (w + h)
 
     def current_prior(self) -> ManeuverPrior:
-        """The pdfs for the neighbour filter's MPCM points: learned once there are enough."""
+        """The pdfs for the neighbour filter's MPCM points: the scenario's until there are
+        enough segments, then the predictive pdfs of the next maneuver given the learned
+        ones and the scenario's (`predictive_prior`)."""
         est = self.estimate()
         if est is None or est.segments < MIN_SEGMENTS or est.speed_var <= 0.0 \
                 or est.curvature_var <= 0.0:
             return self.prior
-        return est.to_prior()
+        return predictive_prior(self.prior, est)
+
+
+def predictive_prior(declared: ManeuverPrior, est: IntentionEstimate,
+                     prior_segments: int = PRIOR_SEGMENTS) -> ManeuverPrior:
+    """The pdfs of the next maneuver: the learned moments combined with the scenario's,
+    which count as ``prior_segments`` segments (the conjugate normal-scaled-inverse-chi^2
+    prior, Gelman et al., Bayesian Data Analysis, 3.3), and the uncertainty of both moments
+    carried into the predictive variance.
+
+    For speed and curvature alike, with n segments of mean m and variance s^2 and the
+    scenario's mean m0 and variance s0^2 (k0 = nu0 = ``prior_segments``, k = k0 + n):
+
+        mean = (k0 m0 + n m) / k
+        s_n^2 = (k0 s0^2 + (n - 1) s^2 + k0 n / k (m - m0)^2) / k
+        var = s_n^2 (1 + 1 / k) k / (k - 2)       (the predictive Student t's variance)
+
+    and the mean hold (k0 H0 + n H) / k (the gamma prior's posterior mean of the rate,
+    inverted). Why not the learned moments alone: three segments' sample variance is a
+    chi-square of 2 dof, below a fifth of the truth one time in ten, and MPCM points from
+    such a pdf cannot reach the next maneuver. acda_pair seed 14: three segments put the
+    curvature's sd well below the scenario's 0.01 /m, the next turn (0.0091 /m) fell
+    outside the points, the filter's jump hypothesis held 0.29 for 30 s while its NEES
+    grew past 400 under GPS, and the denial that followed went to 160 m of error (with
+    the scenario's pdfs: under 10 m). With many segments the learned moments dominate:
+    at 30 the declared ones weigh 9 % and the predictive variance is 1.1 x the learned."""
+    n, k0 = est.segments, prior_segments
+    k = k0 + n
+
+    def combine(m0: float, v0: float, m: float, v: float) -> tuple[float, float]:
+        mean = (k0 * m0 + n * m) / k
+        s2 = (k0 * v0 + (n - 1) * v + k0 * n / k * (m - m0) ** 2) / k
+        return mean, s2 * (1.0 + 1.0 / k) * k / (k - 2.0)
+
+    speed_mean, speed_var = combine(declared.speed_mean, declared.speed_var,
+                                    est.speed_mean_mps, est.speed_var)
+    curv_mean, curv_var = combine(declared.curvature_mean_per_m, declared.curvature_var,
+                                  est.curvature_mean_per_m, est.curvature_var)
+    hold = est.mean_hold_s if not math.isfinite(declared.mean_hold_s) \
+        else (k0 * declared.mean_hold_s + n * est.mean_hold_s) / k
+    return IntentionEstimate(speed_mean, speed_var, curv_mean, curv_var, hold, n).to_prior()

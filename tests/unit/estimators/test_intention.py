@@ -7,7 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from estimators.intention import IntentionEstimator, RunningStats
+from estimators.intention import (
+    IntentionEstimate,
+    IntentionEstimator,
+    RunningStats,
+    predictive_prior,
+)
 from estimators.neighbour import ManeuverPrior, NeighbourUkf
 from tests.helpers.paths import smooth_turn
 
@@ -54,12 +59,37 @@ def test_ten_minute_run_recovers_the_maneuver_distribution():
     assert abs(e.curvature_mean_per_m - curvature.mean()) < 0.004
     assert 0.45 < e.curvature_var / curvature.var(ddof=1) < 1.65
     assert 0.7 < e.mean_hold_s / holds.mean() < 1.35
-    # and the pdfs it feeds back to the MPCM points are the learned ones
+    # and the pdfs it feeds back to the MPCM points are the learned ones, the scenario's
+    # weighing as 3 of the segments
     learned = est.current_prior()
-    assert learned != prior
-    assert learned.speed_mean == pytest.approx(e.speed_mean_mps)
+    assert learned == predictive_prior(prior, e)
+    assert learned.speed_mean == pytest.approx(e.speed_mean_mps, rel=0.01)
     half = learned.speed_max_mps - learned.speed_mean
-    assert half == pytest.approx(math.sqrt(3.0 * e.speed_var))
+    assert half == pytest.approx(math.sqrt(3.0 * e.speed_var), rel=0.05)
+    assert learned.curvature_var == pytest.approx(e.curvature_var, rel=0.1)
+
+
+def test_the_predictive_pdfs_weigh_the_declared_ones_as_three_segments():
+    """The conjugate combination of `predictive_prior`, by hand: three segments that
+    happened to agree (a sample variance near 0, the chi-square's low tail) leave the next
+    maneuver's variance at 0.875 x the declared (s_n^2 = s0^2 / 2, then x 7/6 x 6/4), not
+    near 0; 3000 segments leave the learned moments."""
+    declared = ManeuverPrior(10.0, 15.0, 0.0, 1e-4, 20.0)
+    agreed = IntentionEstimate(12.5, 1e-6, 0.0, 1e-9, 20.0, 3)
+    p = predictive_prior(declared, agreed)
+    assert p.curvature_var == pytest.approx(1e-4 * 0.875, rel=1e-4)
+    assert p.speed_var == pytest.approx(declared.speed_var * 0.875, rel=1e-3)
+    assert p.mean_hold_s == pytest.approx(20.0)
+    # a learned mean away from the declared one: the spread between them counts
+    shifted = predictive_prior(declared, IntentionEstimate(12.5, 1e-6, 0.02, 1e-9, 4.0, 3))
+    assert shifted.curvature_mean_per_m == pytest.approx(0.01)
+    s2 = (3 * 1e-4 + 2 * 1e-9 + 1.5 * 0.02**2) / 6
+    assert shifted.curvature_var == pytest.approx(s2 * 7 / 6 * 6 / 4, rel=1e-9)
+    assert shifted.mean_hold_s == pytest.approx(12.0)
+    many = predictive_prior(declared, IntentionEstimate(13.0, 0.5, 0.003, 4e-5, 15.0, 3000))
+    assert many.speed_mean == pytest.approx(13.0, rel=1e-3)
+    assert many.curvature_var == pytest.approx(4e-5, rel=0.02)
+    assert many.mean_hold_s == pytest.approx(15.0, rel=1e-2)
 
 
 @pytest.mark.slow  # 16 runs of 10 minutes: about 35 s
