@@ -243,6 +243,31 @@ def test_the_neighbours_shared_heading_is_carried_to_the_readings_time():
     assert at(tr, 5.0, (0.0, 4.0)) == pytest.approx(0.0)  # 3 s after the last: as it is
 
 
+def test_the_readings_take_the_heading_of_their_tick_once_it_has_come():
+    """Readings are fused a tick after they were taken, when the neighbour's heading of
+    their tick (sent then, heard a tick later) has come: both readings take it, exactly,
+    in place of the one carried on; a heading of another tick (its frame lost) leaves the
+    carried one. In the rssi mode at dt 1 s, 50 seeds of gps_denied_pair: 20.7 -> 19.4 m,
+    1.75 -> 1.43 x the model bound (`benchmarks/bench_gps_denied.py`)."""
+    scn = load_scenario("gps_denied_pair", ("run.dt_s=1.0", 'onboard.estimator="rssi"'))
+    for arrives, expected in (((0.7, 2.0), 0.7), ((0.7, 1.0), 0.6)):
+        est = OnboardEstimators(scn, 1)
+        tr = est.tracks[2]
+        est.own_step(OwnInputs(1.0, (0.0, 0.0), 0.0, 12.0, 0.0, {2: 0.3}))
+        est.neighbour_step(2, 1.0, None, None, -60.0, None, -61.0, {"ant1": (0.4, 0.0)})
+        est.own_step(OwnInputs(2.0, (12.0, 0.0), 0.0, 12.0, 0.0, {2: 0.3}))
+        est.neighbour_step(2, 2.0, None, None, -62.0, None, -63.0, {"ant1": (0.5, 1.0)})
+        # the latest heading (1 s) carried on at 0.1 rad a second to the readings' 2 s
+        assert tr.pending_rssi.peer_antenna_rad == pytest.approx(0.6)
+        seen = []
+        step = tr.filter.step
+        tr.filter.step = lambda gps, readings, prior=None, step=step: (
+            seen.append([r.peer_antenna_rad for r in readings]) or step(gps, readings, prior))
+        est.own_step(OwnInputs(3.0, (24.0, 0.0), 0.0, 12.0, 0.0, {2: 0.3}))
+        est.neighbour_step(2, 3.0, None, None, -64.0, None, -65.0, {"ant1": arrives})
+        assert seen == [[pytest.approx(expected, abs=1e-12)] * 2], arrives
+
+
 def test_the_scalar_prediction_is_the_particles_prediction(setting):
     """`prediction_one` (the UKF's few calls a step) against `prediction` on rows without
     model errors, with and without the neighbour's shared antenna and shift."""
