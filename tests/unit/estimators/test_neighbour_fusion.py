@@ -261,7 +261,7 @@ def test_the_readings_take_the_heading_of_their_tick_once_it_has_come():
         assert tr.pending_rssi.peer_antenna_rad == pytest.approx(0.6)
         seen = []
         step = tr.filter.step
-        tr.filter.step = lambda gps, readings, prior=None, step=step: (
+        tr.filter.step = lambda gps, readings, prior=None, step=step, seen=seen: (
             seen.append([r.peer_antenna_rad for r in readings]) or step(gps, readings, prior))
         est.own_step(OwnInputs(3.0, (24.0, 0.0), 0.0, 12.0, 0.0, {2: 0.3}))
         est.neighbour_step(2, 3.0, None, None, -64.0, None, -65.0, {"ant1": arrives})
