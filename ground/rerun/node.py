@@ -6,10 +6,7 @@ and logs each on the ``sim_time`` (duration) and ``tick`` (sequence) timelines
 of the payload's stamp, into ``run.rrd``. The stop message, SIGTERM or SIGINT
 make it flush and close the file with its footer.
 
-Zenoh's callbacks only append to a queue; one worker thread does the logging. In a
-realtime run the process lowers its priority (``REALTIME_NICE``): a tick's deadline is the
-participants', and the recorder, on no tick's path, takes the CPU they leave and catches
-up (its queue holds what it has not logged yet).
+Zenoh's callbacks only append to a queue; one worker thread does the logging.
 So a recorder that falls behind never holds up Zenoh's receive path, whose
 back-pressure (congestion control BLOCK) would stall the launcher's router and
 with it the clock and the acks. It drains its whole queue before it closes the
@@ -42,7 +39,6 @@ import argparse
 import gc
 import json
 import logging
-import os
 import threading
 import time
 from collections import deque
@@ -58,8 +54,6 @@ from ground.rerun.style import blueprint
 log = logging.getLogger(__name__)
 
 BACKLOG_WARN = 10_000  # queued samples before the first "backlog" warning (then doubling)
-#: the recorder's niceness in a realtime run (CFS weight 110 against a participant's 1024)
-REALTIME_NICE = 10
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,10 +64,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--viewer", action="store_true", help="also stream to a Rerun viewer")
     args = parser.parse_args(argv)
     scn, cfg, keys = process_start(args.scenario, args.bus)
-    if scn.run.mode == "realtime":
-        # a realtime tick has a deadline and the recorder is on none of its paths: it runs on
-        # the CPU the participants leave (every thread made from here on inherits the nice)
-        log.info("realtime: recording at nice %d", os.nice(REALTIME_NICE))
     import rerun as rr
     import rerun.blueprint as rrb
 

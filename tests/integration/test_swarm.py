@@ -166,8 +166,6 @@ def test_realtime_mode_runs_every_tick_and_records_late_payloads(tmp_path):
     m = res.metrics
     assert res.exit_code == 0 and m["mode"] == "realtime" and m["ticks"] == scn.run.ticks
     assert m["vehicles"]["1"]["samples"] >= scn.run.ticks - 2  # late payloads still recorded
-    # the Rerun recorder, on no tick's path, gives the participants the CPU first
-    assert "realtime: recording at nice 10" in (tmp_path / "logs" / "recorder.log").read_text()
 
 
 @pytest.mark.slow
