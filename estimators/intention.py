@@ -306,7 +306,7 @@ def predictive_prior(declared: ManeuverPrior, est: IntentionEstimate,
 
     and the mean hold (k0 H0 + n H) / k (the gamma prior's posterior mean of the rate,
     inverted). Why not the learned moments alone: three segments' sample variance is a
-    chi-square of 2 dof, below a fifth of the truth one time in ten, and MPCM points from
+    chi-square of 2 dof, below a tenth of the truth one time in ten, and MPCM points from
     such a pdf cannot reach the next maneuver. acda_pair seed 14: three segments put the
     curvature's sd well below the scenario's 0.01 /m, the next turn (0.0091 /m) fell
     outside the points, the filter's jump hypothesis held 0.29 for 30 s while its NEES

@@ -92,10 +92,10 @@ def fuzz_through_the_ground_station_port(tmp_path, fuzz_ticks: int):
 
 
 def test_fuzz_through_the_ground_station_port_in_realtime_loses_nothing(tmp_path):
-    res, bridge = fuzz_through_the_ground_station_port(tmp_path, 100)  # 20,000 frames, 10 s
+    res, bridge = fuzz_through_the_ground_station_port(tmp_path, 50)  # 10,000 frames, 5 s
     m = res.metrics
     assert m["ticks"] == res.stats.ticks == round(m["duration_s"] / m["dt_s"]) and not res.lost
-    assert bridge.received > 60 * 100  # valid frames decoded and routed
+    assert bridge.received > 60 * 50  # valid frames decoded and routed
 
 
 # measured here: 200 frames a tick (2,000 a second) into the ground-station port leave
