@@ -6,12 +6,17 @@ and logs each on the ``sim_time`` (duration) and ``tick`` (sequence) timelines
 of the payload's stamp, into ``run.rrd``. The stop message, SIGTERM or SIGINT
 make it flush and close the file with its footer.
 
-Zenoh's callbacks only append to a queue; one worker thread does the logging.
+What it logs is queued in Zenoh (`comms.bus.ZenohBus.subscribe_queue`: no Python
+callback per sample) and one worker thread drains the queues and does the logging.
 So a recorder that falls behind never holds up Zenoh's receive path, whose
 back-pressure (congestion control BLOCK) would stall the launcher's router and
-with it the clock and the acks. It drains its whole queue before it closes the
-file, says in its log when it runs behind (``backlog``), and exits 1 if the
-worker dies, which fails the run.
+with it the clock and the acks; nor does the GIL, which a Python callback per
+sample would wait for. In realtime the worker runs at ``SCHED_IDLE``: it takes
+only CPU that no node of the tick needs (at N = 64 it costs a fifth of the
+swarm's CPU, and at equal priority it took that share from the companions at their
+deadline), and catches up whenever a core is idle. It drains its whole queue before
+it closes the file, says in its log when it runs behind (``backlog``), and exits 1
+if the worker dies, which fails the run.
 
 Entity paths (see the README): ``world/uav/<sysid>`` (position, label; red
 while GPS is denied), ``world/uav/<sysid>/trail``, ``world/uav/<sysid>/antenna``
@@ -39,11 +44,11 @@ import argparse
 import gc
 import json
 import logging
+import os
 import threading
 import time
-from collections import deque
 
-from comms.bus import ZenohBus
+from comms.bus import SampleQueue, ZenohBus
 from comms.keys import RECORDER_NODE, companion_node, node_of, uav_of
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_acks, decode_stamp
 from comms.process import process_start
@@ -80,8 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     gc.collect()
     gc.freeze()
     stop = threading.Event()
-    queue: deque = deque()  # (handler, key, payload, attachment); appends are atomic
-    work = threading.Event()
+    work = threading.Event()  # set by each clock message: a phase's samples are coming
     failure: list[BaseException] = []
 
     def on_truth(key: str, payload: bytes, att: bytes | None) -> None:
@@ -105,26 +109,33 @@ def main(argv: list[str] | None = None) -> int:
     def on_event(_key: str, payload: bytes, _att: bytes | None) -> None:
         recorder.event(json.loads(payload))
 
-    def queued(handler):
-        def callback(key: str, payload: bytes, att: bytes | None) -> None:
-            queue.append((handler, key, payload, att))
-            work.set()
-        return callback
+    queues: list[tuple[SampleQueue, object]] = []  # filled once the bus is open
+
+    def drain() -> int:
+        """Log what every queue holds; how many samples that was."""
+        taken = 0
+        for queue, handler in queues:
+            batch = queue.drain()
+            taken += len(batch)
+            for key, payload, att in batch:
+                handler(key, payload, att)
+        return taken
 
     def worker() -> None:
         warned_at = BACKLOG_WARN
+        if scn.run.mode == "realtime":  # this thread only: Zenoh's and Rerun's keep theirs
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
         try:
-            while not (done.is_set() and not queue):
-                if not queue:
+            while not done.is_set():
+                taken = drain()
+                if taken >= warned_at:
+                    log.warning("backlog: %d samples in one pass (recording behind the run)",
+                                taken)
+                    warned_at *= 2
+                if not taken:
                     work.wait(0.2)
                     work.clear()
-                    continue
-                if len(queue) >= warned_at:
-                    log.warning("backlog: %d samples waiting (recording behind the run)",
-                                len(queue))
-                    warned_at *= 2
-                handler, key, payload, att = queue.popleft()
-                handler(key, payload, att)
+            drain()  # what came before the stop
         except BaseException as exc:  # the run must fail loudly, not lose the rest silently
             log.exception("recorder worker died")
             failure.append(exc)
@@ -137,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     final: dict[str, object] = {}
 
     def on_clock(_key: str, payload: bytes, _att: bytes | None) -> None:
+        work.set()
         msg = ClockMessage.decode(payload)
         if msg.stop:
             final["tick"], final["lost"] = msg.tick, set(msg.lost)
@@ -159,12 +171,11 @@ def main(argv: list[str] | None = None) -> int:
 
     stop_on_signals(stop, "closing the recording")
     with ZenohBus(cfg) as bus:
-        bus.subscribe(keys.uav_all("truth"), queued(on_truth))
-        bus.subscribe(keys.links, queued(on_links))
-        bus.subscribe(keys.uav_all("onboard"), queued(on_onboard))
-        bus.subscribe(keys.events, queued(on_event))
+        queues.extend((bus.subscribe_queue(expr), handler) for expr, handler in (
+            (keys.uav_all("truth"), on_truth), (keys.links, on_links),
+            (keys.uav_all("onboard"), on_onboard), (keys.events, on_event),
+            (keys.ack_all, on_ack)))
         bus.subscribe(keys.clock, on_clock)
-        bus.subscribe(keys.ack_all, queued(on_ack))
         bus.subscribe_liveliness(keys.alive(MASTER_NODE),
                                  lambda _k, alive: None if alive else stop.set())
         bus.declare_token(keys.alive(RECORDER_NODE))
@@ -173,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         # the stop message can overtake the last samples' callbacks: wait for the last
         # tick's truth to arrive (<= 2 s), then log the whole queue
         deadline = time.monotonic() + 2.0
-        while not failure and (queue or not complete()) and time.monotonic() < deadline:
+        while not failure and not complete() and time.monotonic() < deadline:
+            work.set()
             stop.wait(0.01)
         done.set()
         work.set()
