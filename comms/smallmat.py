@@ -90,6 +90,20 @@ def matvec(a, x):
     return out
 
 
+def matvec_rows(a, xs):
+    """``matvec(a, x)`` for every row x of ``xs`` (k x n), as the rows of a k x m array:
+    the same operations in the same order, on columns of k values at once (from Python,
+    k calls of `matvec` cost k times its element loop)."""
+    m, n = a.shape
+    out = np.empty((xs.shape[0], m))
+    for i in range(m):
+        acc = np.zeros(xs.shape[0])
+        for k in range(n):
+            acc += a[i, k] * xs[:, k]
+        out[:, i] = acc
+    return out
+
+
 @register_jitable
 def cholesky(a):
     """The lower factor L of a symmetric positive definite A = L L^T (A's lower half is read)."""

@@ -369,7 +369,7 @@ class RssiLearner:
         def residuals(ps):  # each row of ps (k, 3): the Jacobian's points in one call
             rows = [self._residual(ps, z, base, offset), depth_weight * (ps[:, 1:2] - depth)]
             if prior is not None:
-                rows.append(np.stack([smallmat.matvec(prior[0], q[1:]) + prior[1] for q in ps]))
+                rows.append(smallmat.matvec_rows(prior[0], ps[:, 1:]) + prior[1])
             return np.concatenate(rows, axis=1)
 
         lower = [ds.gain_min_dbi + 1.0 - 20.0, 1.0, -SHIFT_BOUND_RAD]

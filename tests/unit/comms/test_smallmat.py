@@ -42,6 +42,9 @@ def test_products_and_factorisations_agree_with_numpy_to_rounding(n):
     assert np.allclose(smallmat.matmul(a, b), a @ b, rtol=1e-14, atol=1e-14)
     assert np.allclose(smallmat.matmul_bt(a, b.T), a @ b, rtol=1e-14, atol=1e-14)
     assert np.allclose(smallmat.matvec(a, x), a @ x, rtol=1e-14, atol=1e-14)
+    xs = rng.normal(size=(7, n + 1)) * 10.0 ** rng.integers(-8, 8, size=(7, n + 1))
+    rows = smallmat.matvec_rows(a, xs)  # row by row the bits of matvec, not just close
+    assert np.array_equal(rows, np.stack([smallmat.matvec(a, row) for row in xs]))
     assert smallmat.dot(x, x) == pytest.approx(float(x @ x), rel=1e-14)
     s = spd(rng, n)
     low = smallmat.cholesky(s)
