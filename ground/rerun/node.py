@@ -6,17 +6,14 @@ and logs each on the ``sim_time`` (duration) and ``tick`` (sequence) timelines
 of the payload's stamp, into ``run.rrd``. The stop message, SIGTERM or SIGINT
 make it flush and close the file with its footer.
 
-What it logs is queued in Zenoh (`comms.bus.ZenohBus.subscribe_queue`: no Python
-callback per sample) and one worker thread drains the queues and does the logging.
-So a recorder that falls behind never holds up Zenoh's receive path, whose
-back-pressure (congestion control BLOCK) would stall the launcher's router and
-with it the clock and the acks; nor does the GIL, which a Python callback per
-sample would wait for. In realtime the worker runs at ``SCHED_IDLE``: it takes
-only CPU that no node of the tick needs (at N = 64 it costs a fifth of the
-swarm's CPU, and at equal priority it took that share from the companions at their
-deadline), and catches up whenever a core is idle. It drains its whole queue before
-it closes the file, says in its log when it runs behind (``backlog``), and exits 1
-if the worker dies, which fails the run.
+What it logs is queued in Zenoh and drained by one worker thread
+(`ground.rerun.drain`), so a recorder that falls behind never holds up Zenoh's receive
+path, whose back-pressure (congestion control BLOCK) would stall the launcher's router
+and with it the clock and the acks. In realtime that worker runs at ``SCHED_IDLE``,
+on the CPU no node of the tick needs, and at normal priority while it is more than a
+few seconds behind. It logs everything queued before it closes the file, says in its
+log when it runs behind (``backlog``), and exits 1 if the worker dies, which fails the
+run.
 
 Entity paths (see the README): ``world/uav/<sysid>`` (position, label; red
 while GPS is denied), ``world/uav/<sysid>/trail``, ``world/uav/<sysid>/antenna``
@@ -44,22 +41,19 @@ import argparse
 import gc
 import json
 import logging
-import os
 import threading
 import time
 
-from comms.bus import SampleQueue, ZenohBus
+from comms.bus import ZenohBus
 from comms.keys import RECORDER_NODE, companion_node, node_of, uav_of
 from comms.lockstep import MASTER_NODE, ClockMessage, decode_acks, decode_stamp
 from comms.process import process_start
 from comms.shell import stop_on_signals
+from ground.rerun.drain import Drain
 from ground.rerun.scene import RerunRecorder
 from ground.rerun.style import blueprint
 
 log = logging.getLogger(__name__)
-
-BACKLOG_WARN = 10_000  # queued samples before the first "backlog" warning (then doubling)
-
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="swarmlink Rerun recorder")
@@ -85,13 +79,13 @@ def main(argv: list[str] | None = None) -> int:
     gc.collect()
     gc.freeze()
     stop = threading.Event()
-    work = threading.Event()  # set by each clock message: a phase's samples are coming
-    failure: list[BaseException] = []
+    drain = Drain(scn.run.dt_s, idle=scn.run.mode == "realtime", on_failure=stop.set)
 
     def on_truth(key: str, payload: bytes, att: bytes | None) -> None:
         stamp = decode_stamp(att)
         if stamp is not None:
             recorder.truth(uav_of(key)[0], stamp[0], payload)
+            drain.logged_tick = max(drain.logged_tick, stamp[0])
 
     def on_links(_key: str, payload: bytes, att: bytes | None) -> None:
         stamp = decode_stamp(att)
@@ -109,47 +103,12 @@ def main(argv: list[str] | None = None) -> int:
     def on_event(_key: str, payload: bytes, _att: bytes | None) -> None:
         recorder.event(json.loads(payload))
 
-    queues: list[tuple[SampleQueue, object]] = []  # filled once the bus is open
-
-    def drain() -> int:
-        """Log what every queue holds; how many samples that was."""
-        taken = 0
-        for queue, handler in queues:
-            batch = queue.drain()
-            taken += len(batch)
-            for key, payload, att in batch:
-                handler(key, payload, att)
-        return taken
-
-    def worker() -> None:
-        warned_at = BACKLOG_WARN
-        if scn.run.mode == "realtime":  # this thread only: Zenoh's and Rerun's keep theirs
-            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-        try:
-            while not done.is_set():
-                taken = drain()
-                if taken >= warned_at:
-                    log.warning("backlog: %d samples in one pass (recording behind the run)",
-                                taken)
-                    warned_at *= 2
-                if not taken:
-                    work.wait(0.2)
-                    work.clear()
-            drain()  # what came before the stop
-        except BaseException as exc:  # the run must fail loudly, not lose the rest silently
-            log.exception("recorder worker died")
-            failure.append(exc)
-            stop.set()
-
-    done = threading.Event()
-    thread = threading.Thread(target=worker, name="rerun-worker", daemon=True)
-    thread.start()
-
     final: dict[str, object] = {}
 
     def on_clock(_key: str, payload: bytes, _att: bytes | None) -> None:
-        work.set()
         msg = ClockMessage.decode(payload)
+        drain.clock_tick = max(drain.clock_tick, msg.tick)
+        drain.work.set()
         if msg.stop:
             final["tick"], final["lost"] = msg.tick, set(msg.lost)
             stop.set()
@@ -171,27 +130,27 @@ def main(argv: list[str] | None = None) -> int:
 
     stop_on_signals(stop, "closing the recording")
     with ZenohBus(cfg) as bus:
-        queues.extend((bus.subscribe_queue(expr), handler) for expr, handler in (
-            (keys.uav_all("truth"), on_truth), (keys.links, on_links),
-            (keys.uav_all("onboard"), on_onboard), (keys.events, on_event),
-            (keys.ack_all, on_ack)))
+        for expr, handler in ((keys.uav_all("truth"), on_truth), (keys.links, on_links),
+                              (keys.uav_all("onboard"), on_onboard),
+                              (keys.events, on_event), (keys.ack_all, on_ack)):
+            drain.add(bus.subscribe_queue(expr), handler)
+        drain.start()
         bus.subscribe(keys.clock, on_clock)
         bus.subscribe_liveliness(keys.alive(MASTER_NODE),
                                  lambda _k, alive: None if alive else stop.set())
         bus.declare_token(keys.alive(RECORDER_NODE))
         while not stop.wait(0.2):
-            pass
+            drain.supervise()
+        drain.hurry()
         # the stop message can overtake the last samples' callbacks: wait for the last
         # tick's truth to arrive (<= 2 s), then log the whole queue
         deadline = time.monotonic() + 2.0
-        while not failure and not complete() and time.monotonic() < deadline:
-            work.set()
+        while not drain.failure and not complete() and time.monotonic() < deadline:
+            drain.work.set()
             stop.wait(0.01)
-        done.set()
-        work.set()
-        thread.join()
-    if failure:
-        log.error("recorder failed: %s", failure[0])
+        drain.finish()
+    if drain.failure:
+        log.error("recorder failed: %s", drain.failure[0])
         recorder.finish()
         with recorder.lock:
             rec.flush()
