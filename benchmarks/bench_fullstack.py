@@ -315,6 +315,13 @@ def main() -> None:
     if args.realtime:
         rows.append(run_one(args.realtime, args.realtime_s, "realtime", pack=packs[-1]))
         show(rows[-1])
+        rt = rows[-1]
+        # how fast the machine was: the late ticks follow its speed, which drifts 2x an hour
+        same = [r for r in rows[:-1] if r["mode"] == "lockstep" and r["n"] == rt["n"]
+                and r["pack"] == rt["pack"] and r["companion"] == "batched"]
+        print(f"      realtime: late in {rt['late_ticks'] / max(rt['ticks'], 1):.1%} of ticks"
+              + (f"; lockstep RTF at this N and pack earlier in this run "
+                 f"{same[-1]['real_time_factor']:.2f}" if same else ""), flush=True)
     out = ROOT / "benchmarks" / "results" / "bench_fullstack.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(rows, indent=1))
