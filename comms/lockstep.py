@@ -188,7 +188,10 @@ class Participant(Protocol):
     ``outputs`` lists the keys published in each phase the node acts in.
     ``step`` gets, for each input key, the concatenated frames due at this
     phase (b"" when the producer sent nothing) and returns a payload for each
-    of its output keys of that phase.
+    of its output keys of that phase. A participant may also have
+    ``between_ticks()``: called after each step once its outputs and ack are out,
+    for work its later steps need (nothing waits on it; it must not change what
+    they compute, only when the CPU is spent).
     """
 
     name: str

@@ -76,6 +76,9 @@ class NodeShell:
         self._queue: list[ClockMessage] = []
         self._busy = False
         self._puts: dict[str, dict[Phase, list]] = {}  # member -> phase -> (key, its put)
+        # a member's optional work for its later steps, once a step's outputs and ack are out
+        self._between = {m.name: m.between_ticks for m in members
+                         if callable(getattr(m, "between_ticks", None))}
         self._ack = None  # the ack publisher (a pod's acks for the members it stepped)
         self._status = None  # a pod's status publisher
         self.ended: dict[str, int] = {}  # member -> its exit code (-SIGKILL: killed, 1: failed)
@@ -245,6 +248,19 @@ class NodeShell:
         elif stepped:
             self._ack.put(encode_pod_ack(msg.tick, msg.phase, stepped))
         self.steps += 1
+        for name, _took in stepped:  # nothing waits on this before the member's next step
+            between = self._between.get(name)
+            if between is None:
+                continue
+            if self.pod is None:
+                between()
+                continue
+            try:
+                with member_log(name):
+                    between()
+            except Exception as exc:  # noqa: BLE001 - reported as its exit, as a step's
+                with member_log(name):
+                    self._fail(name, exc)
 
     def install_signal_handlers(self) -> None:
         stop_on_signals(self.stop)

@@ -89,6 +89,14 @@ class AntennaControl:
             peer: (s.x_m, s.y_m) for peer, s in starts.items()}
         self.gps_time: dict[int, float] = {peer: 0.0 for peer in self.plates}
 
+    def prepare(self) -> None:
+        """Solve each antenna's RSSI fit that waits for a later tick
+        (`controllers.rssi_learning.RssiLearner.prepare`: the same model, at the same tick).
+        Called once a tick's commands are out: a staggered fit then costs the next tick's
+        deadline nothing."""
+        for learner in self.learners.values():
+            learner.prepare()
+
     def decide(self, t_s: float, own_speed_mps: float, own_turn_rate_rps: float,
                rssi_dbm: dict[int, float], gps_xy: dict[int, tuple[float, float]],
                remote_rssi_dbm: dict[int, float] | None, navigation: Navigation,

@@ -244,6 +244,10 @@ class AntennaController:
         self.control = AntennaControl(ctx.plan, ctx.sysid, kind, batched=ctx.batched)
         self.plate_of = {peer: plate for plate, peer in ctx.plates.items()}
 
+    def between_ticks(self) -> None:
+        """The RSSI fits that wait for a later tick, solved now (`AntennaControl.prepare`)."""
+        self.control.prepare()
+
     def step(self, inp: AppInput) -> AppOutput:
         if inp.navigation is None:
             raise RuntimeError("antenna controller: no navigation estimate (an estimator "

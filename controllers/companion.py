@@ -112,6 +112,16 @@ class Companion:
         self._unacked_warned = False
         self.stepping: tuple[str, float, int] | None = None  # (app, since, tick) while stepping
         self.timing = Stages()
+        # built-in apps' work for later ticks, done once a tick's outputs are out
+        self._between = [app.between_ticks for p, app in self.apps
+                         if p.spec.builtin and callable(getattr(app, "between_ticks", None))]
+
+    def between_ticks(self) -> None:
+        """What the built-in apps can do for later ticks once this tick's outputs are out
+        (the antenna controller's staggered RSSI fits): it changes no result, only when the
+        CPU is spent, off the next tick's deadline."""
+        for work in self._between:
+            work()
 
     def app(self, slot: str) -> App | None:
         """The app in ``slot`` (None if the slot is empty)."""

@@ -80,6 +80,11 @@ class CompanionNode:
                 self.keys.radio_tx(self.sysid): b"".join(relay + out.radio),
                 self.keys.onboard(self.sysid): b"".join(out.reports)}
 
+    def between_ticks(self) -> None:
+        """Called by the shell once this tick's outputs and ack are out
+        (`controllers.companion.Companion.between_ticks`)."""
+        self.onboard.between_ticks()
+
     def _read_own(self, payload: bytes) -> tuple[OwnTelemetry, list[bytes]]:
         """The own flight controller's telemetry, and the frames relayed over the air."""
         own, relay = OwnTelemetry(), []

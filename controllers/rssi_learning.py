@@ -49,6 +49,7 @@ from comms import smallmat
 from comms.timebase import ticks_in
 from controllers.dither import dither_period
 from estimators.least_squares import (
+    Solution,
     apply,
     block_meat,
     block_shifts,
@@ -137,7 +138,8 @@ class RssiLearner:
         # a due fit runs ``stagger`` (the antenna's index) modulo the refit interval ticks
         # later, on the window as it was: before the next falls due
         self.fit_delay = stagger % max(self.refit_every, 1)
-        self._due: list | None = None  # a fit taken, not yet run: [ticks to wait, window]
+        # a fit taken, not yet run: [ticks to wait, window] and, once `prepare`d, its result
+        self._due: list | None = None
         self.shift_sd_target = shift_sd_target_rad
         self.gain_sd_target = gain_sd_target_db
         self.dither_amplitude = dither_amplitude_rad
@@ -234,14 +236,22 @@ class RssiLearner:
         self._due[0] -= 1
         return self.flush() if self._due[0] <= 0 else False
 
+    def prepare(self) -> None:
+        """Solve the waiting fit now, to be taken when its delay is up (`poll`): the same
+        result, since it is solved from the window taken when it fell due and from the
+        parameters, which nothing else changes before then. The companion calls this once
+        a tick's outputs are out, off the tick's critical path."""
+        if self._due is not None and len(self._due) == 2:
+            self._due.append(self._solve(self._due[1]))
+
     def flush(self) -> bool:
         """Run the fit taken and not yet run, whatever its time (the next one falls due, or
         the inputs have ended): True when the model changed."""
         if self._due is None:
             return False
-        _, window = self._due
+        window, *solved = self._due[1:]
         self._due = None
-        return self.fit(window)
+        return self._apply(solved[0] if solved else self._solve(window))
 
     def _window(self) -> _Window:
         return _Window(tuple(self.samples), tuple(self._times), self.peer_shift_rad,
@@ -359,6 +369,11 @@ class RssiLearner:
 
     def fit(self, window: _Window) -> bool:
         """Fit the model to ``window`` (`_window`): True when it changed."""
+        return self._apply(self._solve(window))
+
+    def _solve(self, window: _Window) -> tuple[Diagnostics, Solution, float]:
+        """The fit to ``window`` from the present parameters, leaving the learner as it is:
+        its diagnostics, the solution and its residual rms."""
         z, base, offset = self._arrays(window.samples, window.peer_shift_rad)
         ds = self.datasheet
         prior = self._prior_rows(window.prior_info, window.prior_lin)
@@ -377,7 +392,6 @@ class RssiLearner:
         x0 = np.clip(self.params, np.array(lower) + 1e-9, np.array(upper) - 1e-9)
         sol = bounded_least_squares(lambda p: residuals(p[None, :])[0], x0, lower, upper,
                                     x_scale=[1.0, 1.0, 0.1], fun_many=residuals)
-        self.fits += 1
         dof = max(len(z) - 3, 1)
         rms = float(math.sqrt(np.sum(sol.fun[:len(z)] ** 2) / dof))
         sd, white = self._sd(sol.jac, sol.fun, len(z), rms, window)
@@ -386,14 +400,19 @@ class RssiLearner:
                         or min(x[2] - lower[2], upper[2] - x[2]) < BOUND_TOL)
         converged = bool(sol.success and not at_bound and sd[2] < self.shift_sd_target
                          and sd[0] < self.gain_sd_target)
-        self.diagnostics = Diagnostics(len(z), rms, float(sd[0]), float(sd[1]), float(sd[2]),
-                                       converged, self.fits, int(sol.status), at_bound,
-                                       white)
+        return Diagnostics(len(z), rms, float(sd[0]), float(sd[1]), float(sd[2]), converged,
+                           self.fits + 1, int(sol.status), at_bound, white), sol, rms
+
+    def _apply(self, solved: tuple[Diagnostics, Solution, float]) -> bool:
+        """Take a solved fit (`_solve`): True when the model changed."""
+        self.diagnostics, sol, rms = solved
+        self.fits += 1
         if not sol.success:
             return False
         self.params = sol.x
         # the fit saw a steady transmitter; in use the neighbour's own pointing varies
         # by a few dB that the model cannot know: widen the noise by that much
+        ds = self.datasheet
         self.model = ds.learned(float(sol.x[0]), float(sol.x[0] - sol.x[1]), float(sol.x[2]),
                                 math.hypot(rms, PEER_POINTING_DB),
                                 ds.peer_gain_dbi + float(sol.x[0]) - ds.gain_max_dbi)

@@ -77,6 +77,9 @@ class InProcessRun(Runner):
                     payload = outputs.get(key, b"")
                     self.store[(key, k, int(phase))] = payload
                     self._emit(key, k, payload)
+                between = getattr(node, "between_ticks", None)
+                if between is not None:  # as the shell does once the outputs are out
+                    between()
         # payloads nobody consumed (e.g. fc/tx without a companion) are not kept
         for key in [key for key in self.store if key[1] < k]:
             del self.store[key]

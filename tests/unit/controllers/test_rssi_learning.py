@@ -155,6 +155,32 @@ def test_a_staggered_fit_is_the_same_fit_some_ticks_later():
     assert later.flush() and tuple(later.params) == changes["now"][-1][1]
 
 
+def test_a_fit_prepared_between_ticks_is_taken_at_its_own_tick_unchanged():
+    """`prepare` solves the waiting fit as soon as the tick's outputs are out; the learner
+    takes it when its delay is up, as it would have solved it then: the same models,
+    diagnostics and fit counts at the same ticks, bit for bit, and none earlier."""
+    plain, early = (RssiLearner(DATASHEET, 0.1, stagger=13) for _ in range(2))
+    rng = np.random.default_rng(7)
+    prepared = 0
+    for k in range(160):
+        t = k * 0.1
+        peer = (250.0, 80.0 + 12.0 * t)
+        los = math.atan2(peer[1], peer[0])
+        antenna = los + math.radians(10.0) * math.sin(2.0 * math.pi * t / 2.0)
+        z = float(OWN.free_space_db(math.hypot(*peer))) + DATASHEET.peer_gain_dbi \
+            + float(OWN.gain_dbi(np.array([antenna - los - OWN_SHIFT]))[0]) + rng.normal()
+        sample = Sample(z, (0.0, 0.0), antenna, peer)
+        changed = [learner.poll() | learner.add(sample, t) for learner in (plain, early)]
+        assert changed[0] == changed[1]
+        assert np.array_equal(plain.params, early.params) and plain.fits == early.fits
+        assert plain.diagnostics == early.diagnostics
+        fits, params = early.fits, early.params.copy()
+        early.prepare()  # solved now: nothing the learner shows moves until its tick
+        prepared += early._due is not None and len(early._due) == 3
+        assert early.fits == fits and np.array_equal(early.params, params)
+    assert plain.fits >= 10 and prepared >= 10
+
+
 def test_the_antennas_of_a_slot_fit_spread_over_the_refit_interval():
     """The 64-UAV ring, two antennas each, two dither slots: each slot's 64 antennas fall due
     at one tick, and their fits then run over the 10 ticks of the refit interval, at most
