@@ -154,3 +154,40 @@ def test_a_signal_a_stopped_pod_never_confirms_is_logged_and_the_run_goes_on(cap
     PodMember(link, vehicle_node(1)).send_signal(signal.SIGKILL)
     assert "pod pod-vehicle-1-2 did not confirm kill of vehicle-1 within 0.05 s" in caplog.text
     assert PodMember(link, vehicle_node(1)).poll() is None
+
+
+class Between(Fails):
+    """A participant that records each ``between_ticks`` call after the step of its tick,
+    and whose ``between_ticks`` raises after ``fail_at`` (None: never)."""
+
+    def __init__(self, inner, acks: list, fail_at: int | None = None):
+        super().__init__(inner)
+        self.acks, self.fail_at, self.calls, self.tick = acks, fail_at, [], None
+
+    def step(self, tick, phase, t_s, inputs):
+        self.tick = tick
+        return self.inner.step(tick, phase, t_s, inputs)
+
+    def between_ticks(self):
+        self.calls.append((self.tick, len(self.acks)))  # with how many acks were out by then
+        if self.tick == self.fail_at:
+            raise ValueError("bad fit")
+
+
+def test_between_ticks_runs_after_each_step_s_ack_and_a_failure_there_ends_its_member():
+    scn = load_scenario("swarm_small", ("run.duration_s=0.6", "onboard.companions=false"))
+    bus = MemoryBus()
+    acks: list = []
+    bus.subscribe(KEYS.ack_all, lambda k, payload, att: acks.append(payload))
+    a, b = (spec.build(KEYS) for spec in node_specs(scn)[:2])
+    a, b = Between(a, acks), Between(b, acks, fail_at=2)
+    shell = NodeShell(bus, KEYS, [a, b], input_timeout_s=1.0, pod="pod-vehicle-1-2")
+    master = Master(bus, KEYS, {a.name: a.phases, b.name: b.phases}, dt_s=scn.run.dt_s,
+                    ticks=scn.run.ticks, mode=Mode.LOCKSTEP, ack_timeout_s=0.5)
+    shell.join()
+    master.run()
+    # every tick's call came once its ack was out (the pod's one ack per phase it stepped)
+    assert [t for t, _ in a.calls] == list(range(scn.run.ticks))
+    assert all(n >= 1 + t for t, n in a.calls)
+    assert [t for t, _ in b.calls] == [0, 1, 2]  # its own failure ended it, after tick 2
+    assert master.lost == [b.name] and shell.failures == {b.name: "builtins.ValueError: bad fit"}
