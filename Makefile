@@ -66,7 +66,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_companion.py
 	$(BIN)/python benchmarks/bench_companion.py --api-cost --instructions --duration-s 30
 	$(BIN)/python benchmarks/bench_fullstack.py
-	$(BIN)/python benchmarks/bench_fullstack.py --sizes 32,64,128,240 --pack 1,16,32 --inprocess \
+	$(BIN)/python benchmarks/bench_fullstack.py --sizes 32,64,128,240 --pack 1,16,half --inprocess \
 		--duration-s 10 --realtime 64 --realtime-s 120 --spawn-baseline 0 --reference-baseline 0
 	$(BIN)/python benchmarks/bench_hosts.py
 	$(BIN)/python benchmarks/bench_recorder.py

@@ -27,7 +27,8 @@ every process's mappings held the master up for some 400 ms: four late ticks).
 Results also go to
 ``benchmarks/results/bench_fullstack.json``.
 
-``--pack 1,4,16`` runs each size once per pack (UAVs per process, ``[run] pack``) and
+``--pack 1,4,16`` runs each size once per pack (UAVs per process, ``[run] pack``;
+``half``: N / 2, two pods of each kind, the best on two cores at every N measured) and
 prints each RTF as a multiple of the first's; ``--inprocess`` also runs each size in the
 in-process runner and prints the multi-process CPU per UAV-tick as a multiple of its.
 
@@ -280,13 +281,18 @@ def main() -> None:
     ap.add_argument("--reference-baseline", type=int, default=32,
                     help="also run this N with the per-neighbour reference companion (0: none)")
     ap.add_argument("--pack", default="1",
-                    help="pack values to run each size with, e.g. 1,4,16 ([run] pack)")
+                    help="pack values to run each size with, e.g. 1,4,16 ([run] pack); "
+                    "half: N / 2")
     ap.add_argument("--inprocess", action="store_true",
                     help="also the in-process runner's CPU per UAV-tick at each size")
     args = ap.parse_args()
     rows = []
-    packs = [int(x) for x in args.pack.split(",")]
+    def packs_for(n: int) -> list[int]:  # in the order given, each once (16 and half at 32)
+        return list(dict.fromkeys(max(1, n // 2) if x == "half" else int(x)
+                                  for x in args.pack.split(",")))
+
     for n in (int(x) for x in args.sizes.split(",")):
+        packs = packs_for(n)
         by_pack = {}
         for pack in packs:
             rows.append(run_one(n, args.duration_s, pack=pack))
@@ -313,7 +319,8 @@ def main() -> None:
             rows.append(run_one(n, args.duration_s, start="spawn"))
             show(rows[-1])
     if args.realtime:
-        rows.append(run_one(args.realtime, args.realtime_s, "realtime", pack=packs[-1]))
+        rows.append(run_one(args.realtime, args.realtime_s, "realtime",
+                            pack=packs_for(args.realtime)[-1]))
         show(rows[-1])
         rt = rows[-1]
         # how fast the machine was: the late ticks follow its speed, which drifts 2x an hour
