@@ -55,6 +55,7 @@ from ground.rerun.style import blueprint
 
 log = logging.getLogger(__name__)
 
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="swarmlink Rerun recorder")
     parser.add_argument("--scenario", required=True)
@@ -142,8 +143,8 @@ def main(argv: list[str] | None = None) -> int:
         while not stop.wait(0.2):
             drain.supervise()
         drain.hurry()
-        # the stop message can overtake the last samples' callbacks: wait for the last
-        # tick's truth to arrive (<= 2 s), then log the whole queue
+        # the stop message can overtake the last samples: wait for the last tick's truth
+        # to be logged (<= 2 s), then log whatever else is queued
         deadline = time.monotonic() + 2.0
         while not drain.failure and not complete() and time.monotonic() < deadline:
             drain.work.set()
