@@ -138,8 +138,7 @@ class RssiLearner:
         # a due fit runs ``stagger`` (the antenna's index) modulo the refit interval ticks
         # later, on the window as it was: before the next falls due
         self.fit_delay = stagger % max(self.refit_every, 1)
-        # a fit taken, not yet run: [ticks to wait, window] and, once `prepare`d, its result
-        self._due: list | None = None
+        self._due: list | None = None  # a fit not yet taken: [ticks to wait, window, solved]
         self.shift_sd_target = shift_sd_target_rad
         self.gain_sd_target = gain_sd_target_db
         self.dither_amplitude = dither_amplitude_rad
@@ -224,8 +223,8 @@ class RssiLearner:
         self._marginalise(t_s)
         window = self._window()
         if self.fit_delay == 0:
-            return self.fit(window) or changed
-        self._due = [self.fit_delay, window]
+            return self._apply(self._solve(window)) or changed
+        self._due = [self.fit_delay, window, None]
         return changed
 
     def poll(self) -> bool:
@@ -237,21 +236,19 @@ class RssiLearner:
         return self.flush() if self._due[0] <= 0 else False
 
     def prepare(self) -> None:
-        """Solve the waiting fit now, to be taken when its delay is up (`poll`): the same
-        result, since it is solved from the window taken when it fell due and from the
-        parameters, which nothing else changes before then. The companion calls this once
-        a tick's outputs are out, off the tick's critical path."""
-        if self._due is not None and len(self._due) == 2:
-            self._due.append(self._solve(self._due[1]))
+        """Solve the waiting fit now (off the tick's deadline), to be taken at its tick: the
+        same result, as nothing but a fit changes the parameters it starts from."""
+        if self._due is not None and self._due[2] is None:
+            self._due[2] = self._solve(self._due[1])
 
     def flush(self) -> bool:
         """Run the fit taken and not yet run, whatever its time (the next one falls due, or
         the inputs have ended): True when the model changed."""
         if self._due is None:
             return False
-        window, *solved = self._due[1:]
+        _, window, solved = self._due
         self._due = None
-        return self._apply(solved[0] if solved else self._solve(window))
+        return self._apply(solved or self._solve(window))
 
     def _window(self) -> _Window:
         return _Window(tuple(self.samples), tuple(self._times), self.peer_shift_rad,
@@ -367,13 +364,9 @@ class RssiLearner:
                                                                  ds.gain_min_dbi)
         return loss
 
-    def fit(self, window: _Window) -> bool:
-        """Fit the model to ``window`` (`_window`): True when it changed."""
-        return self._apply(self._solve(window))
-
     def _solve(self, window: _Window) -> tuple[Diagnostics, Solution, float]:
-        """The fit to ``window`` from the present parameters, leaving the learner as it is:
-        its diagnostics, the solution and its residual rms."""
+        """The fit to ``window`` (`_window`) from the present parameters, the learner left
+        as it is: its diagnostics, the solution and its residual rms (`_apply` takes it)."""
         z, base, offset = self._arrays(window.samples, window.peer_shift_rad)
         ds = self.datasheet
         prior = self._prior_rows(window.prior_info, window.prior_lin)
@@ -405,14 +398,13 @@ class RssiLearner:
 
     def _apply(self, solved: tuple[Diagnostics, Solution, float]) -> bool:
         """Take a solved fit (`_solve`): True when the model changed."""
-        self.diagnostics, sol, rms = solved
+        (self.diagnostics, sol, rms), ds = solved, self.datasheet
         self.fits += 1
         if not sol.success:
             return False
         self.params = sol.x
         # the fit saw a steady transmitter; in use the neighbour's own pointing varies
         # by a few dB that the model cannot know: widen the noise by that much
-        ds = self.datasheet
         self.model = ds.learned(float(sol.x[0]), float(sol.x[0] - sol.x[1]), float(sol.x[2]),
                                 math.hypot(rms, PEER_POINTING_DB),
                                 ds.peer_gain_dbi + float(sol.x[0]) - ds.gain_max_dbi)

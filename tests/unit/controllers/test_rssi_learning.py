@@ -129,6 +129,18 @@ def test_the_block_sandwich_covers_correlated_residuals():
     assert ratio(0.0) < 1.3
 
 
+def open_loop_sample(k: int, rng) -> Sample:
+    """Tick k's sample of a neighbour passing 250 m east, the antenna dithered +-10 deg
+    about the line of sight whatever the model (open loop), 1 dB of noise."""
+    t = k * 0.1
+    peer = (250.0, 80.0 + 12.0 * t)
+    los = math.atan2(peer[1], peer[0])
+    antenna = los + math.radians(10.0) * math.sin(2.0 * math.pi * t / 2.0)
+    z = float(OWN.free_space_db(math.hypot(*peer))) + DATASHEET.peer_gain_dbi \
+        + float(OWN.gain_dbi(np.array([antenna - los - OWN_SHIFT]))[0]) + rng.normal()
+    return Sample(z, (0.0, 0.0), antenna, peer)
+
+
 def test_a_staggered_fit_is_the_same_fit_some_ticks_later():
     """A learner with a stagger takes its window when a fit falls due and fits it that many
     ticks later: fed the same samples (open loop, so that the pointing does not depend on
@@ -138,13 +150,7 @@ def test_a_staggered_fit_is_the_same_fit_some_ticks_later():
     rng = np.random.default_rng(5)
     changes: dict[str, list[tuple[int, tuple]]] = {"now": [], "later": []}
     for k in range(120):
-        t = k * 0.1
-        peer = (250.0, 80.0 + 12.0 * t)
-        los = math.atan2(peer[1], peer[0])
-        antenna = los + math.radians(10.0) * math.sin(2.0 * math.pi * t / 2.0)
-        z = float(OWN.free_space_db(math.hypot(*peer))) + DATASHEET.peer_gain_dbi \
-            + float(OWN.gain_dbi(np.array([antenna - los - OWN_SHIFT]))[0]) + rng.normal()
-        sample = Sample(z, (0.0, 0.0), antenna, peer)
+        t, sample = k * 0.1, open_loop_sample(k, rng)
         if later.poll():
             changes["later"].append((k, tuple(later.params)))
         for name, learner in (("now", now), ("later", later)):
@@ -163,20 +169,14 @@ def test_a_fit_prepared_between_ticks_is_taken_at_its_own_tick_unchanged():
     rng = np.random.default_rng(7)
     prepared = 0
     for k in range(160):
-        t = k * 0.1
-        peer = (250.0, 80.0 + 12.0 * t)
-        los = math.atan2(peer[1], peer[0])
-        antenna = los + math.radians(10.0) * math.sin(2.0 * math.pi * t / 2.0)
-        z = float(OWN.free_space_db(math.hypot(*peer))) + DATASHEET.peer_gain_dbi \
-            + float(OWN.gain_dbi(np.array([antenna - los - OWN_SHIFT]))[0]) + rng.normal()
-        sample = Sample(z, (0.0, 0.0), antenna, peer)
+        t, sample = k * 0.1, open_loop_sample(k, rng)
         changed = [learner.poll() | learner.add(sample, t) for learner in (plain, early)]
         assert changed[0] == changed[1]
         assert np.array_equal(plain.params, early.params) and plain.fits == early.fits
         assert plain.diagnostics == early.diagnostics
         fits, params = early.fits, early.params.copy()
         early.prepare()  # solved now: nothing the learner shows moves until its tick
-        prepared += early._due is not None and len(early._due) == 3
+        prepared += early._due is not None and early._due[2] is not None
         assert early.fits == fits and np.array_equal(early.params, params)
     assert plain.fits >= 10 and prepared >= 10
 
